@@ -1,0 +1,171 @@
+"""From new speech to a video of the trained speaker (the whole of ``hierface synth``).
+
+Audio in, H.264 mp4 out with the audio muxed in, one frame per 40 ms of audio. Frames
+are rendered and encoded in batches, so memory does not grow with the length of the
+audio beyond its samples and the small per-frame parameter arrays.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from .audio import Audio, load_audio
+from .errors import AudioError, ModelFileError
+from .landmarks import LandmarkSequence, write_landmarks_json
+from .model import HierfaceModel
+from .progress import Progress, Work
+from .render import FrameRenderer
+from .store import atomic_write_text
+from .synthesis import SynthesisResult, speech_features, synthesize
+from .video import VideoWriter, iter_frames
+
+BATCH = 25
+SILENCE_RMS = 1e-4
+
+
+class SilenceWarning(UserWarning):
+    """The input audio is silent: the output is a still, closed-mouth face."""
+
+
+@dataclass(frozen=True)
+class SynthOptions:
+    """Options of ``hierface synth``.
+
+    Attributes
+    ----------
+    size : int or None
+        Output's larger side in pixels (default: the training video's size).
+    frames : (start, end) or None
+        Only these output frames (end exclusive).
+    background : str
+        "still" (training frame nearest the mean shape) or "loop" (the training video
+        forwards and backwards).
+    smoothing, projection, choice : overrides of the model's synthesis settings
+    crf, preset : H.264 encoder settings
+    """
+
+    size: int | None = None
+    frames: tuple[int, int] | None = None
+    background: str = "still"
+    smoothing: int | None = None
+    projection: str | None = None
+    choice: str | None = None
+    crf: int = 20
+    preset: str = "veryfast"
+
+
+def output_size(model: HierfaceModel, size: int | None) -> tuple[int, int]:
+    """(width, height), even, with the larger side ``size``."""
+    W, H = model.image_size
+    if not size:
+        return W + W % 2, H + H % 2
+    f = size / max(W, H)
+    return (max(2, int(round(W * f / 2)) * 2), max(2, int(round(H * f / 2)) * 2))
+
+
+def closed_mouth_params(model: HierfaceModel) -> dict:
+    """Node parameters of the training frame with the most closed inner lips."""
+    from .synthesis import merged_shapes
+    from .landmarks import mouth_opening
+
+    params = {name: node.train_params for name, node in model.nodes.items()}
+    shapes = merged_shapes(model, params)
+    i = int(np.argmin(mouth_opening(shapes)))
+    return {name: node.train_params[i] for name, node in model.nodes.items()}
+
+
+def synthesize_audio(model: HierfaceModel, audio: Audio, options: SynthOptions = SynthOptions()
+                     ) -> SynthesisResult:
+    """Node parameters of every output frame of ``audio`` (silence gives a still, closed face)."""
+    feats = speech_features(model, audio)
+    rms = float(np.sqrt(np.mean(np.square(audio.samples, dtype=np.float64))))
+    if rms < SILENCE_RMS:
+        warnings.warn("the input audio is silent: the video shows a still face with the mouth closed",
+                      SilenceWarning, stacklevel=2)
+        closed = closed_mouth_params(model)
+        T = len(feats)
+        params = {k: np.tile(v, (T, 1)) for k, v in closed.items()}
+        clusters = {k: np.full(T, -1) for k in closed}
+        return SynthesisResult(params, params, clusters, np.zeros((T, model.speech_pca.n_components)))
+    return synthesize(model, feats, smoothing=options.smoothing, projection=options.projection,
+                      choice=options.choice)
+
+
+def _loop_background(model: HierfaceModel) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Training frames forwards then backwards, forever, with their root poses."""
+    if model.background_video is None:
+        raise ModelFileError("this model holds no background video; use --background still")
+    frames = list(iter_frames(model.background_video))
+    poses = model.train_poses[: len(frames)]
+    order = list(range(len(frames))) + list(range(len(frames) - 2, 0, -1))
+    while True:
+        for i in order:
+            yield frames[i], poses[i]
+
+
+def render_video(model: HierfaceModel, audio: Audio, out: Path, *, options: SynthOptions = SynthOptions(),
+                 landmarks_out: Path | None = None, params_out: Path | None = None,
+                 source_name: str | None = None) -> Work[dict]:
+    """Synthesize, render and write ``out`` (and the optional side files); yields progress."""
+    yield Progress("synthesis", 0, 1)
+    result = synthesize_audio(model, audio, options)
+    T = result.n_frames
+    start, end = options.frames if options.frames else (0, T)
+    start, end = max(0, start), min(T, end)
+    if end <= start:
+        raise AudioError(f"--frames {start}:{end} selects no frames of the {T} the audio gives")
+    yield Progress("synthesis", 1, 1, f"{T} frames")
+    size = output_size(model, options.size)
+    bg = _loop_background(model) if options.background == "loop" else None
+    renderer = FrameRenderer(model, output_size=size, background_frames=bg)
+    fps = model.fps
+    a0, a1 = int(round(start / fps * audio.rate)), int(round(end / fps * audio.rate))
+    shapes = np.empty((end - start, 82, 2))
+    sources = np.empty(end - start, dtype=np.int64)
+    with VideoWriter(out, fps=fps, size=size, audio=(audio.samples[a0:a1], audio.rate),
+                     crf=options.crf, preset=options.preset) as writer:
+        for b0 in range(start, end, BATCH):
+            b1 = min(end, b0 + BATCH)
+            batch = renderer.render({k: v[b0:b1] for k, v in result.params.items()})
+            for frame in batch.frames:
+                writer.write(frame)
+            shapes[b0 - start:b1 - start] = batch.shapes
+            sources[b0 - start:b1 - start] = batch.colour_source
+            yield Progress("render", b1 - start, end - start)
+    if landmarks_out is not None:
+        seq = LandmarkSequence(shapes, ("automatic",) * len(shapes), image_size=size, fps=fps,
+                               video=Path(out).name,
+                               provenance=f"synthesized by hierface from {source_name or 'audio'}")
+        write_landmarks_json(landmarks_out, seq)
+    if params_out is not None:
+        atomic_write_text(params_out, params_csv(model, result, start, end))
+    return {"frames": end - start, "size": size, "duration_s": (end - start) / fps}
+
+
+def params_csv(model: HierfaceModel, result: SynthesisResult, start: int, end: int) -> str:
+    """Per frame: time, chosen cluster of each node, and each node's appearance parameters."""
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    names = list(model.nodes)
+    header = ["frame", "time_s"] + [f"{n}_cluster" for n in names]
+    for n in names:
+        header += [f"{n}_c{j}" for j in range(result.params[n].shape[1])]
+    w.writerow(header)
+    for t in range(start, end):
+        row = [t, f"{t / model.fps:.3f}"] + [int(result.clusters[n][t]) for n in names]
+        for n in names:
+            row += [f"{v:.6g}" for v in result.params[n][t]]
+        w.writerow(row)
+    return buf.getvalue()
+
+
+def load_input_audio(path: Path) -> Audio:
+    """The audio of an audio file, or of a video's audio track (its frames are never read)."""
+    return load_audio(path)

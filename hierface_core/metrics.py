@@ -1,0 +1,578 @@
+"""The figures of METRICS.md: lip-sync, annotation and seam measures, and the blocked folds.
+
+One definition for every test, benchmark and report. ``P`` is the reference sequence
+and ``Q`` the sequence being scored, both ``(n_frames, 82, 2)`` float64 pixel shapes in
+the template order of :mod:`hierface_core.landmarks`; a frame without landmarks is
+all-NaN and is left out of every per-frame average (frames are paired by index).
+
+Conventions chosen here (METRICS.md leaves them open):
+
+* **Lag sign.** ``r_open(Q, P, lag=k)`` correlates the opening of ``Q`` at frame
+  ``t + k`` with that of ``P`` at frame ``t``; a positive ``k`` therefore undoes a ``Q``
+  that runs ``k`` frames *late*. :func:`av_offset` uses the same sign: a positive
+  offset means the video (the opening) is late relative to the speech energy.
+* **Undefined correlations** (fewer than 3 usable frames, or a constant series, as
+  for the mean-shape baseline) are ``nan``, silently.
+* **Jitter** divides by the ``n - 1`` frame-to-frame transitions.
+* **Speech distance** is the Frechet distance itself, i.e. the square *root* of the
+  FID-style quantity ``||mu1 - mu2||^2 + Tr(C1 + C2 - 2 (C1 C2)^(1/2))``.
+* **Seam step** pairs every pixel of the inner ring with its Euclidean-nearest pixel
+  of the outer ring (see :func:`ring_step`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Sequence
+
+import cv2
+import numpy as np
+import scipy.linalg
+from scipy import ndimage
+
+from .landmarks import EYE_LEFT, EYE_RIGHT, LIP_POINTS, N_POINTS, mouth_opening
+
+__all__ = [
+    "iod",
+    "opening",
+    "lagged_correlation",
+    "r_open",
+    "lip_error",
+    "point_error",
+    "point_error_report",
+    "ring_step",
+    "seam_step",
+    "speech_distance",
+    "av_correlations",
+    "av_offset",
+    "jitter",
+    "blocked_folds",
+    "summarise_folds",
+]
+
+#: Fewest paired frames for which a correlation is reported.
+MIN_CORRELATION_FRAMES = 3
+
+
+def _shapes(a, name: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3 or arr.shape[1:] != (N_POINTS, 2):
+        raise ValueError(f"{name} must be shapes of ({N_POINTS}, 2) points per frame, got array of shape {arr.shape}")
+    return arr
+
+
+def _pair(Q, P) -> tuple[np.ndarray, np.ndarray]:
+    q, p = _shapes(Q, "Q"), _shapes(P, "P")
+    if q.shape[0] != p.shape[0]:
+        raise ValueError(f"Q has {q.shape[0]} frames but P has {p.shape[0]}; score the same frames")
+    return q, p
+
+
+# ----------------------------------------------------------------------------- geometry
+
+def iod(P) -> np.ndarray:
+    """Inter-ocular distance of each reference frame.
+
+    Parameters
+    ----------
+    P : array_like, shape (n_frames, 82, 2) or (82, 2)
+
+    Returns
+    -------
+    ndarray, shape (n_frames,)
+        Distance between the centroids of points 37-44 (eye_left) and 45-52
+        (eye_right); ``nan`` for frames without landmarks.
+    """
+    p = _shapes(P, "P")
+    d = p[:, EYE_LEFT].mean(1) - p[:, EYE_RIGHT].mean(1)
+    return np.sqrt((d**2).sum(-1))
+
+
+def opening(shapes) -> np.ndarray:
+    """Inner-lip opening (distance between points 76 and 80) of each frame.
+
+    Parameters
+    ----------
+    shapes : array_like, shape (n_frames, 82, 2) or (82, 2)
+
+    Returns
+    -------
+    ndarray, shape (n_frames,)
+    """
+    return mouth_opening(_shapes(shapes, "shapes"))
+
+
+# ----------------------------------------------------------------------------- correlation
+
+def _pearson(a: np.ndarray, b: np.ndarray) -> float:
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < MIN_CORRELATION_FRAMES:
+        return float("nan")
+    a, b = a[ok], b[ok]
+    # A constant series (to rounding) has no correlation: report nan without a warning.
+    for s in (a, b):
+        if np.ptp(s) <= 1e-12 * max(float(np.abs(s).max()), 1e-300):
+            return float("nan")
+    a = a - a.mean()
+    b = b - b.mean()
+    r = float(a @ b) / np.sqrt(float(a @ a) * float(b @ b))
+    return float(np.clip(r, -1.0, 1.0))
+
+
+def lagged_correlation(a, b, lag: int = 0) -> float:
+    """Pearson correlation of ``a[t + lag]`` with ``b[t]`` over the frames both cover.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (n,)
+        Series of the same length; frames where either is NaN are dropped.
+    lag : int
+        Positive: ``a`` is compared ``lag`` frames later than ``b`` (undoes an ``a``
+        that runs late). The ``|lag|`` frames without a partner are dropped.
+
+    Returns
+    -------
+    float
+        In [-1, 1], or ``nan`` when fewer than 3 frames remain or a series is constant.
+    """
+    a = np.asarray(a, dtype=np.float64).ravel()
+    b = np.asarray(b, dtype=np.float64).ravel()
+    if a.shape != b.shape:
+        raise ValueError(f"series of {a.size} and {b.size} frames cannot be correlated; give equal lengths")
+    lag = int(lag)
+    n = a.size
+    if abs(lag) >= n:
+        return float("nan")
+    if lag >= 0:
+        return _pearson(a[lag:], b[: n - lag])
+    return _pearson(a[: n + lag], b[-lag:])
+
+
+def r_open(Q, P, *, lag: int = 0) -> float:
+    """r_open: Pearson correlation over frames of the openings of ``Q`` and ``P``.
+
+    Parameters
+    ----------
+    Q, P : array_like, shape (n_frames, 82, 2)
+        Scored and reference shapes of the same frames.
+    lag : int
+        Compare ``Q`` at frame ``t + lag`` with ``P`` at frame ``t``; a positive lag
+        undoes a ``Q`` that is ``lag`` frames late. METRICS.md's figure is ``lag=0``.
+
+    Returns
+    -------
+    float
+        ``nan`` when undefined (a constant opening, e.g. the mean-shape baseline, or
+        fewer than 3 frames where both are present).
+    """
+    q, p = _pair(Q, P)
+    return lagged_correlation(opening(q), opening(p), lag)
+
+
+# ----------------------------------------------------------------------------- point errors
+
+def _lip_rms(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+    ql = q[:, LIP_POINTS]
+    pl = p[:, LIP_POINTS]
+    ql = ql - ql.mean(1, keepdims=True)
+    pl = pl - pl.mean(1, keepdims=True)
+    return np.sqrt(((ql - pl) ** 2).sum(-1).mean(1))
+
+
+def lip_error(Q, P) -> float:
+    """Lip error: centroid-free RMS lip-point distance over the frame's IOD, mean over frames.
+
+    Per frame, each shape's own centroid of points 62-81 is removed, the RMS over
+    those 20 points of the point distance is taken and divided by the IOD of ``P``.
+
+    Parameters
+    ----------
+    Q, P : array_like, shape (n_frames, 82, 2)
+
+    Returns
+    -------
+    float
+        Mean over the frames where both shapes are present; ``nan`` if there are none.
+        Report it beside the mean-shape baseline (an average mouth scores well).
+    """
+    q, p = _pair(Q, P)
+    per_frame = _lip_rms(q, p) / iod(p)
+    ok = np.isfinite(per_frame)
+    return float(per_frame[ok].mean()) if ok.any() else float("nan")
+
+
+def point_error(Q, P, points=None) -> float:
+    """Point error: distance between ``Q`` and ``P`` over the frame's IOD, mean over points and frames.
+
+    Parameters
+    ----------
+    Q, P : array_like, shape (n_frames, 82, 2)
+    points : array_like of int, optional
+        Point indices to average over (default all 82; ``LIP_POINTS`` for the lips).
+
+    Returns
+    -------
+    float
+        ``nan`` if no frame has both shapes.
+    """
+    q, p = _pair(Q, P)
+    idx = np.arange(N_POINTS) if points is None else np.asarray(points, dtype=np.int64)
+    d = np.sqrt(((q[:, idx] - p[:, idx]) ** 2).sum(-1)) / iod(p)[:, None]
+    ok = np.isfinite(d).all(1)
+    return float(d[ok].mean()) if ok.any() else float("nan")
+
+
+def point_error_report(Q, P) -> dict[str, float]:
+    """Point error over all 82 points and over the lips (62-81).
+
+    Returns
+    -------
+    dict
+        ``{"overall": float, "lips": float}``.
+    """
+    return {"overall": point_error(Q, P), "lips": point_error(Q, P, LIP_POINTS)}
+
+
+# ----------------------------------------------------------------------------- seam step
+
+def _polygon_mask(polygon: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """``(H, W)`` uint8 mask of the pixels whose centre lies inside ``polygon`` (even-odd rule).
+
+    Pixel ``(row i, column j)`` has its centre at ``(j + 0.5, i + 0.5)`` in landmark
+    coordinates (origin at the top-left pixel's corner). This is a scanline fill, not
+    ``cv2.fillPoly``: fillPoly also paints the pixels the boundary line passes through,
+    so its mask reaches up to half a pixel beyond the polygon on every side (a square
+    from x = 20 to 44 fills 25 columns, not 24), and a one-pixel inner ring would then
+    sit outside a node whose paste ends at the polygon.
+    """
+    h, w = shape
+    mask = np.zeros((h, w), np.uint8)
+    p0 = polygon
+    p1 = np.roll(polygon, -1, axis=0)
+    lo = max(int(np.floor(polygon[:, 1].min() - 0.5)), 0)
+    hi = min(int(np.ceil(polygon[:, 1].max() - 0.5)) + 1, h)
+    if hi <= lo:
+        return mask
+    yc = np.arange(lo, hi, dtype=np.float64)[:, None] + 0.5          # row centres
+    y0, y1 = p0[None, :, 1], p1[None, :, 1]
+    crosses = (y0 <= yc) != (y1 <= yc)                                  # half-open: each vertex counted once
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (yc - y0) / (y1 - y0)
+    x = np.where(crosses, p0[None, :, 0] + t * (p1[None, :, 0] - p0[None, :, 0]), np.inf)
+    x = np.sort(x, axis=1)                                              # crossings left to right, inf last
+    n_cross = crosses.sum(1)
+    # pixel j is inside a span [xa, xb) when xa <= j + 0.5 < xb: j from ceil(xa - 0.5) to ceil(xb - 0.5) - 1
+    # Spans are disjoint, so +1 at each span's first pixel and -1 past its last, summed along
+    # the row, is 1 exactly inside.
+    edges = np.zeros((hi - lo, w + 1), np.int32)
+    for k in range(0, int(n_cross.max(initial=0)) - 1, 2):
+        rows = np.flatnonzero(n_cross > k + 1)
+        a = np.clip(np.ceil(x[rows, k] - 0.5), 0, w).astype(np.int64)
+        b = np.clip(np.ceil(x[rows, k + 1] - 0.5), 0, w).astype(np.int64)
+        np.add.at(edges, (rows, a), 1)
+        np.add.at(edges, (rows, b), -1)
+    mask[lo:hi] = np.cumsum(edges[:, :w], axis=1) > 0
+    return mask
+
+
+_KERNEL = np.ones((3, 3), np.uint8)
+
+
+def _frame_ring_step(luma: np.ndarray, polygon: np.ndarray) -> tuple[float, int]:
+    """Sum of |inside - nearest outside| over the inner ring of one frame, and its pixel count."""
+    h, w = luma.shape
+    mask = _polygon_mask(polygon, (h, w))
+    ys, xs = np.nonzero(mask)
+    if ys.size == 0:
+        return 0.0, 0
+    # Work in the polygon's bounding box plus a margin: the rings are 1 px either side.
+    y0, y1 = max(ys.min() - 3, 0), min(ys.max() + 4, h)
+    x0, x1 = max(xs.min() - 3, 0), min(xs.max() + 4, w)
+    m = mask[y0:y1, x0:x1]
+    # The margin keeps the crop's edge outside the polygon except at the image border. There,
+    # erosion replicates the border (no inner ring along it) and dilation pads with 0 (no outer
+    # ring beyond it): only pixel pairs inside the image are compared.
+    eroded = cv2.erode(m, _KERNEL, borderType=cv2.BORDER_REPLICATE)
+    dilated = cv2.dilate(m, _KERNEL, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    inner = (m == 1) & (eroded == 0)
+    outer = (dilated == 1) & (m == 0)
+    if not inner.any() or not outer.any():
+        return 0.0, 0
+    # For every pixel, the index of the nearest outer-ring pixel (zeros of the input).
+    _, (iy, ix) = ndimage.distance_transform_edt(~outer, return_indices=True)
+    yy, xx = np.nonzero(inner)
+    lum = luma[y0:y1, x0:x1].astype(np.float64)
+    diff = np.abs(lum[yy, xx] - lum[iy[yy, xx], ix[yy, xx]])
+    return float(diff.sum()), int(diff.size)
+
+
+def _as_frames(frames) -> list[np.ndarray]:
+    if isinstance(frames, np.ndarray):
+        if frames.ndim == 2:
+            return [frames]
+        if frames.ndim != 3:
+            raise ValueError(f"luminance frames must be (n, H, W) or a list of (H, W), got shape {frames.shape}")
+        return list(frames)
+    out = [np.asarray(f) for f in frames]
+    for f in out:
+        if f.ndim != 2:
+            raise ValueError(f"each luminance frame must be (H, W), got shape {f.shape}; convert colour to luma first")
+    return out
+
+
+def _as_polygons(polygons, n: int) -> list[np.ndarray]:
+    if isinstance(polygons, np.ndarray) and polygons.ndim == 2:
+        polys = [polygons] * n                      # one polygon for every frame
+    else:
+        polys = [np.asarray(p, dtype=np.float64) for p in polygons]
+    if len(polys) != n:
+        raise ValueError(f"{n} frames but {len(polys)} boundary polygons; give one polygon per frame")
+    for p in polys:
+        if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 3:
+            raise ValueError(f"a boundary polygon must be (m >= 3, 2) points, got shape {p.shape}")
+    return [np.asarray(p, dtype=np.float64) for p in polys]
+
+
+def ring_step(frames_luma, polygons) -> float:
+    """Mean absolute luminance step across a node boundary, over frames (the un-normalised seam figure).
+
+    Rings: the pixels whose centres (``x + 0.5, y + 0.5`` in landmark coordinates) lie
+    inside the boundary polygon form a mask ``M`` (a scanline fill; ``cv2.fillPoly``
+    would add the boundary's own pixels, half a pixel outside); with a 3 x 3 square
+    structuring element (``cv2.erode`` / ``cv2.dilate``) the inner ring is ``M - erode(M)`` and the outer ring
+    ``dilate(M) - M``. Pairing: each inner-ring pixel is compared with its
+    Euclidean-nearest outer-ring pixel (``scipy.ndimage.distance_transform_edt``
+    indices; equidistant ties as scipy resolves them). The frame's figure is the mean of
+    ``|L_inner - L_outer|`` over its inner-ring pixels; the sequence figure is the mean
+    of the frames' figures. Rings are clipped to the image (no outer ring at the border).
+
+    Parameters
+    ----------
+    frames_luma : ndarray, shape (n, H, W), or sequence of (H, W) arrays
+        Luminance frames (any real dtype; uint8 luma is typical).
+    polygons : array_like, shape (n, m, 2), sequence of (m_i, 2), or one (m, 2)
+        The child node's boundary in each frame (x, y pixels); one ``(m, 2)`` polygon is
+        used for every frame. Frames whose polygon has NaN, or whose rings are empty,
+        are skipped.
+
+    Returns
+    -------
+    float
+        ``nan`` if no frame could be measured.
+    """
+    frames = _as_frames(frames_luma)
+    polys = _as_polygons(polygons, len(frames))
+    per_frame = []
+    for lum, poly in zip(frames, polys):
+        if not np.isfinite(poly).all():
+            continue
+        total, count = _frame_ring_step(lum, poly)
+        if count:
+            per_frame.append(total / count)
+    return float(np.mean(per_frame)) if per_frame else float("nan")
+
+
+def seam_step(output_frames_luma, boundary_polygons, training_luma, training_polygons) -> float:
+    """Seam step: the boundary's luminance step in the output over the same step in training.
+
+    Both figures are :func:`ring_step`. 1 means the boundary is no more visible than the
+    training frames make it; a pasted child node with a visible seam scores well above 1.
+
+    Parameters
+    ----------
+    output_frames_luma : ndarray (n, H, W) or sequence of (H, W)
+    boundary_polygons : array_like, (n, m, 2) or (m, 2)
+    training_luma : ndarray (k, H, W) or sequence of (H, W)
+    training_polygons : array_like, (k, m, 2) or (m, 2)
+
+    Returns
+    -------
+    float
+        ``inf`` if the training step is 0 and the output's is not; ``nan`` if either is
+        undefined or both are 0.
+    """
+    out = ring_step(output_frames_luma, boundary_polygons)
+    ref = ring_step(training_luma, training_polygons)
+    if not (np.isfinite(out) and np.isfinite(ref)):
+        return float("nan")
+    if ref == 0.0:
+        return float("inf") if out > 0.0 else float("nan")
+    return out / ref
+
+
+# ----------------------------------------------------------------------------- speech
+
+def speech_distance(S1, S2) -> float:
+    """Frechet distance between Gaussians fitted to two sets of speech parameters.
+
+    ``sqrt(||mu1 - mu2||^2 + Tr(C1 + C2 - 2 (C1 C2)^(1/2)))`` with the sample means and
+    the (ddof=1) sample covariances; the square root of the FID-style quantity. The
+    matrix root is ``scipy.linalg.sqrtm``'s real part; tiny negative rounding is clamped
+    to 0.
+
+    Parameters
+    ----------
+    S1 : array_like, shape (n1, d)
+    S2 : array_like, shape (n2, d)
+        At least 2 rows each, the same ``d`` (in the training speaker's speech PCA space).
+
+    Returns
+    -------
+    float
+    """
+    a = np.asarray(S1, dtype=np.float64)
+    b = np.asarray(S2, dtype=np.float64)
+    if a.ndim == 1:
+        a = a[:, None]
+    if b.ndim == 1:
+        b = b[:, None]
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
+        raise ValueError(f"speech parameter sets must be (n, d) with the same d, got {a.shape} and {b.shape}")
+    if a.shape[0] < 2 or b.shape[0] < 2:
+        raise ValueError("a Gaussian needs at least 2 samples in each set")
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        raise ValueError("speech parameter sets contain NaN or infinite values")
+    mu = a.mean(0) - b.mean(0)
+    c1 = np.atleast_2d(np.cov(a, rowvar=False))
+    c2 = np.atleast_2d(np.cov(b, rowvar=False))
+    with warnings.catch_warnings():
+        # A rank-deficient covariance (few frames, a constant parameter) makes sqrtm warn
+        # that C1 C2 is singular; its root is still the one wanted.
+        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+        root = scipy.linalg.sqrtm(c1 @ c2)
+        if not np.isfinite(root).all():
+            # Regularise as pytorch-fid does.
+            eps = 1e-10 * np.eye(c1.shape[0])
+            root = scipy.linalg.sqrtm((c1 + eps) @ (c2 + eps))
+    d2 = float(mu @ mu + np.trace(c1) + np.trace(c2) - 2.0 * np.trace(np.real(root)))
+    return float(np.sqrt(max(d2, 0.0)))
+
+
+def av_correlations(opening_series, log_energy, *, max_lag: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Correlation of the opening with the speech energy at each lag.
+
+    Parameters
+    ----------
+    opening_series : array_like, shape (n,)
+        Synthesized opening per frame.
+    log_energy : array_like, shape (n,)
+        Log RMS energy per 40 ms frame, aligned with the video frames.
+    max_lag : int
+
+    Returns
+    -------
+    lags : ndarray of int, shape (2 * max_lag + 1,)
+        ``-max_lag .. max_lag``.
+    r : ndarray, shape (2 * max_lag + 1,)
+        ``r[i]`` correlates ``opening[t + lags[i]]`` with ``log_energy[t]`` (``nan`` when undefined).
+    """
+    lags = np.arange(-int(max_lag), int(max_lag) + 1)
+    r = np.array([lagged_correlation(opening_series, log_energy, int(k)) for k in lags])
+    return lags, r
+
+
+def av_offset(opening_series, log_energy, *, max_lag: int = 5) -> int:
+    """A/V offset: the lag in ``-max_lag .. max_lag`` maximising opening/energy correlation.
+
+    Sign: a positive offset ``k`` means the video is late, i.e. the opening at frame
+    ``t + k`` follows the energy at frame ``t``; 0 means in sync. Ties go to the lag of
+    smallest magnitude (then the negative one).
+
+    Parameters
+    ----------
+    opening_series : array_like, shape (n,)
+    log_energy : array_like, shape (n,)
+    max_lag : int
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        If no lag gives a defined correlation (e.g. a constant opening).
+    """
+    lags, r = av_correlations(opening_series, log_energy, max_lag=max_lag)
+    ok = np.isfinite(r)
+    if not ok.any():
+        raise ValueError("the A/V offset is undefined: the opening or the energy is constant (or too short)")
+    best = np.max(r[ok])
+    cands = lags[ok][r[ok] >= best - 1e-12]
+    return int(cands[np.lexsort((cands, np.abs(cands)))][0])
+
+
+# ----------------------------------------------------------------------------- clusters and folds
+
+def jitter(clusters) -> float:
+    """Jitter: share of frame-to-frame transitions where the chosen cluster changes.
+
+    The denominator is the ``n - 1`` transitions (frame 0 has no previous frame), so
+    ``[0, 0, 1, 1, 2]`` has jitter 2 / 4 = 0.5.
+
+    Parameters
+    ----------
+    clusters : array_like of int, shape (n,)
+
+    Returns
+    -------
+    float
+        In [0, 1]; ``nan`` for fewer than 2 frames.
+    """
+    c = np.asarray(clusters).ravel()
+    if c.size < 2:
+        return float("nan")
+    return float(np.count_nonzero(c[1:] != c[:-1]) / (c.size - 1))
+
+
+def blocked_folds(n_frames: int = 750, n_folds: int = 5) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Blocked (contiguous) folds: fold ``i`` scores one block and trains on the rest.
+
+    With 750 frames and 5 folds the test blocks are 0-149, 150-299, ..., 600-749.
+    When ``n_frames`` is not a multiple of ``n_folds``, the first ``n_frames % n_folds``
+    blocks are one frame longer (``numpy.array_split``).
+
+    Returns
+    -------
+    list of (train_idx, test_idx)
+        ``int64`` index arrays, sorted; train is every frame not in test.
+    """
+    n_frames, n_folds = int(n_frames), int(n_folds)
+    if n_folds < 2 or n_frames < n_folds:
+        raise ValueError(f"need at least 2 folds and a frame per fold, got {n_folds} folds of {n_frames} frames")
+    all_idx = np.arange(n_frames, dtype=np.int64)
+    out = []
+    for test in np.array_split(all_idx, n_folds):
+        keep = np.ones(n_frames, bool)
+        keep[test] = False
+        out.append((all_idx[keep], test))
+    return out
+
+
+def summarise_folds(values: Sequence[float], *, higher_is_better: bool = True) -> dict:
+    """Mean and worst fold of a per-fold figure.
+
+    Parameters
+    ----------
+    values : sequence of float, one per fold
+    higher_is_better : bool
+        ``True`` for r_open-like figures (worst = min), ``False`` for errors (worst = max).
+
+    Returns
+    -------
+    dict
+        ``{"mean": float, "worst": float, "per_fold": list of float}``. A ``nan`` fold
+        (undefined figure) makes ``mean`` and ``worst`` ``nan``: an undefined fold is not
+        silently dropped; ``per_fold`` shows which.
+    """
+    v = np.asarray(list(values), dtype=np.float64)
+    if v.size == 0:
+        return {"mean": float("nan"), "worst": float("nan"), "per_fold": []}
+    if np.isnan(v).any():
+        mean = worst = float("nan")
+    else:
+        mean = float(v.mean())
+        worst = float(v.min() if higher_is_better else v.max())
+    return {"mean": mean, "worst": worst, "per_fold": [float(x) for x in v]}

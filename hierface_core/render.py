@@ -1,0 +1,217 @@
+"""Output frames: hierarchy merge, colour, warp to the synthesized shape, composite.
+
+For a batch of frames' node parameters (from :mod:`hierface_core.synthesis`):
+
+1. every node's shape (eq 1) and texture parameters (eq 2);
+2. children merge into parents, deepest first (section 5): the shape by offsets from the
+   child's mean, the texture by parent-approximation. All of it is linear, so it is done
+   in texture-parameter space: the child's texture resampled onto the parent's mean
+   shape is a fixed linear map (precomputed as ``S P_child``), the pasted difference is
+   projected through the parent's texture PCA, ``b_parent += P_parent[paste]^T delta``;
+3. the root texture is denormalised with the photometric scale and offset of the
+   training frame whose root appearance parameter is nearest (with hysteresis), which
+   also gives I and Q (NOTES.md 12);
+4. Y, I, Q are warped together from the root's mean shape to the synthesized shape in
+   the background frame's pose, and blended into the background with a feathered edge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .colour import NearestSource, yiq_to_bgr
+from .hierarchy import with_ring
+from .model import HierfaceModel
+from .shape.procrustes import RigidTransform
+from .warp import ReferenceFrame, warp_to_shape
+
+
+@dataclass(frozen=True)
+class RenderedFrames:
+    """A batch of output frames.
+
+    Attributes
+    ----------
+    frames : ndarray, shape (T, H, W, 3) uint8 BGR
+    shapes : ndarray, shape (T, 82, 2)
+        Synthesized landmarks in output pixels.
+    colour_source : ndarray, shape (T,)
+        Training frame (index into the model's training frames) that gave I and Q.
+    """
+
+    frames: np.ndarray
+    shapes: np.ndarray
+    colour_source: np.ndarray
+
+
+def _sample_frame_columns(frame: ReferenceFrame, vectors: np.ndarray, coords: np.ndarray) -> np.ndarray:
+    """Resample texture vectors ``(n_pixels, m)`` of ``frame`` at ``coords`` (n, 2) -> ``(n, m)``."""
+    out = np.empty((len(coords), vectors.shape[1]), dtype=np.float32)
+    mx = coords[:, 0].astype(np.float32).reshape(1, -1)
+    my = coords[:, 1].astype(np.float32).reshape(1, -1)
+    cols = 1024
+    n = len(coords)
+    rows = -(-n // cols)
+    pad = rows * cols - n
+    mx = np.pad(mx.ravel(), (0, pad)).reshape(rows, cols)
+    my = np.pad(my.ravel(), (0, pad)).reshape(rows, cols)
+    for j0 in range(0, vectors.shape[1], 4):  # remap takes up to 4 channels at once
+        chunk = vectors[:, j0:j0 + 4].astype(np.float32)
+        img = frame.to_image(chunk)
+        if img.ndim == 2:
+            img = img[..., None]
+        res = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out[:, j0:j0 + chunk.shape[1]] = res.reshape(rows * cols, -1)[:n]
+    return out
+
+
+class FrameRenderer:
+    """Turns synthesized node parameters into video frames of the trained speaker.
+
+    Parameters
+    ----------
+    model : HierfaceModel
+    output_size : (width, height) or None
+        Default: the training video's size.
+    feather : float
+        Width in training-video pixels of the blend at the face region's edge.
+    hysteresis : float
+        Of the colour source choice (see :class:`~hierface_core.colour.NearestSource`).
+    background_frames : iterable of (frame (H, W, 3) uint8, pose (3,)), optional
+        A moving background (``--background loop``); default the model's still frame.
+    """
+
+    def __init__(self, model: HierfaceModel, *, output_size: tuple[int, int] | None = None,
+                 feather: float = 4.0, hysteresis: float = 0.8, background_frames=None):
+        self.model = model
+        W, H = model.image_size
+        self.output_size = tuple(output_size) if output_size else (W, H)
+        ow, oh = self.output_size
+        self.scale = np.array([ow / W, oh / H])
+        self.feather = max(1.0, feather * float(self.scale.mean()))
+        root = model.root
+        self.root = root
+        self._texture_basis = {}
+        for name, node in model.nodes.items():
+            tp = node.appearance.texture_pca
+            self._texture_basis[name] = (tp.mean.astype(np.float32), tp.components.astype(np.float32))
+        # Parent-approximation operators per child.
+        self._paste = {}
+        for spec in model.hierarchy.leaves_up():
+            child = model.nodes[spec.name]
+            pl = child.placement
+            mean_c, P_c = self._texture_basis[spec.name]
+            S_mean = _sample_frame_columns(child.appearance.frame, mean_c[:, None], pl.paste_source)[:, 0]
+            S_P = _sample_frame_columns(child.appearance.frame, P_c, pl.paste_source)
+            mean_p, P_p = self._texture_basis[spec.parent]
+            self._paste[spec.name] = (pl.paste_pixels, S_mean, S_P, mean_p[pl.paste_pixels],
+                                      np.ascontiguousarray(P_p[pl.paste_pixels]))
+        self._sources = {name: NearestSource(node.train_params, hysteresis) for name, node in model.nodes.items()}
+        # Chroma frame -> root frame (both hold the root mean shape, at different scales).
+        cf, rf = model.chroma_frame, root.appearance.frame
+        A = np.c_[rf.shape - 0.5, np.ones(len(rf.shape))]
+        sol, *_ = np.linalg.lstsq(A, cf.shape - 0.5, rcond=None)  # (3, 2): root px -> chroma px
+        self._chroma_map = sol.T.astype(np.float64)  # (2, 3) for warpAffine with WARP_INVERSE_MAP
+        self._background_iter = iter(background_frames) if background_frames is not None else None
+        self._still = self._scaled_background(model.background)
+        self._still_pose = model.background_pose
+
+    def _scaled_background(self, frame: np.ndarray) -> np.ndarray:
+        ow, oh = self.output_size
+        if frame.shape[1] == ow and frame.shape[0] == oh:
+            return frame
+        return cv2.resize(frame, (ow, oh), interpolation=cv2.INTER_AREA)
+
+    def reset(self) -> None:
+        for src in self._sources.values():
+            src.reset()
+
+    def _next_background(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._background_iter is not None:
+            try:
+                frame, pose = next(self._background_iter)
+                return self._scaled_background(frame), np.asarray(pose)
+            except StopIteration:
+                self._background_iter = None
+        return self._still, self._still_pose
+
+    def merged(self, params: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Merge the hierarchy for a batch.
+
+        Returns
+        -------
+        shapes : (T, n_root_points, 2) aligned root shapes after the merge
+        texture : (T, n_root_pixels) float32 root luminance (grey levels)
+        source : (T,) colour source frame per frame
+        root_b : (T, n_g) root texture parameters after parent-approximation
+        """
+        model = self.model
+        shapes, tex_b, scale, offset = {}, {}, {}, {}
+        for name, node in model.nodes.items():
+            c = np.atleast_2d(params[name])
+            shapes[name] = node.appearance.shape(c)
+            tex_b[name] = node.appearance.texture_params(c).astype(np.float32)
+            src = self._sources[name](c)
+            scale[name] = node.train_scale[src].astype(np.float32)
+            offset[name] = node.train_offset[src].astype(np.float32)
+            if name == model.hierarchy.root.name:
+                root_source = src
+        for spec in model.hierarchy.leaves_up():
+            child, parent = model.nodes[spec.name], model.nodes[spec.parent]
+            shapes[spec.parent] = child.placement.merge_shape(
+                shapes[spec.parent], shapes[spec.name], parent.appearance.mean_shape, child.appearance.mean_shape)
+            _, S_mean, S_P, mean_pp, P_pp = self._paste[spec.name]
+            child_grey = (S_mean + tex_b[spec.name] @ S_P.T) * scale[spec.name][:, None] + offset[spec.name][:, None]
+            parent_grey = (mean_pp + tex_b[spec.parent] @ P_pp.T) * scale[spec.parent][:, None] \
+                + offset[spec.parent][:, None]
+            delta = (child_grey - parent_grey) / scale[spec.parent][:, None]
+            tex_b[spec.parent] = tex_b[spec.parent] + delta @ P_pp
+        rname = model.hierarchy.root.name
+        mean_r, P_r = self._texture_basis[rname]
+        g = mean_r + tex_b[rname] @ P_r.T
+        grey = g * scale[rname][:, None] + offset[rname][:, None]
+        return shapes[rname], grey, root_source, tex_b[rname]
+
+    def render(self, params: dict) -> RenderedFrames:
+        """Render a batch: ``params`` maps node name to ``(T, n_c)``."""
+        model, root = self.model, self.root
+        shapes, grey, source, _ = self.merged(params)
+        T = len(shapes)
+        ow, oh = self.output_size
+        rf = root.appearance.frame
+        rw, rh = rf.size
+        frames = np.empty((T, oh, ow, 3), dtype=np.uint8)
+        out_shapes = np.empty((T,) + shapes.shape[1:])
+        for t in range(T):
+            background, pose_arr = self._next_background()
+            pose = RigidTransform.from_array(pose_arr)
+            mesh = with_ring(shapes[t][None], root.outline, root.spec.margin)[0]
+            dest = pose(mesh) * self.scale
+            out_shapes[t] = dest[: shapes.shape[1]]
+            y_img = rf.to_image(grey[t])
+            iq = model.chroma_frame.to_image(model.chroma[source[t]].astype(np.float32))
+            iq = cv2.warpAffine(iq, self._chroma_map, (rw, rh), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                borderMode=cv2.BORDER_REPLICATE)
+            ref_bgr = yiq_to_bgr(np.dstack([y_img, iq]))
+            warped = warp_to_shape(ref_bgr, rf.shape, dest, rf.triangles, (ow, oh))
+            frame = background.copy()
+            self._composite(frame, warped)
+            frames[t] = frame
+        return RenderedFrames(frames, out_shapes, source)
+
+    def _composite(self, frame: np.ndarray, warped) -> None:
+        h, w = warped.mask.shape
+        if h == 0 or w == 0:
+            return
+        x0, y0 = warped.origin
+        f = self.feather
+        k = int(2 * round(f) + 1)
+        alpha = warped.mask.astype(np.float32)
+        alpha = cv2.erode(alpha, np.ones((3, 3), np.uint8), iterations=max(1, int(round(f / 2))))
+        alpha = cv2.GaussianBlur(alpha, (k, k), f / 2)
+        region = frame[y0:y0 + h, x0:x0 + w]
+        a = alpha[..., None]
+        region[:] = (region * (1 - a) + warped.patch * a + 0.5).astype(np.uint8)

@@ -1,0 +1,708 @@
+"""Speech features: 12 mel-cepstral coefficients per video frame, and the speech PCA.
+
+Paper section 2 and 4.3: "mel-cepstral analysis with 40 ms hamming windows, yielding
+12 mel-cepstral coefficients per video training frame", then a PCA of those vectors
+(eqs 4-5: ``a = mean + P_a s``, ``s = P_a^T (a - mean)``).
+
+How a frame's features are made (every number is a field of :class:`MfccConfig`)
+--------------------------------------------------------------------------------
+1. The signal, at whatever rate it was recorded, is resampled to one fixed
+   ``analysis_rate`` (16 kHz) with :func:`scipy.signal.resample_poly`, so an 8 kHz
+   telephone recording and a 44.1 kHz one are analysed the same way by the same
+   model. The low-pass FIR is designed for the analysis band only (:func:`analysis_fir`):
+   flat to ``band[1]`` (3800 Hz), and attenuated by ``resample_attenuation_db`` wherever
+   an alias or image could fall inside the band. This is 2-3x shorter than
+   resample_poly's general-purpose filter, which matters at 44.1 kHz.
+2. Pre-emphasis ``y[n] = x[n] - 0.97 x[n-1]`` (``x[-1] = 0``) at the analysis rate,
+   so its spectral tilt is the same whatever the input rate.
+3. Frame ``k`` (0-based) of a video at ``fps`` is centred on ``(k + 0.5) / fps`` s; its
+   window is ``round(window_s * analysis_rate)`` samples (640 at 16 kHz) of a symmetric
+   Hamming window starting at ``floor(centre - length / 2 + 0.5)``. At 25 fps with
+   40 ms windows frame ``k`` spans exactly ``[k / fps, (k + 1) / fps)``. Samples outside
+   the signal are zeros. The default number of frames is ``floor(duration * fps)``:
+   one per whole 40 ms of audio.
+4. Power spectrum ``|rfft(frame, n_fft)|^2 / n_fft`` (``n_fft`` the next power of two,
+   1024); ``n_filters`` (26) triangular filters equally spaced on the HTK mel scale
+   ``2595 log10(1 + f / 700)`` over ``band``, unnormalised (peak 1), with their edges
+   on whole FFT bins as python_speech_features has them (:func:`mel_filterbank`);
+   natural log of each filter energy, floored at
+   ``energy_floor`` (digital silence gives finite numbers, never -inf).
+5. Orthonormal DCT-II of the log energies, keeping c1..c12 (c0, the level, is
+   dropped), times the sinusoidal lifter ``1 + (lifter / 2) sin(pi n / lifter)``.
+
+Everything is float32 and vectorised over frames (scipy.fft for the spectra);
+filterbank, window, DCT matrix and resampling filter are cached per parameter set.
+
+Streaming
+---------
+:class:`MfccStream` gives the same numbers as :func:`mfcc` on the whole signal. It
+keeps the input since the last frame it still needs, and runs resample_poly on that
+span starting at an input index that is a multiple of the ratio's ``down`` factor (so
+its output samples fall on the same time grid as the whole-signal output) and reaching
+beyond the first output still needed by the filter's half-length (so every output kept
+saw exactly the input the whole-signal one saw). Pre-emphasis carries one sample of
+state. The outputs are then identical up to float32 rounding in the FFT and filterbank
+product (measured: max absolute difference below 1e-4 on MFCCs of magnitude ~10, at
+8, 16 and 44.1 kHz input; ``tests/core/test_speech.py``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .audio import Audio, resample, resample_ratio
+from .errors import AudioError, ModelFileError
+from .pca import PCAModel, fit_pca
+
+#: Frames computed per block (bounds memory on hour-long inputs, keeps arrays in cache).
+_BLOCK_FRAMES = 2048
+
+
+# ----------------------------------------------------------------------------- configuration
+
+
+@dataclass(frozen=True)
+class MfccConfig:
+    """Every parameter of the speech features; stored in model manifests.
+
+    Attributes
+    ----------
+    fps : float
+        Video frame rate: one feature vector per video frame.
+    n_mfcc : int
+        Cepstral coefficients kept, c1..c_n_mfcc (c0 is dropped).
+    window_s : float
+        Hamming window length in seconds, centred on each frame's centre time.
+    analysis_rate : int
+        Every signal is resampled to this rate (Hz) before analysis.
+    band : (float, float)
+        Lowest and highest mel filter edges in Hz.
+    n_filters : int
+        Triangular mel filters.
+    pre_emphasis : float
+        Coefficient of ``y[n] = x[n] - a x[n-1]`` (0 disables it).
+    lifter : float
+        Sinusoidal liftering parameter L (0 disables it).
+    n_fft : int or None
+        FFT length; None gives the next power of two at least the window length.
+    energy_floor : float
+        Smallest filter energy before the log.
+    resample_attenuation_db : float
+        Stop-band attenuation of the resampling filter.
+    """
+
+    fps: float = 25.0
+    n_mfcc: int = 12
+    window_s: float = 0.04
+    analysis_rate: int = 16000
+    band: tuple[float, float] = (80.0, 3800.0)
+    n_filters: int = 26
+    pre_emphasis: float = 0.97
+    lifter: float = 22.0
+    n_fft: int | None = None
+    energy_floor: float = 1e-10
+    resample_attenuation_db: float = 60.0
+
+    def __post_init__(self) -> None:
+        try:
+            band = tuple(float(b) for b in self.band)
+        except TypeError:
+            raise ValueError(f"band must be two frequencies in Hz, got {self.band!r}") from None
+        if len(band) != 2:
+            raise ValueError(f"band must be two frequencies in Hz, got {self.band!r}")
+        object.__setattr__(self, "band", band)
+        object.__setattr__(self, "fps", float(self.fps))
+        object.__setattr__(self, "window_s", float(self.window_s))
+        object.__setattr__(self, "pre_emphasis", float(self.pre_emphasis))
+        object.__setattr__(self, "lifter", float(self.lifter))
+        object.__setattr__(self, "energy_floor", float(self.energy_floor))
+        object.__setattr__(self, "resample_attenuation_db", float(self.resample_attenuation_db))
+        for name in ("n_mfcc", "analysis_rate", "n_filters"):
+            value = getattr(self, name)
+            if int(value) != value:
+                raise ValueError(f"{name} must be a whole number, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        if self.n_fft is not None:
+            if int(self.n_fft) != self.n_fft:
+                raise ValueError(f"n_fft must be a whole number or None, got {self.n_fft!r}")
+            object.__setattr__(self, "n_fft", int(self.n_fft))
+        lo, hi = band
+        if not self.fps > 0:
+            raise ValueError(f"fps must be positive, got {self.fps}")
+        if not self.window_s > 0 or self.window_length < 2:
+            raise ValueError(f"window_s={self.window_s} gives fewer than 2 samples at {self.analysis_rate} Hz")
+        if not 0 <= lo < hi:
+            raise ValueError(f"band must satisfy 0 <= low < high, got {band}")
+        if not hi < self.analysis_rate / 2:
+            raise ValueError(f"band top {hi} Hz must be below half the analysis rate ({self.analysis_rate} Hz)")
+        if self.n_filters < 2:
+            raise ValueError(f"n_filters must be at least 2, got {self.n_filters}")
+        if not 1 <= self.n_mfcc < self.n_filters:
+            raise ValueError(f"n_mfcc must be in 1..n_filters-1 ({self.n_filters - 1}), got {self.n_mfcc}")
+        if not 0 <= self.pre_emphasis < 1:
+            raise ValueError(f"pre_emphasis must be in [0, 1), got {self.pre_emphasis}")
+        if self.lifter < 0:
+            raise ValueError(f"lifter must be >= 0, got {self.lifter}")
+        if self.n_fft is not None and self.n_fft < self.window_length:
+            raise ValueError(f"n_fft={self.n_fft} is shorter than the window ({self.window_length} samples)")
+        if not self.energy_floor > 0:
+            raise ValueError(f"energy_floor must be positive, got {self.energy_floor}")
+        if not self.resample_attenuation_db > 0:
+            raise ValueError(f"resample_attenuation_db must be positive, got {self.resample_attenuation_db}")
+
+    @property
+    def window_length(self) -> int:
+        """Window length in samples at the analysis rate."""
+        return int(round(self.window_s * self.analysis_rate))
+
+    @property
+    def fft_length(self) -> int:
+        return self.n_fft if self.n_fft is not None else 1 << (self.window_length - 1).bit_length()
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict of every field (``band`` as a list)."""
+        d = dataclasses.asdict(self)
+        d["band"] = list(self.band)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "MfccConfig":
+        """Inverse of :meth:`to_dict`; fields absent from ``d`` take their defaults.
+
+        Raises
+        ------
+        ModelFileError
+            Unknown fields or invalid values (a corrupt or foreign manifest).
+        """
+        if not isinstance(d, dict):
+            raise ModelFileError(f"speech feature settings must be a JSON object, got {type(d).__name__}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ModelFileError(f"unknown speech feature settings {unknown}; the model was written by "
+                                 "another program or a newer hierface")
+        try:
+            return cls(**d)
+        except (TypeError, ValueError) as exc:
+            raise ModelFileError(f"invalid speech feature settings in the model ({exc})") from None
+
+    def features(self, audio: Audio, n_frames: int | None = None) -> np.ndarray:
+        """MFCCs of ``audio``: ``(n_frames, n_mfcc)`` float32 (see :func:`mfcc`)."""
+        return _mfcc(audio.samples, audio.rate, self, n_frames)
+
+    def stream(self, rate: int) -> "MfccStream":
+        """A :class:`MfccStream` for live audio at ``rate`` Hz with these settings."""
+        return MfccStream(rate, self)
+
+
+# ----------------------------------------------------------------------------- cached plans
+
+
+def hz_to_mel(f):
+    """HTK mel scale: ``2595 log10(1 + f / 700)``."""
+    return 2595.0 * np.log10(1.0 + np.asarray(f, dtype=np.float64) / 700.0)
+
+
+def mel_to_hz(m):
+    return 700.0 * (10.0 ** (np.asarray(m, dtype=np.float64) / 2595.0) - 1.0)
+
+
+def mel_band_edges(config: MfccConfig | None = None) -> np.ndarray:
+    """``(n_filters + 2,)`` Hz, equally spaced in mel over ``band``: filter ``j`` rises from
+    edge ``j``, peaks at ``j + 1`` and ends at ``j + 2`` (before rounding to FFT bins)."""
+    cfg = config or MfccConfig()
+    lo, hi = cfg.band
+    return mel_to_hz(np.linspace(hz_to_mel(lo), hz_to_mel(hi), cfg.n_filters + 2))
+
+
+def _edge_bins(cfg: MfccConfig) -> np.ndarray:
+    return np.floor((cfg.fft_length + 1) * mel_band_edges(cfg) / cfg.analysis_rate).astype(np.int64)
+
+
+def mel_band_centres(config: MfccConfig | None = None) -> np.ndarray:
+    """``(n_filters,)`` Hz: the frequency of the FFT bin where each mel filter peaks."""
+    cfg = config or MfccConfig()
+    return _edge_bins(cfg)[1:-1] * (cfg.analysis_rate / cfg.fft_length)
+
+
+def mel_filterbank(config: MfccConfig | None = None) -> np.ndarray:
+    """Triangular filters on the HTK mel scale: ``(n_fft // 2 + 1, n_filters)`` float64, peak 1.
+
+    The band edges, equally spaced in mel, are rounded to FFT bins as
+    ``floor((n_fft + 1) * f / analysis_rate)`` and each triangle is linear in bin
+    number between them: the convention of python_speech_features (and of much
+    HTK-derived code). With exact (unrounded) triangles the features of the shared
+    speech agreed less with that reference (per-coefficient correlation 0.98 against
+    1.000) for no gain in what they tell apart.
+    """
+    cfg = config or MfccConfig()
+    edges = _edge_bins(cfg)
+    lower, centre, upper = edges[:-2], edges[1:-1], edges[2:]
+    i = np.arange(cfg.fft_length // 2 + 1)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rise = np.where((i >= lower) & (i < centre), (i - lower) / (centre - lower), 0.0)
+        fall = np.where((i >= centre) & (i < upper), (upper - i) / (upper - centre), 0.0)
+    return rise + fall
+
+
+@dataclass(frozen=True)
+class _Plan:
+    length: int                 # window length, samples
+    nfft: int
+    window: np.ndarray          # (length,) float32 Hamming
+    bins: slice                 # FFT bins any filter touches
+    filters: np.ndarray         # (n_bins_used, n_filters) float32, includes the 1/nfft scale
+    dct: np.ndarray             # (n_filters, n_mfcc) float32, c1..c_n with the lifter folded in
+    floor: np.float32
+
+
+@functools.lru_cache(maxsize=32)
+def _plan(cfg: MfccConfig) -> _Plan:
+    fb = mel_filterbank(cfg)
+    empty = np.flatnonzero(fb.max(axis=0) <= 0)
+    if empty.size:
+        raise ValueError(f"mel filters {empty.tolist()} cover no FFT bin: use fewer filters, a wider band "
+                         f"or a longer n_fft (now {cfg.fft_length})")
+    used = np.flatnonzero(fb.max(axis=1) > 0)
+    bins = slice(int(used[0]), int(used[-1]) + 1)
+    n = cfg.n_filters
+    k = np.arange(1, cfg.n_mfcc + 1)
+    dct = np.sqrt(2.0 / n) * np.cos(np.pi * np.outer(np.arange(n) + 0.5, k) / n)  # (n_filters, n_mfcc)
+    if cfg.lifter > 0:
+        dct = dct * (1.0 + 0.5 * cfg.lifter * np.sin(np.pi * k / cfg.lifter))
+    window = np.hamming(cfg.window_length)
+    plan = _Plan(length=cfg.window_length, nfft=cfg.fft_length, window=window.astype(np.float32),
+                 bins=bins, filters=np.ascontiguousarray(fb[bins] / cfg.fft_length, dtype=np.float32),
+                 dct=np.ascontiguousarray(dct, dtype=np.float32), floor=np.float32(cfg.energy_floor))
+    for a in (plan.window, plan.filters, plan.dct):
+        a.setflags(write=False)
+    return plan
+
+
+@functools.lru_cache(maxsize=32)
+def analysis_fir(rate_in: int, analysis_rate: int = 16000, band_high: float = 3800.0,
+                 attenuation_db: float = 60.0) -> np.ndarray:
+    """Low-pass FIR for resampling ``rate_in`` to ``analysis_rate`` for analysis up to ``band_high``.
+
+    Designed (Kaiser window) at ``rate_in * up`` Hz, with ``(up, down)`` from
+    :func:`hierface_core.audio.resample_ratio`: pass band up to ``band_high``; stop
+    band from ``max(r - band_high, (r + band_high) / 2)`` with ``r`` the lower of the
+    two rates. Above ``r - band_high`` no alias (decimation) or image (interpolation)
+    can land below ``band_high``; what lies between may land above the band, where no
+    mel filter looks. 60 dB at 44.1 kHz to 16 kHz is 3,049 taps against resample_poly's
+    default 8,821.
+
+    Returns
+    -------
+    ndarray, shape (n_taps,), float32, read-only
+        Odd length, unit DC gain (resample_poly scales it by ``up``).
+    """
+    from scipy.signal import firwin, kaiserord
+
+    up, down = resample_ratio(rate_in, analysis_rate)
+    rate_out = rate_in * up / down
+    fs_up = rate_in * up
+    low_rate = min(rate_in, rate_out)
+    if not band_high < low_rate / 2:
+        raise ValueError(f"band top {band_high} Hz is not below half of {low_rate} Hz")
+    f_stop = max(low_rate - band_high, 0.5 * (low_rate + band_high))
+    numtaps, beta = kaiserord(attenuation_db, (f_stop - band_high) / (0.5 * fs_up))
+    numtaps |= 1
+    h = firwin(numtaps, 0.5 * (band_high + f_stop), window=("kaiser", beta), fs=fs_up).astype(np.float32)
+    h.setflags(write=False)
+    return h
+
+
+# ----------------------------------------------------------------------------- shared steps
+
+
+def _mono(samples) -> np.ndarray:
+    x = np.asarray(samples, dtype=np.float32)
+    if x.ndim == 2:
+        x = x.mean(axis=1, dtype=np.float32) if x.shape[1] > 1 else x[:, 0]
+    if x.ndim != 1:
+        raise ValueError(f"samples must be (n_samples,) or (n_samples, n_channels), got shape {x.shape}")
+    return np.ascontiguousarray(x)
+
+
+def _check_rate(rate, cfg: MfccConfig) -> int:
+    if not rate > 0 or int(rate) != rate:
+        raise AudioError(f"the sample rate must be a positive whole number of Hz, got {rate!r}")
+    rate = int(rate)
+    if not cfg.band[1] < rate / 2:
+        raise AudioError(
+            f"{rate} Hz audio cannot carry the speech band up to {cfg.band[1]:g} Hz that the features use; "
+            f"record at {int(2 * cfg.band[1]) + 1} Hz or more (8 kHz telephone audio is the least that works)")
+    return rate
+
+
+def n_frames_for(n_samples: int, rate: float, fps: float = 25.0) -> int:
+    """Default frame count: ``floor(n_samples / rate * fps)``, one per whole frame of audio."""
+    return int(math.floor(n_samples * fps / rate + 1e-9))
+
+
+def _default_n_frames(n_samples: int, rate: float, fps: float) -> int:
+    n = n_frames_for(n_samples, rate, fps)
+    if n < 1:
+        raise AudioError(f"the audio is only {1000 * n_samples / rate:.1f} ms long; at least one "
+                         f"{1000 / fps:.0f} ms video frame of audio is needed")
+    return n
+
+
+def _frame_starts(k0: int, k1: int, length: int, rate: float, fps: float) -> np.ndarray:
+    """First sample of the windows of frames ``k0..k1-1``, centred on ``(k + 0.5) / fps``."""
+    centre = (np.arange(k0, k1, dtype=np.float64) + 0.5) * (rate / fps)
+    return np.floor(centre - 0.5 * length + 0.5).astype(np.int64)
+
+
+def _pre_emphasise(y: np.ndarray, coef: float, prev: np.float32) -> np.ndarray:
+    if coef == 0 or y.size == 0:
+        return y
+    c = np.float32(coef)
+    out = np.empty_like(y)
+    out[0] = y[0] - c * np.float32(prev)
+    np.multiply(y[:-1], c, out=out[1:])
+    np.subtract(y[1:], out[1:], out=out[1:])
+    return out
+
+
+def _analysis_signal(x: np.ndarray, rate: int, cfg: MfccConfig) -> np.ndarray:
+    """Resampled to the analysis rate and pre-emphasised, float32."""
+    if resample_ratio(rate, cfg.analysis_rate) != (1, 1):
+        fir = analysis_fir(rate, cfg.analysis_rate, cfg.band[1], cfg.resample_attenuation_db)
+        x = resample(x, rate, cfg.analysis_rate, fir=fir)
+    return _pre_emphasise(x, cfg.pre_emphasis, np.float32(0.0))
+
+
+def _frames(sig: np.ndarray, offset: int, starts: np.ndarray, length: int) -> np.ndarray:
+    """``(n, length)`` windows of ``sig`` (global sample ``offset`` is ``sig[0]``), zeros outside."""
+    rel = starts - offset
+    lo, hi = int(rel[0]), int(rel[-1]) + length
+    if lo >= 0 and hi <= sig.size:
+        buf = sig[lo:hi]
+    else:
+        buf = np.zeros(hi - lo, dtype=np.float32)
+        a, b = max(lo, 0), min(hi, sig.size)
+        if b > a:
+            buf[a - lo:b - lo] = sig[a:b]
+    rel = rel - lo
+    if rel.size > 1:
+        hop = int(rel[1] - rel[0])
+        regular = hop > 0 and bool(np.all(np.diff(rel) == hop))
+    else:
+        hop, regular = 1, True
+    if regular:
+        buf = np.ascontiguousarray(buf)
+        return np.lib.stride_tricks.as_strided(buf, shape=(rel.size, length),
+                                               strides=(hop * buf.itemsize, buf.itemsize), writeable=False)
+    return buf[rel[:, None] + np.arange(length)]
+
+
+def _features(sig: np.ndarray, offset: int, starts: np.ndarray, cfg: MfccConfig, *,
+              log_mel: bool = False) -> np.ndarray:
+    """MFCCs (or log mel energies) of the frames starting at ``starts`` of the analysis signal."""
+    from scipy import fft
+
+    plan = _plan(cfg)
+    width = cfg.n_filters if log_mel else cfg.n_mfcc
+    out = np.empty((starts.size, width), dtype=np.float32)
+    for b0 in range(0, starts.size, _BLOCK_FRAMES):
+        st = starts[b0:b0 + _BLOCK_FRAMES]
+        frames = np.zeros((st.size, plan.nfft), dtype=np.float32)
+        np.multiply(_frames(sig, offset, st, plan.length), plan.window, out=frames[:, :plan.length])
+        spec = fft.rfft(frames, axis=1)[:, plan.bins]
+        power = spec.real * spec.real
+        power += spec.imag * spec.imag
+        energy = power @ plan.filters
+        np.maximum(energy, plan.floor, out=energy)
+        np.log(energy, out=energy)
+        out[b0:b0 + st.size] = energy if log_mel else energy @ plan.dct
+    return out
+
+
+def _mfcc(samples, rate, cfg: MfccConfig, n_frames: int | None, *, log_mel: bool = False) -> np.ndarray:
+    x = _mono(samples)
+    rate = _check_rate(rate, cfg)
+    if n_frames is None:
+        n_frames = _default_n_frames(x.size, rate, cfg.fps)
+    elif n_frames < 0:
+        raise ValueError(f"n_frames must be >= 0, got {n_frames}")
+    sig = _analysis_signal(x, rate, cfg)
+    starts = _frame_starts(0, int(n_frames), cfg.window_length, cfg.analysis_rate, cfg.fps)
+    if starts.size == 0:
+        return np.zeros((0, cfg.n_filters if log_mel else cfg.n_mfcc), dtype=np.float32)
+    return _features(sig, 0, starts, cfg, log_mel=log_mel)
+
+
+# ----------------------------------------------------------------------------- public features
+
+
+def mfcc(samples: np.ndarray, rate: int, *, fps: float = 25.0, n_mfcc: int = 12, window_s: float = 0.04,
+         analysis_rate: int = 16000, band: tuple[float, float] = (80.0, 3800.0), n_filters: int = 26,
+         pre_emphasis: float = 0.97, lifter: float = 22.0, n_fft: int | None = None,
+         energy_floor: float = 1e-10, resample_attenuation_db: float = 60.0,
+         n_frames: int | None = None) -> np.ndarray:
+    """Mel-frequency cepstral coefficients, one vector per video frame.
+
+    Parameters
+    ----------
+    samples : ndarray, shape (n_samples,) or (n_samples, n_channels)
+        Audio in [-1, 1]; channels are averaged.
+    rate : int
+        Sample rate of ``samples`` in Hz (any rate above twice ``band[1]``).
+    fps, n_mfcc, window_s, analysis_rate, band, n_filters, pre_emphasis, lifter, n_fft,
+    energy_floor, resample_attenuation_db
+        See :class:`MfccConfig` and the module docstring.
+    n_frames : int, optional
+        Frames to compute; default ``floor(duration * fps)``. Frames past the end of
+        the audio see zeros (and give the floor's constant log energies).
+
+    Returns
+    -------
+    ndarray, shape (n_frames, n_mfcc), float32
+        Row ``k`` describes the window centred on ``(k + 0.5) / fps`` seconds.
+
+    Raises
+    ------
+    AudioError
+        Audio shorter than one frame (when ``n_frames`` is not given), or a rate too low
+        for ``band``.
+    """
+    cfg = MfccConfig(fps=fps, n_mfcc=n_mfcc, window_s=window_s, analysis_rate=analysis_rate, band=band,
+                     n_filters=n_filters, pre_emphasis=pre_emphasis, lifter=lifter, n_fft=n_fft,
+                     energy_floor=energy_floor, resample_attenuation_db=resample_attenuation_db)
+    return _mfcc(samples, rate, cfg, n_frames)
+
+
+def log_mel_energies(samples: np.ndarray, rate: int, *, config: MfccConfig | None = None,
+                     n_frames: int | None = None) -> np.ndarray:
+    """Natural-log mel filter energies, the step before the DCT of :func:`mfcc`.
+
+    Returns
+    -------
+    ndarray, shape (n_frames, n_filters), float32
+        Column ``j`` is the filter peaking at ``mel_band_centres(config)[j]`` Hz.
+    """
+    return _mfcc(samples, rate, config or MfccConfig(), n_frames, log_mel=True)
+
+
+def frame_log_energy(samples: np.ndarray, rate: int, *, fps: float = 25.0, window_s: float = 0.04,
+                     n_frames: int | None = None, floor: float = 1e-10) -> np.ndarray:
+    """Log RMS amplitude of each video frame's window (the framing of :func:`mfcc`).
+
+    Computed at the input's own rate with a rectangular window of ``window_s``
+    centred on ``(k + 0.5) / fps``; samples outside the signal are zeros.
+
+    Returns
+    -------
+    ndarray, shape (n_frames,), float64
+        ``0.5 * log(max(mean(x^2), floor))``; a full-scale sine gives log(1/sqrt 2).
+    """
+    x = _mono(samples).astype(np.float64)
+    if not rate > 0:
+        raise AudioError(f"the sample rate must be positive, got {rate!r}")
+    if n_frames is None:
+        n_frames = _default_n_frames(x.size, rate, fps)
+    length = max(1, int(round(window_s * rate)))
+    starts = _frame_starts(0, int(n_frames), length, rate, fps)
+    cum = np.concatenate([[0.0], np.cumsum(x * x)])
+    a = np.clip(starts, 0, x.size)
+    b = np.clip(starts + length, 0, x.size)
+    mean_square = (cum[b] - cum[a]) / length
+    return 0.5 * np.log(np.maximum(mean_square, floor))
+
+
+def cmvn(features: np.ndarray, *, eps: float = 1e-8) -> np.ndarray:
+    """Per-utterance cepstral mean and variance normalisation (speaker normalisation).
+
+    Parameters
+    ----------
+    features : ndarray, shape (n_frames, n_features)
+
+    Returns
+    -------
+    ndarray, shape (n_frames, n_features), same float dtype
+        Each column with zero mean and unit standard deviation over the utterance; a
+        constant column becomes zeros.
+    """
+    f = np.asarray(features)
+    if f.ndim != 2:
+        raise ValueError(f"features must be (n_frames, n_features), got shape {f.shape}")
+    dtype = f.dtype if np.issubdtype(f.dtype, np.floating) else np.float64
+    if f.shape[0] == 0:
+        return f.astype(dtype, copy=True)
+    f64 = f.astype(np.float64)
+    mean = f64.mean(axis=0)
+    std = f64.std(axis=0)
+    return ((f64 - mean) / np.maximum(std, eps)).astype(dtype)
+
+
+def fit_speech_pca(features: np.ndarray, *, variance_kept: float = 0.98,
+                   max_components: int | None = None) -> PCAModel:
+    """Speech PCA of eqs 4-5: ``a = mean + P_a s`` and ``s = P_a^T (a - mean)``.
+
+    Parameters
+    ----------
+    features : ndarray, shape (n_frames, n_mfcc)
+        Speech vectors, one per training frame.
+    variance_kept : float
+        Share of the variance the kept modes explain.
+
+    Returns
+    -------
+    PCAModel
+        ``project`` gives ``s`` (n_frames, n_components); ``reconstruct`` gives ``a``.
+    """
+    f = np.asarray(features, dtype=np.float64)
+    if f.ndim != 2:
+        raise ValueError(f"speech features must be (n_frames, n_mfcc), got shape {f.shape}")
+    return fit_pca(f, variance_kept=variance_kept, max_components=max_components)
+
+
+# ----------------------------------------------------------------------------- streaming
+
+
+class MfccStream:
+    """MFCCs of live audio, frame by frame, equal to :func:`mfcc` of the whole signal.
+
+    Parameters
+    ----------
+    rate : int
+        Sample rate of the chunks that will be pushed.
+    config : MfccConfig, optional
+
+    Examples
+    --------
+    >>> stream = MfccStream(44100)
+    >>> feats = [stream.push(chunk) for chunk in chunks]   # doctest: +SKIP
+    >>> feats.append(stream.flush())                        # doctest: +SKIP
+    >>> np.concatenate(feats)                               # == mfcc(signal, 44100)
+    """
+
+    def __init__(self, rate: int, config: MfccConfig | None = None) -> None:
+        self.config = config or MfccConfig()
+        self.rate = _check_rate(rate, self.config)
+        self._up, self._down = resample_ratio(self.rate, self.config.analysis_rate)
+        self._resampling = (self._up, self._down) != (1, 1)
+        if self._resampling:
+            self._fir = analysis_fir(self.rate, self.config.analysis_rate, self.config.band[1],
+                                     self.config.resample_attenuation_db)
+            self._half = (self._fir.size - 1) // 2
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything pushed; the next push starts a new signal at time 0."""
+        self._x = np.zeros(0, np.float32)   # input kept, starting at global input index _x0
+        self._x0 = 0
+        self._n_in = 0
+        self._y = np.zeros(0, np.float32)   # pre-emphasised analysis samples from index _y0
+        self._y0 = 0
+        self._n_y = 0                       # analysis samples final so far
+        self._prev = np.float32(0.0)        # last raw analysis sample (pre-emphasis state)
+        self._k = 0                         # next frame to emit
+        self._finished = False
+
+    @property
+    def n_frames_emitted(self) -> int:
+        return self._k
+
+    @property
+    def n_samples_pushed(self) -> int:
+        return self._n_in
+
+    def push(self, chunk: np.ndarray) -> np.ndarray:
+        """Add samples; return the features of every frame whose window became complete.
+
+        Parameters
+        ----------
+        chunk : ndarray, shape (n,) or (n, n_channels)
+            Samples at ``rate``, float in [-1, 1]; any length, including 0.
+
+        Returns
+        -------
+        ndarray, shape (m, n_mfcc), float32
+            Frames ``n_frames_emitted - m .. n_frames_emitted - 1`` (after the call).
+        """
+        if self._finished:
+            raise RuntimeError("this MfccStream was flushed; call reset() to start a new signal")
+        x = _mono(chunk)
+        if x.size:
+            self._x = np.concatenate([self._x, x]) if self._x.size else x.copy()
+            self._n_in += x.size
+        self._advance(final=False)
+        return self._emit(final=False)
+
+    def flush(self) -> np.ndarray:
+        """End the signal: the remaining frames up to ``floor(duration * fps)``, zeros after the end."""
+        if self._finished:
+            return np.zeros((0, self.config.n_mfcc), np.float32)
+        self._advance(final=True)
+        out = self._emit(final=True)
+        self._finished = True
+        return out
+
+    # -- internals
+
+    def _chunk_start(self, j: int) -> int:
+        """An input index, a multiple of ``down``, at or before the first input output ``j`` uses."""
+        m = (j * self._down - self._half) // self._up
+        return 0 if m <= 0 else (m // self._down) * self._down
+
+    def _advance(self, *, final: bool) -> None:
+        n = self._n_in
+        if not self._resampling:
+            raw, self._x, self._x0 = self._x, np.zeros(0, np.float32), n
+        else:
+            from scipy.signal import resample_poly
+
+            up, down = self._up, self._down
+            j_next = self._n_y
+            if final:
+                j_end = -(-n * up // down)
+            else:
+                j_end = ((n - 1) * up - self._half) // down + 1 if n > 0 else 0
+            if j_end <= j_next:
+                raw = np.zeros(0, np.float32)
+            else:
+                s = self._chunk_start(j_next)
+                r = resample_poly(self._x[s - self._x0:n - self._x0], up, down, window=self._fir)
+                j0 = s * up // down
+                raw = np.asarray(r[j_next - j0:j_end - j0], dtype=np.float32)
+                s_new = self._chunk_start(j_end)
+                if s_new > self._x0:
+                    self._x = self._x[s_new - self._x0:]
+                    self._x0 = s_new
+        if raw.size:
+            emph = _pre_emphasise(raw, self.config.pre_emphasis, self._prev)
+            self._prev = np.float32(raw[-1])
+            self._y = np.concatenate([self._y, emph]) if self._y.size else np.array(emph, np.float32)
+            self._n_y += raw.size
+
+    def _emit(self, *, final: bool) -> np.ndarray:
+        cfg = self.config
+        length, arate = cfg.window_length, cfg.analysis_rate
+        k0 = self._k
+        if final:
+            k1 = n_frames_for(self._n_in, self.rate, cfg.fps)
+            starts = _frame_starts(k0, max(k0, k1), length, arate, cfg.fps)
+        else:
+            hop = arate / cfg.fps
+            k_hi = int(math.floor((self._n_y - 0.5 * length + 0.5) / hop + 0.5)) + 2
+            # Never past floor(duration * fps) of what has arrived: the count mfcc() would give.
+            k_hi = max(k0, min(k_hi, n_frames_for(self._n_in, self.rate, cfg.fps)))
+            starts = _frame_starts(k0, k_hi, length, arate, cfg.fps)
+            starts = starts[: int(np.searchsorted(starts + length, self._n_y, side="right"))]
+        if starts.size == 0:
+            return np.zeros((0, cfg.n_mfcc), np.float32)
+        out = _features(self._y, self._y0, starts, cfg)
+        self._k = k0 + starts.size
+        next_start = int(_frame_starts(self._k, self._k + 1, length, arate, cfg.fps)[0])
+        if next_start > self._y0:
+            self._y = self._y[next_start - self._y0:]
+            self._y0 = next_start
+        return out

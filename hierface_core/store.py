@@ -1,0 +1,220 @@
+"""Atomic file output and the versioned model file (manifest.json + arrays.npz).
+
+Every file hierface writes is first written to a hidden temporary file in the
+same folder (its name never starts with the output's name) and then moved over the
+target with :func:`os.replace`: an existing output is either replaced whole or left
+untouched, and after a failure nothing named like the output is left behind.
+
+A model is a folder::
+
+    MODEL/
+      manifest.json   {"format": "hierface-model", "format_version": 1, ...}
+      arrays.npz      every array, loaded with allow_pickle=False
+
+Older versions are upgraded by one migration function per version step
+(:data:`MIGRATIONS`); a newer version is refused with a message saying so.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+
+from .errors import ModelFileError
+
+TMP_PREFIX = ".hierface-tmp-"
+MODEL_FORMAT = "hierface-model"
+MODEL_FORMAT_VERSION = 1
+
+#: ``MIGRATIONS[v]`` upgrades a (manifest, arrays) pair from version v to v + 1.
+MIGRATIONS: dict[int, Callable[[dict, dict], tuple[dict, dict]]] = {}
+
+
+@contextlib.contextmanager
+def atomic_path(target: str | os.PathLike, *, suffix: str | None = None) -> Iterator[Path]:
+    """Yield a temporary path beside ``target``; on success move it over ``target``.
+
+    On any exception (including KeyboardInterrupt) the temporary file or folder is
+    removed and ``target`` is untouched.
+    """
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    suffix = target.suffix if suffix is None else suffix
+    fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=suffix, dir=target.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        if tmp_path.is_dir() and target.is_dir():
+            # Replace a folder: move the old one aside first, then swap.
+            old = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=target.parent))
+            os.rmdir(old)
+            os.replace(target, old)
+            try:
+                os.replace(tmp_path, target)
+            except BaseException:
+                os.replace(old, target)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp_path, target)
+    except BaseException:
+        if tmp_path.is_dir():
+            shutil.rmtree(tmp_path, ignore_errors=True)
+        else:
+            with contextlib.suppress(FileNotFoundError):
+                tmp_path.unlink()
+        raise
+
+
+@contextlib.contextmanager
+def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
+    """Like :func:`atomic_path` for a folder: yields an empty temporary folder."""
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp_path = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=target.parent))
+    try:
+        yield tmp_path
+        if target.exists():
+            if not target.is_dir():
+                raise ModelFileError(f"{target} exists and is not a folder; choose another output name")
+            old = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=target.parent))
+            os.rmdir(old)
+            os.replace(target, old)
+            try:
+                os.replace(tmp_path, target)
+            except BaseException:
+                os.replace(old, target)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp_path, target)
+    except BaseException:
+        shutil.rmtree(tmp_path, ignore_errors=True)
+        raise
+
+
+def atomic_write_bytes(target: str | os.PathLike, data: bytes) -> None:
+    with atomic_path(target) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def atomic_write_text(target: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(target, text.encode("utf-8"))
+
+
+def file_sha256(path: str | os.PathLike, *, limit: int | None = None) -> str:
+    """Hex SHA-256 of a file (of its first ``limit`` bytes if given)."""
+    h = hashlib.sha256()
+    remaining = limit
+    with open(path, "rb") as fh:
+        while True:
+            n = 1 << 20 if remaining is None else min(1 << 20, remaining)
+            if n == 0:
+                break
+            chunk = fh.read(n)
+            if not chunk:
+                break
+            h.update(chunk)
+            if remaining is not None:
+                remaining -= len(chunk)
+    return h.hexdigest()
+
+
+def _json_default(obj):
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def save_model_files(target: str | os.PathLike, manifest: dict, arrays: dict[str, np.ndarray],
+                     extra_files: dict[str, Path] | None = None) -> None:
+    """Write a model folder atomically.
+
+    Parameters
+    ----------
+    manifest : dict
+        JSON-serialisable description; ``format`` and ``format_version`` are added.
+    arrays : dict of str to ndarray
+        Saved uncompressed in ``arrays.npz`` (no object arrays).
+    extra_files : dict of str to Path
+        Further files copied into the folder under the given names.
+    """
+    manifest = {"format": MODEL_FORMAT, "format_version": MODEL_FORMAT_VERSION, **manifest}
+    for k, v in arrays.items():
+        if np.asarray(v).dtype == object:
+            raise TypeError(f"array {k!r} has dtype object; models never hold pickled data")
+    with atomic_dir(target) as tmp:
+        with open(tmp / "arrays.npz", "wb") as fh:
+            np.savez(fh, **arrays)
+        for name, src in (extra_files or {}).items():
+            shutil.copyfile(src, tmp / name)
+        (tmp / "manifest.json").write_text(
+            json.dumps(manifest, indent=1, default=_json_default), encoding="utf-8")
+
+
+def load_model_files(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a model folder; returns ``(manifest, arrays)`` migrated to the current version.
+
+    Raises
+    ------
+    ModelFileError
+        Missing, corrupt or truncated files, or a newer format version.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ModelFileError(f"model not found: {path}")
+    if not path.is_dir():
+        raise ModelFileError(f"{path} is not a hierface model folder (expected manifest.json and arrays.npz inside)")
+    mpath = path / "manifest.json"
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ModelFileError(f"{path} has no manifest.json; it is not a hierface model") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ModelFileError(f"{mpath} is corrupt ({exc}); retrain or restore the model") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != MODEL_FORMAT:
+        raise ModelFileError(f"{path} is not a hierface model (manifest format is not {MODEL_FORMAT!r})")
+    version = manifest.get("format_version")
+    if not isinstance(version, int) or version < 1:
+        raise ModelFileError(f"{mpath} has no valid format_version")
+    if version > MODEL_FORMAT_VERSION:
+        raise ModelFileError(
+            f"{path} was written by a newer hierface (model format {version}; this one reads up to "
+            f"{MODEL_FORMAT_VERSION}). Update hierface to open it"
+        )
+    try:
+        with np.load(path / "arrays.npz", allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except FileNotFoundError:
+        raise ModelFileError(f"{path} has no arrays.npz; the model is incomplete, retrain it") from None
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise ModelFileError(f"{path / 'arrays.npz'} is corrupt or truncated ({exc}); retrain the model") from None
+    while version < MODEL_FORMAT_VERSION:
+        manifest, arrays = MIGRATIONS[version](manifest, arrays)
+        version += 1
+        manifest["format_version"] = version
+    return manifest, arrays
+
+
+def folder_size(path: str | os.PathLike) -> int:
+    """Total bytes of the files below ``path``."""
+    return sum(p.stat().st_size for p in Path(path).rglob("*") if p.is_file())

@@ -1,0 +1,177 @@
+"""Frame-by-frame synthesis of appearance parameters from speech (paper section 4.4).
+
+For every node: the speech parameter of each frame picks a cluster (eq 8), which
+estimates the node's appearance parameter (eqs 9-11, clamped); a short window over
+frames then smooths the parameters ("local smoothing of the constructed shape and
+texture vectors", NOTES.md 9: smoothing ``c`` is smoothing both, they are linear in it).
+
+:func:`synthesize` works on a whole utterance (centred window); :class:`StreamingSynthesizer`
+is the same computation one frame in, one frame out, with a causal window (the live
+microphone is built on it).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .audio import Audio
+from .model import HierfaceModel
+from .speech import cmvn
+
+
+def smoothing_weights(width: int) -> np.ndarray:
+    """Binomial window of ``width`` frames (odd; 1 means no smoothing), summing to 1."""
+    width = max(1, int(width))
+    if width % 2 == 0:
+        width += 1
+    w = np.array([1.0])
+    for _ in range(width - 1):
+        w = np.convolve(w, [0.5, 0.5])
+    return w / w.sum()
+
+
+def smooth(x: np.ndarray, width: int) -> np.ndarray:
+    """Centred smoothing of ``(T, n)`` along time; edges renormalised (no shrink to zero)."""
+    w = smoothing_weights(width)
+    if len(w) == 1 or len(x) < 2:
+        return np.array(x, dtype=np.float64, copy=True)
+    h = len(w) // 2
+    x = np.asarray(x, dtype=np.float64)
+    ones = np.ones(len(x))
+    num = np.stack([np.convolve(x[:, j], w, mode="full")[h:h + len(x)] for j in range(x.shape[1])], axis=1)
+    den = np.convolve(ones, w, mode="full")[h:h + len(x)]
+    return num / den[:, None]
+
+
+@dataclass(frozen=True)
+class SynthesisResult:
+    """Synthesized parameters of an utterance.
+
+    Attributes
+    ----------
+    params : dict of str to ndarray, shape (T, n_c)
+        Smoothed appearance parameters per node.
+    raw_params : dict of str to ndarray, shape (T, n_c)
+        Before smoothing.
+    clusters : dict of str to ndarray, shape (T,)
+        Chosen cluster per frame and node.
+    speech : ndarray, shape (T, n_s)
+    """
+
+    params: dict
+    raw_params: dict
+    clusters: dict
+    speech: np.ndarray
+
+    @property
+    def n_frames(self) -> int:
+        return int(len(self.speech))
+
+
+def speech_features(model: HierfaceModel, audio: Audio, n_frames: int | None = None) -> np.ndarray:
+    """MFCCs ``(T, n_mfcc)`` of ``audio`` as the model was trained on them."""
+    feats = model.mfcc.features(audio, n_frames=n_frames)
+    if model.speaker_normalisation == "cmvn":
+        feats = cmvn(feats)
+    return np.asarray(feats, dtype=np.float64)
+
+
+def synthesize(model: HierfaceModel, features: np.ndarray, *, smoothing: int | None = None,
+               projection: str | None = None, choice: str | None = None) -> SynthesisResult:
+    """Appearance parameters of every node from MFCC features ``(T, n_mfcc)``."""
+    s = model.speech_pca.project(np.asarray(features, dtype=np.float64))
+    width = model.smoothing if smoothing is None else smoothing
+    params, raw, clusters = {}, {}, {}
+    for name, node in model.nodes.items():
+        cm = node.clusters.with_options(projection=projection, choice=choice)
+        c, k = cm.predict(s)
+        raw[name], clusters[name] = c, k
+        params[name] = smooth(c, width)
+    return SynthesisResult(params, raw, clusters, s)
+
+
+@dataclass(frozen=True)
+class FrameParams:
+    """Synthesized parameters of one frame: node -> ``(n_c,)``, and the chosen clusters."""
+
+    params: dict
+    clusters: dict
+
+
+class StreamingSynthesizer:
+    """One frame of features in, one frame of parameters out (causal smoothing).
+
+    The causal window is the newer half of the binomial window of the model's smoothing
+    width (so a width of 5 weighs the current and two previous frames 6:4:1).
+    With ``speaker_normalisation="cmvn"`` the mean and variance are running estimates.
+    """
+
+    def __init__(self, model: HierfaceModel, *, smoothing: int | None = None, projection: str | None = None,
+                 choice: str | None = None):
+        self.model = model
+        width = model.smoothing if smoothing is None else smoothing
+        w = smoothing_weights(width)
+        half = w[len(w) // 2:][::-1]  # current frame first
+        self.weights = half / half.sum()
+        self.history = {name: deque(maxlen=len(self.weights)) for name in model.nodes}
+        self.clusters = {name: n.clusters.with_options(projection=projection, choice=choice)
+                         for name, n in model.nodes.items()}
+        self._n = 0
+        self._mean = None
+        self._m2 = None
+
+    def reset(self) -> None:
+        for h in self.history.values():
+            h.clear()
+        self._n, self._mean, self._m2 = 0, None, None
+
+    def _normalise(self, a: np.ndarray) -> np.ndarray:
+        if self.model.speaker_normalisation != "cmvn":
+            return a
+        self._n += 1
+        if self._mean is None:
+            self._mean = a.copy()
+            self._m2 = np.zeros_like(a)
+        else:
+            delta = a - self._mean
+            self._mean += delta / self._n
+            self._m2 += delta * (a - self._mean)
+        if self._n < 2:
+            return a - self._mean
+        std = np.sqrt(self._m2 / (self._n - 1))
+        return (a - self._mean) / np.maximum(std, 1e-6)
+
+    def push(self, feature: np.ndarray) -> FrameParams:
+        """Parameters of the frame whose MFCC vector is ``feature`` (n_mfcc,)."""
+        a = self._normalise(np.asarray(feature, dtype=np.float64).ravel())
+        s = self.model.speech_pca.project(a)[None]
+        params, clusters = {}, {}
+        for name in self.model.nodes:
+            c, k = self.clusters[name].predict(s)
+            h = self.history[name]
+            h.appendleft(c[0])
+            w = self.weights[:len(h)]
+            params[name] = (np.stack(list(h)) * (w / w.sum())[:, None]).sum(0)
+            clusters[name] = int(k[0])
+        return FrameParams(params, clusters)
+
+
+def merged_shapes(model: HierfaceModel, params: dict, *, pose: np.ndarray | None = None) -> np.ndarray:
+    """The root's landmarks ``(T, n_root_points, 2)`` after the hierarchy's shape merge.
+
+    In the root's aligned frame, or posed into the image with ``pose`` (rotation, tx, ty;
+    default the background frame's pose). Cheap: no textures are built.
+    """
+    from .shape.procrustes import RigidTransform
+
+    shapes = {name: node.appearance.shape(np.atleast_2d(params[name])) for name, node in model.nodes.items()}
+    for spec in model.hierarchy.leaves_up():
+        child, parent = model.nodes[spec.name], model.nodes[spec.parent]
+        shapes[spec.parent] = child.placement.merge_shape(
+            shapes[spec.parent], shapes[spec.name], parent.appearance.mean_shape, child.appearance.mean_shape)
+    root = shapes[model.hierarchy.root.name]
+    p = model.background_pose if pose is None else pose
+    return RigidTransform.from_array(p)(root)

@@ -1,0 +1,336 @@
+"""Training: from a landmarked video to a :class:`~hierface_core.model.HierfaceModel`.
+
+A sequence of named stages, each yielding :class:`~hierface_core.progress.Progress`:
+
+1. ``read``: probe the video, read and check the landmarks, decode the audio, compute
+   12 MFCCs per video frame (40 ms Hamming windows centred on each frame).
+2. ``align``: per node, Procrustes with translation and rotation only (section 4.1).
+3. ``textures``: one pass over the video; per node, the shape-free luminance (piecewise-
+   affine warp to the node's mean shape); for the root also I and Q at half resolution.
+4. ``appearance``: per node, photometric normalisation and the appearance model (eqs 1-3).
+5. ``speech``: speech PCA (eqs 4-5).
+6. ``clusters``: per node, k-means with k and start chosen by held-out error, and the
+   per-cluster joint PCAs (eqs 6-7).
+
+Frames are held as uint8 and only as long as their textures are sampled; memory is
+dominated by the root's texture matrix (n_frames x n_pixels float32).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .appearance import AppearanceModel, normalise_textures
+from .audio import load_audio
+from .clusters import ClusterConfig, iter_fit_clustered_model
+from .errors import LandmarkError, TrainingError, VideoError
+from .hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
+from .landmarks import LandmarkSequence, read_landmarks
+from .model import HierfaceModel, NodeModel
+from .pca import fit_pca
+from .progress import Progress, Work
+from .shape.procrustes import align_shapes
+from .speech import MfccConfig, cmvn
+from .store import file_sha256
+from .video import iter_frames, probe_video
+from .warp import ReferenceFrame, triangulate
+from .colour import bgr_to_yiq
+
+MIN_FRAMES_WARNING = 400
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every parameter of training; the defaults are the paper's (NOTES.md where it is silent)."""
+
+    hierarchy: Hierarchy = DEFAULT_HIERARCHY
+    variance_kept: float = 0.98
+    speech_variance_kept: float = 0.98
+    clusters: ClusterConfig = field(default_factory=ClusterConfig)
+    mfcc: MfccConfig = field(default_factory=MfccConfig)
+    speaker_normalisation: str = "none"
+    smoothing: int = 5
+    chroma_scale: float = 0.5
+    seed: int = 0
+    fps: float = 25.0
+
+    def to_dict(self) -> dict:
+        return {
+            "hierarchy": self.hierarchy.to_dict(), "variance_kept": self.variance_kept,
+            "speech_variance_kept": self.speech_variance_kept, "clusters": self.clusters.to_dict(),
+            "mfcc": self.mfcc.to_dict(), "speaker_normalisation": self.speaker_normalisation,
+            "smoothing": self.smoothing, "chroma_scale": self.chroma_scale, "seed": self.seed, "fps": self.fps,
+        }
+
+
+@dataclass(frozen=True)
+class TrainingInput:
+    """What to train on.
+
+    Attributes
+    ----------
+    video : Path
+    landmarks : LandmarkSequence or Path
+    frames : (start, end) or None
+        A range of the video (end exclusive).
+    """
+
+    video: Path
+    landmarks: LandmarkSequence | Path
+    frames: tuple[int, int] | None = None
+
+
+@dataclass(frozen=True)
+class Corpus:
+    """The frame-aligned data of one speaker, before modelling.
+
+    Attributes
+    ----------
+    frame_indices : ndarray, shape (n,)
+        Video frames used (with landmarks, inside the range).
+    shapes : ndarray, shape (n, 82, 2)
+    features : ndarray, shape (n, n_mfcc)
+        MFCCs of those frames.
+    image_size : (width, height)
+    fps : float
+    n_skipped : int
+        Frames in the range without landmarks.
+    """
+
+    frame_indices: np.ndarray
+    shapes: np.ndarray
+    features: np.ndarray
+    image_size: tuple[int, int]
+    fps: float
+    n_skipped: int
+    video: Path
+
+
+def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
+    """Stage ``read``: video facts, landmarks, audio features."""
+    yield Progress("read", 0, 3, "probing the video")
+    info = probe_video(inp.video)
+    if abs(info.fps - config.fps) > 0.05:
+        raise VideoError(
+            f"{inp.video} runs at {info.fps:.3f} frames/s; hierface models {config.fps:g} frames/s video. "
+            f"Convert it first, e.g. ffmpeg -i IN -r {config.fps:g} OUT.mp4")
+    seq = inp.landmarks if isinstance(inp.landmarks, LandmarkSequence) else read_landmarks(inp.landmarks)
+    seq.validate_for_video(info.n_frames, info.size)
+    start, end = inp.frames if inp.frames is not None else (0, info.n_frames)
+    if not (0 <= start < end <= info.n_frames):
+        raise TrainingError(f"--frames {start}:{end} is outside the video's 0:{info.n_frames}")
+    yield Progress("read", 1, 3, "decoding the audio")
+    audio = load_audio(inp.video)
+    feats_all = config.mfcc.features(audio, n_frames=info.n_frames)
+    yield Progress("read", 2, 3, "checking the landmarks")
+    present = seq.present.copy()
+    present[:start] = False
+    present[end:] = False
+    idx = np.flatnonzero(present)
+    n_skipped = int((end - start) - len(idx))
+    if len(idx) < 10:
+        raise LandmarkError(f"only {len(idx)} frames of {inp.video} in {start}:{end} have landmarks; "
+                            "at least 10 are needed (the paper used about 700)")
+    feats = feats_all[idx]
+    if config.speaker_normalisation == "cmvn":
+        feats = cmvn(feats)
+    yield Progress("read", 3, 3, f"{len(idx)} frames, {n_skipped} without landmarks skipped")
+    return Corpus(idx, seq.points[idx], feats.astype(np.float64), info.size, info.fps, n_skipped, Path(inp.video))
+
+
+@dataclass
+class _NodeData:
+    spec: object
+    points: np.ndarray
+    aligned: np.ndarray
+    mean: np.ndarray
+    outline: np.ndarray
+    frame: ReferenceFrame
+    image_shapes: np.ndarray  # (n, n_mesh, 2) including ring
+    poses: np.ndarray  # (n, 3) rotation, tx, ty
+    textures: np.ndarray | None = None
+
+
+def _prepare_nodes(corpus: Corpus, config: TrainConfig) -> Work[dict[str, _NodeData]]:
+    nodes = {}
+    specs = config.hierarchy.nodes
+    for j, spec in enumerate(specs):
+        yield Progress("align", j, len(specs), spec.name)
+        pts = spec.points
+        gpa = align_shapes(corpus.shapes[:, pts])
+        outline = outline_indices(gpa.mean_shape) if spec.margin > 0 else np.zeros(0, np.int64)
+        mean_mesh = with_ring(gpa.mean_shape[None], outline, spec.margin)[0]
+        tri = triangulate(mean_mesh)
+        frame = ReferenceFrame.build(mean_mesh, tri, scale=spec.texture_scale)
+        image_shapes = with_ring(corpus.shapes[:, pts], outline, spec.margin)
+        nodes[spec.name] = _NodeData(spec, pts, gpa.aligned, gpa.mean_shape, outline, frame, image_shapes,
+                                     gpa.poses)
+    yield Progress("align", len(specs), len(specs))
+    return nodes
+
+
+def _sample_textures(corpus: Corpus, nodes: dict[str, _NodeData], chroma_frame: ReferenceFrame,
+                     root_name: str, background_index: int) -> Work[tuple[np.ndarray, np.ndarray]]:
+    n = len(corpus.frame_indices)
+    for nd in nodes.values():
+        nd.textures = np.empty((n, nd.frame.n_pixels), dtype=np.float32)
+    chroma = np.empty((n, chroma_frame.n_pixels, 2), dtype=np.int8)
+    root = nodes[root_name]
+    background = None
+    wanted = {int(f): i for i, f in enumerate(corpus.frame_indices)}
+    start, stop = int(corpus.frame_indices[0]), int(corpus.frame_indices[-1]) + 1
+    done = 0
+    for f, image in enumerate(iter_frames(corpus.video, start, stop), start=start):
+        i = wanted.get(f)
+        if i is None:
+            continue
+        for nd in nodes.values():
+            bgr = nd.frame.sample(image, nd.image_shapes[i])
+            nd.textures[i] = bgr_to_yiq(bgr)[:, 0]
+        iq = bgr_to_yiq(chroma_frame.sample(image, root.image_shapes[i]))[:, 1:]
+        chroma[i] = np.clip(np.round(iq), -128, 127).astype(np.int8)
+        if i == background_index:
+            background = image.copy()
+        done += 1
+        if done % 10 == 0 or done == n:
+            yield Progress("textures", done, n)
+    if done != n:
+        raise VideoError(f"{corpus.video} ended after {done} of the {n} landmarked frames; the file may be truncated")
+    return chroma, background
+
+
+def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[HierfaceModel]:
+    """All stages; ``return`` the model (use :func:`hierface_core.progress.run`)."""
+    t0 = time.perf_counter()
+    timings = {}
+    corpus = yield from read_corpus(inp, config)
+    timings["read"] = time.perf_counter() - t0
+    n = len(corpus.frame_indices)
+    warnings = []
+    if n < MIN_FRAMES_WARNING:
+        warnings.append(f"only {n} training frames: the paper found fewer than about 400 gives an unstable "
+                        "model, sensitive to k and the starting centres")
+
+    t = time.perf_counter()
+    nodes = yield from _prepare_nodes(corpus, config)
+    root_name = config.hierarchy.root.name
+    root = nodes[root_name]
+    chroma_frame = ReferenceFrame.build(root.frame.shape / root.spec.texture_scale, root.frame.triangles,
+                                        scale=config.chroma_scale * root.spec.texture_scale)
+    background_index = int(np.argmin(((root.aligned - root.mean) ** 2).sum((1, 2))))
+    timings["align"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    chroma, background = yield from _sample_textures(corpus, nodes, chroma_frame, root_name, background_index)
+    timings["textures"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    appearance = {}
+    c_params = {}
+    photometric = {}
+    for j, (name, nd) in enumerate(nodes.items()):
+        yield Progress("appearance", j, len(nodes), name)
+        g, scale, offset = normalise_textures(nd.textures)
+        nd.textures = None
+        model, c = AppearanceModel.fit(nd.aligned, g, nd.frame, variance_kept=config.variance_kept)
+        del g
+        appearance[name], c_params[name], photometric[name] = model, c, (scale, offset)
+    yield Progress("appearance", len(nodes), len(nodes))
+    timings["appearance"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    yield Progress("speech", 0, 1)
+    speech_pca = fit_pca(corpus.features, variance_kept=config.speech_variance_kept)
+    s = speech_pca.project(corpus.features)
+    if not np.isfinite(s).all() or speech_pca.total_variance <= 1e-9:
+        raise TrainingError("the training audio has no usable speech (silent or constant); "
+                            "train on a video with the speaker's voice")
+    yield Progress("speech", 1, 1, f"{speech_pca.n_components} speech modes")
+    timings["speech"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    node_models = {}
+    selection = {}
+    for j, (name, nd) in enumerate(nodes.items()):
+        cm, labels, table = yield from iter_fit_clustered_model(
+            c_params[name], s, config=config.clusters, seed=config.seed + 1000 * j, stage=f"clusters ({name})")
+        selection[name] = {"k": cm.k, "table": [r.to_dict() for r in table],
+                           "sizes": cm.sizes.tolist()}
+        node_models[name] = (cm, labels)
+    timings["clusters"] = time.perf_counter() - t
+
+    built = {}
+    for name, nd in nodes.items():
+        spec = nd.spec
+        placement = None
+        if spec.parent is not None:
+            parent = nodes[spec.parent]
+            placement = place_child(parent.spec, spec, parent.frame, parent.mean, nd.frame, nd.mean, nd.outline)
+        scale, offset = photometric[name]
+        built[name] = NodeModel(spec, appearance[name], node_models[name][0], nd.outline, placement,
+                                c_params[name], scale, offset)
+
+    info = {
+        "hierface_version": __version__,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "python": platform.python_version(),
+        "packages": _package_versions(),
+        "config": config.to_dict(),
+        "inputs": {
+            "video": str(inp.video), "video_sha256": file_sha256(inp.video),
+            "landmarks": None if isinstance(inp.landmarks, LandmarkSequence) else str(inp.landmarks),
+            "landmarks_sha256": (None if isinstance(inp.landmarks, LandmarkSequence) or Path(inp.landmarks).is_dir()
+                                 else file_sha256(inp.landmarks)),
+            "frames": list(inp.frames) if inp.frames else None,
+        },
+        "frames": {"used": n, "skipped_without_landmarks": corpus.n_skipped,
+                   "first": int(corpus.frame_indices[0]), "last": int(corpus.frame_indices[-1])},
+        "nodes": {name: {
+            "points": int(len(nd.points)), "pixels": int(nd.frame.n_pixels),
+            "shape_modes": appearance[name].shape_pca.n_components,
+            "shape_variance_kept": appearance[name].shape_pca.variance_kept,
+            "texture_modes": appearance[name].texture_pca.n_components,
+            "texture_variance_kept": appearance[name].texture_pca.variance_kept,
+            "appearance_modes": appearance[name].combined_pca.n_components,
+            "appearance_variance_kept": appearance[name].combined_pca.variance_kept,
+            "shape_weight": appearance[name].shape_weight,
+            "w_c": node_models[name][0].w_c,
+            "k": selection[name]["k"],
+            "k_selection": selection[name]["table"],
+            "cluster_sizes": selection[name]["sizes"],
+        } for name, nd in nodes.items()},
+        "speech": {"modes": speech_pca.n_components, "variance_kept": speech_pca.variance_kept},
+        "background_frame": int(corpus.frame_indices[background_index]),
+        "timings_s": {k: round(v, 3) for k, v in timings.items()},
+        "warnings": warnings,
+    }
+    model = HierfaceModel(
+        hierarchy=config.hierarchy, nodes=built, speech_pca=speech_pca, mfcc=config.mfcc,
+        speaker_normalisation=config.speaker_normalisation, chroma_frame=chroma_frame, chroma=chroma,
+        background=background, background_pose=root.poses[background_index].copy(),
+        train_poses=root.poses.copy(), train_frames=corpus.frame_indices.copy(),
+        image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info)
+    return model
+
+
+def _package_versions() -> dict:
+    from importlib import metadata
+
+    out = {}
+    for name in ("numpy", "scipy", "scikit-learn", "opencv-contrib-python-headless", "soundfile", "imageio-ffmpeg"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def replace_config(config: TrainConfig, **changes) -> TrainConfig:
+    return dataclasses.replace(config, **changes)

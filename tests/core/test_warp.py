@@ -1,0 +1,60 @@
+import numpy as np
+from numpy.testing import assert_allclose
+
+from hierface_core.warp import ReferenceFrame, triangulate, warp_image, warp_to_shape
+
+
+def _grid_shape():
+    xs, ys = np.meshgrid(np.linspace(20, 100, 5), np.linspace(30, 110, 5))
+    return np.stack([xs.ravel(), ys.ravel()], 1)
+
+
+def _image(h=140, w=130):
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 255, size=(h, w, 3)).astype(np.uint8)
+    return img
+
+
+def test_warp_to_same_shape_is_identity():
+    shape = _grid_shape() + np.random.default_rng(2).normal(scale=2, size=(25, 2))
+    tri = triangulate(shape)
+    img = _image()
+    res = warp_to_shape(img, shape, shape, tri, (img.shape[1], img.shape[0]))
+    x0, y0 = res.origin
+    h, w = res.mask.shape
+    assert res.mask.sum() > 0.9 * (80 * 80)
+    np.testing.assert_array_equal(res.patch[res.mask], img[y0:y0 + h, x0:x0 + w][res.mask])
+
+
+def test_translation_warp_moves_pixels():
+    shape = _grid_shape()
+    tri = triangulate(shape)
+    img = _image()
+    out = warp_image(img, shape, shape + [5, 3], tri, (130, 140))
+    # Interior pixel (50, 60) comes from (45, 57).
+    np.testing.assert_array_equal(out[60, 50], img[57, 45])
+
+
+def test_reference_frame_sample_and_scatter_roundtrip():
+    shape = _grid_shape()
+    tri = triangulate(shape)
+    frame = ReferenceFrame.build(shape, tri)
+    img = _image()
+    # The frame's mean shape is ``shape`` shifted to the frame's origin; sampling an image whose
+    # landmarks are the frame's own shape returns the frame pixels themselves.
+    ref = frame.to_image(np.arange(frame.n_pixels, dtype=np.float32))
+    tex = frame.sample(ref, frame.shape)
+    assert_allclose(tex, np.arange(frame.n_pixels), atol=1e-3)
+    # An affine move of the image landmarks is undone by sampling.
+    g = frame.sample(img[..., 0], shape)
+    assert g.shape == (frame.n_pixels,)
+    assert frame.mask.sum() == frame.n_pixels
+
+
+def test_triangulation_is_ccw_and_covers_hull():
+    shape = _grid_shape()
+    tri = triangulate(shape)
+    a, b, c = shape[tri[:, 0]], shape[tri[:, 1]], shape[tri[:, 2]]
+    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    assert (cross > 0).all()
+    assert_allclose(np.abs(cross).sum() / 2, 80 * 80)
