@@ -29,6 +29,17 @@ def yiq_to_bgr(yiq: np.ndarray) -> np.ndarray:
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)
 
 
+def yiq_planes_to_bgr(y: np.ndarray, iq: np.ndarray) -> np.ndarray:
+    """``(H, W)`` Y and ``(H, W, 2)`` I, Q (float32) to ``(H, W, 3)`` uint8 BGR, with OpenCV (fast path)."""
+    import cv2
+
+    yiq = cv2.merge([np.asarray(y, np.float32), np.asarray(iq[..., 0], np.float32),
+                     np.asarray(iq[..., 1], np.float32)])
+    out = cv2.transform(yiq, _YIQ_TO_BGR)
+    np.maximum(out, 0, out=out)
+    return cv2.convertScaleAbs(out)
+
+
 def bgr_to_luma(image: np.ndarray) -> np.ndarray:
     """``(H, W, 3)`` uint8 BGR to ``(H, W)`` float32 Y."""
     return np.asarray(image, dtype=np.float32) @ _BGR_TO_YIQ[0]

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .colour import NearestSource, yiq_to_bgr
+from .colour import NearestSource, yiq_planes_to_bgr
 from .hierarchy import with_ring
 from .model import HierfaceModel
 from .shape.procrustes import RigidTransform
@@ -47,8 +47,12 @@ class RenderedFrames:
     colour_source: np.ndarray
 
 
-def _sample_frame_columns(frame: ReferenceFrame, vectors: np.ndarray, coords: np.ndarray) -> np.ndarray:
-    """Resample texture vectors ``(n_pixels, m)`` of ``frame`` at ``coords`` (n, 2) -> ``(n, m)``."""
+def _sample_frame_columns(frame: ReferenceFrame, vectors: np.ndarray, coords: np.ndarray,
+                          blur_sigma: float = 0.0) -> np.ndarray:
+    """Resample texture vectors ``(n_pixels, m)`` of ``frame`` at ``coords`` (n, 2) -> ``(n, m)``.
+
+    ``blur_sigma`` (pixels of ``frame``) low-passes each image first, for downsampling.
+    """
     out = np.empty((len(coords), vectors.shape[1]), dtype=np.float32)
     mx = coords[:, 0].astype(np.float32).reshape(1, -1)
     my = coords[:, 1].astype(np.float32).reshape(1, -1)
@@ -61,6 +65,8 @@ def _sample_frame_columns(frame: ReferenceFrame, vectors: np.ndarray, coords: np
     for j0 in range(0, vectors.shape[1], 4):  # remap takes up to 4 channels at once
         chunk = vectors[:, j0:j0 + 4].astype(np.float32)
         img = frame.to_image(chunk)
+        if blur_sigma > 0:
+            img = cv2.GaussianBlur(img, (0, 0), blur_sigma)
         if img.ndim == 2:
             img = img[..., None]
         res = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
@@ -80,12 +86,17 @@ class FrameRenderer:
         Width in training-video pixels of the blend at the face region's edge.
     hysteresis : float
         Of the colour source choice (see :class:`~hierface_core.colour.NearestSource`).
+    photometric_alpha : float
+        Weight of the new frame in the exponential smoothing of the photometric scale and
+        offset taken from the colour source (1: none); keeps brightness from flickering when
+        the nearest training frame changes.
     background_frames : iterable of (frame (H, W, 3) uint8, pose (3,)), optional
         A moving background (``--background loop``); default the model's still frame.
     """
 
     def __init__(self, model: HierfaceModel, *, output_size: tuple[int, int] | None = None,
-                 feather: float = 4.0, hysteresis: float = 0.8, background_frames=None):
+                 feather: float = 4.0, hysteresis: float = 0.8, photometric_alpha: float = 0.2,
+                 background_frames=None):
         self.model = model
         W, H = model.image_size
         self.output_size = tuple(output_size) if output_size else (W, H)
@@ -111,13 +122,56 @@ class FrameRenderer:
                                       np.ascontiguousarray(P_p[pl.paste_pixels]))
         self._sources = {name: NearestSource(node.train_params, hysteresis) for name, node in model.nodes.items()}
         # Chroma frame -> root frame (both hold the root mean shape, at different scales).
-        cf, rf = model.chroma_frame, root.appearance.frame
+        # The render frame: the root's shape-free frame at the output's scale (fewer pixels to
+        # reconstruct when the output is smaller than the training video).
+        rf = root.appearance.frame
+        s_out = float(min(self.scale.min(), 1.0))
+        rname = model.hierarchy.root.name
+        if s_out < 0.9:
+            self.render_frame = ReferenceFrame.build(rf.shape, rf.triangles, scale=s_out)
+            coords = self.render_frame.source_coordinates(rf.shape)
+            mean_r, P_r = self._texture_basis[rname]
+            sigma = 0.5 * (1.0 / s_out - 1.0)
+            self._render_basis = (_sample_frame_columns(rf, mean_r[:, None], coords, sigma)[:, 0],
+                                  _sample_frame_columns(rf, P_r, coords, sigma))
+        else:
+            self.render_frame = rf
+            self._render_basis = self._texture_basis[rname]
+        cf, rf = model.chroma_frame, self.render_frame
         A = np.c_[rf.shape - 0.5, np.ones(len(rf.shape))]
         sol, *_ = np.linalg.lstsq(A, cf.shape - 0.5, rcond=None)  # (3, 2): root px -> chroma px
         self._chroma_map = sol.T.astype(np.float64)  # (2, 3) for warpAffine with WARP_INVERSE_MAP
+        self._chroma_cache: dict[int, np.ndarray] = {}
+        self.photometric_alpha = float(photometric_alpha)
+        self._photo_state: dict[str, tuple[float, float]] = {}
         self._background_iter = iter(background_frames) if background_frames is not None else None
         self._still = self._scaled_background(model.background)
         self._still_pose = model.background_pose
+
+    def _photometric(self, name: str, scale: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Exponentially smoothed photometric scale and offset (carried across batches), float32 (T,)."""
+        a = self.photometric_alpha
+        out_s, out_o = np.empty(len(scale), np.float32), np.empty(len(scale), np.float32)
+        state = self._photo_state.get(name)
+        for t in range(len(scale)):
+            state = (scale[t], offset[t]) if state is None else (
+                state[0] + a * (scale[t] - state[0]), state[1] + a * (offset[t] - state[1]))
+            out_s[t], out_o[t] = state
+        self._photo_state[name] = state
+        return out_s, out_o
+
+    def _chroma_image(self, source: int) -> np.ndarray:
+        """I and Q of training frame ``source`` in the root's frame, ``(h, w, 2)`` float32 (cached)."""
+        img = self._chroma_cache.get(source)
+        if img is None:
+            rw, rh = self.render_frame.size
+            iq = self.model.chroma_frame.to_image(self.model.chroma[source].astype(np.float32))
+            img = cv2.warpAffine(iq, self._chroma_map, (rw, rh), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                 borderMode=cv2.BORDER_REPLICATE)
+            if len(self._chroma_cache) >= 16:
+                self._chroma_cache.pop(next(iter(self._chroma_cache)))
+            self._chroma_cache[source] = img
+        return img
 
     def _scaled_background(self, frame: np.ndarray) -> np.ndarray:
         ow, oh = self.output_size
@@ -128,6 +182,7 @@ class FrameRenderer:
     def reset(self) -> None:
         for src in self._sources.values():
             src.reset()
+        self._photo_state.clear()
 
     def _next_background(self) -> tuple[np.ndarray, np.ndarray]:
         if self._background_iter is not None:
@@ -144,7 +199,7 @@ class FrameRenderer:
         Returns
         -------
         shapes : (T, n_root_points, 2) aligned root shapes after the merge
-        texture : (T, n_root_pixels) float32 root luminance (grey levels)
+        texture : (T, n_render_pixels) float32 root luminance (grey levels) in :attr:`render_frame`
         source : (T,) colour source frame per frame
         root_b : (T, n_g) root texture parameters after parent-approximation
         """
@@ -155,8 +210,7 @@ class FrameRenderer:
             shapes[name] = node.appearance.shape(c)
             tex_b[name] = node.appearance.texture_params(c).astype(np.float32)
             src = self._sources[name](c)
-            scale[name] = node.train_scale[src].astype(np.float32)
-            offset[name] = node.train_offset[src].astype(np.float32)
+            scale[name], offset[name] = self._photometric(name, node.train_scale[src], node.train_offset[src])
             if name == model.hierarchy.root.name:
                 root_source = src
         for spec in model.hierarchy.leaves_up():
@@ -170,7 +224,7 @@ class FrameRenderer:
             delta = (child_grey - parent_grey) / scale[spec.parent][:, None]
             tex_b[spec.parent] = tex_b[spec.parent] + delta @ P_pp
         rname = model.hierarchy.root.name
-        mean_r, P_r = self._texture_basis[rname]
+        mean_r, P_r = self._render_basis
         g = mean_r + tex_b[rname] @ P_r.T
         grey = g * scale[rname][:, None] + offset[rname][:, None]
         return shapes[rname], grey, root_source, tex_b[rname]
@@ -181,8 +235,7 @@ class FrameRenderer:
         shapes, grey, source, _ = self.merged(params)
         T = len(shapes)
         ow, oh = self.output_size
-        rf = root.appearance.frame
-        rw, rh = rf.size
+        rf = self.render_frame
         frames = np.empty((T, oh, ow, 3), dtype=np.uint8)
         out_shapes = np.empty((T,) + shapes.shape[1:])
         for t in range(T):
@@ -191,11 +244,7 @@ class FrameRenderer:
             mesh = with_ring(shapes[t][None], root.outline, root.spec.margin)[0]
             dest = pose(mesh) * self.scale
             out_shapes[t] = dest[: shapes.shape[1]]
-            y_img = rf.to_image(grey[t])
-            iq = model.chroma_frame.to_image(model.chroma[source[t]].astype(np.float32))
-            iq = cv2.warpAffine(iq, self._chroma_map, (rw, rh), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                borderMode=cv2.BORDER_REPLICATE)
-            ref_bgr = yiq_to_bgr(np.dstack([y_img, iq]))
+            ref_bgr = yiq_planes_to_bgr(rf.to_image(grey[t]), self._chroma_image(int(source[t])))
             warped = warp_to_shape(ref_bgr, rf.shape, dest, rf.triangles, (ow, oh))
             frame = background.copy()
             self._composite(frame, warped)

@@ -7,12 +7,16 @@ Paper section 2 and 4.3: "mel-cepstral analysis with 40 ms hamming windows, yiel
 How a frame's features are made (every number is a field of :class:`MfccConfig`)
 --------------------------------------------------------------------------------
 1. The signal, at whatever rate it was recorded, is resampled to one fixed
-   ``analysis_rate`` (16 kHz) with :func:`scipy.signal.resample_poly`, so an 8 kHz
+   ``analysis_rate`` (16 kHz) by polyphase filtering
+   (:func:`hierface_core.audio.polyphase_resample`, the numbers of
+   ``scipy.signal.resample_poly`` without importing scipy.signal), so an 8 kHz
    telephone recording and a 44.1 kHz one are analysed the same way by the same
    model. The low-pass FIR is designed for the analysis band only (:func:`analysis_fir`):
    flat to ``band[1]`` (3800 Hz), and attenuated by ``resample_attenuation_db`` wherever
-   an alias or image could fall inside the band. This is 2-3x shorter than
-   resample_poly's general-purpose filter, which matters at 44.1 kHz.
+   an alias or image could fall inside the band. This is up to 3x shorter than
+   resample_poly's general-purpose filter, which matters at 44.1 kHz. The filter is
+   designed with numpy alone (:func:`hierface_core.audio.kaiser_order` and
+   :func:`~hierface_core.audio.kaiser_lowpass`, scipy's ``kaiserord`` and ``firwin``).
 2. Pre-emphasis ``y[n] = x[n] - 0.97 x[n-1]`` (``x[-1] = 0``) at the analysis rate,
    so its spectral tilt is the same whatever the input rate.
 3. Frame ``k`` (0-based) of a video at ``fps`` is centred on ``(k + 0.5) / fps`` s; its
@@ -36,14 +40,17 @@ filterbank, window, DCT matrix and resampling filter are cached per parameter se
 Streaming
 ---------
 :class:`MfccStream` gives the same numbers as :func:`mfcc` on the whole signal. It
-keeps the input since the last frame it still needs, and runs resample_poly on that
+keeps the input since the last frame it still needs, and resamples that
 span starting at an input index that is a multiple of the ratio's ``down`` factor (so
 its output samples fall on the same time grid as the whole-signal output) and reaching
 beyond the first output still needed by the filter's half-length (so every output kept
 saw exactly the input the whole-signal one saw). Pre-emphasis carries one sample of
-state. The outputs are then identical up to float32 rounding in the FFT and filterbank
-product (measured: max absolute difference below 1e-4 on MFCCs of magnitude ~10, at
-8, 16 and 44.1 kHz input; ``tests/core/test_speech.py``).
+state. The outputs are then identical up to float32 rounding in the batched FFT and
+filterbank product (measured: max absolute difference 1.5e-5 on MFCCs up to ~70, at 8,
+16, 44.1 and 48 kHz input with random chunk sizes; ``tests/core/test_speech.py``
+asserts 1e-3). A frame is emitted as soon as the input reaches the end of its window
+plus the filter's reach (10 input samples at 44.1 kHz, 7 at 8 kHz); :meth:`MfccStream.flush`
+emits the rest, up to ``floor(duration * fps)`` frames, with zeros after the end.
 """
 
 from __future__ import annotations
@@ -55,7 +62,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .audio import Audio, resample, resample_ratio
+from .audio import Audio, kaiser_lowpass, kaiser_order, polyphase_resample, resample, resample_ratio
 from .errors import AudioError, ModelFileError
 from .pca import PCAModel, fit_pca
 
@@ -294,16 +301,16 @@ def analysis_fir(rate_in: int, analysis_rate: int = 16000, band_high: float = 38
     band from ``max(r - band_high, (r + band_high) / 2)`` with ``r`` the lower of the
     two rates. Above ``r - band_high`` no alias (decimation) or image (interpolation)
     can land below ``band_high``; what lies between may land above the band, where no
-    mel filter looks. 60 dB at 44.1 kHz to 16 kHz is 3,049 taps against resample_poly's
+    mel filter looks. 60 dB at 44.1 kHz to 16 kHz is 3,047 taps against resample_poly's
     default 8,821.
 
     Returns
     -------
     ndarray, shape (n_taps,), float32, read-only
-        Odd length, unit DC gain (resample_poly scales it by ``up``).
+        Odd length, unit DC gain (:func:`~hierface_core.audio.polyphase_resample` scales it
+        by ``up``). The taps of ``scipy.signal.firwin(numtaps, cutoff, window=("kaiser",
+        beta), fs=rate_in * up)`` with ``kaiserord``'s length (made odd) and beta.
     """
-    from scipy.signal import firwin, kaiserord
-
     up, down = resample_ratio(rate_in, analysis_rate)
     rate_out = rate_in * up / down
     fs_up = rate_in * up
@@ -311,9 +318,9 @@ def analysis_fir(rate_in: int, analysis_rate: int = 16000, band_high: float = 38
     if not band_high < low_rate / 2:
         raise ValueError(f"band top {band_high} Hz is not below half of {low_rate} Hz")
     f_stop = max(low_rate - band_high, 0.5 * (low_rate + band_high))
-    numtaps, beta = kaiserord(attenuation_db, (f_stop - band_high) / (0.5 * fs_up))
+    numtaps, beta = kaiser_order(attenuation_db, (f_stop - band_high) / (0.5 * fs_up))
     numtaps |= 1
-    h = firwin(numtaps, 0.5 * (band_high + f_stop), window=("kaiser", beta), fs=fs_up).astype(np.float32)
+    h = kaiser_lowpass(numtaps, 0.5 * (band_high + f_stop), beta, fs_up).astype(np.float32)
     h.setflags(write=False)
     return h
 
@@ -658,8 +665,6 @@ class MfccStream:
         if not self._resampling:
             raw, self._x, self._x0 = self._x, np.zeros(0, np.float32), n
         else:
-            from scipy.signal import resample_poly
-
             up, down = self._up, self._down
             j_next = self._n_y
             if final:
@@ -670,7 +675,7 @@ class MfccStream:
                 raw = np.zeros(0, np.float32)
             else:
                 s = self._chunk_start(j_next)
-                r = resample_poly(self._x[s - self._x0:n - self._x0], up, down, window=self._fir)
+                r = polyphase_resample(self._x[s - self._x0:n - self._x0], up, down, self._fir)
                 j0 = s * up // down
                 raw = np.asarray(r[j_next - j0:j_end - j0], dtype=np.float32)
                 s_new = self._chunk_start(j_end)
@@ -701,7 +706,9 @@ class MfccStream:
             return np.zeros((0, cfg.n_mfcc), np.float32)
         out = _features(self._y, self._y0, starts, cfg)
         self._k = k0 + starts.size
-        next_start = int(_frame_starts(self._k, self._k + 1, length, arate, cfg.fps)[0])
+        # Keep from the next frame's first sample on (windows shorter than the hop leave gaps:
+        # never cut past what has been produced, or later samples would land misplaced).
+        next_start = min(int(_frame_starts(self._k, self._k + 1, length, arate, cfg.fps)[0]), self._n_y)
         if next_start > self._y0:
             self._y = self._y[next_start - self._y0:]
             self._y0 = next_start

@@ -39,6 +39,14 @@ MODEL_FORMAT_VERSION = 1
 MIGRATIONS: dict[int, Callable[[dict, dict], tuple[dict, dict]]] = {}
 
 
+def _default_permissions(path: Path, *, directory: bool = False) -> None:
+    """Give a temporary file the permissions a new file gets (mkstemp/mkdtemp make 0600/0700)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    with contextlib.suppress(OSError):
+        os.chmod(path, (0o777 if directory else 0o666) & ~umask)
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike, *, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success move it over ``target``.
@@ -52,6 +60,7 @@ def atomic_path(target: str | os.PathLike, *, suffix: str | None = None) -> Iter
     fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=suffix, dir=target.parent)
     os.close(fd)
     tmp_path = Path(tmp)
+    _default_permissions(tmp_path)
     try:
         yield tmp_path
         if tmp_path.is_dir() and target.is_dir():
@@ -82,6 +91,7 @@ def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp_path = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=target.parent))
+    _default_permissions(tmp_path, directory=True)
     try:
         yield tmp_path
         if target.exists():

@@ -205,8 +205,8 @@ def _open_capture(path: Path) -> cv2.VideoCapture:
     if not cap.isOpened():
         cap.release()
         raise VideoError(
-            f"not a video hierface can decode: {path} (OpenCV could not open it; "
-            "convert it to H.264 mp4, e.g. ffmpeg -i IN -c:v libx264 OUT.mp4)"
+            f"not a video hierface can decode: {path} (OpenCV could not open it: it is not a "
+            "video, or its codec is unsupported; convert it with ffmpeg -i IN -c:v libx264 OUT.mp4)"
         )
     return cap
 
@@ -367,14 +367,6 @@ def _write_wav16(path: Path, samples: np.ndarray, rate: int) -> None:
     sf.write(str(path), np.clip(x, -1.0, 1.0), int(rate), subtype="PCM_16", format="WAV")
 
 
-def _default_permissions(path: Path) -> None:
-    """Give a finished temporary file the permissions a new file gets (mkstemp makes 0600)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    with contextlib.suppress(OSError):
-        os.chmod(path, 0o666 & ~umask)
-
-
 class VideoWriter:
     """Write an H.264 mp4 (with optional AAC audio), atomically.
 
@@ -397,9 +389,9 @@ class VideoWriter:
     size : (int, int)
         ``(width, height)`` of the frames. Odd dimensions are padded by one pixel
         (libx264's yuv420p needs even ones) with the edge pixels repeated.
-    audio : (ndarray, int) or None
-        ``(samples, rate)``: float32 samples in [-1, 1], shape ``(n,)`` or
-        ``(n, channels)``; muxed as AAC. Never cut to the video's length: the caller
+    audio : (ndarray, int), Audio or None
+        ``(samples, rate)`` (or an object with ``.samples`` and ``.rate``): float32
+        samples in [-1, 1], shape ``(n,)`` or ``(n, channels)``; muxed as AAC. Never cut to the video's length: the caller
         writes one frame per ``1/fps`` seconds of audio.
     crf : int
         libx264 constant rate factor (lower is better quality, bigger files).
@@ -446,7 +438,10 @@ class VideoWriter:
                    "-f", "rawvideo", "-pix_fmt", "bgr24", "-s", f"{self.size[0]}x{self.size[1]}",
                    "-r", str(Fraction(self.fps).limit_denominator(1001)), "-i", "pipe:0"]
             if self.audio is not None:
-                samples, rate = self.audio
+                if hasattr(self.audio, "samples") and hasattr(self.audio, "rate"):
+                    samples, rate = self.audio.samples, self.audio.rate   # an audio.Audio
+                else:
+                    samples, rate = self.audio
                 fd, wav = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=".wav", dir=self.path.parent)
                 os.close(fd)
                 wav_path = Path(wav)
@@ -527,7 +522,6 @@ class VideoWriter:
         rc = proc.wait()
         if rc != 0:
             raise VideoError(f"ffmpeg failed writing {self.path} (exit {rc}):\n{self._ffmpeg_message()}")
-        _default_permissions(self._tmp_video)
 
     # -- frames
     def write(self, frame: np.ndarray) -> None:

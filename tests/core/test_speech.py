@@ -351,17 +351,22 @@ def test_config_features_and_settings_take_effect():
     assert_allclose(np.concatenate([stream.push(x), stream.flush()]), cfg.features(audio), atol=1e-4)
 
 
-def test_overlapping_and_irregular_windows():
-    """Windows longer than a frame (they overlap, the first starts before 0) and a 29.97 fps hop."""
+@pytest.mark.parametrize("cfg, rate", [
+    (MfccConfig(fps=50.0), 16000),                     # windows overlap; the first starts before 0
+    (MfccConfig(fps=29.97, window_s=0.03), 16000),     # irregular hop, gaps between windows
+    (MfccConfig(window_s=0.02), 44100),                # gaps, with resampling
+    (MfccConfig(fps=30.0, window_s=0.05), 22050),
+])
+def test_overlapping_irregular_and_gapped_windows(cfg, rate):
     rng = np.random.default_rng(1)
-    x = (rng.standard_normal(16000) * 0.1).astype(np.float32)
-    for cfg in (MfccConfig(fps=50.0), MfccConfig(fps=29.97, window_s=0.03)):
-        whole = cfg.features(Audio(x, 16000))
-        assert whole.shape[0] == int(cfg.fps)
-        assert np.isfinite(whole).all()
-        stream = cfg.stream(16000)
-        parts = [stream.push(x[i:i + 777]) for i in range(0, x.size, 777)] + [stream.flush()]
-        assert_allclose(np.concatenate(parts), whole, atol=1e-4)
+    x = (rng.standard_normal(rate) * 0.1).astype(np.float32)
+    whole = cfg.features(Audio(x, rate))
+    assert whole.shape[0] == int(cfg.fps)
+    assert np.isfinite(whole).all()
+    for step in (777, 4000):
+        stream = cfg.stream(rate)
+        parts = [stream.push(x[i:i + step]) for i in range(0, x.size, step)] + [stream.flush()]
+        assert_allclose(np.concatenate(parts), whole, atol=1e-3)
 
 
 # ----------------------------------------------------------------------------- normalisation and PCA

@@ -1,0 +1,58 @@
+"""`hierface synth` as a whole command (model load, audio decode, synthesis, rendering, H.264 encode, mux):
+frames per second at 512x512 and 256x256, runs alternating between the two sizes.
+
+Targets: >= 50 frames/s at 512 (twice real time), >= 150 at 256.
+
+    .venv/bin/python bench/bench_synth.py [--runs 3] [--model MODEL]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _common import require_data
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--model", type=Path, help="a trained model (default: train one on the shared clip)")
+    args = ap.parse_args()
+    data = require_data()
+    exe = str(Path(sys.executable).with_name("hierface"))
+    audio = data / "cnn2" / "cnn2_train.mp4"  # 30 s: 750 output frames (only its audio is read)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        model = args.model
+        if model is None:
+            model = tmp / "model"
+            subprocess.run([exe, "train", str(data / "cnn2" / "cnn2_train.mp4"), "--landmarks",
+                            str(data / "cnn2" / "cnn2_train.landmarks.json"), "-o", str(model)],
+                           check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        times = {512: [], 256: []}
+        for _ in range(args.runs):
+            for size in times:
+                out = tmp / f"out{size}.mp4"
+                t = time.perf_counter()
+                subprocess.run([exe, "synth", str(model), str(audio), "-o", str(out), "--size", str(size)],
+                               check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                times[size].append(time.perf_counter() - t)
+        n = 750
+    print(f"hierface synth, {n} frames (30 s of audio), whole command, {args.runs} runs per size, alternating")
+    targets = {512: 50, 256: 150}
+    for size, ts in times.items():
+        med = statistics.median(ts)
+        fps = n / med
+        print(f"  {size}x{size}: median {med:5.2f} s = {fps:6.1f} frames/s = {fps / 25:.1f}x real time; "
+              f"target {targets[size]} -> {fps / targets[size]:.2f} of it")
+    print(f"  ratio 256/512 speed: {statistics.median(times[512]) / statistics.median(times[256]):.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""``hierface demo``: the whole pipeline on the embedded synthetic sample speaker.
+
+1. generate the sample speaker (eSpeak NG speech, a drawn face with exact landmarks);
+2. train a model on it;
+3. generate a sentence it never heard, with its exact mouth as ground truth;
+4. synthesize a video from that sentence's audio alone and score its lip-sync (r_open).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics
+from .animate import render_video
+from .audio import load_audio
+from .landmarks import read_landmarks
+from .model import HierfaceModel
+from .progress import ConsoleProgress, run
+from .sample import SYNTHETIC_NOTICE
+from .sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
+from .synthesis import merged_shapes, speech_features, synthesize
+from .train import TrainConfig, TrainingInput, train
+
+
+def run_demo(out_dir: Path, *, config: TrainConfig = TrainConfig(), stream=sys.stdout) -> int:
+    from threadpoolctl import threadpool_limits
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    say = lambda text: print(text, file=stream, flush=True)  # noqa: E731
+    say(f"hierface demo\n  {SYNTHETIC_NOTICE}")
+    t0 = time.perf_counter()
+    with threadpool_limits(1):
+        say("1/4 generating the synthetic training speaker ...")
+        speaker = make_sample_speaker(out_dir / "training")
+        say(f"    {speaker.n_frames} frames: {speaker.video_path}")
+        say("2/4 training the hierarchical model (face root + mouth node) ...")
+        progress = ConsoleProgress(sys.stderr)
+        model = run(train(TrainingInput(speaker.video_path, speaker.landmarks_path), config), progress)
+        progress.close()
+        model_path = out_dir / "model"
+        model.save(model_path)
+        say(f"    {model_path} ({HierfaceModel.size_on_disk(model_path) / 1e6:.1f} MB): "
+            + ", ".join(f"{n} k={v['k']}" for n, v in model.info["nodes"].items()))
+        say(f"3/4 a sentence the model never heard: \"{TEST_SENTENCE}\"")
+        clip = make_sample_clip(TEST_SENTENCE, out_dir / "test")
+        say("4/4 synthesizing the video from that sentence's audio alone ...")
+        audio = load_audio(clip.audio_path)
+        video = out_dir / "demo.mp4"
+        progress = ConsoleProgress(sys.stderr)
+        run(render_video(model, audio, video, landmarks_out=out_dir / "demo.landmarks.json",
+                         source_name=Path(clip.audio_path).name), progress)
+        progress.close()
+        truth = read_landmarks(clip.landmarks_path).points
+        feats = speech_features(model, audio, n_frames=len(truth))
+        Q = merged_shapes(model, synthesize(model, feats).params)
+        r = metrics.r_open(Q, truth)
+        soft = metrics.r_open(merged_shapes(model, synthesize(model, feats, choice="soft").params), truth)
+    say(f"\nwrote {video} ({len(truth)} frames) in {time.perf_counter() - t0:.0f} s")
+    say(f"lip-sync against the sentence's exact mouth: r_open {r:.2f} (paper's cluster choice), "
+        f"{soft:.2f} with --choice soft")
+    say(f"  {SYNTHETIC_NOTICE}")
+    return 0 if np.isfinite(r) else 1

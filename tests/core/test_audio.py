@@ -1,0 +1,334 @@
+"""Tests of hierface_core.audio: decoding, mixing down, typed errors, resampling, WAV output."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile as sf
+from numpy.testing import assert_allclose
+
+from hierface_core import audio as A
+from hierface_core.audio import Audio, load_audio, resample, resample_ratio, write_wav
+from hierface_core.errors import AudioError, InputFileError
+
+
+def shared_file(shared_data: Path, rel: str) -> Path:
+    path = shared_data / rel
+    if not path.exists():
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI=true but the shared recording {path} is missing")
+        pytest.skip(f"shared recording {path} not found")
+    return path
+
+
+def tone(freq: float, seconds: float, rate: int, amp: float = 0.5) -> np.ndarray:
+    t = np.arange(int(round(seconds * rate))) / rate
+    return (amp * np.sin(2 * np.pi * freq * t)).astype(np.float32)
+
+
+def ffmpeg(*args: str) -> None:
+    subprocess.run([A.ffmpeg_exe(), "-hide_banner", "-nostdin", "-v", "error", "-y", *args],
+                   check=True, stdin=subprocess.DEVNULL)
+
+
+def dominant_hz(x: np.ndarray, rate: int) -> float:
+    spec = np.abs(np.fft.rfft(x * np.hanning(x.size)))
+    return float(np.argmax(spec) * rate / x.size)
+
+
+# ----------------------------------------------------------------------------- Audio
+
+
+def test_audio_holds_mono_float32_and_duration():
+    a = Audio(np.zeros(800, dtype=np.float64), 16000)
+    assert a.samples.dtype == np.float32
+    assert a.n_samples == 800
+    assert a.duration == pytest.approx(0.05)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.rate = 8000  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("samples, rate", [(np.zeros((10, 2)), 16000), (np.zeros(10), 0), (np.zeros(10), 1.5)])
+def test_audio_rejects_bad_shapes_and_rates(samples, rate):
+    with pytest.raises(ValueError):
+        Audio(samples, rate)
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def test_load_real_wav(shared_data):
+    a = load_audio(shared_file(shared_data, "speech/codec2_hts1a.wav"))
+    assert a.rate == 8000
+    assert a.duration == pytest.approx(3.0)
+    assert a.samples.dtype == np.float32 and a.samples.ndim == 1
+    assert np.abs(a.samples).max() <= 1.0
+    assert a.samples.std() > 0.01  # real speech, not silence
+
+
+@pytest.mark.parametrize("fmt, subtype, suffix, tol", [
+    ("WAV", "PCM_16", ".wav", 1 / 32768),
+    ("WAV", "FLOAT", ".wav", 0.0),
+    ("FLAC", "PCM_24", ".flac", 1 / 2 ** 23),
+])
+def test_load_lossless_formats_exactly(tmp_path, fmt, subtype, suffix, tol):
+    x = tone(440, 0.5, 16000)
+    path = tmp_path / f"tone{suffix}"
+    sf.write(path, x, 16000, format=fmt, subtype=subtype)
+    a = load_audio(path)
+    assert a.rate == 16000
+    assert_allclose(a.samples, x, atol=tol + 1e-7)
+
+
+def test_load_ogg_vorbis(tmp_path):
+    path = tmp_path / "tone.ogg"
+    sf.write(path, tone(440, 1.0, 22050), 22050, format="OGG", subtype="VORBIS")
+    a = load_audio(path)
+    assert a.rate == 22050
+    assert a.duration == pytest.approx(1.0, abs=0.01)
+    assert dominant_hz(a.samples, a.rate) == pytest.approx(440, abs=3)
+
+
+def test_load_mp3_through_ffmpeg(tmp_path):
+    wav = tmp_path / "tone.wav"
+    sf.write(wav, tone(440, 1.0, 22050), 22050)
+    mp3 = tmp_path / "tone.mp3"
+    ffmpeg("-i", str(wav), "-c:a", "libmp3lame", "-b:a", "64k", str(mp3))
+    a = load_audio(mp3)
+    assert a.rate == 22050
+    assert a.duration == pytest.approx(1.0, abs=0.06)  # encoder padding
+    assert dominant_hz(a.samples, a.rate) == pytest.approx(440, abs=3)
+    # a lossy codec: the level of a pure tone moves by about 0.5 dB at 64 kb/s
+    assert np.sqrt(np.mean(a.samples[2000:-2000] ** 2)) == pytest.approx(0.5 / np.sqrt(2), rel=0.1)
+
+
+def test_load_ogg_opus_any_decoder(tmp_path):
+    opus = tmp_path / "tone.ogg"
+    ffmpeg("-f", "lavfi", "-i", "sine=frequency=600:sample_rate=48000:duration=1", "-c:a", "libopus", str(opus))
+    a = load_audio(opus)
+    assert a.rate == 48000
+    assert dominant_hz(a.samples, a.rate) == pytest.approx(600, abs=3)
+
+
+def test_stereo_wav_mixes_down_to_the_mean(tmp_path):
+    left, right = tone(440, 0.5, 16000, 0.6), tone(1000, 0.5, 16000, 0.3)
+    path = tmp_path / "stereo.wav"
+    sf.write(path, np.stack([left, right], axis=1), 16000, subtype="FLOAT")
+    assert_allclose(load_audio(path).samples, (left + right) / 2, atol=1e-7)
+
+
+def test_multichannel_through_ffmpeg_mixes_down_to_the_mean(tmp_path):
+    rng = np.random.default_rng(0)
+    channels = (rng.uniform(-0.4, 0.4, size=(8000, 6))).astype(np.float32)
+    wav = tmp_path / "six.wav"
+    sf.write(wav, channels, 16000, subtype="FLOAT")
+    mkv = tmp_path / "six.mkv"
+    ffmpeg("-i", str(wav), "-c:a", "pcm_f32le", str(mkv))
+    for path in (wav, mkv):
+        a = load_audio(path)
+        assert a.rate == 16000
+        assert_allclose(a.samples, channels.mean(axis=1), atol=1e-6)
+
+
+def test_stereo_through_ffmpeg_is_not_boosted(tmp_path):
+    # ffmpeg's own -ac 1 would give 0.707 (L + R): full-scale in-phase stereo would clip.
+    x = tone(300, 0.5, 16000, 0.9)
+    wav = tmp_path / "same.wav"
+    sf.write(wav, np.stack([x, x], axis=1), 16000, subtype="FLOAT")
+    mkv = tmp_path / "same.mkv"
+    ffmpeg("-i", str(wav), "-c:a", "pcm_f32le", str(mkv))
+    assert_allclose(load_audio(mkv).samples, x, atol=1e-6)
+
+
+def test_audio_track_of_a_video(tmp_path):
+    mp4 = tmp_path / "clip.mp4"
+    ffmpeg("-f", "lavfi", "-i", "testsrc=size=64x64:rate=25:duration=1",
+           "-f", "lavfi", "-i", "sine=frequency=1000:sample_rate=44100:duration=1",
+           "-c:v", "libx264", "-preset", "ultrafast", "-c:a", "aac", "-shortest", str(mp4))
+    a = load_audio(mp4)
+    assert a.rate == 44100
+    assert a.duration == pytest.approx(1.0, abs=0.05)
+    assert dominant_hz(a.samples, a.rate) == pytest.approx(1000, abs=3)
+
+
+@pytest.mark.parametrize("rel, seconds", [("cnn2/cnn2_train.mp4", 30.0), ("speech/bbaf2n.mpg", 3.0)])
+def test_real_videos_give_their_audio(shared_data, rel, seconds):
+    a = load_audio(shared_file(shared_data, rel))
+    assert a.rate == 44100
+    assert a.duration == pytest.approx(seconds, abs=0.05)
+    assert a.samples.std() > 0.005
+
+
+# ----------------------------------------------------------------------------- errors
+
+
+def test_video_without_audio_track(tmp_path):
+    mp4 = tmp_path / "silent_film.mp4"
+    ffmpeg("-f", "lavfi", "-i", "testsrc=size=64x64:rate=25:duration=1", "-c:v", "libx264",
+           "-preset", "ultrafast", str(mp4))
+    with pytest.raises(AudioError, match="has no audio track"):
+        load_audio(mp4)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(AudioError, match="not found") as info:
+        load_audio(tmp_path / "nothing.wav")
+    assert isinstance(info.value, InputFileError)
+    with pytest.raises(AudioError, match="not found"):
+        load_audio(tmp_path / "nothing.mp4")
+
+
+def test_folder_is_not_audio(tmp_path):
+    with pytest.raises(AudioError, match="folder"):
+        load_audio(tmp_path)
+
+
+@pytest.mark.parametrize("name", ["junk.wav", "junk.mp3", "junk.mp4", "junk.flac"])
+def test_undecodable_file(tmp_path, name):
+    path = tmp_path / name
+    path.write_bytes(b"this is not a recording\n" * 200)
+    with pytest.raises(AudioError, match="cannot decode"):
+        load_audio(path)
+
+
+def test_empty_file(tmp_path):
+    path = tmp_path / "empty.mp3"
+    path.write_bytes(b"")
+    with pytest.raises(AudioError):
+        load_audio(path)
+
+
+def test_too_short_for_one_frame(tmp_path):
+    short = tmp_path / "short.wav"
+    sf.write(short, np.full(639, 0.1, np.float32), 16000)
+    with pytest.raises(AudioError, match="40 ms"):
+        load_audio(short)
+    ok = tmp_path / "ok.wav"
+    sf.write(ok, np.full(640, 0.1, np.float32), 16000)
+    assert load_audio(ok).n_samples == 640
+
+
+def test_too_short_through_ffmpeg(tmp_path):
+    mkv = tmp_path / "short.mkv"
+    ffmpeg("-f", "lavfi", "-i", "sine=frequency=440:sample_rate=16000:duration=0.02", "-c:a", "pcm_f32le", str(mkv))
+    with pytest.raises(AudioError, match="40 ms"):
+        load_audio(mkv)
+
+
+@pytest.mark.parametrize("rate", [4000, 7999, 96001, 192000])
+def test_rates_outside_8_to_96_khz(tmp_path, rate):
+    path = tmp_path / "odd.wav"
+    sf.write(path, np.zeros(rate, np.float32), rate)
+    with pytest.raises(AudioError, match="8-96 kHz"):
+        load_audio(path)
+
+
+def test_rate_outside_range_through_ffmpeg(tmp_path):
+    mkv = tmp_path / "low.mkv"
+    ffmpeg("-f", "lavfi", "-i", "sine=frequency=440:sample_rate=4000:duration=1", "-c:a", "pcm_s16le", str(mkv))
+    with pytest.raises(AudioError, match="4000 Hz"):
+        load_audio(mkv)
+
+
+@pytest.mark.parametrize("rate", [8000, 96000])
+def test_rate_limits_are_inclusive(tmp_path, rate):
+    path = tmp_path / "edge.wav"
+    sf.write(path, np.zeros(rate // 10, np.float32), rate)
+    assert load_audio(path).rate == rate
+
+
+def test_name_starting_with_a_dash_goes_to_ffmpeg_as_a_file(tmp_path):
+    wav = tmp_path / "t.wav"
+    sf.write(wav, tone(440, 0.5, 16000), 16000)
+    odd = tmp_path / "-odd:name.mkv"
+    ffmpeg("-i", str(wav), "-c:a", "pcm_f32le", "file:" + str(odd))
+    assert load_audio(odd).rate == 16000
+
+
+# ----------------------------------------------------------------------------- resampling
+
+
+@pytest.mark.parametrize("rate_in, rate_out, expected", [
+    (44100, 16000, (160, 441)), (8000, 16000, (2, 1)), (48000, 16000, (1, 3)),
+    (16000, 16000, (1, 1)), (22050, 16000, (320, 441)), (16000, 44100, (441, 160)),
+])
+def test_resample_ratio_exact(rate_in, rate_out, expected):
+    assert resample_ratio(rate_in, rate_out) == expected
+
+
+def test_resample_ratio_approximates_awkward_rates():
+    up, down = resample_ratio(44101, 16000)
+    assert max(up, down) <= A.MAX_RESAMPLE_FACTOR * 12
+    assert up / down == pytest.approx(16000 / 44101, rel=1e-5)
+
+
+@pytest.mark.parametrize("rate_in, rate_out", [(44100, 16000), (8000, 16000), (48000, 16000), (16000, 22050)])
+def test_resample_keeps_tone_and_level(rate_in, rate_out):
+    x = tone(1000, 1.0, rate_in, 0.5)
+    y = resample(x, rate_in, rate_out)
+    up, down = resample_ratio(rate_in, rate_out)
+    assert y.dtype == np.float32
+    assert y.size == -(-x.size * up // down)
+    assert dominant_hz(y, rate_out) == pytest.approx(1000, abs=2)
+    inner = y[rate_out // 10: -rate_out // 10]
+    assert np.sqrt(np.mean(inner ** 2)) == pytest.approx(0.5 / np.sqrt(2), rel=0.01)
+
+
+def test_resample_is_zero_phase():
+    x = np.zeros(44100, np.float32)
+    x[4410] = 1.0  # t = 0.1 s
+    y = resample(x, 44100, 16000)
+    assert int(np.argmax(y)) == 1600
+
+
+def test_resample_same_rate_copies():
+    x = tone(440, 0.1, 16000)
+    y = resample(x, 16000, 16000)
+    assert y is not x
+    assert_allclose(y, x)
+
+
+def test_resample_with_given_fir():
+    from hierface_core.speech import analysis_fir
+
+    x = tone(1000, 0.5, 44100)
+    y = resample(x, 44100, 16000, fir=analysis_fir(44100))
+    assert dominant_hz(y, 16000) == pytest.approx(1000, abs=2)
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def test_write_wav_round_trip_pcm16(tmp_path):
+    x = tone(440, 0.25, 16000, 0.8)
+    x[:3] = [1.5, -2.0, 0.25]  # out of range: clipped
+    path = tmp_path / "out.wav"
+    write_wav(path, Audio(x, 16000))
+    info = sf.info(path)
+    assert (info.samplerate, info.channels, info.subtype, info.format) == (16000, 1, "PCM_16", "WAV")
+    back = load_audio(path).samples
+    assert_allclose(back, np.clip(x, -1, 1), atol=1 / 32767 + 1e-7)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.wav"]
+
+
+def test_write_wav_replaces_whole_or_not_at_all(tmp_path, monkeypatch):
+    path = tmp_path / "out.wav"
+    write_wav(path, Audio(tone(440, 0.1, 8000), 8000))
+    before = path.read_bytes()
+    write_wav(path, Audio(tone(880, 0.2, 8000), 8000))
+    assert load_audio(path).n_samples == 1600
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(sf, "write", broken)
+    before = path.read_bytes()
+    with pytest.raises(OSError):
+        write_wav(path, Audio(tone(440, 0.1, 8000), 8000))
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.wav"]
