@@ -6,6 +6,14 @@ and the cnn2 anchor's voice (44.1 kHz), each looped to 60 s. hierface resamples 
 (40 ms Hamming windows every 40 ms, 26 filters over 80-3800 Hz, c1..c12). One BLAS
 thread; the two are run alternately, 15 times each, and the medians compared.
 
+Then the cold start: a fresh Python process imports hierface_core.speech and computes
+the MFCCs of the cnn2 clip's 30 s of 44.1 kHz audio (samples handed over in a .npy, so
+decoding is not timed), against the same process that also imports scipy.signal, which
+the speech path needed before it had its own Kaiser design and polyphase resampler.
+Five fresh processes each, alternating; BLAS threads pinned with OMP_NUM_THREADS /
+OPENBLAS_NUM_THREADS=1 in the child (threadpoolctl would have to import numpy before
+the clock starts). "in-process" is imports + mfcc; "process" adds interpreter start-up.
+
 Run from the repository root::
 
     .venv/bin/python bench/bench_mfcc.py
@@ -15,8 +23,11 @@ Needs ../shared/data (the shared recordings) and python_speech_features.
 
 from __future__ import annotations
 
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -33,6 +44,25 @@ DATA = REPO.parent / "shared" / "data"
 SOURCES = {16000: "speech/codec2_speech_orig_16k.wav", 44100: "cnn2/cnn2_train.mp4"}
 SECONDS = 60
 REPEATS = 15
+COLD_REPEATS = 5
+
+#: Run in a fresh interpreter with argv (samples.npy, "1" to import scipy.signal too). Prints the
+#: seconds of imports + mfcc (np.load not counted) and whether scipy.signal got imported.
+COLD_CHILD = """
+import sys, time
+t0 = time.perf_counter()
+if sys.argv[2] == "1":
+    import scipy.signal
+import numpy as np
+from hierface_core.speech import mfcc
+t1 = time.perf_counter()
+x = np.load(sys.argv[1])
+t2 = time.perf_counter()
+feats = mfcc(x, 44100)
+t3 = time.perf_counter()
+assert feats.shape == (750, 12), feats.shape
+print(t1 - t0 + t3 - t2, int("scipy.signal" in sys.modules))
+"""
 
 
 def sixty_seconds(rel: str, rate: int) -> np.ndarray:
@@ -53,6 +83,36 @@ def timed(fn) -> float:
     t0 = time.perf_counter()
     fn()
     return time.perf_counter() - t0
+
+
+def cold_start() -> None:
+    """Median seconds of fresh processes: imports + mfcc of 30 s at 44.1 kHz, with and without scipy.signal."""
+    audio = load_audio(DATA / SOURCES[44100])
+    env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+               MKL_NUM_THREADS="1")
+    inproc: dict[str, list[float]] = {"0": [], "1": []}
+    wall: dict[str, list[float]] = {"0": [], "1": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "cnn2_44k.npy"
+        np.save(path, audio.samples)
+        for _ in range(COLD_REPEATS):
+            for flag in ("0", "1"):
+                t = time.perf_counter()
+                out = subprocess.run([sys.executable, "-B", "-c", COLD_CHILD, str(path), flag], cwd=tmp, env=env,
+                                     capture_output=True, text=True, check=True).stdout.split()
+                wall[flag].append(time.perf_counter() - t)
+                inproc[flag].append(float(out[0]))
+                if flag == "0" and out[1] != "0":
+                    print("WARNING: the speech path imported scipy.signal")
+    ours, theirs = (1e3 * statistics.median(inproc[f]) for f in ("0", "1"))
+    ours_w, theirs_w = (1e3 * statistics.median(wall[f]) for f in ("0", "1"))
+    print(f"\nCold start: fresh process, import + mfcc of {audio.duration:.0f} s of {audio.rate / 1000:.1f} kHz "
+          f"(cnn2), {COLD_REPEATS} alternating processes each (median ms)")
+    print(f"{'':>28} {'in-process':>11} {'process':>9}")
+    print(f"{'hierface (no scipy.signal)':>28} {ours:>11.0f} {ours_w:>9.0f}")
+    print(f"{'+ import scipy.signal':>28} {theirs:>11.0f} {theirs_w:>9.0f}")
+    print(f"{'scipy.signal would add':>28} {theirs - ours:>11.0f} {theirs_w - ours_w:>9.0f}   "
+          f"({theirs / ours:.2f}x in-process)")
 
 
 def main() -> int:
@@ -92,6 +152,7 @@ def main() -> int:
           f"({'met' if worst >= 2 else 'NOT met'})")
     print("(prep) is hierface's resampling to 16 kHz + pre-emphasis alone; min corr is over c1..c12, psf at the "
           "input rate (at 44.1 kHz psf's coarser 2048-point bins lower it; see tests/core/test_speech.py)")
+    cold_start()
     return 0
 
 

@@ -32,6 +32,7 @@ def main() -> int:
     ap.add_argument("--projection", default=None)
     ap.add_argument("--smoothing", type=int, default=None)
     ap.add_argument("--normalisation", default=None, choices=["none", "cmvn"])
+    ap.add_argument("--k", type=int, nargs=3, metavar=("MIN", "MAX", "STEP"), help="k grid (default 40 80 10)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     if not DATA.exists():
@@ -43,6 +44,8 @@ def main() -> int:
         cl = dataclasses.replace(cl, choice=args.choice)
     if args.projection:
         cl = dataclasses.replace(cl, projection=args.projection)
+    if args.k:
+        cl = dataclasses.replace(cl, k_min=args.k[0], k_max=args.k[1], k_step=args.k[2])
     config = dataclasses.replace(config, clusters=cl)
     if args.smoothing is not None:
         config = dataclasses.replace(config, smoothing=args.smoothing)

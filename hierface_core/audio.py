@@ -10,6 +10,11 @@ audio stream of a file is read; video frames are never decoded (``-vn``).
 Every channel layout is mixed down to mono as the mean of its channels, whichever
 decoder read it (ffmpeg's own ``-ac 1`` downmix would weight stereo by 0.707 each
 and could exceed full scale). Samples are float32 in [-1, 1].
+
+Resampling is polyphase filtering in numpy (:func:`polyphase_resample`, with Kaiser
+designs from :func:`kaiser_order` and :func:`kaiser_lowpass`): the numbers of
+``scipy.signal.resample_poly``, ``kaiserord`` and ``firwin``, without importing
+scipy.signal, which costs about 0.9 s of start-up with scipy 1.17.
 """
 
 from __future__ import annotations
@@ -353,6 +358,10 @@ def default_resample_fir(up: int, down: int) -> np.ndarray:
 
 #: Output rows per block of a polyphase branch evaluated tap by tap (fits in cache).
 _TAP_BLOCK = 16384
+#: Below this many window samples per branch (n_out * taps per branch / up), outputs are
+#: gathered all at once instead of branch by branch (44.1 kHz to 16 kHz: up to ~4,300
+#: outputs, 0.27 s of input).
+_GATHER_PER_BRANCH = 512
 
 
 def polyphase_resample(x: np.ndarray, up: int, down: int, h: np.ndarray) -> np.ndarray:
@@ -371,6 +380,10 @@ def polyphase_resample(x: np.ndarray, up: int, down: int, h: np.ndarray) -> np.n
     44.1 kHz to 16 kHz) a branch is one matrix-vector product on that view (BLAS, no
     copy); where they do (interpolation, mild decimation) it is a loop over its few
     taps, which was 2-5x faster here than numpy's non-BLAS product on the same view.
+    Short inputs (a streamed chunk) gather every output's window in one indexing step
+    instead, as the per-branch loop would cost ``up`` Python iterations. Sums are float32,
+    as resample_poly's are for float32 input and taps (measured difference to it at most
+    2.4e-7 on real speech at 8, 22.05, 44.1 and 48 kHz).
 
     Parameters
     ----------
@@ -401,21 +414,29 @@ def polyphase_resample(x: np.ndarray, up: int, down: int, h: np.ndarray) -> np.n
     n, n_taps = x.size, h.size
     half = (n_taps - 1) // 2
     n_out = -(-n * up // down)
-    y = np.zeros(n_out, dtype=np.float32)
     if n == 0:
-        return y
-    # Taps scaled by up, each branch reversed so a window of ascending input times it is the sum.
+        return np.zeros(n_out, dtype=np.float32)
     taps = (h.astype(np.float64) * up).astype(np.float32)
     k_max = -(-n_taps // up)
     j_max = ((n_out - 1) * down + half) // up          # last input index any output reaches
     pad_left = k_max - 1
     xp = np.zeros(pad_left + max(n, j_max + 1), dtype=np.float32)
     xp[pad_left:pad_left + n] = x
+    if n_out * k_max <= min(_GATHER_PER_BRANCH * up, 1 << 20):
+        # Few outputs per branch (a streamed chunk): one gather of every output's window
+        # costs less than a Python-level pass over up to `up` branches.
+        t = np.arange(n_out, dtype=np.int64) * down + half
+        table = np.zeros(up * k_max, dtype=np.float32)
+        table[:n_taps] = taps
+        table = table.reshape(k_max, up).T                 # table[p, i] = taps[p + up * i]
+        windows = xp.take((t // up + pad_left)[:, None] - np.arange(k_max))
+        return np.einsum("ij,ij->i", windows, table.take(t % up, axis=0))
+    y = np.zeros(n_out, dtype=np.float32)
     views: dict[int, np.ndarray] = {}
     for r in range(min(up, n_out)):
         t0 = r * down + half
         p, j0 = t0 % up, t0 // up
-        branch = taps[p::up][::-1]
+        branch = np.ascontiguousarray(taps[p::up][::-1])   # reversed: it meets ascending input
         k = branch.size
         if k == 0:
             continue
@@ -425,18 +446,18 @@ def polyphase_resample(x: np.ndarray, up: int, down: int, h: np.ndarray) -> np.n
         if down >= k:
             if k not in views:
                 views[k] = np.lib.stride_tricks.sliding_window_view(xp, k)
-            np.matmul(views[k][s0:s0 + (nq - 1) * down + 1:down], np.ascontiguousarray(branch), out=out)
+            np.matmul(views[k][s0:s0 + (nq - 1) * down + 1:down], branch, out=out)
             continue
         tmp = np.empty(min(nq, _TAP_BLOCK), dtype=np.float32)
         for q0 in range(0, nq, _TAP_BLOCK):
             nb = min(_TAP_BLOCK, nq - q0)
-            acc, t = out[q0:q0 + nb], tmp[:nb]
+            acc, part = out[q0:q0 + nb], tmp[:nb]
             base = s0 + q0 * down
             stop = (nb - 1) * down + 1
             np.multiply(xp[base:base + stop:down], branch[0], out=acc)
             for i in range(1, k):
-                np.multiply(xp[base + i:base + i + stop:down], branch[i], out=t)
-                acc += t
+                np.multiply(xp[base + i:base + i + stop:down], branch[i], out=part)
+                acc += part
     return y
 
 

@@ -201,9 +201,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--frames", type=_range, help="train on START:END of the video (end exclusive)")
     t.add_argument("--seed", type=int, default=0, help="k-means starts (default 0)")
     t.add_argument("--variance", type=float, default=0.98, help="variance kept by each PCA (default 0.98)")
-    t.add_argument("--k-min", type=int, default=40)
-    t.add_argument("--k-max", type=int, default=80)
-    t.add_argument("--k-step", type=int, default=10)
+    t.add_argument("--k-min", type=int, default=5, help="smallest k tried (default 5; see docs/adr/0006)")
+    t.add_argument("--k-max", type=int, default=80, help="largest k tried (default 80, and never more than a "
+                   "tenth of the frames)")
+    t.add_argument("--k-step", type=int, default=5, help="step of the k grid (default 5)")
     t.add_argument("--starts", type=int, default=3, help="random k-means starts per k (default 3)")
     t.add_argument("--projection", choices=["paper", "lstsq"], default="paper", help="eq 11 (default paper)")
     t.add_argument("--choice", choices=["hard", "soft"], default="hard",

@@ -33,9 +33,9 @@ CHOICES = ("hard", "soft")
 class ClusterConfig:
     """Parameters of the clustered model (defaults from the paper and NOTES.md)."""
 
-    k_min: int = 40
+    k_min: int = 5
     k_max: int = 80
-    k_step: int = 10
+    k_step: int = 5
     max_k_fraction: float = 0.1  # never more than a tenth of the frames
     n_starts: int = 3
     cluster_variance_kept: float = 0.9

@@ -92,11 +92,15 @@ class FrameRenderer:
         the nearest training frame changes.
     background_frames : iterable of (frame (H, W, 3) uint8, pose (3,)), optional
         A moving background (``--background loop``); default the model's still frame.
+    parent_approximation : bool
+        False pastes each child of the root over the root's texture without the projection
+        through the root's texture PCA: section 5's "obvious approach", kept to measure what
+        parent-approximation removes (the seam step).
     """
 
     def __init__(self, model: HierfaceModel, *, output_size: tuple[int, int] | None = None,
                  feather: float = 4.0, hysteresis: float = 0.8, photometric_alpha: float = 0.2,
-                 background_frames=None):
+                 background_frames=None, parent_approximation: bool = True):
         self.model = model
         W, H = model.image_size
         self.output_size = tuple(output_size) if output_size else (W, H)
@@ -125,7 +129,8 @@ class FrameRenderer:
         # The render frame: the root's shape-free frame at the output's scale (fewer pixels to
         # reconstruct when the output is smaller than the training video).
         rf = root.appearance.frame
-        s_out = float(min(self.scale.min(), 1.0))
+        self.parent_approximation = bool(parent_approximation)
+        s_out = float(min(self.scale.min(), 1.0)) if parent_approximation else 1.0
         rname = model.hierarchy.root.name
         if s_out < 0.9:
             self.render_frame = ReferenceFrame.build(rf.shape, rf.triangles, scale=s_out)
@@ -213,11 +218,17 @@ class FrameRenderer:
             scale[name], offset[name] = self._photometric(name, node.train_scale[src], node.train_offset[src])
             if name == model.hierarchy.root.name:
                 root_source = src
+        pastes = []
         for spec in model.hierarchy.leaves_up():
             child, parent = model.nodes[spec.name], model.nodes[spec.parent]
             shapes[spec.parent] = child.placement.merge_shape(
                 shapes[spec.parent], shapes[spec.name], parent.appearance.mean_shape, child.appearance.mean_shape)
-            _, S_mean, S_P, mean_pp, P_pp = self._paste[spec.name]
+            pixels, S_mean, S_P, mean_pp, P_pp = self._paste[spec.name]
+            if not self.parent_approximation:
+                child_grey = (S_mean + tex_b[spec.name] @ S_P.T) * scale[spec.name][:, None] \
+                    + offset[spec.name][:, None]
+                pastes.append((pixels, child_grey))
+                continue
             child_grey = (S_mean + tex_b[spec.name] @ S_P.T) * scale[spec.name][:, None] + offset[spec.name][:, None]
             parent_grey = (mean_pp + tex_b[spec.parent] @ P_pp.T) * scale[spec.parent][:, None] \
                 + offset[spec.parent][:, None]
@@ -227,6 +238,8 @@ class FrameRenderer:
         mean_r, P_r = self._render_basis
         g = mean_r + tex_b[rname] @ P_r.T
         grey = g * scale[rname][:, None] + offset[rname][:, None]
+        for pixels, child_grey in pastes:  # only without parent-approximation
+            grey[:, pixels] = child_grey
         return shapes[rname], grey, root_source, tex_b[rname]
 
     def render(self, params: dict) -> RenderedFrames:

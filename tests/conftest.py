@@ -34,3 +34,31 @@ def _limit_threads():
 
     with threadpool_limits(1):
         yield
+
+
+@pytest.fixture(scope="session")
+def sample_speaker(tmp_path_factory):
+    """The embedded synthetic sample speaker (exact landmarks), generated once per test session."""
+    from hierface_core.sample import make_sample_speaker
+
+    return make_sample_speaker(tmp_path_factory.mktemp("sample"))
+
+
+@pytest.fixture(scope="session")
+def sample_test_clip(tmp_path_factory):
+    """A sentence the sample speaker's model is never trained on, with its exact landmarks."""
+    from hierface_core.sample import TEST_SENTENCE, make_sample_clip
+
+    return make_sample_clip(TEST_SENTENCE, tmp_path_factory.mktemp("clip"))
+
+
+@pytest.fixture(scope="session")
+def trained_sample(sample_speaker, tmp_path_factory):
+    """A model trained (through the CLI) on the whole sample speaker; returns its folder."""
+    from hierface_core import cli
+
+    out = tmp_path_factory.mktemp("model") / "sample-model"
+    code = cli.main(["train", str(sample_speaker.video_path), "--landmarks", str(sample_speaker.landmarks_path),
+                     "-o", str(out), "--background-frames", "100"])
+    assert code == 0
+    return out

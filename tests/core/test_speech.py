@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -367,6 +369,38 @@ def test_overlapping_irregular_and_gapped_windows(cfg, rate):
         stream = cfg.stream(rate)
         parts = [stream.push(x[i:i + step]) for i in range(0, x.size, step)] + [stream.flush()]
         assert_allclose(np.concatenate(parts), whole, atol=1e-3)
+
+
+# ----------------------------------------------------------------------------- start-up cost
+
+
+_NO_SCIPY_SIGNAL = """
+import sys
+import numpy as np
+import hierface_core.speech, hierface_core.audio
+assert "scipy.signal" not in sys.modules, "importing the speech path loaded scipy.signal"
+from hierface_core.audio import resample
+from hierface_core.speech import MfccStream, mfcc
+t = np.arange(44100 * 2) / 44100
+x = (0.3 * np.sin(2 * np.pi * 440 * t) * (1 + np.sin(2 * np.pi * 3 * t))).astype(np.float32)
+assert mfcc(x, 44100).shape == (50, 12)
+stream = MfccStream(44100)
+assert np.concatenate([stream.push(x[:30000]), stream.push(x[30000:]), stream.flush()]).shape == (50, 12)
+assert resample(x, 44100, 16000).shape == (32000,) and resample(x, 16000, 48000).size == 264600
+assert mfcc(x[::2], 22050).shape == (50, 12) and mfcc(x[:48000], 8000).shape == (150, 12)
+assert "scipy.signal" not in sys.modules, "computing MFCCs loaded scipy.signal"
+print("ok")
+"""
+
+
+def test_speech_path_never_imports_scipy_signal():
+    """scipy 1.17's ``import scipy.signal`` costs about 0.9 s here: the speech path must not need it."""
+    repo = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=str(repo), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-c", _NO_SCIPY_SIGNAL], cwd=repo, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "ok"
 
 
 # ----------------------------------------------------------------------------- normalisation and PCA

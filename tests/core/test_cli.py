@@ -1,0 +1,224 @@
+"""The command line end to end on the synthetic sample speaker, and every bad input it must explain."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from hierface_core import cli, metrics
+from hierface_core.audio import Audio, write_wav
+from hierface_core.landmarks import read_landmarks
+from hierface_core.model import HierfaceModel
+from hierface_core.store import TMP_PREFIX
+from hierface_core.video import ffmpeg_exe, iter_frames, probe_video
+
+
+def _run(capsys, *argv):
+    code = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    return code, out, err
+
+
+def _names(folder, stem):
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith(stem) or p.name.startswith(TMP_PREFIX))
+
+
+# -- the happy path -------------------------------------------------------------------------------
+
+def test_synth_writes_video_landmarks_and_params(trained_sample, sample_test_clip, tmp_path, capsys):
+    out = tmp_path / "out.mp4"
+    code, stdout, _ = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", out,
+                           "--landmarks-out", tmp_path / "out.json", "--params-out", tmp_path / "out.csv")
+    assert code == 0, stdout
+    info = probe_video(out)
+    truth = read_landmarks(sample_test_clip.landmarks_path)
+    assert info.n_frames == truth.n_frames  # one frame per 40 ms of audio
+    assert info.has_audio and info.size == (256, 256)
+    seq = read_landmarks(tmp_path / "out.json")
+    assert seq.n_frames == truth.n_frames and set(seq.states) == {"automatic"}
+    rows = list(csv.DictReader(open(tmp_path / "out.csv")))
+    assert len(rows) == truth.n_frames and "mouth_cluster" in rows[0] and "face_c0" in rows[0]
+    # The mouth moves with the speech: the written landmarks follow the exact mouth of the sentence.
+    assert metrics.r_open(seq.points, truth.points) > 0.5
+
+
+def test_synth_size_frames_and_video_input(trained_sample, sample_test_clip, tmp_path, capsys):
+    out = tmp_path / "small.mp4"
+    code, _, _ = _run(capsys, "synth", trained_sample, sample_test_clip.video_path, "-o", out,
+                      "--size", 128, "--frames", "10:40")
+    assert code == 0
+    info = probe_video(out)
+    assert info.size == (128, 128) and info.n_frames == 30
+
+
+def test_info_reports_what_the_model_was_built_from(trained_sample, capsys):
+    code, out, _ = _run(capsys, "info", trained_sample)
+    assert code == 0
+    for needle in ("sha256", "k selection", "node face", "node mouth", "size on disk", "numpy", "frames"):
+        assert needle in out
+    code, out, _ = _run(capsys, "info", trained_sample, "--json")
+    doc = json.loads(out)
+    assert doc["nodes"]["mouth"]["k_selection"] and doc["size_bytes"] > 0
+
+
+def test_same_seed_same_model(sample_speaker, tmp_path, capsys):
+    for name in ("a", "b"):
+        code, _, _ = _run(capsys, "train", sample_speaker.video_path, "--landmarks", sample_speaker.landmarks_path,
+                          "-o", tmp_path / name, "--frames", "0:400", "--seed", 7, "--background-frames", 0)
+        assert code == 0
+    with np.load(tmp_path / "a" / "arrays.npz") as a, np.load(tmp_path / "b" / "arrays.npz") as b:
+        assert a.files == b.files
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_silence_gives_still_closed_mouth_and_a_warning(trained_sample, tmp_path, capsys):
+    wav = tmp_path / "silence.wav"
+    write_wav(wav, Audio(np.zeros(16000 * 2, np.float32), 16000))
+    out = tmp_path / "still.mp4"
+    code, _, err = _run(capsys, "synth", trained_sample, wav, "-o", out, "--landmarks-out", tmp_path / "s.json")
+    assert code == 0 and "silent" in err
+    pts = read_landmarks(tmp_path / "s.json").points
+    assert len(pts) == 50
+    assert np.ptp(metrics.opening(pts)) < 1e-6  # still
+    model = HierfaceModel.load(trained_sample)
+    train_open = metrics.opening(read_landmarks(model.info["inputs"]["landmarks"]).points)
+    assert metrics.opening(pts)[0] <= np.percentile(train_open, 5) + 0.5  # closed
+
+
+# -- bad input: a clear message, a non-zero exit, nothing left behind -------------------------------
+
+def test_missing_files(trained_sample, sample_speaker, tmp_path, capsys):
+    code, _, err = _run(capsys, "train", tmp_path / "nope.mp4", "--landmarks", sample_speaker.landmarks_path,
+                        "-o", tmp_path / "m")
+    assert code == 2 and "not found" in err
+    code, _, err = _run(capsys, "train", sample_speaker.video_path, "--landmarks", tmp_path / "nope.json",
+                        "-o", tmp_path / "m")
+    assert code == 2 and "not found" in err
+    code, _, err = _run(capsys, "synth", tmp_path / "nomodel", sample_speaker.audio_path, "-o", tmp_path / "o.mp4")
+    assert code == 2 and "model not found" in err
+    code, _, err = _run(capsys, "synth", trained_sample, tmp_path / "nothing.wav", "-o", tmp_path / "o.mp4")
+    assert code == 2 and "not found" in err
+    assert _names(tmp_path, "m") == [] and _names(tmp_path, "o.mp4") == []
+
+
+def test_video_without_audio_track(sample_speaker, tmp_path, capsys):
+    silent = tmp_path / "noaudio.mp4"
+    subprocess.run([ffmpeg_exe(), "-loglevel", "error", "-i", str(sample_speaker.video_path), "-an", "-c:v", "copy",
+                    str(silent)], check=True)
+    code, _, err = _run(capsys, "train", silent, "--landmarks", sample_speaker.landmarks_path, "-o", tmp_path / "m")
+    assert code == 2 and "no audio track" in err
+    assert not (tmp_path / "m").exists()
+
+
+def _edited_landmarks(src, dst, edit):
+    doc = json.loads(open(src).read())
+    edit(doc)
+    dst.write_text(json.dumps(doc))
+    return dst
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("frame_count", "frames but the video has"),
+    ("point_count", "points; the template has 82"),
+    ("nan", "NaN"),
+    ("outside", "outside the"),
+])
+def test_bad_landmarks(sample_speaker, tmp_path, capsys, case, needle):
+    def edit(doc):
+        if case == "frame_count":
+            doc["frames"] = doc["frames"][:-5]
+            doc["n_frames"] -= 5
+        elif case == "point_count":
+            doc["frames"][3]["points"] = doc["frames"][3]["points"][:68]
+        elif case == "nan":
+            doc["frames"][3]["points"][10] = [float("nan"), 1.0]
+        else:
+            doc["frames"][3]["points"][10] = [5000.0, 1.0]
+    lm = _edited_landmarks(sample_speaker.landmarks_path, tmp_path / "bad.json", edit)
+    code, _, err = _run(capsys, "train", sample_speaker.video_path, "--landmarks", lm, "-o", tmp_path / "m")
+    assert code == 2 and needle in err, err
+    assert not (tmp_path / "m").exists()
+
+
+def test_null_frames_are_skipped_and_counted(sample_speaker, tmp_path, capsys):
+    def edit(doc):
+        for f in doc["frames"][100:110]:
+            f["points"] = None
+    lm = _edited_landmarks(sample_speaker.landmarks_path, tmp_path / "holes.json", edit)
+    code, _, _ = _run(capsys, "train", sample_speaker.video_path, "--landmarks", lm, "-o", tmp_path / "m",
+                      "--frames", "0:400", "--background-frames", 0)
+    assert code == 0
+    info = HierfaceModel.load(tmp_path / "m").info
+    assert info["frames"] == {"used": 390, "skipped_without_landmarks": 10, "first": 0, "last": 399}
+
+
+def test_audio_shorter_than_one_frame(trained_sample, tmp_path, capsys):
+    wav = tmp_path / "short.wav"
+    write_wav(wav, Audio((0.1 * np.random.default_rng(0).normal(size=300)).astype(np.float32), 16000))
+    code, _, err = _run(capsys, "synth", trained_sample, wav, "-o", tmp_path / "o.mp4")
+    assert code == 2 and "at least one 40 ms frame" in err
+    assert _names(tmp_path, "o.mp4") == []
+
+
+@pytest.mark.parametrize("damage", ["truncated", "manifest"])
+def test_corrupt_model(trained_sample, sample_test_clip, tmp_path, capsys, damage):
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(trained_sample, bad)
+    if damage == "truncated":
+        data = (bad / "arrays.npz").read_bytes()
+        (bad / "arrays.npz").write_bytes(data[: len(data) // 3])
+    else:
+        (bad / "manifest.json").write_text("{")
+    out = tmp_path / "o.mp4"
+    out.write_bytes(b"previous output")
+    code, _, err = _run(capsys, "synth", bad, sample_test_clip.audio_path, "-o", out)
+    assert code == 2 and ("corrupt" in err or "truncated" in err)
+    assert out.read_bytes() == b"previous output"
+    assert _names(tmp_path, "o.mp4") == ["o.mp4"]
+
+
+def test_interrupt_leaves_no_partial_output(trained_sample, sample_test_clip, tmp_path, capsys, monkeypatch):
+    from hierface_core import render
+
+    out = tmp_path / "o.mp4"
+    out.write_bytes(b"previous output")
+    calls = {"n": 0}
+    original = render.FrameRenderer.render
+
+    def interrupted(self, params):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return original(self, params)
+
+    monkeypatch.setattr(render.FrameRenderer, "render", interrupted)
+    code, _, err = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", out,
+                        "--landmarks-out", tmp_path / "o.json")
+    assert code == 130 and "nothing was written" in err
+    assert out.read_bytes() == b"previous output"
+    assert _names(tmp_path, "o") == ["o.mp4"]
+
+
+def test_non_25_fps_video_is_refused(sample_speaker, tmp_path, capsys):
+    v30 = tmp_path / "v30.mp4"
+    subprocess.run([ffmpeg_exe(), "-loglevel", "error", "-i", str(sample_speaker.video_path), "-r", "30",
+                    str(v30)], check=True)
+    code, _, err = _run(capsys, "train", v30, "--landmarks", sample_speaker.landmarks_path, "-o", tmp_path / "m")
+    assert code == 2 and "frames/s" in err
+
+
+def test_output_frames_show_the_face(trained_sample, sample_test_clip, tmp_path, capsys):
+    out = tmp_path / "o.mp4"
+    _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", out)
+    frames = np.stack(list(iter_frames(out)))
+    truth = np.stack(list(iter_frames(sample_test_clip.video_path)))
+    # Same speaker, same place: the synthesized video is close to the real rendering of the sentence.
+    assert np.abs(frames.astype(float) - truth.astype(float)).mean() < 20

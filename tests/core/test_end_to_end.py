@@ -1,0 +1,53 @@
+"""The whole method on the synthetic sample speaker, against its exact ground truth."""
+
+import numpy as np
+import pytest
+
+from hierface_core import metrics
+from hierface_core.audio import load_audio
+from hierface_core.landmarks import read_landmarks
+from hierface_core.model import HierfaceModel
+from hierface_core.synthesis import StreamingSynthesizer, merged_shapes, speech_features, synthesize
+
+
+@pytest.fixture(scope="module")
+def model(trained_sample):
+    return HierfaceModel.load(trained_sample)
+
+
+def test_lip_sync_on_a_sentence_never_trained_on(model, sample_test_clip):
+    truth = read_landmarks(sample_test_clip.landmarks_path).points
+    feats = speech_features(model, load_audio(sample_test_clip.audio_path), n_frames=len(truth))
+    result = synthesize(model, feats)
+    r = metrics.r_open(merged_shapes(model, result.params), truth)
+    assert r >= 0.8, f"r_open {r:.3f} on the unseen sentence"
+    # And it is the speech that drives it: the same features shifted by half the sentence do far worse.
+    shifted = synthesize(model, np.roll(feats, len(feats) // 2, axis=0))
+    assert metrics.r_open(merged_shapes(model, shifted.params), truth) < r - 0.4
+
+
+def test_streaming_synthesis_matches_batch(model, sample_test_clip):
+    feats = speech_features(model, load_audio(sample_test_clip.audio_path))[:60]
+    batch = synthesize(model, feats, smoothing=1)
+    stream = StreamingSynthesizer(model, smoothing=1)
+    for t, f in enumerate(feats):
+        out = stream.push(f)
+        for name in model.nodes:
+            np.testing.assert_allclose(out.params[name], batch.params[name][t], atol=1e-9)
+            assert out.clusters[name] == batch.clusters[name][t]
+    # Causal smoothing: a frame's output depends on the past only.
+    s1, s2 = StreamingSynthesizer(model), StreamingSynthesizer(model)
+    a = [s1.push(f).params["mouth"] for f in feats[:30]]
+    b = [s2.push(f).params["mouth"] for f in np.concatenate([feats[:20], feats[40:50]])]
+    np.testing.assert_allclose(a[:20], b[:20])
+
+
+def test_training_report_and_model_sizes(model):
+    info = model.info
+    assert info["frames"]["used"] == model.n_train
+    for name in ("face", "mouth"):
+        node = info["nodes"][name]
+        assert node["appearance_variance_kept"] >= 0.98 - 1e-9
+        ks = {r["k"] for r in node["k_selection"]}
+        assert node["k"] in ks and max(ks) <= model.n_train // 10
+    assert model.chroma.dtype == np.int8
