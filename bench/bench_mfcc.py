@@ -10,9 +10,10 @@ Then the cold start: a fresh Python process imports hierface_core.speech and com
 the MFCCs of the cnn2 clip's 30 s of 44.1 kHz audio (samples handed over in a .npy, so
 decoding is not timed), against the same process that also imports scipy.signal, which
 the speech path needed before it had its own Kaiser design and polyphase resampler.
-Five fresh processes each, alternating; BLAS threads pinned with OMP_NUM_THREADS /
-OPENBLAS_NUM_THREADS=1 in the child (threadpoolctl would have to import numpy before
-the clock starts). "in-process" is imports + mfcc; "process" adds interpreter start-up.
+Five fresh processes each, alternating, after one untimed round that writes the bytecode
+caches; BLAS threads pinned with OMP_NUM_THREADS / OPENBLAS_NUM_THREADS=1 in the child
+(threadpoolctl would have to import numpy before the clock starts). "in-process" is
+imports + mfcc; "process" adds interpreter start-up.
 
 Run from the repository root::
 
@@ -88,18 +89,22 @@ def timed(fn) -> float:
 def cold_start() -> None:
     """Median seconds of fresh processes: imports + mfcc of 30 s at 44.1 kHz, with and without scipy.signal."""
     audio = load_audio(DATA / SOURCES[44100])
-    env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
-               MKL_NUM_THREADS="1")
     inproc: dict[str, list[float]] = {"0": [], "1": []}
     wall: dict[str, list[float]] = {"0": [], "1": []}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "cnn2_44k.npy"
         np.save(path, audio.samples)
-        for _ in range(COLD_REPEATS):
+        # Bytecode cached in tmp (as an installed package has it), written by an untimed first round.
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        env.update(PYTHONPATH=str(REPO), PYTHONPYCACHEPREFIX=str(Path(tmp) / "pycache"), OMP_NUM_THREADS="1",
+                   OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+        for i in range(COLD_REPEATS + 1):
             for flag in ("0", "1"):
                 t = time.perf_counter()
-                out = subprocess.run([sys.executable, "-B", "-c", COLD_CHILD, str(path), flag], cwd=tmp, env=env,
+                out = subprocess.run([sys.executable, "-c", COLD_CHILD, str(path), flag], cwd=tmp, env=env,
                                      capture_output=True, text=True, check=True).stdout.split()
+                if i == 0:
+                    continue
                 wall[flag].append(time.perf_counter() - t)
                 inproc[flag].append(float(out[0]))
                 if flag == "0" and out[1] != "0":

@@ -24,17 +24,20 @@ from .pca import PCAModel, fit_pca
 from .warp import ReferenceFrame
 
 
-def normalise_textures(g: np.ndarray, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def normalise_textures(g: np.ndarray, eps: float = 1e-6, *, overwrite: bool = False
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Photometric normalisation of textures ``(n, n_pixels)``.
 
     Returns ``(normalised float32 (n, n_pixels), scale (n,), offset (n,))`` with
-    ``g = normalised * scale + offset``.
+    ``g = normalised * scale + offset``. With ``overwrite`` a float32 ``g`` is normalised
+    in place (training's texture matrix is the largest array hierface holds).
     """
     g = np.asarray(g, dtype=np.float32)
     offset = g.mean(axis=1, dtype=np.float64)
-    scale = g.std(axis=1, dtype=np.float64)
-    scale = np.maximum(scale, eps)
-    out = (g - offset[:, None].astype(np.float32)) / scale[:, None].astype(np.float32)
+    scale = np.maximum(g.std(axis=1, dtype=np.float64), eps)
+    out = g if overwrite else g.copy()
+    out -= offset[:, None].astype(np.float32)
+    out /= scale[:, None].astype(np.float32)
     return out, scale, offset
 
 
@@ -79,8 +82,11 @@ class AppearanceModel:
     # -- fitting ---------------------------------------------------------------
     @classmethod
     def fit(cls, aligned_shapes: np.ndarray, textures: np.ndarray, frame: ReferenceFrame, *,
-            variance_kept: float = 0.98, max_modes: int | None = None) -> tuple["AppearanceModel", np.ndarray]:
+            variance_kept: float = 0.98, max_modes: int | None = None, overwrite: bool = False
+            ) -> tuple["AppearanceModel", np.ndarray]:
         """Fit from aligned shapes ``(n, n_points, 2)`` and normalised textures ``(n, n_pixels)``.
+
+        ``overwrite`` lets the texture PCA centre ``textures`` in place (saves one copy).
 
         Returns the model and the training appearance parameters ``c`` (n, n_params).
         """
@@ -88,10 +94,12 @@ class AppearanceModel:
         x = aligned_shapes.reshape(n, -1)
         shape_pca = fit_pca(x, variance_kept=variance_kept, max_components=max_modes)
         texture_pca = fit_pca(textures, variance_kept=variance_kept, max_components=max_modes,
-                              dtype=np.float32)
+                              dtype=np.float32, overwrite=overwrite)
         r = float(np.sqrt(texture_pca.variances.sum() / max(shape_pca.variances.sum(), 1e-12)))
         bs = shape_pca.project(x)
-        bg = texture_pca.project(textures).astype(np.float64)
+        # With ``overwrite`` the textures were centred in place: project them without the mean.
+        bg = (textures @ texture_pca.components.astype(np.float32) if overwrite
+              else texture_pca.project(textures)).astype(np.float64)
         b = np.concatenate([r * bs, bg], axis=1)
         combined = fit_pca(b, variance_kept=variance_kept, max_components=max_modes)
         model = cls(shape_pca, texture_pca, r, combined, frame)

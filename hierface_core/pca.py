@@ -87,7 +87,7 @@ class PCAModel:
 
 
 def fit_pca(data: np.ndarray, *, variance_kept: float = 0.98, max_components: int | None = None,
-            min_components: int = 1, dtype=np.float64) -> PCAModel:
+            min_components: int = 1, dtype=np.float64, overwrite: bool = False) -> PCAModel:
     """Fit a PCA keeping the fewest modes that explain ``variance_kept`` of the variance.
 
     Parameters
@@ -99,6 +99,7 @@ def fit_pca(data: np.ndarray, *, variance_kept: float = 0.98, max_components: in
 
     Uses the Gram matrix when ``n_features > n_samples`` (texture PCA of ~30k pixels
     from a few hundred frames), so memory stays ``O(n_samples * n_features)``.
+    ``overwrite=True`` centres ``data`` in place when it already has ``dtype``.
     """
     data = np.asarray(data)
     if data.ndim != 2 or data.shape[0] < 2:
@@ -107,34 +108,34 @@ def fit_pca(data: np.ndarray, *, variance_kept: float = 0.98, max_components: in
         raise ValueError("variance_kept must be in (0, 1]")
     n, f = data.shape
     mean = data.mean(axis=0, dtype=np.float64)
-    centred = (data - mean.astype(data.dtype)).astype(dtype, copy=False)
+    if overwrite and data.dtype == dtype:
+        centred = data
+        centred -= mean.astype(dtype)
+    else:
+        centred = (data - mean.astype(data.dtype)).astype(dtype, copy=False)
     if f > n:
         gram = centred @ centred.T
         evals, evecs = np.linalg.eigh(gram.astype(np.float64))
-        order = np.argsort(evals)[::-1]
-        evals = np.maximum(evals[order], 0.0)
-        evecs = evecs[:, order]
-        keep_nz = evals > evals[0] * 1e-12 if evals[0] > 0 else np.zeros_like(evals, bool)
-        evals, evecs = evals[keep_nz], evecs[:, keep_nz]
-        comps = (centred.T @ evecs.astype(dtype)) / np.sqrt(evals).astype(dtype)
-        comps = comps.astype(np.float64)
     else:
-        cov = centred.T.astype(np.float64) @ centred.astype(np.float64)
-        evals, evecs = np.linalg.eigh(cov)
-        order = np.argsort(evals)[::-1]
-        evals = np.maximum(evals[order], 0.0)
-        comps = evecs[:, order]
+        evals, evecs = np.linalg.eigh(centred.T.astype(np.float64) @ centred.astype(np.float64))
+    order = np.argsort(evals)[::-1]
+    evals = np.maximum(evals[order], 0.0)
+    evecs = evecs[:, order]
     variances = evals / (n - 1)
     total = float(variances.sum())
     if total <= 0:
         raise TrainingError("PCA data has no variance: every sample is the same")
     cum = np.cumsum(variances) / total
     k = int(np.searchsorted(cum, variance_kept - 1e-12) + 1)
-    upper = min(len(variances), n - 1)
+    upper = min(int((evals > evals[0] * 1e-12).sum()), n - 1)
     if max_components is not None:
         upper = min(upper, max_components)
     k = max(min(k, upper), min(min_components, upper))
-    comps = comps[:, :k]
+    if f > n:
+        # Only the kept modes are lifted to feature space: (n_features, k), in ``dtype``.
+        comps = (centred.T @ evecs[:, :k].astype(dtype)) / np.sqrt(evals[:k]).astype(dtype)
+    else:
+        comps = evecs[:, :k]
     # Deterministic sign: largest-magnitude entry of each component positive.
     signs = np.sign(comps[np.abs(comps).argmax(axis=0), np.arange(k)])
     signs[signs == 0] = 1

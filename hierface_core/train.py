@@ -237,9 +237,10 @@ def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[Hierf
     photometric = {}
     for j, (name, nd) in enumerate(nodes.items()):
         yield Progress("appearance", j, len(nodes), name)
-        g, scale, offset = normalise_textures(nd.textures)
+        g, scale, offset = normalise_textures(nd.textures, overwrite=True)
         nd.textures = None
-        model, c = AppearanceModel.fit(nd.aligned, g, nd.frame, variance_kept=config.variance_kept)
+        model, c = AppearanceModel.fit(nd.aligned, g, nd.frame, variance_kept=config.variance_kept,
+                                       overwrite=True)
         del g
         appearance[name], c_params[name], photometric[name] = model, c, (scale, offset)
     yield Progress("appearance", len(nodes), len(nodes))

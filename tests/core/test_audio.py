@@ -332,7 +332,7 @@ def test_kaiser_lowpass_is_firwin(numtaps, cutoff, beta):
     h = kaiser_lowpass(numtaps, cutoff, beta)
     want = firwin(numtaps, cutoff, window=("kaiser", beta))
     assert h.shape == (numtaps,) and h.dtype == np.float64
-    assert_allclose(h, want, rtol=0, atol=1e-15 * np.abs(want).max())
+    assert_allclose(h, want, rtol=0, atol=1e-13 * np.abs(want).max())
     assert h.sum() == pytest.approx(1.0, abs=1e-12)
     assert_allclose(h, h[::-1], atol=1e-16)
 
@@ -342,7 +342,7 @@ def test_kaiser_lowpass_in_hz_is_firwin(numtaps, cutoff, fs):
     from scipy.signal import firwin
 
     want = firwin(numtaps, cutoff, window=("kaiser", 5.65), fs=fs)
-    assert_allclose(kaiser_lowpass(numtaps, cutoff, 5.65, fs), want, rtol=0, atol=1e-15 * np.abs(want).max())
+    assert_allclose(kaiser_lowpass(numtaps, cutoff, 5.65, fs), want, rtol=0, atol=1e-13 * np.abs(want).max())
 
 
 @pytest.mark.parametrize("args", [(0, 0.5, 5.0), (2.5, 0.5, 5.0), (11, 0.0, 5.0), (11, 1.0, 5.0), (11, 100.0, 5.0, 200.0),

@@ -198,6 +198,20 @@ def test_analysis_fir_passes_the_band_and_stops_aliases():
         assert 20 * np.log10(gain[w >= stop].max()) < -57  # designed for 60 dB (Kaiser estimate)
 
 
+@pytest.mark.parametrize("rate", [8000, 11025, 22050, 32000, 44100, 48000, 96000])
+def test_analysis_fir_is_kaiserord_and_firwin(rate):
+    """The numpy design gives scipy.signal's taps (scipy stays the reference, in tests only)."""
+    up, down = S.resample_ratio(rate, 16000)
+    fs_up = rate * up
+    low = min(rate, rate * up / down)
+    f_stop = max(low - 3800, 0.5 * (low + 3800))
+    numtaps, beta = signal.kaiserord(60.0, (f_stop - 3800) / (0.5 * fs_up))
+    want = signal.firwin(numtaps | 1, 0.5 * (3800 + f_stop), window=("kaiser", beta), fs=fs_up)
+    h = S.analysis_fir(rate)
+    assert h.shape == want.shape and h.dtype == np.float32 and not h.flags.writeable
+    assert_allclose(h, want.astype(np.float32), rtol=0, atol=1e-9)
+
+
 # ----------------------------------------------------------------------------- independent reference
 
 
