@@ -18,7 +18,6 @@ from threadpoolctl import threadpool_limits
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hierface_core.clusters import ClusterConfig  # noqa: E402
 from hierface_core.evaluate import evaluate_folds  # noqa: E402
 from hierface_core.train import TrainConfig  # noqa: E402
 

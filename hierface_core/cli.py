@@ -171,7 +171,7 @@ def cmd_info(args) -> int:
     cfg = info.get("config", {})
     print(f"  parameters    variance kept {cfg.get('variance_kept')}, seed {cfg.get('seed')}, "
           f"clusters {json.dumps(cfg.get('clusters'))}")
-    print(f"  packages      " + ", ".join(f"{k} {v}" for k, v in info.get("packages", {}).items()))
+    print("  packages      " + ", ".join(f"{k} {v}" for k, v in info.get("packages", {}).items()))
     for w in info.get("warnings", []):
         print(f"  warning       {w}")
     print(f"  size on disk  {size / 1e6:.1f} MB")

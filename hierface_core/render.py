@@ -244,7 +244,7 @@ class FrameRenderer:
 
     def render(self, params: dict) -> RenderedFrames:
         """Render a batch: ``params`` maps node name to ``(T, n_c)``."""
-        model, root = self.model, self.root
+        root = self.root
         shapes, grey, source, _ = self.merged(params)
         T = len(shapes)
         ow, oh = self.output_size
@@ -271,9 +271,14 @@ class FrameRenderer:
         x0, y0 = warped.origin
         f = self.feather
         k = int(2 * round(f) + 1)
-        alpha = warped.mask.astype(np.float32)
-        alpha = cv2.erode(alpha, np.ones((3, 3), np.uint8), iterations=max(1, int(round(f / 2))))
-        alpha = cv2.GaussianBlur(alpha, (k, k), f / 2)
+        # Zero padding: the mesh touches its own bounding box, and OpenCV's default borders
+        # would keep the edge rows opaque (a hard line along the top of the forehead).
+        pad = k + 2
+        alpha = np.pad(warped.mask.astype(np.float32), pad)
+        # Erode by the blur's radius so the blend band lies wholly inside the mesh (outside it
+        # the patch holds nothing).
+        alpha = cv2.erode(alpha, np.ones((3, 3), np.uint8), iterations=k // 2 + 1)
+        alpha = cv2.GaussianBlur(alpha, (k, k), f / 2)[pad:pad + h, pad:pad + w]
         region = frame[y0:y0 + h, x0:x0 + w]
         a = alpha[..., None]
         region[:] = (region * (1 - a) + warped.patch * a + 0.5).astype(np.uint8)
