@@ -9,6 +9,7 @@ Targets: >= 50 frames/s at 512 (twice real time), >= 150 at 256.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -44,6 +45,21 @@ def main() -> None:
                                check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 times[size].append(time.perf_counter() - t)
         n = 750
+        # Memory against audio length: the same command on 30 s and on 300 s of audio.
+        import numpy as np
+        import soundfile as sf
+
+        from hierface_core.audio import load_audio
+
+        a = load_audio(audio)
+        long_wav = tmp / "long.wav"
+        sf.write(str(long_wav), np.tile(a.samples, 10), a.rate)
+        peaks = {}
+        for secs, src in ((30, audio), (300, long_wav)):
+            proc = subprocess.Popen([exe, "synth", str(model), str(src), "-o", str(tmp / "mem.mp4"), "--size", "256"],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            _, _, ru = os.wait4(proc.pid, 0)
+            peaks[secs] = ru.ru_maxrss / 1024
     print(f"hierface synth, {n} frames (30 s of audio), whole command, {args.runs} runs per size, alternating")
     targets = {512: 50, 256: 150}
     for size, ts in times.items():
@@ -52,6 +68,8 @@ def main() -> None:
         print(f"  {size}x{size}: median {med:5.2f} s = {fps:6.1f} frames/s = {fps / 25:.1f}x real time; "
               f"target {targets[size]} -> {fps / targets[size]:.2f} of it")
     print(f"  ratio 256/512 speed: {statistics.median(times[512]) / statistics.median(times[256]):.2f}")
+    print(f"  peak memory at 256x256: {peaks[30]:.0f} MB for 30 s of audio, {peaks[300]:.0f} MB for 300 s "
+          f"(ratio {peaks[300] / peaks[30]:.2f}; bounded memory means close to 1)")
 
 
 if __name__ == "__main__":

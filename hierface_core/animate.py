@@ -16,14 +16,14 @@ from typing import Iterator
 
 import numpy as np
 
-from .audio import Audio, load_audio
+from .audio import Audio
 from .errors import AudioError, ModelFileError
 from .landmarks import LandmarkSequence, write_landmarks_json
 from .model import HierfaceModel
 from .progress import Progress, Work
 from .render import FrameRenderer
 from .store import atomic_write_text
-from .synthesis import SynthesisResult, speech_features, synthesize
+from .synthesis import SynthesisResult, synthesize
 from .video import VideoWriter, iter_frames
 
 BATCH = 25
@@ -84,8 +84,34 @@ def closed_mouth_params(model: HierfaceModel) -> dict:
 def synthesize_audio(model: HierfaceModel, audio: Audio, options: SynthOptions = SynthOptions()
                      ) -> SynthesisResult:
     """Node parameters of every output frame of ``audio`` (silence gives a still, closed face)."""
-    feats = speech_features(model, audio)
     rms = float(np.sqrt(np.mean(np.square(audio.samples, dtype=np.float64))))
+    return synthesize_features(model, model.mfcc.features(audio), rms, options)
+
+
+def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float]:
+    """MFCCs ``(T, n_mfcc)`` and RMS of a file's audio, decoded block by block (bounded memory)."""
+    from .audio import AudioStream
+
+    feats, sq = [], 0.0
+    with AudioStream(path) as stream:
+        mfcc = model.mfcc.stream(stream.rate)
+        for block in stream.blocks():
+            sq += float(np.dot(block, block))
+            feats.append(mfcc.push(block))
+        stream.check_length()
+        feats.append(mfcc.flush())
+        n = stream.n_samples
+    return np.concatenate(feats), float(np.sqrt(sq / n))
+
+
+def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
+                        options: SynthOptions = SynthOptions()) -> SynthesisResult:
+    """Node parameters from raw MFCCs ``(T, n_mfcc)`` (normalised as the model was trained)."""
+    if model.speaker_normalisation == "cmvn":
+        from .speech import cmvn
+
+        feats = cmvn(feats)
+    feats = np.asarray(feats, dtype=np.float64)
     if rms < SILENCE_RMS:
         warnings.warn("the input audio is silent: the video shows a still face with the mouth closed",
                       SilenceWarning, stacklevel=2)
@@ -110,12 +136,21 @@ def _loop_background(model: HierfaceModel) -> Iterator[tuple[np.ndarray, np.ndar
             yield frames[i], poses[i]
 
 
-def render_video(model: HierfaceModel, audio: Audio, out: Path, *, options: SynthOptions = SynthOptions(),
+def render_video(model: HierfaceModel, audio: Audio | Path, out: Path, *, options: SynthOptions = SynthOptions(),
                  landmarks_out: Path | None = None, params_out: Path | None = None,
                  source_name: str | None = None) -> Work[dict]:
-    """Synthesize, render and write ``out`` (and the optional side files); yields progress."""
+    """Synthesize, render and write ``out`` (and the optional side files); yields progress.
+
+    ``audio`` is decoded samples, or a file path: then the audio is decoded block by block
+    and ffmpeg muxes it straight from the file, so memory does not grow with its length
+    (beyond a few hundred bytes of parameters per frame).
+    """
     yield Progress("synthesis", 0, 1)
-    result = synthesize_audio(model, audio, options)
+    if isinstance(audio, Audio):
+        result = synthesize_audio(model, audio, options)
+    else:
+        feats, rms = stream_features(model, Path(audio))
+        result = synthesize_features(model, feats, rms, options)
     T = result.n_frames
     start, end = options.frames if options.frames else (0, T)
     start, end = max(0, start), min(T, end)
@@ -126,18 +161,20 @@ def render_video(model: HierfaceModel, audio: Audio, out: Path, *, options: Synt
     bg = _loop_background(model) if options.background == "loop" else None
     renderer = FrameRenderer(model, output_size=size, background_frames=bg)
     fps = model.fps
-    a0, a1 = int(round(start / fps * audio.rate)), int(round(end / fps * audio.rate))
-    shapes = np.empty((end - start, 82, 2))
-    sources = np.empty(end - start, dtype=np.int64)
-    with VideoWriter(out, fps=fps, size=size, audio=(audio.samples[a0:a1], audio.rate),
-                     crf=options.crf, preset=options.preset) as writer:
+    if isinstance(audio, Audio):
+        a0, a1 = int(round(start / fps * audio.rate)), int(round(end / fps * audio.rate))
+        sound = {"audio": (audio.samples[a0:a1], audio.rate)}
+    else:
+        sound = {"audio_file": (Path(audio), start / fps, (end - start) / fps)}
+    shapes = np.empty((end - start, 82, 2)) if landmarks_out is not None else None
+    with VideoWriter(out, fps=fps, size=size, crf=options.crf, preset=options.preset, **sound) as writer:
         for b0 in range(start, end, BATCH):
             b1 = min(end, b0 + BATCH)
             batch = renderer.render({k: v[b0:b1] for k, v in result.params.items()})
             for frame in batch.frames:
                 writer.write(frame)
-            shapes[b0 - start:b1 - start] = batch.shapes
-            sources[b0 - start:b1 - start] = batch.colour_source
+            if shapes is not None:
+                shapes[b0 - start:b1 - start] = batch.shapes
             yield Progress("render", b1 - start, end - start)
     if landmarks_out is not None:
         seq = LandmarkSequence(shapes, ("automatic",) * len(shapes), image_size=size, fps=fps,
@@ -166,6 +203,3 @@ def params_csv(model: HierfaceModel, result: SynthesisResult, start: int, end: i
     return buf.getvalue()
 
 
-def load_input_audio(path: Path) -> Audio:
-    """The audio of an audio file, or of a video's audio track (its frames are never read)."""
-    return load_audio(path)

@@ -475,3 +475,131 @@ def write_wav(path: str | os.PathLike, audio: Audio) -> None:
     samples = np.clip(np.asarray(audio.samples, dtype=np.float32), -1.0, 1.0)
     with atomic_path(path, suffix=".wav") as tmp:
         sf.write(str(tmp), samples, int(audio.rate), subtype="PCM_16", format="WAV")
+
+
+# ----------------------------------------------------------------------------- streaming
+
+
+class AudioStream:
+    """Blocks of mono float32 samples of a sound or video file, decoded as they are read.
+
+    Use as a context manager (it may hold an ffmpeg process)::
+
+        with AudioStream(path) as stream:
+            for block in stream.blocks():      # (n,) float32 in [-1, 1] at stream.rate
+                ...
+
+    Memory is one block, whatever the length of the file. The same inputs as
+    :func:`load_audio` are accepted and the same errors raised (a file that holds less
+    than one 40 ms frame is reported when the stream ends: see :meth:`check_length`).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, block_frames: int = 1 << 16):
+        self.path = Path(path)
+        self.block_frames = int(block_frames)
+        self.rate = 0
+        self.n_samples = 0
+        self._proc = None
+        self._sf = None
+        self._channels = 1
+
+    def __enter__(self) -> "AudioStream":
+        path = self.path
+        if not path.exists():
+            raise AudioError(f"audio file not found: {path}. Check the path and name")
+        if path.is_dir():
+            raise AudioError(f"{path} is a folder; give an audio or video file")
+        if path.suffix.lower() in SOUNDFILE_SUFFIXES:
+            import soundfile as sf
+
+            try:
+                self._sf = sf.SoundFile(str(path))
+            except (sf.LibsndfileError, RuntimeError, TypeError, ValueError):
+                self._sf = None
+        if self._sf is not None:
+            self.rate, self._channels = int(self._sf.samplerate), int(self._sf.channels)
+        else:
+            self._open_ffmpeg()
+        _check_rate(path, self.rate)
+        return self
+
+    def _open_ffmpeg(self) -> None:
+        import struct
+
+        cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-v", "error", "-i", _ffmpeg_url(self.path),
+               "-map", "0:a:0", "-vn", "-sn", "-dn", "-f", "wav", "-acodec", "pcm_f32le", "pipe:1"]
+        try:
+            self._proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                          stderr=subprocess.PIPE)
+        except OSError as exc:
+            raise AudioError(f"could not run ffmpeg to read {self.path} ({exc})") from None
+        out = self._proc.stdout
+        head = out.read(12)
+        if len(head) < 12 or head[:4] != b"RIFF" or head[8:12] != b"WAVE":
+            self._fail()
+        while True:
+            chunk = out.read(8)
+            if len(chunk) < 8:
+                self._fail()
+            cid, size = chunk[:4], struct.unpack("<I", chunk[4:])[0]
+            if cid == b"data":
+                break
+            body = out.read(size + (size & 1))
+            if cid == b"fmt ":
+                self._channels = struct.unpack("<H", body[2:4])[0]
+                self.rate = struct.unpack("<I", body[4:8])[0]
+
+    def _fail(self):
+        self._proc.wait()
+        err = self._proc.stderr.read().decode("utf-8", "replace")
+        self.close()
+        if "matches no streams" in err:
+            raise AudioError(f"{self.path} has no audio track; give a recording or video with sound")
+        raise AudioError(f"cannot decode the audio of {self.path}: {_last_line(err) or 'no audio data'}")
+
+    def blocks(self):
+        """Mono float32 blocks, in order (clipped to [-1, 1], NaN set to 0)."""
+        if self._sf is not None:
+            for data in self._sf.blocks(self.block_frames, dtype="float32", always_2d=True):
+                yield self._mono(data)
+            return
+        width = 4 * self._channels
+        while True:
+            raw = self._proc.stdout.read(self.block_frames * width)
+            if not raw:
+                break
+            raw = raw[: len(raw) - len(raw) % width]
+            data = np.frombuffer(raw, dtype="<f4").reshape(-1, self._channels)
+            yield self._mono(data)
+        if self._proc.wait() != 0 and self.n_samples == 0:
+            self._fail()
+
+    def _mono(self, data: np.ndarray) -> np.ndarray:
+        mono = data[:, 0] if data.shape[1] == 1 else data.mean(axis=1, dtype=np.float32)
+        mono = np.nan_to_num(np.asarray(mono, dtype=np.float32), nan=0.0, posinf=1.0, neginf=-1.0)
+        np.clip(mono, -1.0, 1.0, out=mono)
+        self.n_samples += mono.size
+        return mono
+
+    def check_length(self) -> None:
+        """Raise :class:`AudioError` if the stream held less than one 40 ms frame."""
+        if self.n_samples == 0:
+            raise AudioError(f"{self.path} holds no audio samples; give a recording with sound in it")
+        if self.n_samples < math.ceil(MIN_DURATION_S * self.rate - 1e-9):
+            raise AudioError(f"{self.path} is only {1000 * self.n_samples / self.rate:.1f} ms long; at least one "
+                             f"{1000 * MIN_DURATION_S:.0f} ms frame of audio is needed")
+
+    def close(self) -> None:
+        if self._sf is not None:
+            self._sf.close()
+            self._sf = None
+        if self._proc is not None:
+            if self._proc.poll() is None:
+                self._proc.kill()
+            self._proc.wait()
+            for f in (self._proc.stdout, self._proc.stderr):
+                f.close()
+            self._proc = None
+
+    def __exit__(self, *exc) -> None:
+        self.close()

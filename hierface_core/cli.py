@@ -102,7 +102,7 @@ def _write_background_video(model, video: Path, out: Path, n_max: int) -> Path |
 # -- synth ---------------------------------------------------------------------------------
 
 def cmd_synth(args) -> int:
-    from .animate import SilenceWarning, SynthOptions, load_input_audio, render_video
+    from .animate import SilenceWarning, SynthOptions, render_video
     from .model import HierfaceModel
     from .progress import run
 
@@ -110,7 +110,7 @@ def cmd_synth(args) -> int:
     if args.background == "loop" and model.background_video is None:
         raise InputFileError("this model holds no background video; use --background still "
                              "(or retrain with --background-frames N)")
-    audio = load_input_audio(Path(args.input))
+    audio = Path(args.input)  # decoded block by block: memory does not grow with its length
     options = SynthOptions(size=args.size, frames=args.frames, background=args.background,
                            smoothing=args.smoothing, projection=args.projection, choice=args.choice,
                            preset=args.preset, crf=args.crf)

@@ -393,6 +393,9 @@ class VideoWriter:
         ``(samples, rate)`` (or an object with ``.samples`` and ``.rate``): float32
         samples in [-1, 1], shape ``(n,)`` or ``(n, channels)``; muxed as AAC. Never cut to the video's length: the caller
         writes one frame per ``1/fps`` seconds of audio.
+    audio_file : (path, start_s, duration_s) or None
+        Instead of samples: mux that stretch of the first audio stream of a file
+        (mixed to mono, AAC), read by ffmpeg itself, so long audio never sits in memory.
     crf : int
         libx264 constant rate factor (lower is better quality, bigger files).
     preset : str
@@ -409,6 +412,7 @@ class VideoWriter:
 
     def __init__(self, path: str | os.PathLike, *, fps: float = 25.0,
                  size: tuple[int, int] = (256, 256), audio: tuple[np.ndarray, int] | None = None,
+                 audio_file: tuple[str | os.PathLike, float, float] | None = None,
                  crf: int = 20, preset: str = "veryfast", audio_bitrate: str = "128k") -> None:
         self.path = Path(path)
         self.fps = float(fps)
@@ -418,7 +422,10 @@ class VideoWriter:
         if w <= 0 or h <= 0:
             raise VideoError(f"frame size must be positive, got {size}")
         self.size = (w, h)
+        if audio is not None and audio_file is not None:
+            raise ValueError("give audio samples or an audio file, not both")
         self.audio = audio
+        self.audio_file = audio_file
         self.crf = int(crf)
         self.preset = str(preset)
         self.audio_bitrate = audio_bitrate
@@ -449,6 +456,11 @@ class VideoWriter:
                 _write_wav16(wav_path, samples, rate)
                 cmd += ["-i", str(wav_path), "-map", "0:v:0", "-map", "1:a:0",
                         "-c:a", "aac", "-b:a", self.audio_bitrate]
+            elif self.audio_file is not None:
+                src, start, duration = self.audio_file
+                cmd += ["-ss", f"{float(start):.6f}", "-t", f"{float(duration):.6f}",
+                        "-i", "file:" + os.fspath(Path(src).absolute()), "-map", "0:v:0", "-map", "1:a:0",
+                        "-ac", "1", "-c:a", "aac", "-b:a", self.audio_bitrate]
             w, h = self.size
             if w % 2 or h % 2:
                 cmd += ["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2:0:0,fillborders=right=%d:bottom=%d:mode=smear"

@@ -116,6 +116,15 @@ def test_video_without_audio_track(sample_speaker, tmp_path, capsys):
     assert not (tmp_path / "m").exists()
 
 
+def test_synth_from_a_video_without_audio_track(trained_sample, sample_speaker, tmp_path, capsys):
+    silent = tmp_path / "noaudio.mp4"
+    subprocess.run([ffmpeg_exe(), "-loglevel", "error", "-i", str(sample_speaker.video_path), "-an", "-c:v", "copy",
+                    str(silent)], check=True)
+    code, _, err = _run(capsys, "synth", trained_sample, silent, "-o", tmp_path / "o.mp4")
+    assert code == 2 and "no audio track" in err
+    assert _names(tmp_path, "o.mp4") == []
+
+
 def _edited_landmarks(src, dst, edit):
     doc = json.loads(open(src).read())
     edit(doc)
