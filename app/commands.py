@@ -30,7 +30,7 @@ class EditFramesCommand(QUndoCommand):
         first ``redo`` (Qt calls it on push) does nothing.
     """
 
-    def __init__(self, session: "Session", before: dict[int, "FrameData"], after: dict[int, "FrameData"],
+    def __init__(self, session: Session, before: dict[int, FrameData], after: dict[int, FrameData],
                  text: str, *, already_applied: bool = False):
         super().__init__(text)
         self._session = session
@@ -42,7 +42,7 @@ class EditFramesCommand(QUndoCommand):
     def frames(self) -> list[int]:
         return sorted(self._after)
 
-    def _go(self, data: dict[int, "FrameData"]) -> None:
+    def _go(self, data: dict[int, FrameData]) -> None:
         self._session.apply_frames(data)
         if len(data) == 1:
             self._session.set_current_frame(next(iter(data)))

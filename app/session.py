@@ -38,7 +38,7 @@ class FrameData:
     state: str
     fixed: np.ndarray
 
-    def same_as(self, other: "FrameData") -> bool:
+    def same_as(self, other: FrameData) -> bool:
         if self.state != other.state or not np.array_equal(self.fixed, other.fixed):
             return False
         if self.points is None or other.points is None:
@@ -78,13 +78,19 @@ class Session(QObject):
     def __init__(self, parent: QObject | None = None):
         super().__init__(parent)
         self.undo_stack = QUndoStack(self)
-        self.undo_stack.cleanChanged.connect(lambda _clean: self.modified_changed.emit(self.modified))
+        self.undo_stack.cleanChanged.connect(self._clean_changed)
         self._project: Project | None = None
         self._path: Path | None = None
         self._frame = 0
         self._selection = np.zeros(N_POINTS, bool)
         self._dirty = False
         self._busy = False
+
+    def _clean_changed(self, _clean: bool) -> None:
+        try:
+            self.modified_changed.emit(self.modified)
+        except RuntimeError:   # the stack is being destroyed with the window
+            pass
 
     # ------------------------------------------------------------------ state
     @property
@@ -251,7 +257,8 @@ class Session(QObject):
             return False
         old = self.frame_data(frame)
         if old.points is None:
-            self.status_message.emit(f"frame {frame} has no landmarks to {('confirm' if state == 'confirmed' else 'mark')}")
+            verb = "confirm" if state == "confirmed" else "mark for review"
+            self.status_message.emit(f"frame {frame} has no landmarks to {verb}")
             return False
         text = "Confirm frame" if state == "confirmed" else "Mark frame for review"
         return self.push_frames({frame: FrameData(old.points, state, old.fixed)}, f"{text} {frame}")

@@ -10,10 +10,12 @@ to stop, which it does between two yields (the generator is closed, so its
 
 from __future__ import annotations
 
+import os
 import threading
 import traceback
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
-from typing import Any, Callable, Generator
+from typing import Any
 
 from PySide6.QtCore import QObject, QRunnable, QThreadPool, Signal
 
@@ -54,8 +56,26 @@ class WorkerSignals(QObject):
     done = Signal()
 
 
+#: Niceness added to pool threads (Linux): under CPU contention the GUI thread goes first.
+BACKGROUND_NICENESS = 5
+_BASE_NICENESS = os.getpriority(os.PRIO_PROCESS, 0) if hasattr(os, "getpriority") else 0
+
+
+def lower_thread_priority(increment: int = BACKGROUND_NICENESS) -> None:
+    """Make the calling thread nicer (Linux threads have their own niceness; elsewhere a no-op)."""
+    if increment <= 0 or not hasattr(os, "setpriority") or not hasattr(threading, "get_native_id"):
+        return
+    tid = threading.get_native_id()
+    try:
+        target = min(19, _BASE_NICENESS + increment)
+        if os.getpriority(os.PRIO_PROCESS, tid) < target:
+            os.setpriority(os.PRIO_PROCESS, tid, target)
+    except OSError:
+        pass
+
+
 class Worker(QRunnable):
-    """Run ``make_work()``'s generator on a pool thread."""
+    """Run ``make_work()``'s generator on a pool thread (at a lower priority than the GUI)."""
 
     def __init__(self, make_work: Callable[[], Generator], name: str = "job"):
         super().__init__()
@@ -78,9 +98,10 @@ class Worker(QRunnable):
         """Block until the job has ended (True) or ``timeout`` seconds passed (False)."""
         return self._done.wait(timeout)
 
-    def run(self) -> None:  # noqa: D401 - Qt's name
+    def run(self) -> None:
         s = self.signals
         work = None
+        lower_thread_priority()
         try:
             work = self._make_work()
             while True:
@@ -97,7 +118,7 @@ class Worker(QRunnable):
             s.finished.emit(stop.value)
         except Cancelled:
             s.cancelled.emit()
-        except Exception as exc:  # reported to the GUI, never lost on the pool thread
+        except Exception as exc:  # noqa: BLE001 - reported to the GUI, never lost on the pool thread
             exc.traceback_text = traceback.format_exc()
             s.error.emit(exc)
         finally:

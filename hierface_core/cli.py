@@ -4,6 +4,7 @@
     hierface synth MODEL INPUT -o OUT.mp4 [--landmarks-out L.json] [--params-out P.csv] [--size 256]
                    [--frames START:END] [--background still|loop]
     hierface info MODEL
+    hierface annotate VIDEO --seed SEED.json -o OUT.json [--rounds R]
     hierface demo [-o DIR]
 
 Errors a user can cause print one message (no traceback) and exit non-zero; Ctrl-C
@@ -178,6 +179,42 @@ def cmd_info(args) -> int:
     return 0
 
 
+# -- annotate ------------------------------------------------------------------------------
+
+def cmd_annotate(args) -> int:
+    from .annotate import AnnotateConfig, bootstrap
+    from .landmarks import read_landmarks_json, write_landmarks_json
+    from .progress import run
+
+    video = Path(args.video)
+    if not video.exists():
+        raise InputFileError(f"video not found: {video}")
+    seed = read_landmarks_json(args.seed)
+    config = AnnotateConfig(profile_search="on" if args.profile_search else "auto")
+    progress = _progress()
+    t = time.perf_counter()
+    with _thread_limits():
+        out = run(bootstrap(video, seed, rounds=args.rounds, config=config), progress)
+    progress.close()
+    dt = time.perf_counter() - t
+    write_landmarks_json(args.output, out)
+    n_auto = sum(1 for s in out.states if s == "automatic")
+    n_conf = sum(1 for s in out.states if s == "confirmed")
+    per = f" ({1e3 * dt / n_auto:.0f} ms per frame)" if n_auto else ""
+    print(f"labelled {n_auto} frames from {n_conf} confirmed in {dt:.1f} s{per}: {args.output}")
+    return 0
+
+
+def _rounds(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of rounds, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError("--rounds must be at least 1")
+    return value
+
+
 # -- demo ----------------------------------------------------------------------------------
 
 def cmd_demo(args) -> int:
@@ -236,6 +273,20 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("model")
     i.add_argument("--json", action="store_true", help="print the full record as JSON")
     i.set_defaults(func=cmd_info)
+
+    a = sub.add_parser("annotate", help="label every frame of a video from a few confirmed frames "
+                       "(bootstrapped ASM/AAM)")
+    a.add_argument("video", help="the video (or a folder of images) to label")
+    a.add_argument("--seed", required=True, help="landmark JSON with some confirmed frames (other frames "
+                   "\"points\": null)")
+    a.add_argument("-o", "--output", required=True, help="landmark JSON to write, every frame labelled")
+    a.add_argument("--rounds", type=_rounds, default=2,
+                   help="labelling passes: the first from the confirmed frames, each further one from models "
+                   "rebuilt with the best automatic frames (default 2)")
+    a.add_argument("--profile-search", action="store_true",
+                   help="run the ASM profile search before every appearance fit, also when tracking "
+                   "(slower; by default only fits without a neighbouring frame use it)")
+    a.set_defaults(func=cmd_annotate)
 
     d = sub.add_parser("demo", help="train and animate the embedded synthetic sample speaker")
     d.add_argument("-o", "--output", default="demo-output", help="folder for the demo's files (default demo-output)")

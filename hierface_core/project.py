@@ -32,19 +32,28 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import time
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from . import __version__
 from .errors import InputFileError, LandmarkError, ModelFileError
 from .hierarchy import DEFAULT_HIERARCHY, Hierarchy
-from .landmarks import (N_POINTS, STATES, LandmarkSequence, read_landmarks_json, read_pts,
-                        write_landmarks_json)
+from .landmarks import (
+    N_POINTS,
+    STATES,
+    LandmarkSequence,
+    read_landmarks_json,
+    read_pts,
+    read_pts_folder,
+    write_landmarks_json,
+    write_pts,
+)
 from .store import atomic_path, atomic_write_text
 from .video import probe_video
 
@@ -56,12 +65,14 @@ __all__ = [
     "PROJECT_SUFFIX",
     "Project",
     "ProjectFileError",
+    "ProjectVideoMissing",
     "ViewState",
     "find_recovery",
     "ibug68_to_82",
     "landmarks_path_for",
     "load_project",
     "new_project",
+    "read_pts_per_frame",
     "read_recovery",
     "read_shape_pts",
     "recovery_paths",
@@ -69,6 +80,7 @@ __all__ = [
     "save_project",
     "train_config",
     "training_input",
+    "write_pts_per_frame",
     "write_recovery",
 ]
 
@@ -85,6 +97,14 @@ _STATE_CODES = {s: i for i, s in enumerate(STATES)}
 
 class ProjectFileError(ModelFileError):
     """A project file is missing, corrupt, of a newer format version, or does not fit its video."""
+
+
+class ProjectVideoMissing(InputFileError):
+    """The video a project names is not where the project says (``video`` attribute: that path)."""
+
+    def __init__(self, message: str, video: Path):
+        super().__init__(message)
+        self.video = video
 
 
 @dataclass(frozen=True)
@@ -107,7 +127,7 @@ class ViewState:
                 "rect": None if self.rect is None else [round(float(v), 3) for v in self.rect]}
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "ViewState":
+    def from_dict(cls, d: dict | None) -> ViewState:
         d = d or {}
         rect = d.get("rect")
         if rect is not None:
@@ -171,7 +191,7 @@ class Project:
             return None
         return self.landmarks.points[index]
 
-    def with_frames(self, changes: dict[int, tuple[np.ndarray | None, str, np.ndarray | None]]) -> "Project":
+    def with_frames(self, changes: dict[int, tuple[np.ndarray | None, str, np.ndarray | None]]) -> Project:
         """A copy with several frames replaced.
 
         Parameters
@@ -203,7 +223,7 @@ class Project:
                                dict(seq.extra))
         return replace(self, landmarks=seq, fixed=fixed)
 
-    def with_landmarks(self, landmarks: LandmarkSequence, fixed: np.ndarray | None = None) -> "Project":
+    def with_landmarks(self, landmarks: LandmarkSequence, fixed: np.ndarray | None = None) -> Project:
         """A copy with every frame's landmarks replaced (checked against the video).
 
         Raises
@@ -218,10 +238,10 @@ class Project:
                                self.video.name, landmarks.provenance, dict(landmarks.extra))
         return replace(self, landmarks=seq, fixed=fixed)
 
-    def with_view(self, view: ViewState) -> "Project":
+    def with_view(self, view: ViewState) -> Project:
         return replace(self, view=view)
 
-    def with_settings(self, **settings) -> "Project":
+    def with_settings(self, **settings) -> Project:
         return replace(self, settings={**self.settings, **settings})
 
 
@@ -350,9 +370,9 @@ def _project_from(doc: dict, path: Path, landmarks: LandmarkSequence | None, fix
     except (KeyError, TypeError, ValueError) as exc:
         raise ProjectFileError(f"{path} is incomplete or damaged ({type(exc).__name__}: {exc})") from None
     if not video.exists():
-        raise InputFileError(
-            f"the project's video {video} is missing; put it back there (or open the project with the "
-            "video's new location) - the project file was not changed")
+        raise ProjectVideoMissing(
+            f"the project's video {video} is missing; put it back there, or open the project and choose the "
+            "video's new location (the project file was not changed)", video)
     info = probe_video(video)
     if info.n_frames != n_frames or tuple(info.size) != size:
         raise ProjectFileError(
@@ -427,9 +447,8 @@ def write_recovery(path: str | os.PathLike, project: Project, *, original: str |
     path = Path(os.path.abspath(path))
     arrays = path.with_suffix(".npz")
     codes = np.array([_STATE_CODES[s] for s in project.landmarks.states], dtype=np.int8)
-    with atomic_path(arrays) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, points=project.landmarks.points, states=codes, fixed=project.fixed)
+    with atomic_path(arrays) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, points=project.landmarks.points, states=codes, fixed=project.fixed)
     doc = _document(project, path, None)
     doc["recovery"] = {"arrays": arrays.name, "saved_at": time.time(),
                        "original": None if original is None else str(Path(os.path.abspath(original)))}
@@ -626,3 +645,67 @@ def read_shape_pts(path: str | os.PathLike) -> np.ndarray:
     raise LandmarkError(
         f"{path} has {len(pts)} points; hierface reads {N_POINTS}-point files and 68-point iBUG files "
         "(converted through the documented correspondence)")
+
+
+# --------------------------------------------------------------------------- .pts per frame
+
+_FRAME_NUMBER = re.compile(r"(\d+)$")
+
+
+def write_pts_per_frame(folder: str | os.PathLike, landmarks: LandmarkSequence, *, stem: str = "frame") -> int:
+    """Write one ``STEM_NNNNNN.pts`` file (82 points) per labelled frame into ``folder``.
+
+    The number in the name is the frame index, so frames without landmarks are simply
+    absent. Returns the number of files written.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    digits = max(6, len(str(landmarks.n_frames - 1)))
+    n = 0
+    for k in np.flatnonzero(landmarks.present):
+        write_pts(folder / f"{stem}_{int(k):0{digits}d}.pts", landmarks.points[k])
+        n += 1
+    return n
+
+
+def read_pts_per_frame(folder: str | os.PathLike, n_frames: int) -> LandmarkSequence:
+    """Read a folder of 82-point ``.pts`` files as the landmarks of a video of ``n_frames`` frames.
+
+    Files whose names end in a number (``anything_000012.pts``) go to that frame, the other
+    frames are empty; otherwise the files are taken one per frame in name order (as
+    :func:`hierface_core.landmarks.read_pts_folder` does). Frames read are ``"confirmed"``.
+
+    Raises
+    ------
+    LandmarkError
+        No files, another number of points, numbers beyond the video, or a file count that
+        does not match the video.
+    """
+    folder = Path(folder)
+    files = sorted(folder.glob("*.pts"))
+    if not files:
+        raise LandmarkError(f"no .pts files in {folder}")
+    numbers = [_FRAME_NUMBER.search(f.stem) for f in files]
+    if all(numbers):
+        idx = [int(m.group(1)) for m in numbers]
+        if len(set(idx)) == len(idx):
+            if max(idx) >= n_frames:
+                raise LandmarkError(
+                    f"{folder} has a .pts file for frame {max(idx)}, but the video has frames 0-{n_frames - 1}")
+            pts = np.full((n_frames, N_POINTS, 2), np.nan)
+            states = ["empty"] * n_frames
+            for k, f in zip(idx, files):
+                arr = read_pts(f)
+                if arr.shape != (N_POINTS, 2):
+                    raise LandmarkError(
+                        f"{f.name} has {len(arr)} points; the template has {N_POINTS} (for a 68-point iBUG "
+                        "file use Import Shape onto This Frame, which converts it)")
+                pts[k] = arr
+                states[k] = "confirmed"
+            return LandmarkSequence(pts, tuple(states), provenance=f".pts folder {folder.name}")
+    seq = read_pts_folder(folder)
+    if seq.n_frames != n_frames:
+        raise LandmarkError(
+            f"{folder} has {seq.n_frames} .pts files but the video has {n_frames} frames; name the files "
+            "with their frame numbers (NAME_000012.pts) to label only some frames")
+    return seq

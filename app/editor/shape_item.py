@@ -165,7 +165,7 @@ class ShapeItem(pg.GraphicsObject):
         return self._bounds
 
     def _device_matrix(self):
-        t = self.deviceTransform()
+        t = self.deviceTransform_()
         if t is None:
             return None
         return np.array([[t.m11(), t.m12()], [t.m21(), t.m22()]]), np.array([t.m31(), t.m32()])
@@ -278,14 +278,20 @@ class ShapeItem(pg.GraphicsObject):
         outline = QPen(QColor(20, 20, 20, 220), 1.0)
         for i in range(N_POINTS):
             x, y = dev[i]
-            colour = FIXED_COLOUR if self._fixed[i] else _COLOURS[_GROUP_OF[i]]
             rr = r + (1.2 if i == self._hover else 0.0)
             if self._selected[i]:
                 p.setPen(QPen(SELECT_COLOUR, 2.0))
                 rr += 0.8
             else:
                 p.setPen(outline)
-            p.setBrush(QBrush(colour))
+            if self._fixed[i]:
+                # fixed points: red (as in am_markup), and a diamond so they read apart from the lips
+                d = rr * 1.45
+                p.setBrush(QBrush(FIXED_COLOUR))
+                p.drawPolygon(QPolygonF([QPointF(x, y - d), QPointF(x + d, y), QPointF(x, y + d),
+                                         QPointF(x - d, y)]))
+                continue
+            p.setBrush(QBrush(_COLOURS[_GROUP_OF[i]]))
             p.drawEllipse(QPointF(x, y), rr, rr)
         if self.show_numbers:
             font = QFont()

@@ -29,12 +29,13 @@ from typing import Sequence
 
 import cv2
 import numpy as np
+from scipy import sparse
 
 from ..appearance import AppearanceModel, normalise_textures
 from ..errors import TrainingError
-from ..hierarchy import outline_indices, with_ring
+from ..hierarchy import outline_indices
 from ..landmarks import GROUPS
-from ..warp import ReferenceFrame, triangle_affines, triangulate
+from ..warp import ReferenceFrame, triangulate
 from .pdm import PointDistributionModel, SimilarityTransform
 
 __all__ = [
@@ -44,11 +45,13 @@ __all__ = [
     "ProfileModel",
     "ActiveShapeModel",
     "AppearanceFitter",
+    "ShapeProjector",
+    "default_mouth_points",
     "FIXED_WEIGHT",
 ]
 
 #: Weight of a point the user fixed, relative to 1 for a free point, in every shape projection.
-FIXED_WEIGHT = 1e4
+FIXED_WEIGHT = 10.0
 
 Pyramid = Sequence[np.ndarray]
 
@@ -123,12 +126,124 @@ def contour_normals(shape: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- shape projection
 
-def project_shape(pdm: PointDistributionModel, shape: np.ndarray, *, weights: np.ndarray | None = None,
-                  n_std: float = 3.0, b0: np.ndarray | None = None, n_iter: int = 4
+@dataclass(frozen=True, eq=False)
+class ShapeProjector:
+    """Fast "closest plausible shape" of a similarity-pose PDM, with optional point weights.
+
+    Cootes' alternation: the similarity that best maps the current model instance onto
+    the target brings the target into the model frame, where the shape parameters are
+    its projection on the modes (weighted least squares with weights), clamped to
+    +-``n_std`` s.d.; the clamped instance is finally posed by the similarity that best
+    maps it onto the target.
+
+    Attributes
+    ----------
+    pdm : PointDistributionModel
+    modes : ndarray, shape (2 * n_points, n_modes)
+        The PDM's modes of non-zero variance (orthonormal columns).
+    std : ndarray, shape (n_modes,)
+    """
+
+    pdm: PointDistributionModel
+    modes: np.ndarray
+    std: np.ndarray
+
+    @classmethod
+    def build(cls, pdm: PointDistributionModel) -> "ShapeProjector":
+        keep = pdm.pca.std > 0
+        return cls(pdm, np.ascontiguousarray(pdm.pca.components[:, keep]), pdm.pca.std[keep].copy())
+
+    @property
+    def n_modes(self) -> int:
+        return self.modes.shape[1]
+
+    def __call__(self, target: np.ndarray, *, weights: np.ndarray | None = None, n_std: float = 3.0,
+                 b0: np.ndarray | None = None, n_iter: int = 3) -> tuple[np.ndarray, np.ndarray]:
+        """``(points (n_points, 2), b (n_modes,))``: the plausible shape nearest ``target`` (n_points, 2).
+
+        ``b0`` (from a previous call) starts the alternation nearer its end.
+        """
+        target = np.asarray(target, dtype=np.float64)
+        mean = self.pdm.pca.mean
+        P = self.modes
+        lim = n_std * self.std
+        warm = b0 is not None and len(b0) == self.n_modes
+        b = np.asarray(b0, np.float64) if warm else np.zeros(self.n_modes)
+        if weights is not None:
+            return self._weighted(target, np.asarray(weights, dtype=np.float64), b, lim, max(n_iter, 3))
+        for _ in range(max(1, n_iter - 1) if warm else n_iter):
+            inst = (mean + P @ b).reshape(-1, 2)
+            lin, t = _similarity(inst, target, None)
+            # The target in the model frame: lin^-1 (target - t).
+            r = _similarity_solve(lin, t, target).ravel() - mean
+            b = P.T @ r
+            np.clip(b, -lim, lim, out=b)
+        inst = (mean + P @ b).reshape(-1, 2)
+        lin, t = _similarity(inst, target, None)
+        return inst @ lin.T + t, b
+
+    def _weighted(self, target: np.ndarray, weights: np.ndarray, b: np.ndarray, lim: np.ndarray, n_iter: int
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """The closest plausible shape: ``(points (n, 2), b)``, parameters clamped to +-``n_std`` s.d."""
-    b, pose = pdm.fit_shape(shape, n_std=n_std, weights=weights, b0=b0, n_iter=n_iter, tol=1e-6)
-    return pdm.instance(b, pose), b
+        """Weighted case: Gauss-Newton on pose and shape together (alternating them converges
+        slowly when a few points weigh much more than the rest)."""
+        mean, P = self.pdm.pca.mean, self.modes
+        n = len(target)
+        w = weights / weights.sum()
+        ww = np.repeat(w, 2)
+        modes = P.T.reshape(-1, n, 2)
+        inst = (mean + P @ b).reshape(-1, 2)
+        M, t = _similarity(inst, target, w)
+        rot90 = np.array([[0.0, -1.0], [1.0, 0.0]])
+        for _ in range(n_iter):
+            inst = (mean + P @ b).reshape(-1, 2)
+            y = inst @ M.T + t
+            c = w @ y
+            yc = y - c
+            J = np.concatenate([
+                np.stack([yc.ravel(), (yc @ rot90.T).ravel(), np.tile([1.0, 0.0], n), np.tile([0.0, 1.0], n)], 1),
+                (modes @ M.T).reshape(len(modes), -1).T], axis=1)
+            r = (target - y).ravel()
+            jw = J * ww[:, None]
+            h = J.T @ jw
+            h[np.diag_indices(len(h))] += 1e-9 * np.trace(h) / len(h)
+            delta = np.linalg.solve(h, jw.T @ r)
+            S = (1.0 + delta[0]) * np.eye(2) + delta[1] * rot90
+            M, t = S @ M, S @ (t - c) + c + delta[2:4]
+            b = np.clip(b + delta[4:], -lim, lim)
+        inst = (mean + P @ b).reshape(-1, 2)
+        M, t = _similarity(inst, target, w)
+        return inst @ M.T + t, b
+
+
+def _similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares similarity ``dst ~ src @ M.T + t``: ``(M (2, 2), t (2,))``; ``w`` sums to 1."""
+    if w is None:
+        ms, md = src.sum(0) / len(src), dst.sum(0) / len(dst)
+        a, b = src - ms, dst - md
+        ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
+        norm = float(ax @ ax + ay @ ay)
+        p = float(ax @ bx + ay @ by)
+        q = float(ax @ by - ay @ bx)
+    else:
+        ms, md = w @ src, w @ dst
+        a, b = src - ms, dst - md
+        ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
+        norm = float(w @ (ax * ax + ay * ay))
+        p = float(w @ (ax * bx + ay * by))
+        q = float(w @ (ax * by - ay * bx))
+    if norm <= 1e-300:
+        M = np.eye(2)
+    else:
+        M = np.array([[p, -q], [q, p]]) / norm
+    return M, md - M @ ms
+
+
+def _similarity_solve(M: np.ndarray, t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``x`` with ``x @ M.T + t = y`` for a similarity matrix ``M`` (2, 2)."""
+    p, q = M[0, 0], M[1, 0]
+    d = p * p + q * q
+    inv = np.array([[p, q], [-q, p]]) / d if d > 1e-300 else np.eye(2)
+    return (y - t) @ inv.T
 
 
 def _weights(n: int, fixed: np.ndarray | None) -> np.ndarray | None:
@@ -257,10 +372,12 @@ class ActiveShapeModel:
     ----------
     pdm : PointDistributionModel
         Similarity-aligned shape model of the training shapes.
+    projector : ShapeProjector
     profiles : ProfileModel
     """
 
     pdm: PointDistributionModel
+    projector: ShapeProjector
     profiles: ProfileModel
 
     @classmethod
@@ -278,7 +395,7 @@ class ActiveShapeModel:
         n_levels = min(n_levels, min(len(p) for p in pyramids))
         prof = ProfileModel.fit(pyramids, shapes, nb, half_length=half_length, n_levels=n_levels,
                                 regularisation=regularisation)
-        return cls(pdm, prof)
+        return cls(pdm, ShapeProjector.build(pdm), prof)
 
     def search(self, pyramid: Pyramid, init: np.ndarray, *, fixed: np.ndarray | None = None,
                search_length: int = 3, n_iter: int = 4, n_std: float = 3.0, levels: Sequence[int] | None = None,
@@ -318,7 +435,7 @@ class ActiveShapeModel:
                 target = x + step * off[:, None] * nrm
                 if fx is not None:
                     target[fx] = init[fx]
-                x_new, b = project_shape(self.pdm, target, weights=w, n_std=n_std, b0=b)
+                x_new, b = self.projector(target, weights=w, n_std=n_std, b0=b)
                 moved = np.abs(x_new - x).max()
                 x = x_new
                 if moved < 0.2 * 2.0 ** level:
@@ -340,23 +457,46 @@ def _ring_matrix(n_points: int, outline: np.ndarray, margin: float) -> np.ndarra
     return np.concatenate([eye, ring], axis=0)
 
 
+def _normalised(tex: np.ndarray) -> np.ndarray:
+    """Zero mean, unit variance (float32)."""
+    tex = np.asarray(tex, dtype=np.float32)
+    tex = tex - np.float32(tex.sum(dtype=np.float64) / len(tex))
+    sd = float(np.sqrt((tex @ tex) / len(tex)))
+    tex *= np.float32(1.0 / max(sd, 1e-6))
+    return tex
+
+
 @dataclass(frozen=True, eq=False)
 class _FitterLevel:
-    """Precomputed project-out inverse compositional data of one texture resolution."""
+    """Precomputed data of one texture resolution (all textures float32)."""
 
-    resolution: float
-    pyramid_level: int
+    resolution: float  # texture pixels per frame pixel
+    pyramid_level: int  # the pyramid level sampled
     frame: ReferenceFrame
-    mean_texture: np.ndarray  # (n_pixels,) float32, normalised
-    appearance: np.ndarray  # (n_pixels, n_modes) float32, orthonormal (with the constant vector)
-    descent: np.ndarray  # (n_params, n_pixels) float32: (SD^T SD)^-1 SD^T
-    point_basis: np.ndarray  # (n_params, n_points, 2) point displacement per parameter, frame pixels
-    incidence: np.ndarray  # (n_points, n_triangles) float64: 1/degree where a point is a triangle's vertex
+    sampling: sparse.csr_matrix  # (n_pixels, n_mesh): texture pixel position = barycentric mix of vertices
+    mean_texture: np.ndarray  # (n_pixels,), normalised
+    appearance: np.ndarray  # (n_pixels, n_modes + 1) orthonormal: texture modes and the constant
+    descent: np.ndarray  # (n_params, n_pixels): (SD^T SD)^-1 SD^T of the inverse algorithm
+    point_basis: np.ndarray  # (n_params, n_points, 2) point displacement per parameter, texture pixels
+    jacobian_x: np.ndarray  # (n_pixels, n_params): x displacement of each texture pixel per parameter
+    jacobian_y: np.ndarray  # (n_pixels, n_params)
+    triangle_inverse: np.ndarray  # (n_triangles, 3, 3): inverse of [x y 1] rows of each reference triangle
+    incidence: np.ndarray  # (n_points, n_triangles): 1/degree where a point is a triangle's vertex
+
+    @property
+    def n_pixels(self) -> int:
+        return self.frame.n_pixels
 
 
 @dataclass(frozen=True, eq=False)
 class AppearanceFitter:
-    """Project-out inverse compositional fitting of a shape-free texture model.
+    """Project-out compositional fitting of the appearance model's shape-free texture.
+
+    The objective is the part of the normalised shape-free texture that the texture
+    modes cannot explain, ``|(I - A A^T)(t(x) - t_mean)|^2`` over the shape ``x`` of the
+    model's points (similarity pose + shape modes, clamped to +-``n_std`` s.d. after
+    every step); optionally plus ``beta |t(x) - t_prev|^2`` for a template texture
+    (the previous frame's). Coarse texture resolutions first.
 
     Attributes
     ----------
@@ -364,22 +504,23 @@ class AppearanceFitter:
         Indices, in the full shape, of the points this model fits (all, or a part).
     pdm : PointDistributionModel
         Similarity-aligned shape model of those points.
+    projector : ShapeProjector
     appearance : AppearanceModel or None
         The project's appearance model at the finest resolution (None when built from
         one frame: the texture is then that frame's and has no modes).
     margin : float
         Margin ring (see :func:`hierface_core.hierarchy.with_ring`) around the points.
-    outline : ndarray
-        Point indices (local) whose ring copies extend the mesh.
+    mesh_matrix : ndarray, shape (n_mesh, n_points)
+        Mesh vertices (points, then ring) as a linear map of the points.
     levels : tuple of _FitterLevel
         Coarse to fine.
     """
 
     points: np.ndarray
     pdm: PointDistributionModel
+    projector: ShapeProjector
     appearance: AppearanceModel | None
     margin: float
-    outline: np.ndarray
     mesh_matrix: np.ndarray
     levels: tuple[_FitterLevel, ...]
 
@@ -388,19 +529,15 @@ class AppearanceFitter:
         return len(self.levels)
 
     @property
-    def max_pyramid_level(self) -> int:
-        return max(lv.pyramid_level for lv in self.levels)
-
-    def mesh(self, points: np.ndarray) -> np.ndarray:
-        """Mesh vertices ``(n_mesh, 2)`` (points then ring) of this model's points ``(n_points, 2)``."""
-        return self.mesh_matrix @ points
+    def n_pyramid_levels(self) -> int:
+        """Pyramid levels a frame needs for this model."""
+        return max(lv.pyramid_level for lv in self.levels) + 1
 
     @classmethod
     def build(cls, pyramids: Sequence[Pyramid], shapes: np.ndarray, *, points: np.ndarray | None = None,
-              pdm: PointDistributionModel | None = None, margin: float = 0.12,
+              pdm: PointDistributionModel | None = None, margin: float = 0.05,
               resolutions: Sequence[float] = (0.25, 0.5), variance_kept: float = 0.98,
-              shape_variance_kept: float = 0.98, max_texture_modes: int | None = None,
-              gradient_sigma: float = 0.0) -> "AppearanceFitter":
+              shape_variance_kept: float = 0.98, max_texture_modes: int | None = None) -> "AppearanceFitter":
         """Build from frames' pyramids and their shapes ``(n, n_all_points, 2)``.
 
         Parameters
@@ -417,12 +554,11 @@ class AppearanceFitter:
             point's distance from the centroid (0: the mesh is the hull).
         resolutions : sequence of float
             Texture pixels per frame pixel at each level, coarse first.
-        variance_kept : float
-            Texture variance the appearance model's texture PCA keeps.
-        max_texture_modes : int, optional
-            At most this many texture modes (all that ``variance_kept`` asks otherwise).
-        gradient_sigma : float
-            Gaussian smoothing (texture pixels) of the mean texture before its gradient.
+        variance_kept, max_texture_modes :
+            Texture variance the appearance model's texture PCA keeps, and at most this
+            many texture modes.
+        shape_variance_kept : float
+            Shape variance the shape model keeps (when it is fitted here).
         """
         shapes = np.asarray(shapes, dtype=np.float64)
         n_all = shapes.shape[1]
@@ -436,31 +572,39 @@ class AppearanceFitter:
         mean_mesh = L @ mean
         tri = triangulate(mean_mesh)
         aligned = np.stack([SimilarityTransform.from_estimate(s, mean)(s) for s in sub])
-        levels = []
-        appearance = None
+        n_pyr = min(len(p) for p in pyramids)
+        levels, appearance = [], None
         for r in resolutions:
-            plevel = max(0, int(np.floor(np.log2(1.0 / r) + 1e-9)))
-            plevel = min(plevel, min(len(p) for p in pyramids) - 1)
+            plevel = min(max(0, int(np.floor(np.log2(1.0 / r) + 1e-9))), n_pyr - 1)
             frame = ReferenceFrame.build(mean_mesh, tri, scale=r)
-            tex = np.stack([frame.sample(p[plevel], (L @ s) * 2.0 ** -plevel) for p, s in zip(pyramids, sub)])
+            sampling = cls._sampling_matrix(frame)
+            f = 2.0 ** -plevel
+            tex = np.stack([_remap(p[plevel], sampling @ ((L @ s) * f)) for p, s in zip(pyramids, sub)])
             tex, _, _ = normalise_textures(tex)
-            if len(tex) >= 2 and np.ptp(tex, axis=0).max() > 1e-6:
+            modes = np.zeros((tex.shape[1], 0), np.float32)
+            a0 = tex.mean(0)
+            if len(tex) >= 2 and float(np.ptp(tex, axis=0).max()) > 1e-4:
                 app, _ = AppearanceModel.fit(aligned, tex, frame, variance_kept=variance_kept,
                                              max_modes=max_texture_modes)
                 a0 = app.texture_pca.mean.astype(np.float32)
                 modes = app.texture_pca.components.astype(np.float32)
                 appearance = app
-            else:
-                a0 = tex.mean(0).astype(np.float32)
-                modes = np.zeros((len(a0), 0), np.float32)
-            levels.append(cls._precompute(frame, r, plevel, a0, modes, mean, L, pdm, gradient_sigma))
-        return cls(idx, pdm, appearance, float(margin), outline, L, tuple(levels))
+            levels.append(cls._precompute(frame, sampling, r, plevel, a0, modes, mean, L, pdm))
+        return cls(idx, pdm, ShapeProjector.build(pdm), appearance, float(margin), L, tuple(levels))
 
     @staticmethod
-    def _precompute(frame: ReferenceFrame, r: float, plevel: int, a0: np.ndarray, modes: np.ndarray,
-                    mean: np.ndarray, L: np.ndarray, pdm: PointDistributionModel, sigma: float) -> _FitterLevel:
+    def _sampling_matrix(frame: ReferenceFrame) -> sparse.csr_matrix:
+        n = frame.n_pixels
+        rows = np.repeat(np.arange(n), 3)
+        cols = frame.triangles[frame.pixel_triangle].ravel()
+        vals = frame.barycentric.astype(np.float64).ravel()
+        return sparse.csr_matrix((vals, (rows, cols)), shape=(n, len(frame.shape)))
+
+    @staticmethod
+    def _precompute(frame: ReferenceFrame, sampling, r: float, plevel: int, a0: np.ndarray, modes: np.ndarray,
+                    mean: np.ndarray, L: np.ndarray, pdm: PointDistributionModel) -> _FitterLevel:
         n = len(mean)
-        # Point displacement basis in frame pixels: similarity (scale, rotation, x, y) then shape modes.
+        # Point displacement basis in texture pixels: similarity (scale, rotation, x, y) then shape modes.
         c = (mean - mean.mean(0)) * r
         sim = np.stack([c, np.stack([-c[:, 1], c[:, 0]], 1), np.tile([1.0, 0.0], (n, 1)),
                         np.tile([0.0, 1.0], (n, 1))])
@@ -470,54 +614,85 @@ class AppearanceFitter:
         keep = np.abs(np.diag(rr)) > 1e-8 * np.abs(np.diag(rr)).max()
         point_basis = q[:, keep].T.reshape(-1, n, 2)
         mesh_basis = np.einsum("mn,pnd->pmd", L, point_basis)  # (n_params, n_mesh, 2)
-        # Steepest-descent images on the mean texture.
-        img = frame.to_image(a0)
-        if sigma > 0:
-            img = cv2.GaussianBlur(img, (0, 0), sigma)
-        gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8).ravel()[frame.pixels]
-        gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=1 / 8).ravel()[frame.pixels]
-        verts = frame.triangles[frame.pixel_triangle]  # (n_pix, 3)
-        bary = frame.barycentric.astype(np.float64)
-        dw = np.einsum("pk,qpkd->pqd", bary, mesh_basis[:, verts])  # (n_pix, n_params, 2)
-        sd = gx[:, None] * dw[..., 0] + gy[:, None] * dw[..., 1]
-        const = np.full((len(a0), 1), 1.0 / np.sqrt(len(a0)), np.float32)
-        app = np.concatenate([modes, const], axis=1)
-        app, _ = np.linalg.qr(app.astype(np.float64))
+        jx = np.asarray(sampling @ mesh_basis[..., 0].T, dtype=np.float32)  # (n_pixels, n_params)
+        jy = np.asarray(sampling @ mesh_basis[..., 1].T, dtype=np.float32)
+        # Steepest-descent images on the mean texture (the inverse algorithm's fixed Jacobian).
+        gx, gy = _texture_gradient(frame, a0)
+        sd = gx[:, None] * jx + gy[:, None] * jy
+        const = np.full((len(a0), 1), 1.0 / np.sqrt(len(a0)))
+        app, _ = np.linalg.qr(np.concatenate([modes.astype(np.float64), const], axis=1))
         sd = sd - app @ (app.T @ sd)
         h = sd.T @ sd
         descent = np.linalg.solve(h + 1e-9 * np.trace(h) * np.eye(len(h)), sd.T).astype(np.float32)
-        # Triangles around each point (for the compositional update's local linear maps).
+        ref = np.concatenate([frame.shape[frame.triangles], np.ones(frame.triangles.shape + (1,))], axis=2)
+        tri_inv = np.linalg.pinv(ref)  # (n_triangles, 3, 3)
         inc = np.zeros((n, len(frame.triangles)))
-        for t, tri in enumerate(frame.triangles):
-            for v in tri:
+        for t, corners in enumerate(frame.triangles):
+            for v in corners:
                 if v < n:
                     inc[v, t] = 1.0
-        deg = inc.sum(1, keepdims=True)
-        inc = inc / np.maximum(deg, 1.0)
-        return _FitterLevel(float(r), int(plevel), frame, a0, app.astype(np.float32), descent, point_basis, inc)
+        inc /= np.maximum(inc.sum(1, keepdims=True), 1.0)
+        return _FitterLevel(float(r), int(plevel), frame, sampling, a0.astype(np.float32), app.astype(np.float32),
+                            descent, point_basis, np.ascontiguousarray(jx), np.ascontiguousarray(jy), tri_inv, inc)
+
+    # -- textures ------------------------------------------------------------------------
+    def _texture(self, lv: _FitterLevel, pyramid: Pyramid, pts: np.ndarray) -> np.ndarray:
+        mesh = (self.mesh_matrix @ pts) * 2.0 ** -lv.pyramid_level
+        return _normalised(_remap(pyramid[lv.pyramid_level], lv.sampling @ mesh))
+
+    def sample_texture(self, pyramid: Pyramid, shape: np.ndarray, level: int) -> np.ndarray:
+        """Normalised shape-free texture ``(n_pixels,)`` float32 of a frame at level ``level``.
+
+        ``shape`` is the full shape ``(n_all_points, 2)`` (only this model's points are used).
+        """
+        return self._texture(self.levels[level], pyramid, np.asarray(shape, dtype=np.float64)[self.points])
 
     def texture_residual(self, pyramid: Pyramid, shape: np.ndarray, level: int = -1) -> float:
         """RMS of the normalised texture error left after projecting out the texture modes.
 
-        ``shape`` is the full shape ``(n_all_points, 2)``; a measure of fit quality (0 is
-        a texture the model explains exactly; unrelated textures give about 1).
+        ``shape`` is the full shape ``(n_all_points, 2)``. A measure of fit quality: 0 for a
+        texture the model explains exactly, about 1.4 for an unrelated one.
         """
         lv = self.levels[level]
-        pts = np.asarray(shape, dtype=np.float64)[self.points]
-        e = self._error(lv, pyramid, pts)
+        e = self.sample_texture(pyramid, shape, level) - lv.mean_texture
         e = e - lv.appearance @ (lv.appearance.T @ e)
         return float(np.sqrt(np.mean(e.astype(np.float64) ** 2)))
 
-    def _error(self, lv: _FitterLevel, pyramid: Pyramid, pts: np.ndarray) -> np.ndarray:
-        mesh = self.mesh_matrix @ pts
-        tex = lv.frame.sample(pyramid[lv.pyramid_level], mesh * 2.0 ** -lv.pyramid_level).astype(np.float32)
-        tex -= tex.mean()
-        tex /= max(float(tex.std()), 1e-6)
-        return tex - lv.mean_texture
+    # -- fitting -------------------------------------------------------------------------
+    @staticmethod
+    def _objective(lv: _FitterLevel, tex: np.ndarray, template: np.ndarray | None, beta: float
+                   ) -> tuple[np.ndarray, float]:
+        """The projected-out error ``e_po`` of a texture and the objective's value there."""
+        A = lv.appearance
+        e = tex - lv.mean_texture
+        e -= A @ (A.T @ e)
+        cost = float(e @ e)
+        if template is not None and beta > 0:
+            d = tex - template
+            cost += beta * float(d @ d)
+        return e, cost
+
+    def _forward_step(self, lv: _FitterLevel, tex: np.ndarray, e: np.ndarray, template: np.ndarray | None,
+                      beta: float) -> np.ndarray:
+        """Gauss-Newton step ``dp`` of the objective, with the warped frame's own gradient."""
+        gx, gy = _texture_gradient(lv.frame, tex)
+        sd = gx[:, None] * lv.jacobian_x
+        sd += gy[:, None] * lv.jacobian_y
+        A = lv.appearance
+        # With A orthonormal: SD_po^T SD_po = SD^T SD - C^T C (C = A^T SD) and SD_po^T e_po = SD^T e_po.
+        G = sd.T @ sd
+        C = A.T @ sd
+        h = G.astype(np.float64) - (C.T @ C).astype(np.float64)
+        r = e if template is None or beta <= 0 else e + np.float32(beta) * (tex - template)
+        g = (sd.T @ r).astype(np.float64)
+        if template is not None and beta > 0:
+            h += beta * G.astype(np.float64)
+        return -np.linalg.solve(h + 1e-9 * np.trace(h) * np.eye(len(h)), g)
 
     def fit(self, pyramid: Pyramid, shape: np.ndarray, *, fixed: np.ndarray | None = None,
-            n_iter: int | Sequence[int] = 10, n_std: float = 3.0, levels: Sequence[int] | None = None,
-            tol: float = 0.01) -> np.ndarray:
+            n_iter: int | Sequence[int] = 10, n_std: float = 3.0, tol: float = 0.02,
+            algorithm: str = "forward", templates: Sequence[np.ndarray] | None = None,
+            template_weight: float = 0.0) -> np.ndarray:
         """Refine the model's points of ``shape`` (n_all_points, 2); other points are left as they are.
 
         Parameters
@@ -529,50 +704,95 @@ class AppearanceFitter:
         fixed : ndarray, shape (n_all_points,) bool, optional
             Points that stay exactly where ``shape`` has them.
         n_iter : int or sequence of int
-            Gauss-Newton steps per level.
+            Gauss-Newton steps per level (at most).
         n_std : float
             Shape parameters are clamped to +-``n_std`` s.d. after every step.
-        levels : sequence of int, optional
-            Which levels to run (default all, coarse first).
         tol : float
-            A level stops when no point moves more than this (frame pixels).
+            A level stops when no point moves more than this (frame pixels). Each level
+            ends on the shape of lowest objective it has visited.
+        algorithm : {"forward", "inverse"}
+            ``"forward"``: project-out forward compositional, the Jacobian from the frame's
+            own warped texture at every step (exact Gauss-Newton on the objective);
+            ``"inverse"``: project-out inverse compositional (Jacobian precomputed on the
+            mean texture; cheaper, biased where the texture is far from the mean; no
+            template term).
+        templates : sequence of ndarray, optional
+            One texture per level (:meth:`sample_texture` of the previous frame at its
+            shape): with ``template_weight > 0`` the objective also asks for that texture.
+        template_weight : float
+            ``beta``, the weight of the template term relative to the model term.
 
         Returns
         -------
         ndarray, shape (n_all_points, 2)
         """
+        if algorithm not in ("forward", "inverse"):
+            raise ValueError(f"algorithm must be 'forward' or 'inverse', not {algorithm!r}")
         out = np.asarray(shape, dtype=np.float64).copy()
         pts = out[self.points].copy()
         fx = None if fixed is None else np.asarray(fixed, dtype=bool)[self.points]
+        if fx is not None and not fx.any():
+            fx = None
         w = _weights(len(pts), fx)
         start = pts.copy()
-        levels = range(self.n_levels) if levels is None else levels
-        iters = [n_iter] * self.n_levels if np.isscalar(n_iter) else list(n_iter)
+        iters = [int(n_iter)] * self.n_levels if np.isscalar(n_iter) else [int(i) for i in n_iter]
         b = None
-        n_pts = len(pts)
-        for li in levels:
-            lv = self.levels[li]
-            for _ in range(iters[li]):
-                e = self._error(lv, pyramid, pts)
-                dp = lv.descent @ e
-                d = np.tensordot(dp.astype(np.float64), lv.point_basis, axes=1)  # (n_pts, 2) frame px
-                A = triangle_affines(self.mesh_matrix @ pts, lv.frame.shape, lv.frame.triangles)
-                lin = np.einsum("nt,tij->nij", lv.incidence, A[:, :, :2])
-                target = pts - np.einsum("nij,nj->ni", lin, d)
+        for li, lv in enumerate(self.levels):
+            template = None if templates is None else templates[li]
+            beta = template_weight if template is not None else 0.0
+            best: tuple[float, np.ndarray, np.ndarray | None] | None = None
+            for it in range(iters[li] + 1):
+                tex = self._texture(lv, pyramid, pts)
+                e, cost = self._objective(lv, tex, template, beta)
+                if best is None or cost < best[0]:
+                    best = (cost, pts, b)
+                if it == iters[li]:
+                    break
+                if algorithm == "inverse":
+                    dp = -(lv.descent @ (tex - lv.mean_texture))
+                else:
+                    dp = self._forward_step(lv, tex, e, template, beta)
+                d = np.tensordot(dp, lv.point_basis, axes=1)  # (n_points, 2) texture pixels
+                # Compose: texture-frame displacements through the current warp's local linear maps.
+                mesh = self.mesh_matrix @ pts
+                A = np.matmul(lv.triangle_inverse, mesh[lv.frame.triangles])  # (m, 3, 2) texture -> frame
+                lin = lv.incidence @ A[:, :2, :].reshape(len(A), 4)  # (n, 4): d/dx (2), d/dy (2)
+                target = pts + d[:, :1] * lin[:, :2] + d[:, 1:] * lin[:, 2:]
                 if fx is not None:
                     target[fx] = start[fx]
-                new, b = project_shape(self.pdm, target, weights=w, n_std=n_std, b0=b)
+                new, b = self.projector(target, weights=w, n_std=n_std, b0=b)
                 moved = float(np.abs(new - pts).max())
                 pts = new
                 if moved < tol:
+                    # Converged: one more look at the objective decides between this and the best so far.
+                    tex = self._texture(lv, pyramid, pts)
+                    if self._objective(lv, tex, template, beta)[1] < best[0]:
+                        best = (0.0, pts, b)
                     break
+            # Never end a level worse than the best shape it has seen (Gauss-Newton can overshoot).
+            _, pts, b = best
+        if self.n_levels > 1:
+            # Nor worse, at the finest level, than where the fit started (a coarse level can mislead).
+            lv = self.levels[-1]
+            template = None if templates is None else templates[-1]
+            beta = template_weight if template is not None else 0.0
+            cost = self._objective(lv, self._texture(lv, pyramid, pts), template, beta)[1]
+            if self._objective(lv, self._texture(lv, pyramid, start), template, beta)[1] < cost:
+                pts = start.copy()
         if fx is not None:
             pts[fx] = start[fx]
         out[self.points] = pts
         return out
 
 
+def _texture_gradient(frame: ReferenceFrame, texture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x and y derivatives ``(n_pixels,)`` float32 of a texture in its reference frame."""
+    img = frame.to_image(np.asarray(texture, dtype=np.float32))
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8).ravel()[frame.pixels]
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=1 / 8).ravel()[frame.pixels]
+    return gx, gy
+
+
 def default_mouth_points() -> np.ndarray:
     """Template indices of the lips (outer and inner contours), the default refined part."""
     return np.concatenate([GROUPS["lip_outer"].indices, GROUPS["lip_inner"].indices])
-

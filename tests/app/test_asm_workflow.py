@@ -1,0 +1,174 @@
+"""The bootstrapping loop through the GUI: ASM on the next frames, review, confirm, save, reopen.
+
+The ASM is the real :mod:`hierface_core.annotate`, run on the worker pool.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QElapsedTimer, QTimer
+from PySide6.QtWidgets import QApplication
+from qt_helpers import mouse_drag, wait_frame, wait_idle
+
+from hierface_core.landmarks import GROUPS
+
+pytest.importorskip("hierface_core.annotate")
+
+
+def test_label_next_frames_review_confirm_save_and_reopen(make_window, seeded_project, sample_truth, qtbot,
+                                                          tmp_path):
+    win = make_window()
+    s = win.session
+    assert win.open_project(seeded_project)
+    wait_frame(qtbot, win, 0)
+    assert s.states[:3] == ("confirmed", "empty", "empty")
+    win.editor.asm_panel.next_count.setValue(8)
+    n_steps = s.undo_stack.count()
+    win.actions["asm_next"].trigger()
+    assert s.busy and win.editor.asm_panel.cancel_button.isVisibleTo(win)
+    wait_idle(qtbot, win)
+    labelled = list(range(1, 9))
+    assert [s.states[k] for k in labelled] == ["automatic"] * 8 and s.states[9] == "empty"
+    assert [win.editor.timeline.state_at(k) for k in labelled] == ["automatic"] * 8
+    err = np.linalg.norm(s.project.landmarks.points[labelled] - sample_truth.points[labelled], axis=2)
+    assert err.mean() < 1.5, err.mean()
+    assert s.undo_stack.count() == n_steps + 1                  # the whole run is one step
+    assert "ASM" in s.undo_stack.undoText()
+    win.actions["undo"].trigger()
+    assert [s.states[k] for k in labelled] == ["empty"] * 8
+    win.actions["redo"].trigger()
+    assert [s.states[k] for k in labelled] == ["automatic"] * 8
+    # review: the next frame to review is frame 1; correct a point, confirm it
+    win.actions["next_review"].trigger()
+    wait_frame(qtbot, win, 1)
+    before = s.project.landmarks.points[1].copy()
+    mouse_drag(win.editor.canvas, before[71], before[71] + (0.0, 3.0))
+    win.actions["confirm"].trigger()
+    assert s.states[1] == "confirmed" and win.editor.timeline.state_at(1) == "confirmed"
+    s.select_group("lip_inner")
+    win.actions["toggle_fixed"].trigger()
+    edited = s.project.landmarks.points.copy()
+    fixed = s.project.fixed.copy()
+    win.editor.canvas.zoom_by(2.0)
+    QApplication.processEvents()
+    rect = win.editor.canvas.view_rect()
+    path = tmp_path / "saved" / "work.hfproj"
+    assert win.save_as(path)
+    assert not s.modified and win.windowTitle().startswith("work.hfproj")
+    win.close()
+
+    again = make_window()
+    assert again.open_project(path)
+    t = again.session
+    wait_frame(qtbot, again, 1)
+    assert t.current_frame == 1
+    assert t.states == s.states
+    np.testing.assert_allclose(t.project.landmarks.points[:10], edited[:10], atol=5e-4)
+    np.testing.assert_array_equal(t.project.fixed, fixed)
+    assert t.project.fixed[1, GROUPS["lip_inner"].indices].all()
+    np.testing.assert_allclose(again.editor.canvas.view_rect(), rect, rtol=0.05, atol=2.0)
+    assert again.editor.timeline.state_at(1) == "confirmed" and again.editor.timeline.state_at(2) == "automatic"
+    assert str(path) == again.recent_files()[0]
+
+
+def test_fit_this_frame_keeps_fixed_points(window, seeded_project, sample_truth, qtbot):
+    s = window.session
+    window.open_project(seeded_project)
+    wait_frame(qtbot, window, 0)
+    window.actions["forward_10"].trigger()
+    wait_frame(qtbot, window, 10)
+    window.actions["copy_previous"].trigger()            # frame 0's points, a poor start for frame 10
+    pinned = [8, 30]                                      # the chin and a brow point, where the user put them
+    s.set_selection(np.isin(np.arange(82), pinned))
+    corners = sample_truth.points[10][pinned] + (0.4, -0.3)
+    pts = s.project.landmarks.points[10].copy()
+    pts[pinned] = corners
+    s.edit_points(10, pts, "place the corners")
+    window.actions["toggle_fixed"].trigger()
+    assert s.project.fixed[10, pinned].all()
+    window.actions["asm_frame"].trigger()
+    wait_idle(qtbot, window)
+    out = s.project.landmarks.points[10]
+    np.testing.assert_array_equal(out[pinned], corners)        # fixed: exactly where they were
+    assert s.states[10] == "automatic"
+    err = np.linalg.norm(out - sample_truth.points[10], axis=1)
+    assert err.mean() < 1.5, err.mean()
+    np.testing.assert_array_equal(window.editor.canvas.shape._fixed[pinned], [True, True])
+
+
+def test_the_gui_stays_responsive_while_the_asm_runs(window, seeded_project, qtbot):
+    """A QTimer heartbeat on the GUI thread never waits more than 100 ms during a long ASM run."""
+    s = window.session
+    window.open_project(seeded_project)
+    wait_frame(qtbot, window, 0)
+    window.editor.asm_panel.next_count.setValue(120)
+    gaps: list[float] = []
+    clock = QElapsedTimer()
+    last = [0]
+    reports = []
+    window.editor.asm.progress.connect(lambda p: reports.append(p))
+
+    def beat():
+        now = clock.elapsed()
+        gaps.append(now - last[0])
+        last[0] = now
+    timer = QTimer()
+    timer.setInterval(10)
+    timer.timeout.connect(beat)
+    clock.start()
+    timer.start()
+    t0 = time.perf_counter()
+    window.actions["asm_next"].trigger()
+    last[0] = clock.elapsed()
+    gaps.clear()
+    # navigate while it runs: the GUI answers
+    window.actions["last_frame"].trigger()
+    window.actions["first_frame"].trigger()
+    while s.busy:
+        qtbot.wait(5)
+        assert time.perf_counter() - t0 < 300
+    ran = time.perf_counter() - t0
+    timer.stop()
+    print(f"heartbeat: {len(gaps)} beats in {ran:.2f} s, longest wait {max(gaps)} ms")
+    assert ran > 0.5, "the run was too short to measure anything"
+    assert len(gaps) > 20
+    assert max(gaps) <= 100, f"the GUI thread waited {max(gaps)} ms (run of {ran:.1f} s, {len(gaps)} beats)"
+    assert reports and reports[-1].done == reports[-1].total
+    assert s.states[1:121].count("automatic") == 120 - 2     # frames 30 and 60 are confirmed
+
+
+def test_cancel_keeps_the_finished_frames_as_one_step(window, seeded_project, qtbot):
+    s = window.session
+    window.open_project(seeded_project)
+    wait_frame(qtbot, window, 0)
+    window.editor.asm_panel.next_count.setValue(400)
+    parts = []
+    window.actions["asm_next"].trigger()
+    worker = window.editor.asm.worker
+    worker.signals.partial.connect(lambda v: parts.append(v[0]))
+    qtbot.waitUntil(lambda: "frames" in parts, timeout=60000)
+    # editing is refused while the ASM works
+    assert not s.edit_points(0, s.project.landmarks.points[0] + 1, "nope")
+    window.actions["cancel_job"].trigger()
+    wait_idle(qtbot, window)
+    auto = [k for k in range(1, 401) if s.states[k] == "automatic"]
+    assert auto and len(auto) < 398
+    assert auto == [k for k in range(1, auto[-1] + 1) if k not in (30, 60)]   # a prefix, in order
+    assert "cancelled" in window.editor.asm_panel.status.text()
+    window.actions["undo"].trigger()
+    assert not any(s.states[k] == "automatic" for k in range(1, 401))
+    assert s.states[0] == "confirmed"
+
+
+def test_the_asm_explains_that_it_needs_a_confirmed_frame(window, sample_speaker, qtbot):
+    window.open_path(sample_speaker.video_path)
+    wait_frame(qtbot, window, 0)
+    window.actions["asm_next"].trigger()
+    assert not window.session.busy
+    assert "confirm" in window.last_error
+    window.actions["place_template"].trigger()
+    window.actions["asm_frame"].trigger()                 # still nothing confirmed
+    assert not window.session.busy and window.session.states[0] == "automatic"

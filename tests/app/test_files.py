@@ -1,0 +1,275 @@
+"""Files through the GUI: bad input leaves the project as it was; import/export; autosave and recovery."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from qt_helpers import wait_frame
+
+from hierface_core.landmarks import N_POINTS, read_landmarks_json, write_pts
+from hierface_core.project import (
+    PROJECT_FORMAT_VERSION,
+    find_recovery,
+    landmarks_path_for,
+    load_project,
+    recovery_paths,
+)
+
+
+@pytest.fixture
+def opened(window, seeded_project, qtbot):
+    assert window.open_project(seeded_project)
+    wait_frame(qtbot, window, 0)
+    return window
+
+
+def _snapshot(win):
+    s = win.session
+    return (s.project.landmarks, s.project.fixed, s.project.video, s.path, s.undo_stack.count(), s.modified,
+            s.current_frame)
+
+
+def _unchanged(win, snap):
+    """The same project: the same landmark and fixed-flag objects (nothing was swapped in), path, history."""
+    s = win.session
+    p = s.project
+    assert p.landmarks is snap[0] and p.fixed is snap[1] and p.video == snap[2]
+    assert s.path == snap[3] and s.undo_stack.count() == snap[4]
+    assert s.modified == snap[5] and s.current_frame == snap[6]
+
+
+def test_a_video_that_cannot_be_decoded(opened, tmp_path):
+    bad = tmp_path / "broken.mp4"
+    bad.write_bytes(b"\x00\x00\x00\x18ftypmp42" + b"\x13" * 4000)
+    snap = _snapshot(opened)
+    assert not opened.open_path(bad)
+    assert "not a video hierface can decode" in opened.last_error
+    _unchanged(opened, snap)
+    assert opened.message_boxes and opened.message_boxes[-1].text() == opened.last_error
+
+
+def test_an_image_folder_of_mixed_sizes(opened, tmp_path):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "0001.png"), np.zeros((64, 64, 3), np.uint8))
+    cv2.imwrite(str(folder / "0002.png"), np.zeros((64, 80, 3), np.uint8))
+    snap = _snapshot(opened)
+    assert not opened.new_project_from(folder)
+    assert "same size" in opened.last_error and "0002.png" in opened.last_error
+    _unchanged(opened, snap)
+
+
+def test_a_good_image_folder_opens(window, tmp_path, qtbot):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k in range(5):
+        cv2.imwrite(str(folder / f"{k:04d}.png"), np.full((60, 80, 3), 40 * k, np.uint8))
+    assert window.new_project_from(folder)
+    wait_frame(qtbot, window, 0)
+    assert window.session.n_frames == 5 and window.editor.canvas.image_size == (80, 60)
+
+
+def test_a_landmark_file_for_another_number_of_points(opened, sample_truth, tmp_path):
+    doc = json.loads((landmarks_path_for(opened.session.path)).read_text())
+    for fr in doc["frames"]:
+        if fr["points"] is not None:
+            fr["points"] = fr["points"][:68]
+    bad = tmp_path / "ibug68.json"
+    bad.write_text(json.dumps(doc))
+    snap = _snapshot(opened)
+    assert not opened.import_json(bad)
+    assert "68 points" in opened.last_error and "82" in opened.last_error
+    _unchanged(opened, snap)
+    # a single .pts of 70 points onto this frame
+    write_pts(tmp_path / "seventy.pts", np.zeros((70, 2)))
+    assert not opened.import_shape(tmp_path / "seventy.pts")
+    assert "70 points" in opened.last_error
+    _unchanged(opened, snap)
+    # landmarks of a video with another frame count
+    other = dict(doc, frames=doc["frames"][:10], n_frames=10)
+    for fr in other["frames"]:
+        fr["points"] = None
+    (tmp_path / "short.json").write_text(json.dumps(other))
+    assert not opened.import_json(tmp_path / "short.json")
+    assert "10 frames" in opened.last_error
+    _unchanged(opened, snap)
+
+
+def test_a_project_file_from_a_newer_version(opened, seeded_project, tmp_path):
+    doc = json.loads(seeded_project.read_text())
+    doc["format_version"] = PROJECT_FORMAT_VERSION + 1
+    newer = tmp_path / "newer.hfproj"
+    newer.write_text(json.dumps(doc))
+    (tmp_path / "newer.landmarks.json").write_bytes(landmarks_path_for(seeded_project).read_bytes())
+    before = newer.read_bytes()
+    snap = _snapshot(opened)
+    assert not opened.open_project(newer)
+    assert "newer hierface" in opened.last_error and "Update hierface" in opened.last_error
+    assert newer.read_bytes() == before
+    _unchanged(opened, snap)
+
+
+def test_a_failed_save_keeps_the_project_and_the_old_file(opened, seeded_project, monkeypatch):
+    s = opened.session
+    s.edit_points(0, s.project.landmarks.points[0] + 1.0, "nudge")
+    before = seeded_project.read_bytes()
+    import app.main_window as mw
+
+    def full(*a, **k):
+        raise OSError(28, "No space left on device", str(seeded_project))
+    monkeypatch.setattr(mw, "save_project", full)
+    assert not opened.save()
+    assert "No space left" in opened.last_error
+    assert s.modified and seeded_project.read_bytes() == before
+
+
+def test_import_export_round_trips(opened, sample_truth, tmp_path, qtbot):
+    s = opened.session
+    out = tmp_path / "out.json"
+    assert opened.export_json(out)
+    seq = read_landmarks_json(out)
+    assert seq.states == s.states and seq.n_frames == s.n_frames and seq.video == "sample.mp4"
+    assert opened.export_pts(tmp_path / "pts")
+    assert sorted(p.name for p in (tmp_path / "pts").iterdir()) == \
+        ["sample_000000.pts", "sample_000030.pts", "sample_000060.pts"]
+    # importing replaces every frame as one undo step
+    full = tmp_path / "full.json"
+    full.write_bytes(opened.session.project.video.with_name("sample.landmarks.json").read_bytes())
+    n = s.undo_stack.count()
+    assert opened.import_json(full)
+    assert s.states == ("confirmed",) * s.n_frames and s.undo_stack.count() == n + 1
+    opened.actions["undo"].trigger()
+    assert s.states[1] == "empty"
+    s.clear_frame(30)
+    assert opened.import_pts_folder(tmp_path / "pts")
+    assert [k for k, st in enumerate(s.states) if st == "confirmed"] == [0, 30, 60]
+
+
+def test_import_an_ibug_68_shape_onto_a_frame(opened, sample_truth, tmp_path, qtbot):
+    s = opened.session
+    opened.actions["next_frame"].trigger()
+    wait_frame(qtbot, opened, 1)
+    t = sample_truth.points[1]
+    ibug = np.concatenate([t[0:17], t[17:22], t[27:32], t[53:62], t[[37, 38, 40, 41, 42, 44]],
+                           t[[45, 46, 48, 49, 50, 52]], t[62:74], t[74:82]])
+    write_pts(tmp_path / "face.pts", ibug)
+    assert opened.import_shape(tmp_path / "face.pts")
+    assert s.states[1] == "automatic" and s.selection.all()
+    got = s.project.landmarks.points[1]
+    np.testing.assert_allclose(got[62:82], t[62:82], atol=1e-3)     # lips map one to one
+    assert np.linalg.norm(got - t, axis=1).mean() < 2.0
+
+
+def test_autosave_and_recovery_after_a_crash(make_window, seeded_project, qtbot):
+    win = make_window(autosave_ms=50)
+    assert win.open_project(seeded_project)
+    wait_frame(qtbot, win, 0)
+    s = win.session
+    moved = s.project.landmarks.points[0] + (2.0, -1.0)
+    s.edit_points(0, moved, "nudge")
+    s.set_current_frame(30)
+    qtbot.waitUntil(lambda: find_recovery(seeded_project) is not None and not win.autosaver.pending, timeout=5000)
+    rec = find_recovery(seeded_project)
+    assert rec == recovery_paths(seeded_project)[0]
+    # "crash": the first window goes away without saving or cleaning up
+    win.autosaver.discard = lambda: None
+    answers = []
+    other = make_window()
+    other.ask_recovery = lambda project, recovery: answers.append(recovery) or "recover"
+    assert other.open_project(seeded_project)
+    assert answers == [rec]
+    t = other.session
+    np.testing.assert_allclose(t.project.landmarks.points[0], moved)
+    assert t.modified and t.path == seeded_project.resolve()
+    # the project file itself was never touched
+    np.testing.assert_allclose(load_project(seeded_project).landmarks.points[0], moved - (2.0, -1.0), atol=5e-4)
+    # saving writes the file and removes the recovery copy
+    assert other.save()
+    assert find_recovery(seeded_project) is None and not rec.exists()
+    np.testing.assert_allclose(load_project(seeded_project).landmarks.points[0], moved, atol=5e-4)
+
+
+def test_discarding_a_recovery_copy(make_window, seeded_project, qtbot):
+    win = make_window(autosave_ms=50)
+    win.open_project(seeded_project)
+    wait_frame(qtbot, win, 0)
+    win.session.clear_frame(0)
+    win.autosaver.write_now(wait=True)
+    rec = find_recovery(seeded_project)
+    assert rec is not None
+    win.autosaver.discard = lambda: None
+    other = make_window()
+    other.ask_recovery = lambda project, recovery: "discard"
+    assert other.open_project(seeded_project)
+    assert other.session.states[0] == "confirmed" and not other.session.modified
+    assert not rec.exists()
+
+
+def test_an_untitled_project_is_recovered_at_start(make_window, sample_speaker, tmp_path, qtbot):
+    win = make_window(autosave_ms=50, recovery_dir=tmp_path / "rec")
+    win.open_path(sample_speaker.video_path)
+    wait_frame(qtbot, win, 0)
+    win.actions["place_template"].trigger()
+    win.autosaver.write_now(wait=True)
+    assert win.autosaver.untitled_recoveries() == [] and len(list((tmp_path / "rec").glob(".untitled-*"))) == 2
+    win.autosaver.discard = lambda: None
+    other = make_window(recovery_dir=tmp_path / "rec")
+    assert other.recover_untitled()
+    assert other.session.states[0] == "automatic" and other.session.path is None and other.session.modified
+    assert np.isfinite(other.session.project.landmarks.points[0]).all()
+    assert other.session.project.landmarks.points.shape[1] == N_POINTS
+
+
+def test_a_moved_video_is_located_and_the_project_opens(make_window, sample_speaker, sample_truth, tmp_path, qtbot):
+    import shutil
+
+    from hierface_core.project import new_project, save_project
+
+    clip = tmp_path / "old" / "clip.mp4"
+    clip.parent.mkdir()
+    shutil.copy(sample_speaker.video_path, clip)
+    path = tmp_path / "proj" / "p.hfproj"
+    save_project(path, new_project(clip).with_frames({5: (sample_truth.points[5], "confirmed", None)}))
+    moved = tmp_path / "new" / "clip.mp4"
+    moved.parent.mkdir()
+    shutil.move(str(clip), moved)
+    win = make_window()
+    asked = []
+    win.locate_video = lambda missing: asked.append(missing) or None
+    assert not win.open_project(path)
+    assert asked == [clip] and "missing" in win.last_error and win.session.project is None
+    win.locate_video = lambda missing: moved
+    assert win.open_project(path)
+    assert win.session.project.video == moved and win.session.modified and win.session.states[5] == "confirmed"
+    assert win.save()
+    assert load_project(path).video == moved
+    assert json.loads(path.read_text())["video"] == "../new/clip.mp4"
+
+
+def test_python_m_app_opens_a_video(sample_speaker, tmp_path, monkeypatch, qtbot):
+    import subprocess
+    import sys
+
+    from PySide6.QtWidgets import QApplication
+
+    import app.__main__ as entry
+    from app.main_window import MainWindow
+
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    monkeypatch.setattr(QApplication, "exec", lambda self=None: 0)
+    before = set(QApplication.topLevelWidgets())
+    assert entry.main([str(sample_speaker.video_path)]) == 0
+    wins = [w for w in QApplication.topLevelWidgets() if isinstance(w, MainWindow) and w not in before]
+    assert len(wins) == 1 and wins[0].session.n_frames == sample_speaker.n_frames
+    wins[0].close()
+    wins[0].editor.shutdown()
+    wins[0].deleteLater()
+    repo = Path(entry.__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-m", "app", "--help"], capture_output=True, text=True, timeout=60,
+                         cwd=str(repo), check=False)
+    assert out.returncode == 0 and "PROJECT" in out.stdout.upper()
