@@ -1,6 +1,7 @@
 """The ``hierface`` command line.
 
     hierface train VIDEO --landmarks LANDMARKS.json -o MODEL [--frames START:END] [--seed N]
+    hierface train PROJECT.hfproj -o MODEL
     hierface synth MODEL INPUT -o OUT.mp4 [--landmarks-out L.json] [--params-out P.csv] [--size 256]
                    [--frames START:END] [--background still|loop]
     hierface info MODEL
@@ -66,13 +67,25 @@ def cmd_train(args) -> int:
     video = Path(args.video)
     if not video.exists():
         raise InputFileError(f"video not found: {video}")
-    if args.landmarks is None:
-        raise InputFileError("give the training landmarks with --landmarks FILE.json (or a folder of .pts files)")
     config = _train_config(args)
+    if video.suffix == ".hfproj":  # a project: its video, landmarks and hierarchy
+        from .project import train_config, training_input
+
+        if args.landmarks is not None:
+            raise InputFileError("a project holds its own landmarks; drop --landmarks")
+        inp = training_input(video, include_automatic=not args.confirmed_only)
+        inp = TrainingInput(inp.video, inp.landmarks, args.frames)
+        config = train_config(video, config)
+        video = inp.video
+    elif args.landmarks is None:
+        raise InputFileError("give the training landmarks with --landmarks FILE.json (or a folder of .pts files), "
+                             "or train a project file (.hfproj)")
+    else:
+        inp = TrainingInput(video, Path(args.landmarks), args.frames)
     progress = _progress()
     t = time.perf_counter()
     with _thread_limits():
-        model = run(train(TrainingInput(video, Path(args.landmarks), args.frames), config), progress)
+        model = run(train(inp, config), progress)
         progress.close()
         with tempfile.TemporaryDirectory(prefix=".hierface-tmp-", dir=Path(args.output).resolve().parent) as tmp:
             bg = _write_background_video(model, video, Path(tmp) / "background.mp4", args.background_frames)
@@ -232,10 +245,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     t = sub.add_parser("train", help="train a model from a landmarked video")
-    t.add_argument("video", help="training video (25 frames/s, with the speaker's voice)")
+    t.add_argument("video", help="training video (25 frames/s, with the speaker's voice), or a project (.hfproj)")
     t.add_argument("--landmarks", help="landmark JSON (or a folder of .pts files, one per frame)")
     t.add_argument("-o", "--output", required=True, help="model folder to write")
     t.add_argument("--frames", type=_range, help="train on START:END of the video (end exclusive)")
+    t.add_argument("--confirmed-only", action="store_true",
+                   help="with a project: train on confirmed frames only (default: every labelled frame)")
     t.add_argument("--seed", type=int, default=0, help="k-means starts (default 0)")
     t.add_argument("--variance", type=float, default=0.98, help="variance kept by each PCA (default 0.98)")
     t.add_argument("--k-min", type=int, default=5, help="smallest k tried (default 5; see docs/adr/0006)")

@@ -231,3 +231,18 @@ def test_output_frames_show_the_face(trained_sample, sample_test_clip, tmp_path,
     truth = np.stack(list(iter_frames(sample_test_clip.video_path)))
     # Same speaker, same place: the synthesized video is close to the real rendering of the sentence.
     assert np.abs(frames.astype(float) - truth.astype(float)).mean() < 20
+
+
+def test_train_a_project_file(sample_speaker, tmp_path, capsys):
+    from hierface_core.project import new_project, save_project
+
+    project = new_project(sample_speaker.video_path).with_landmarks(read_landmarks(sample_speaker.landmarks_path))
+    save_project(tmp_path / "talk.hfproj", project)
+    code, out, err = _run(capsys, "train", tmp_path / "talk.hfproj", "-o", tmp_path / "m", "--frames", "0:300",
+                          "--background-frames", 0)
+    assert code == 0, err
+    info = HierfaceModel.load(tmp_path / "m").info
+    assert info["frames"]["used"] == 300
+    code, _, err = _run(capsys, "train", tmp_path / "talk.hfproj", "--landmarks", sample_speaker.landmarks_path,
+                        "-o", tmp_path / "m2")
+    assert code == 2 and "drop --landmarks" in err
