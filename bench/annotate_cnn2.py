@@ -19,15 +19,15 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import itertools
 import json
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
-
 from _common import require_data
+from threadpoolctl import threadpool_limits
 
 
 def _seed_file(path: Path, ref, seeds: list[int]) -> None:
@@ -46,7 +46,7 @@ def interpolate(P: np.ndarray, seeds: list[int]) -> np.ndarray:
     s = sorted(seeds)
     Q[: s[0]] = P[s[0]]
     Q[s[-1]:] = P[s[-1]]
-    for a, b in zip(s[:-1], s[1:]):
+    for a, b in itertools.pairwise(s):
         w = (np.arange(a, b + 1) - a) / (b - a)
         Q[a:b + 1] = (1 - w)[:, None, None] * P[a] + w[:, None, None] * P[b]
     return Q
@@ -62,7 +62,8 @@ def optical_flow(video: Path, P: np.ndarray, seeds: list[int]) -> np.ndarray:
     n = len(grey)
     Q = np.empty_like(P)
     s = sorted(seeds)
-    lk = dict(winSize=(21, 21), maxLevel=3, criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01))
+    lk = {"winSize": (21, 21), "maxLevel": 3,
+          "criteria": (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)}
 
     def run(order, start):
         x = P[start].astype(np.float32).reshape(-1, 1, 2) - 0.5

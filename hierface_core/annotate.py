@@ -10,9 +10,11 @@ the training set, the model is rebuilt, and so on. Here:
   the project's appearance model fitted AAM-style
   (:class:`~hierface_core.shape.asm.AppearanceFitter`) over the whole face and then
   over the lips alone, where profile search is weakest. A fit starts from a given
-  shape; with the previous frame given, its motion is first predicted by pyramidal
-  Lucas-Kanade optical flow and its texture joins the objective (frame-to-frame
-  tracking). Points the user fixed stay exactly where they are.
+  shape. From a placed template (no neighbouring frame) the Active Shape Model's
+  multi-resolution profile search runs first, for its wider capture range; with the
+  previous frame given, the motion is instead predicted by pyramidal Lucas-Kanade
+  optical flow and the previous texture joins the objective (frame-to-frame tracking).
+  Points the user fixed stay exactly where they are.
 * :func:`label_frames` labels chosen frames in order, each search starting from the
   nearest frame that already has landmarks (the editor's "run on the next N frames").
 * :func:`bootstrap` is the batch form (``hierface annotate``): every gap between two
@@ -29,10 +31,11 @@ Both are generators yielding :class:`~hierface_core.progress.Progress`; closing 
 from __future__ import annotations
 
 import contextlib
+import itertools
 from collections import OrderedDict
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator, Sequence
 
 import cv2
 import numpy as np
@@ -40,11 +43,16 @@ import numpy as np
 from .errors import LandmarkError, TrainingError
 from .landmarks import N_POINTS, LandmarkSequence
 from .progress import Progress, Work
-from .shape.asm import ActiveShapeModel, AppearanceFitter, default_mouth_points, grey_pyramid
+from .shape.asm import (
+    ActiveShapeModel,
+    AppearanceFitter,
+    default_mouth_points,
+    grey_pyramid,
+)
 from .shape.pdm import PointDistributionModel, SimilarityTransform
 from .video import iter_frames, probe_video
 
-__all__ = ["AnnotateConfig", "FitResult", "LandmarkTracker", "label_frames", "bootstrap"]
+__all__ = ["AnnotateConfig", "FitResult", "LandmarkTracker", "bootstrap", "label_frames"]
 
 
 @dataclass(frozen=True)
@@ -145,14 +153,14 @@ class AnnotateConfig:
     mouth_resolutions: tuple[float, ...] = (0.5, 1.0)
     mouth_margin: float = 0.35
     texture_variance_kept: float = 0.98
-    max_texture_modes: int = 20
+    max_texture_modes: int = 12
     algorithm: str = "forward"
     max_iterations: int = 10
     tolerance: float = 0.05
     template_weight: float = 0.3
     optical_flow: bool = True
-    flow_window: int = 21
-    flow_levels: int = 3
+    flow_window: int = 15
+    flow_levels: int = 2
     max_previous_gap: int = 1
     both_directions: bool = True
     keep_fraction: float = 0.5
@@ -194,6 +202,7 @@ class FitResult:
         Sum over the appearance models (face, lips) of the RMS of the normalised texture
         error each leaves after projecting out its texture modes: lower is better; a
         model adds about 0.2-0.5 where it fits and about 1.4 for an unrelated texture.
+        (Without appearance models: the profiles' mean Mahalanobis distance.)
     """
 
     points: np.ndarray
@@ -203,7 +212,7 @@ class FitResult:
 class _Frame:
     """A frame's grey image and (lazily) its float pyramid."""
 
-    __slots__ = ("grey", "_pyramid", "_levels")
+    __slots__ = ("_levels", "_pyramid", "grey")
 
     def __init__(self, image: np.ndarray, levels: int):
         if image.ndim == 3:
@@ -266,7 +275,7 @@ class LandmarkTracker:
     # -- building ----------------------------------------------------------------------
     @classmethod
     def build(cls, images: Sequence[np.ndarray], shapes: np.ndarray, *, config: AnnotateConfig = AnnotateConfig()
-              ) -> "LandmarkTracker":
+              ) -> LandmarkTracker:
         """Models of ``shapes`` in ``images``.
 
         Parameters
@@ -289,7 +298,7 @@ class LandmarkTracker:
 
     @classmethod
     def _from_frames(cls, frames: Sequence[_Frame], shapes: np.ndarray, config: AnnotateConfig
-                     ) -> "LandmarkTracker":
+                     ) -> LandmarkTracker:
         shapes = np.asarray(shapes, dtype=np.float64)
         if len(frames) == 0:
             raise TrainingError("the tracker needs at least one frame with confirmed landmarks")
@@ -370,6 +379,8 @@ class LandmarkTracker:
         return fx if fx.any() else None
 
     def _quality(self, frame: _Frame, shape: np.ndarray) -> float:
+        if self.face is None and self.mouth is None:  # the Active Shape Model alone
+            return self.asm.profiles.cost(frame.pyramid[0], shape)
         q = 0.0
         for model in (self.face, self.mouth):
             if model is not None:
@@ -557,9 +568,9 @@ def _no_confirmed_message(what: str) -> str:
             "points and no \"state\", or \"state\": \"confirmed\") so that the models have something to learn from")
 
 
-def _read_frames(source: "Path | _FrameStore", indices: Sequence[int], levels: int) -> list[_Frame]:
+def _read_frames(source: Path | _FrameStore, indices: Sequence[int], levels: int) -> list[_Frame]:
     """Frames ``indices`` (any order) in one forward pass (of a video, or from a frame store)."""
-    want = sorted(set(int(i) for i in indices))
+    want = sorted({int(i) for i in indices})
     got: dict[int, _Frame] = {}
     if isinstance(source, _FrameStore):
         for i in want:
@@ -574,7 +585,7 @@ def _read_frames(source: "Path | _FrameStore", indices: Sequence[int], levels: i
     return [got[int(i)] for i in indices]
 
 
-def _build_tracker(source: "Path | _FrameStore", points: np.ndarray, indices: Sequence[int],
+def _build_tracker(source: Path | _FrameStore, points: np.ndarray, indices: Sequence[int],
                    config: AnnotateConfig) -> LandmarkTracker:
     frames = _read_frames(source, indices, config.n_pyramid_levels)
     return LandmarkTracker._from_frames(frames, points[np.asarray(indices, dtype=np.int64)], config)
@@ -714,7 +725,7 @@ def _segments(n: int, confirmed: np.ndarray) -> list[tuple[int | None, int | Non
     c = [int(v) for v in confirmed]
     if c[0] > 0:
         out.append((None, c[0], 0, c[0] - 1))
-    for a, b in zip(c[:-1], c[1:]):
+    for a, b in itertools.pairwise(c):
         if b - a > 1:
             out.append((a, b, a + 1, b - 1))
     if c[-1] < n - 1:
@@ -788,7 +799,7 @@ def _bootstrap(video: Path, seed: LandmarkSequence, rounds: int, config: Annotat
         store.close()
 
 
-def _bootstrap_rounds(store: "_FrameStore", seed: LandmarkSequence, rounds: int, config: AnnotateConfig,
+def _bootstrap_rounds(store: _FrameStore, seed: LandmarkSequence, rounds: int, config: AnnotateConfig,
                       conf: np.ndarray, todo: np.ndarray, points: np.ndarray, states: list[str], segs, info
                       ) -> Work[LandmarkSequence]:
     n = seed.n_frames
@@ -859,7 +870,7 @@ def _training_frames(confirmed: np.ndarray, automatic: np.ndarray, quality: np.n
     """The confirmed frames plus the best-fitting automatic frames, spread over the video."""
     if len(automatic) == 0:
         return confirmed
-    k = max(1, int(round(config.keep_fraction * len(automatic))))
+    k = max(1, round(config.keep_fraction * len(automatic)))
     best = np.sort(automatic[np.argsort(quality, kind="stable")[:k]])
     if len(best) > config.max_training_frames:
         best = best[np.round(np.linspace(0, len(best) - 1, config.max_training_frames)).astype(np.int64)]

@@ -9,13 +9,18 @@ model and both able to hold some points where a person put them:
   covariance over the training images, one per level of a Gaussian pyramid); a search
   moves each point along its normal to the offset of least Mahalanobis distance, then
   projects the moved points onto the shape model; coarse levels first.
-* :class:`AppearanceFitter` (Matthews & Baker 2004, "project-out inverse
-  compositional"): the project's own appearance model
+* :class:`AppearanceFitter` (Matthews & Baker 2004, "project-out" compositional
+  fitting): the project's own appearance model
   (:class:`~hierface_core.appearance.AppearanceModel`, texture PCA of shape-free
   luminance sampled with :class:`~hierface_core.warp.ReferenceFrame`) is fitted by
-  Gauss-Newton steps whose Jacobian is precomputed on the mean texture, with the
-  texture modes projected out. It can model the whole face or a part (the mouth, where
-  profile search alone is weakest), and each level runs at its own texture resolution.
+  Gauss-Newton steps on the texture error left after projecting out the texture modes,
+  either with the Jacobian of the frame's own warped texture (forward compositional,
+  the default: exact Gauss-Newton) or with one precomputed on the mean texture (inverse
+  compositional, cheaper, biased far from the mean). A template texture (the previous
+  frame's) may join the objective for frame-to-frame tracking. It models the whole face
+  or a part (the lips, where profile search alone is weakest), coarse texture
+  resolutions first; each level ends on the best shape it visited and a fit never ends
+  worse, at the finest level, than where it started.
 
 Images enter as float32 grey pyramids (:func:`grey_pyramid`): level ``l`` is
 ``2**-l`` the size of the frame, and a point ``x`` of the frame (project convention,
@@ -24,8 +29,8 @@ origin at the top-left pixel's corner) is ``x / 2**l`` there.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import cv2
 import numpy as np
@@ -39,15 +44,15 @@ from ..warp import ReferenceFrame, triangulate
 from .pdm import PointDistributionModel, SimilarityTransform
 
 __all__ = [
-    "grey_pyramid",
-    "template_neighbours",
-    "contour_normals",
-    "ProfileModel",
+    "FIXED_WEIGHT",
     "ActiveShapeModel",
     "AppearanceFitter",
+    "ProfileModel",
     "ShapeProjector",
+    "contour_normals",
     "default_mouth_points",
-    "FIXED_WEIGHT",
+    "grey_pyramid",
+    "template_neighbours",
 ]
 
 #: Weight of a point the user fixed, relative to 1 for a free point, in every shape projection.
@@ -149,7 +154,7 @@ class ShapeProjector:
     std: np.ndarray
 
     @classmethod
-    def build(cls, pdm: PointDistributionModel) -> "ShapeProjector":
+    def build(cls, pdm: PointDistributionModel) -> ShapeProjector:
         keep = pdm.pca.std > 0
         return cls(pdm, np.ascontiguousarray(pdm.pca.components[:, keep]), pdm.pca.std[keep].copy())
 
@@ -161,7 +166,8 @@ class ShapeProjector:
                  b0: np.ndarray | None = None, n_iter: int = 3) -> tuple[np.ndarray, np.ndarray]:
         """``(points (n_points, 2), b (n_modes,))``: the plausible shape nearest ``target`` (n_points, 2).
 
-        ``b0`` (from a previous call) starts the alternation nearer its end.
+        ``n_iter`` rounds of the alternation (one fewer from ``b0``, the parameters of a
+        previous call, which starts it nearer its end).
         """
         target = np.asarray(target, dtype=np.float64)
         mean = self.pdm.pca.mean
@@ -291,7 +297,7 @@ class ProfileModel:
     @classmethod
     def fit(cls, pyramids: Sequence[Pyramid], shapes: np.ndarray, neighbours: np.ndarray, *,
             half_length: int = 4, n_levels: int = 3, regularisation: float = 0.2,
-            tangent_shifts: Sequence[float] = (-1.0, 0.0, 1.0)) -> "ProfileModel":
+            tangent_shifts: Sequence[float] = (-1.0, 0.0, 1.0)) -> ProfileModel:
         """Learn the profiles of ``shapes`` (n, n_points, 2) in their images' pyramids.
 
         ``regularisation`` adds that fraction of the mean variance to the covariance's
@@ -322,6 +328,19 @@ class ProfileModel:
             invs.append(np.linalg.inv(cov + regularisation * floor + 1e-10 * np.eye(cov.shape[1])))
             means.append(mean)
         return cls(k, tuple(means), tuple(invs), np.asarray(neighbours))
+
+    def cost(self, image: np.ndarray, shape: np.ndarray, level: int = 0) -> float:
+        """Mean Mahalanobis distance of the profiles at ``shape`` (n_points, 2) itself (lower: a better fit).
+
+        ``image`` is the pyramid level ``level`` of the frame.
+        """
+        k = self.half_length
+        f = 2.0 ** -level
+        nrm = contour_normals(shape, self.neighbours)
+        t = np.arange(-k, k + 1, dtype=np.float64)
+        xy = shape[:, None, :] * f + t[None, :, None] * nrm[:, None, :]
+        dev = _derivative_profiles(_remap(image, xy).astype(np.float64)) - self.means[level]
+        return float(np.einsum("ni,nik,nk->n", dev, self.inverse_covariances[level], dev).mean())
 
     def best_offsets(self, image: np.ndarray, shape: np.ndarray, level: int, search_length: int
                      ) -> tuple[np.ndarray, np.ndarray]:
@@ -383,7 +402,7 @@ class ActiveShapeModel:
     @classmethod
     def build(cls, pyramids: Sequence[Pyramid], shapes: np.ndarray, *, pdm: PointDistributionModel | None = None,
               neighbours: np.ndarray | None = None, half_length: int = 4, n_levels: int = 3,
-              regularisation: float = 0.2, variance_kept: float = 0.98) -> "ActiveShapeModel":
+              regularisation: float = 0.2, variance_kept: float = 0.98) -> ActiveShapeModel:
         """Models of ``shapes`` (n, n_points, 2) in the frames whose pyramids are given."""
         shapes = np.asarray(shapes, dtype=np.float64)
         if pdm is None:
@@ -537,7 +556,7 @@ class AppearanceFitter:
     def build(cls, pyramids: Sequence[Pyramid], shapes: np.ndarray, *, points: np.ndarray | None = None,
               pdm: PointDistributionModel | None = None, margin: float = 0.05,
               resolutions: Sequence[float] = (0.25, 0.5), variance_kept: float = 0.98,
-              shape_variance_kept: float = 0.98, max_texture_modes: int | None = None) -> "AppearanceFitter":
+              shape_variance_kept: float = 0.98, max_texture_modes: int | None = None) -> AppearanceFitter:
         """Build from frames' pyramids and their shapes ``(n, n_all_points, 2)``.
 
         Parameters
@@ -760,7 +779,7 @@ class AppearanceFitter:
                 target = pts + d[:, :1] * lin[:, :2] + d[:, 1:] * lin[:, 2:]
                 if fx is not None:
                     target[fx] = start[fx]
-                new, b = self.projector(target, weights=w, n_std=n_std, b0=b)
+                new, b = self.projector(target, weights=w, n_std=n_std, b0=b, n_iter=2)
                 moved = float(np.abs(new - pts).max())
                 pts = new
                 if moved < tol:

@@ -55,11 +55,11 @@ class SimilarityTransform:
         return np.asarray(points) @ self._linear().T + self.translation
 
     @property
-    def inverse(self) -> "SimilarityTransform":
+    def inverse(self) -> SimilarityTransform:
         inv = np.linalg.inv(self._linear())
         return SimilarityTransform(1.0 / self.scale, -self.rotation, -(inv @ np.asarray(self.translation)))
 
-    def compose(self, other: "SimilarityTransform | RigidTransform") -> "SimilarityTransform":
+    def compose(self, other: SimilarityTransform | RigidTransform) -> SimilarityTransform:
         """``self(other(x))``."""
         o_scale = getattr(other, "scale", 1.0)
         return SimilarityTransform(self.scale * o_scale, self.rotation + other.rotation,
@@ -67,7 +67,7 @@ class SimilarityTransform:
 
     @classmethod
     def from_estimate(cls, src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None
-                      ) -> "SimilarityTransform":
+                      ) -> SimilarityTransform:
         """Least-squares similarity taking ``src`` (n, 2) onto ``dst`` (n, 2)."""
         src = np.asarray(src, dtype=np.float64)
         dst = np.asarray(dst, dtype=np.float64)
@@ -91,7 +91,7 @@ class SimilarityTransform:
         return np.array([self.scale, self.rotation, *self.translation], dtype=np.float64)
 
     @classmethod
-    def from_array(cls, a: np.ndarray) -> "SimilarityTransform":
+    def from_array(cls, a: np.ndarray) -> SimilarityTransform:
         return cls(float(a[0]), float(a[1]), np.array(a[2:4], dtype=np.float64))
 
 
@@ -161,7 +161,7 @@ class PointDistributionModel:
 
     @classmethod
     def fit(cls, shapes: np.ndarray, *, variance_kept: float = 0.98, max_components: int | None = None,
-            scaling: bool = False) -> "PointDistributionModel":
+            scaling: bool = False) -> PointDistributionModel:
         """Align ``shapes`` (n, n_points, 2) and fit the PCA of the aligned shapes.
 
         A single shape gives a model with one zero-variance mode (the mean only).

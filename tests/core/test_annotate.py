@@ -1,5 +1,6 @@
 """Landmark annotation: tracker, label_frames, bootstrap and ``hierface annotate`` on the exact sample speaker."""
 
+import itertools
 import json
 
 import cv2
@@ -8,9 +9,18 @@ import pytest
 from numpy.testing import assert_allclose
 
 from hierface_core import cli
-from hierface_core.annotate import AnnotateConfig, LandmarkTracker, bootstrap, label_frames
+from hierface_core.annotate import (
+    AnnotateConfig,
+    LandmarkTracker,
+    bootstrap,
+    label_frames,
+)
 from hierface_core.errors import LandmarkError, TrainingError
-from hierface_core.landmarks import LandmarkSequence, read_landmarks_json, write_landmarks_json
+from hierface_core.landmarks import (
+    LandmarkSequence,
+    read_landmarks_json,
+    write_landmarks_json,
+)
 from hierface_core.metrics import point_error_report, r_open
 from hierface_core.progress import Progress, run
 from hierface_core.video import VideoWriter, iter_frames
@@ -62,11 +72,32 @@ def test_bootstrap_labels_every_frame_close_to_the_truth(clip):
 def test_bootstrap_one_direction_and_frames_outside_the_seeds(clip):
     folder, truth, _ = clip
     seed = _seed(truth, [10, 30])  # frames 0-9 are tracked backwards, 31-39 forwards
-    config = AnnotateConfig(both_directions=False, optical_flow=False)
+    # No frame cache: every pass decodes again (backwards in blocks).
+    config = AnnotateConfig(both_directions=False, optical_flow=False, frame_cache_mb=0)
     out = run(bootstrap(folder, seed, rounds=1, config=config))
     frames = np.setdiff1d(np.arange(N), [10, 30])
     assert out.present.all()
     assert point_error_report(out.points[frames], truth[frames])["overall"] < 0.02
+
+
+def test_bootstrap_with_the_active_shape_model_alone(clip):
+    folder, truth, _ = clip
+    seeds = [0, 20, 39]
+    config = AnnotateConfig(appearance_refinement=False, mouth_refinement=False, profile_search="on")
+    out = run(bootstrap(folder, _seed(truth, seeds), rounds=2, config=config))
+    frames = np.setdiff1d(np.arange(N), seeds)
+    assert point_error_report(out.points[frames], truth[frames])["overall"] < 0.03
+    with pytest.raises(ValueError, match="profile search"):
+        AnnotateConfig(appearance_refinement=False, profile_search="off")
+
+
+def test_bootstrap_from_a_single_confirmed_frame(clip):
+    folder, truth, _ = clip
+    seed = _seed(truth, [0])
+    out = run(bootstrap(folder, seed, rounds=1))
+    assert out.present.all() and out.states[0] == "confirmed"
+    # Only the pose can be tracked from one frame: the first frames stay close.
+    assert np.linalg.norm(out.points[1:5] - truth[1:5], axis=2).mean() < 2.0
 
 
 @pytest.fixture(scope="module")
@@ -191,7 +222,7 @@ def short_video(clip, tmp_path_factory):
 
 def _interpolated(truth, seeds):
     out = np.empty_like(truth)
-    for a, b in zip(seeds[:-1], seeds[1:]):
+    for a, b in itertools.pairwise(seeds):
         w = np.linspace(0, 1, b - a + 1)[:, None, None]
         out[a:b + 1] = (1 - w) * truth[a] + w * truth[b]
     return out

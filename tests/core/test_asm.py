@@ -6,9 +6,20 @@ import pytest
 from numpy.testing import assert_allclose
 
 from hierface_core.landmarks import GROUPS, read_landmarks_json
-from hierface_core.shape.asm import (ActiveShapeModel, AppearanceFitter, ShapeProjector, contour_normals,
-                                     default_mouth_points, grey_pyramid, template_neighbours)
-from hierface_core.shape.pdm import PointDistributionModel, SimilarityTransform, align_shapes_similarity
+from hierface_core.shape.asm import (
+    ActiveShapeModel,
+    AppearanceFitter,
+    ShapeProjector,
+    contour_normals,
+    default_mouth_points,
+    grey_pyramid,
+    template_neighbours,
+)
+from hierface_core.shape.pdm import (
+    PointDistributionModel,
+    SimilarityTransform,
+    align_shapes_similarity,
+)
 from hierface_core.video import iter_frames
 
 
