@@ -32,3 +32,14 @@ def interleaved(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str,
 
 def median_ms(ts: list[float]) -> float:
     return 1e3 * statistics.median(ts)
+
+
+def trained_model(folder: Path, data: Path) -> Path:
+    """Train a model on the whole shared clip into ``folder / "model"`` (quietly) and return its path."""
+    import subprocess
+
+    path = Path(folder) / "model"
+    subprocess.run([str(Path(sys.executable).with_name("hierface")), "train", str(data / "cnn2" / "cnn2_train.mp4"),
+                    "--landmarks", str(data / "cnn2" / "cnn2_train.landmarks.json"), "-o", str(path)],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return path

@@ -8,15 +8,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import require_data
+from _common import require_data, trained_model
 
 
 def main() -> None:
@@ -34,11 +32,7 @@ def main() -> None:
     clips = sorted((p, p.with_suffix(".landmarks.json")) for p in (data / "speech").glob("*.mpg"))
     video, lm = data / "cnn2" / "cnn2_train.mp4", data / "cnn2" / "cnn2_train.landmarks.json"
     with tempfile.TemporaryDirectory() as tmp:
-        path = args.model
-        if path is None:
-            path = Path(tmp) / "model"
-            subprocess.run([str(Path(sys.executable).with_name("hierface")), "train", str(video), "--landmarks",
-                            str(lm), "-o", str(path)], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        path = args.model or trained_model(Path(tmp), data)
         model = HierfaceModel.load(path)
         with threadpool_limits(1):
             P = read_landmarks(lm).points

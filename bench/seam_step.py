@@ -10,15 +10,13 @@ synthesized ones in the output, the reference ones in the training frames.
 from __future__ import annotations
 
 import argparse
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import require_data
+from _common import require_data, trained_model
 
 
 def boundary(model, shapes: np.ndarray) -> np.ndarray:
@@ -50,11 +48,7 @@ def main() -> None:
     video, lm = data / "cnn2" / "cnn2_train.mp4", data / "cnn2" / "cnn2_train.landmarks.json"
     audio_path = args.audio or data / "speech" / "codec2_speech_orig_16k.wav"
     with tempfile.TemporaryDirectory() as tmp, threadpool_limits(1):
-        path = args.model
-        if path is None:
-            path = Path(tmp) / "model"
-            subprocess.run([str(Path(sys.executable).with_name("hierface")), "train", str(video), "--landmarks",
-                            str(lm), "-o", str(path)], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        path = args.model or trained_model(Path(tmp), data)
         model = HierfaceModel.load(path)
         audio = load_audio(audio_path)
         res = synthesize(model, speech_features(model, audio))

@@ -103,11 +103,7 @@ def load_audio(path: str | os.PathLike) -> Audio:
         has a sample rate outside 8-96 kHz, or holds less than one 40 ms frame.
         (AudioError is an InputFileError.)
     """
-    path = Path(path)
-    if not path.exists():
-        raise AudioError(f"audio file not found: {path}. Check the path and name")
-    if path.is_dir():
-        raise AudioError(f"{path} is a folder; give an audio or video file")
+    path = _existing_file(path)
     if path.suffix.lower() in SOUNDFILE_SUFFIXES:
         try:
             samples, rate = _read_soundfile(path)
@@ -127,6 +123,16 @@ def _check_rate(path: Path, rate: int) -> None:
         raise AudioError(
             f"{path} has a sample rate of {rate} Hz; hierface reads {MIN_RATE // 1000}-{MAX_RATE // 1000} kHz. "
             f"Convert it first, e.g. 'ffmpeg -i {path.name} -ar 16000 out.wav'")
+
+
+def _existing_file(path: str | os.PathLike) -> Path:
+    """``path`` as a Path, or AudioError if it is missing or a folder."""
+    path = Path(path)
+    if not path.exists():
+        raise AudioError(f"audio file not found: {path}. Check the path and name")
+    if path.is_dir():
+        raise AudioError(f"{path} is a folder; give an audio or video file")
+    return path
 
 
 def _checked(path: Path, samples: np.ndarray, rate: int) -> Audio:
@@ -504,11 +510,7 @@ class AudioStream:
         self._channels = 1
 
     def __enter__(self) -> "AudioStream":
-        path = self.path
-        if not path.exists():
-            raise AudioError(f"audio file not found: {path}. Check the path and name")
-        if path.is_dir():
-            raise AudioError(f"{path} is a folder; give an audio or video file")
+        path = _existing_file(self.path)
         if path.suffix.lower() in SOUNDFILE_SUFFIXES:
             import soundfile as sf
 

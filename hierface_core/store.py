@@ -49,7 +49,7 @@ def _default_permissions(path: Path, *, directory: bool = False) -> None:
 
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike, *, suffix: str | None = None) -> Iterator[Path]:
-    """Yield a temporary path beside ``target``; on success move it over ``target``.
+    """Yield a temporary file path beside ``target``; on success move it over ``target``.
 
     On any exception (including KeyboardInterrupt) the temporary file or folder is
     removed and ``target`` is untouched.
@@ -63,26 +63,29 @@ def atomic_path(target: str | os.PathLike, *, suffix: str | None = None) -> Iter
     _default_permissions(tmp_path)
     try:
         yield tmp_path
-        if tmp_path.is_dir() and target.is_dir():
-            # Replace a folder: move the old one aside first, then swap.
-            old = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=target.parent))
-            os.rmdir(old)
-            os.replace(target, old)
-            try:
-                os.replace(tmp_path, target)
-            except BaseException:
-                os.replace(old, target)
-                raise
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp_path, target)
+        os.replace(tmp_path, target)
     except BaseException:
-        if tmp_path.is_dir():
-            shutil.rmtree(tmp_path, ignore_errors=True)
-        else:
-            with contextlib.suppress(FileNotFoundError):
-                tmp_path.unlink()
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
         raise
+
+
+def _swap_folder(tmp_path: Path, target: Path) -> None:
+    """Move folder ``tmp_path`` to ``target``, replacing an existing folder there (old one moved aside first)."""
+    if not target.exists():
+        os.replace(tmp_path, target)
+        return
+    if not target.is_dir():
+        raise ModelFileError(f"{target} exists and is not a folder; choose another output name")
+    old = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=target.parent))
+    os.rmdir(old)
+    os.replace(target, old)
+    try:
+        os.replace(tmp_path, target)
+    except BaseException:
+        os.replace(old, target)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -94,20 +97,7 @@ def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
     _default_permissions(tmp_path, directory=True)
     try:
         yield tmp_path
-        if target.exists():
-            if not target.is_dir():
-                raise ModelFileError(f"{target} exists and is not a folder; choose another output name")
-            old = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=target.parent))
-            os.rmdir(old)
-            os.replace(target, old)
-            try:
-                os.replace(tmp_path, target)
-            except BaseException:
-                os.replace(old, target)
-                raise
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp_path, target)
+        _swap_folder(tmp_path, target)
     except BaseException:
         shutil.rmtree(tmp_path, ignore_errors=True)
         raise
