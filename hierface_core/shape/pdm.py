@@ -111,26 +111,7 @@ def align_shapes_similarity(shapes: np.ndarray, *, n_iter: int = 20, tol: float 
         ``poses`` are ``(n_shapes, 4)`` arrays of :class:`SimilarityTransform` (scale,
         rotation, tx, ty) with ``image = pose(aligned)``.
     """
-    shapes = np.asarray(shapes, dtype=np.float64)
-    mean = shapes[0] - shapes[0].mean(0)
-    size = float(np.sqrt((mean**2).sum(1).mean()))
-    if size <= 0:
-        raise TrainingError("cannot align shapes whose points all coincide")
-    for _ in range(n_iter):
-        aligned = np.stack([SimilarityTransform.from_estimate(s, mean)(s) for s in shapes])
-        new_mean = aligned.mean(0)
-        fix = RigidTransform.from_estimate(new_mean, mean)
-        new_mean = fix(new_mean)
-        new_mean -= new_mean.mean(0)
-        new_mean *= size / max(float(np.sqrt((new_mean**2).sum(1).mean())), 1e-300)
-        delta = np.abs(new_mean - mean).max()
-        mean = new_mean
-        if delta < tol:
-            break
-    transforms = [SimilarityTransform.from_estimate(s, mean) for s in shapes]
-    aligned = np.stack([t(s) for t, s in zip(transforms, shapes)])
-    poses = np.stack([t.inverse.to_array() for t in transforms])
-    return GeneralizedProcrustes(mean, aligned, poses)
+    return align_shapes(shapes, n_iter=n_iter, tol=tol, transform=SimilarityTransform, keep_size=True)
 
 
 @dataclass(frozen=True)

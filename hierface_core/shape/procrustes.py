@@ -97,32 +97,46 @@ class GeneralizedProcrustes:
         return RigidTransform.from_array(self.poses[i])
 
 
-def align_shapes(shapes: np.ndarray, *, n_iter: int = 20, tol: float = 1e-8) -> GeneralizedProcrustes:
-    """Generalized Procrustes analysis with translation and rotation only.
+def align_shapes(shapes: np.ndarray, *, n_iter: int = 20, tol: float = 1e-8, transform=None,
+                 keep_size: bool = False) -> GeneralizedProcrustes:
+    """Generalized Procrustes analysis, by default with translation and rotation only.
 
     Parameters
     ----------
     shapes : ndarray, shape (n_shapes, n_points, 2)
+    transform : class with ``from_estimate(src, dst)``, call and ``.inverse.to_array()``
+        The pose family: :class:`RigidTransform` (default, the paper's) or
+        :class:`~hierface_core.shape.pdm.SimilarityTransform`.
+    keep_size : bool
+        Rescale the mean to the first shape's centroid size every iteration (needed when
+        the transform can scale, or the mean would shrink).
 
     Returns
     -------
     GeneralizedProcrustes
+        The mean keeps the first shape's orientation; ``image = pose(aligned)``.
     """
+    transform = RigidTransform if transform is None else transform
     shapes = np.asarray(shapes, dtype=np.float64)
     mean = shapes[0] - shapes[0].mean(0)
+    size = float(np.sqrt((mean**2).sum(1).mean()))
+    if keep_size and size <= 0:
+        from ..errors import TrainingError
+
+        raise TrainingError("cannot align shapes whose points all coincide")
     for _ in range(n_iter):
-        transforms = [RigidTransform.from_estimate(s, mean) for s in shapes]
-        aligned = np.stack([t(s) for t, s in zip(transforms, shapes)])
+        aligned = np.stack([transform.from_estimate(s, mean)(s) for s in shapes])
         new_mean = aligned.mean(0)
         # Keep the reference orientation fixed to the first shape's (no drift).
-        fix = RigidTransform.from_estimate(new_mean, mean)
-        new_mean = fix(new_mean)
+        new_mean = RigidTransform.from_estimate(new_mean, mean)(new_mean)
         new_mean -= new_mean.mean(0)
+        if keep_size:
+            new_mean *= size / max(float(np.sqrt((new_mean**2).sum(1).mean())), 1e-300)
         delta = np.abs(new_mean - mean).max()
         mean = new_mean
         if delta < tol:
             break
-    transforms = [RigidTransform.from_estimate(s, mean) for s in shapes]
+    transforms = [transform.from_estimate(s, mean) for s in shapes]
     aligned = np.stack([t(s) for t, s in zip(transforms, shapes)])
     poses = np.stack([t.inverse.to_array() for t in transforms])
     return GeneralizedProcrustes(mean, aligned, poses)
