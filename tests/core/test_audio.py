@@ -3,28 +3,18 @@
 from __future__ import annotations
 
 import dataclasses
-import os
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
 import soundfile as sf
 from numpy.testing import assert_allclose
 
+from _shared import shared_file
 from hierface_core import audio as A
 from hierface_core.audio import (Audio, default_resample_fir, kaiser_lowpass, kaiser_order, load_audio,
                                  polyphase_resample, resample, resample_ratio, write_wav)
 from hierface_core.errors import AudioError, InputFileError
-
-
-def shared_file(shared_data: Path, rel: str) -> Path:
-    path = shared_data / rel
-    if not path.exists():
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI=true but the shared recording {path} is missing")
-        pytest.skip(f"shared recording {path} not found")
-    return path
 
 
 def tone(freq: float, seconds: float, rate: int, amp: float = 0.5) -> np.ndarray:

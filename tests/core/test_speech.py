@@ -14,6 +14,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy import signal
 
+from _shared import shared_file
 from hierface_core import speech as S
 from hierface_core.audio import Audio, load_audio
 from hierface_core.errors import AudioError, ModelFileError
@@ -30,15 +31,6 @@ SPEECH = {
     44100: "cnn2/cnn2_train.mp4",
     48000: "speech/alsa_Front_Center.wav",
 }
-
-
-def shared_file(shared_data: Path, rel: str) -> Path:
-    path = shared_data / rel
-    if not path.exists():
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI=true but the shared recording {path} is missing")
-        pytest.skip(f"shared recording {path} not found")
-    return path
 
 
 _cache: dict[str, Audio] = {}
