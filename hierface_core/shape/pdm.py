@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import TrainingError
 from ..pca import PCAModel, fit_pca
-from .procrustes import GeneralizedProcrustes, RigidTransform, align_shapes
+from .procrustes import GeneralizedProcrustes, RigidTransform, align_shapes, weighted_centred
 
 
 @dataclass(frozen=True)
@@ -69,12 +69,7 @@ class SimilarityTransform:
     def from_estimate(cls, src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None
                       ) -> SimilarityTransform:
         """Least-squares similarity taking ``src`` (n, 2) onto ``dst`` (n, 2)."""
-        src = np.asarray(src, dtype=np.float64)
-        dst = np.asarray(dst, dtype=np.float64)
-        w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
-        w = w / w.sum()
-        ms, md = w @ src, w @ dst
-        a, b = src - ms, dst - md
+        w, ms, md, a, b = weighted_centred(src, dst, weights)
         norm = float((w * (a * a).sum(1)).sum())
         if norm <= 1e-300:
             return cls(1.0, 0.0, md - ms)

@@ -12,6 +12,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+def weighted_centred(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None):
+    """Normalised weights ``(n,)``, weighted centroids ``(2,)`` of ``src`` and ``dst`` and both centred ``(n, 2)``."""
+    src = np.asarray(src, dtype=np.float64)
+    dst = np.asarray(dst, dtype=np.float64)
+    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = w / w.sum()
+    ms, md = w @ src, w @ dst
+    return w, ms, md, src - ms, dst - md
+
+
 @dataclass(frozen=True)
 class RigidTransform:
     """``x -> R(rotation) @ x + translation`` in 2-D (scikit-image style).
@@ -53,12 +63,7 @@ class RigidTransform:
     @classmethod
     def from_estimate(cls, src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None) -> "RigidTransform":
         """Least-squares rotation + translation taking ``src`` (n, 2) onto ``dst`` (n, 2)."""
-        src = np.asarray(src, dtype=np.float64)
-        dst = np.asarray(dst, dtype=np.float64)
-        w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
-        w = w / w.sum()
-        ms, md = w @ src, w @ dst
-        a, b = src - ms, dst - md
+        w, ms, md, a, b = weighted_centred(src, dst, weights)
         num = (w * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])).sum()
         den = (w * (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])).sum()
         theta = float(np.arctan2(num, den))
