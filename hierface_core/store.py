@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import tempfile
 import zipfile
 from pathlib import Path
@@ -29,7 +30,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from .errors import ModelFileError
+from .errors import HierfaceError, ModelFileError
 
 TMP_PREFIX = ".hierface-tmp-"
 MODEL_FORMAT = "hierface-model"
@@ -37,6 +38,65 @@ MODEL_FORMAT_VERSION = 1
 
 #: ``MIGRATIONS[v]`` upgrades a (manifest, arrays) pair from version v to v + 1.
 MIGRATIONS: dict[int, Callable[[dict, dict], tuple[dict, dict]]] = {}
+
+
+#: Largest JSON document hierface reads (a landmark file of 4 hours of video is about 300 MB).
+MAX_JSON_BYTES = 512 * 1024 * 1024
+
+
+def read_bytes_bounded(path: str | os.PathLike, limit: int, error: type[HierfaceError] = HierfaceError,
+                       what: str = "file") -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes, or ``error`` naming the file.
+
+    Devices (``/dev/zero``), FIFOs, sockets and folders are refused without opening them
+    (opening a FIFO blocks until a writer appears), and a file that grows past ``limit``
+    while it is read is refused too: a reader never runs without end.
+
+    Raises
+    ------
+    error
+        Missing, not a regular file, larger than ``limit``, or unreadable.
+    """
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise error(f"{what} not found: {path}") from None
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"{path} is a folder; a {what} was expected")
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{path} is not a regular file (a device, pipe or socket); a {what} was expected")
+    if st.st_size > limit:
+        raise error(f"{path} is {st.st_size / 1e6:.0f} MB; a {what} is at most {limit / 1e6:.0f} MB")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise error(f"{path} grew past {limit / 1e6:.0f} MB while it was read; a {what} is at most that")
+    return data
+
+
+def parse_json_bounded(data: bytes, path: str | os.PathLike, error: type[HierfaceError] = HierfaceError,
+                       what: str = "file"):
+    """``json.loads`` of UTF-8 ``data`` with every failure as ``error`` naming ``path``.
+
+    Numbers of more than 4300 digits, nesting deep enough to exhaust the parser's
+    recursion and invalid UTF-8 are errors of the file, as a syntax error is.
+    """
+    try:
+        return json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise error(f"{path} is not a readable {what}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{path} is not a readable {what}: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except RecursionError:
+        raise error(f"{path} is not a readable {what}: nested too deeply") from None
+    except ValueError as exc:   # e.g. an integer of more than 4300 digits
+        raise error(f"{path} is not a readable {what}: {exc}") from None
 
 
 def _default_permissions(path: Path, *, directory: bool = False) -> None:
