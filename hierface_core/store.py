@@ -23,16 +23,18 @@ import json
 import os
 import shutil
 import stat
+import sys
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
 
-from .errors import HierfaceError, ModelFileError
+from .errors import HierfaceError, ModelFileError, OutputError
 
-TMP_PREFIX = ".hierface-tmp-"
+TMP_PREFIX = ".hierface-tmp-"  # then the writer's pid: see _temp_prefix
 MODEL_FORMAT = "hierface-model"
 MODEL_FORMAT_VERSION = 1
 
@@ -107,38 +109,199 @@ def _default_permissions(path: Path, *, directory: bool = False) -> None:
         os.chmod(path, (0o777 if directory else 0o666) & ~umask)
 
 
+#: Temporaries older than this whose writer cannot be identified are stale (seconds).
+STALE_AFTER_S = 24 * 3600
+
+
+def _temp_prefix() -> str:
+    """``.hierface-tmp-PID-``: the writer's process id, so that a later run can tell a dead writer's leftovers."""
+    return f"{TMP_PREFIX}{os.getpid()}-"
+
+
+def _writer_alive(name: str) -> bool | None:
+    """Whether the process that made temporary ``name`` is running (None: the name holds no pid)."""
+    rest = name[len(TMP_PREFIX):]
+    pid_text, sep, _ = rest.partition("-")
+    if not sep or not pid_text.isdigit():
+        return None
+    pid = int(pid_text)
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return None
+    return True
+
+
+def clear_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Remove the ``.hierface-tmp-*`` files and folders in ``folder`` whose writer is gone.
+
+    A temporary carries its writer's process id; it is stale when that process no longer
+    runs (it was killed, by SIGKILL or a power cut, before it could clean up). Names without
+    a process id (older hierface versions) are stale after :data:`STALE_AFTER_S`. Returns
+    the paths removed; errors (a read-only folder) are ignored.
+    """
+    folder = Path(folder)
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    now = time.time()
+    for entry in entries:
+        if not entry.name.startswith(TMP_PREFIX):
+            continue
+        alive = _writer_alive(entry.name)
+        if alive:
+            continue
+        if alive is None:
+            with contextlib.suppress(OSError):
+                if now - entry.stat(follow_symlinks=False).st_mtime < STALE_AFTER_S:
+                    continue
+        path = Path(entry.path)
+        with contextlib.suppress(OSError):
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+            removed.append(path)
+    return removed
+
+
+def _output_folder(target: Path) -> Path:
+    """The folder ``target`` goes in, created if needed; OutputError if it cannot be."""
+    folder = target.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create the folder {folder} for {target.name}: {exc.strerror or exc}") from None
+    return folder
+
+
+def new_temp_file(folder: str | os.PathLike, suffix: str = "") -> Path:
+    """A new empty hidden temporary file in ``folder`` (``.hierface-tmp-PID-*``), with default permissions.
+
+    Raises
+    ------
+    OutputError
+        The folder is not writable (or not a folder).
+    """
+    folder = Path(folder)
+    clear_stale_temporaries(folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(), suffix=suffix, dir=folder)
+    except OSError as exc:
+        raise OutputError(f"cannot write in {folder}: {exc.strerror or exc}") from None
+    os.close(fd)
+    path = Path(tmp)
+    _default_permissions(path)
+    return path
+
+
+def new_temp_dir(folder: str | os.PathLike) -> Path:
+    """A new empty hidden temporary folder in ``folder`` (see :func:`new_temp_file`)."""
+    folder = Path(folder)
+    clear_stale_temporaries(folder)
+    try:
+        path = Path(tempfile.mkdtemp(prefix=_temp_prefix(), dir=folder))
+    except OSError as exc:
+        raise OutputError(f"cannot write in {folder}: {exc.strerror or exc}") from None
+    _default_permissions(path, directory=True)
+    return path
+
+
+def fsync_path(path: str | os.PathLike, *, directory: bool = False) -> None:
+    """Flush a file's (or a folder's entries') data to disk."""
+    flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        return
+    try:
+        with contextlib.suppress(OSError):
+            os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _replace(src: Path, dst: Path) -> None:
+    try:
+        os.replace(src, dst)
+    except IsADirectoryError:
+        raise OutputError(f"{dst} is a folder; give a file name for the output") from None
+    except OSError as exc:
+        raise OutputError(f"cannot write {dst}: {exc.strerror or exc}") from None
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike, *, suffix: str | None = None) -> Iterator[Path]:
-    """Yield a temporary file path beside ``target``; on success move it over ``target``.
+    """Yield a temporary file path beside ``target``; on success flush it to disk and move it over ``target``.
 
-    On any exception (including KeyboardInterrupt) the temporary file or folder is
-    removed and ``target`` is untouched.
+    On any exception (including KeyboardInterrupt) the temporary file is removed and
+    ``target`` is untouched. The temporary is fsynced before the rename and the folder
+    after it, so that after a crash ``target`` is the old file or the whole new one.
+
+    Raises
+    ------
+    OutputError
+        ``target`` is a folder, or its folder cannot be written.
     """
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    if target.is_dir():
+        raise OutputError(f"{target} is a folder; give a file name for the output")
+    folder = _output_folder(target)
     suffix = target.suffix if suffix is None else suffix
-    fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=suffix, dir=target.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    _default_permissions(tmp_path)
+    tmp_path = new_temp_file(folder, suffix)
     try:
         yield tmp_path
-        os.replace(tmp_path, target)
+        fsync_path(tmp_path)
+        _replace(tmp_path, target)
+        fsync_path(folder, directory=True)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
 
 
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two existing paths in one atomic step (Linux ``renameat2(RENAME_EXCHANGE)``); False if unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd, rename_exchange = -100, 2
+    rc = fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange)
+    return rc == 0
+
+
 def _swap_folder(tmp_path: Path, target: Path) -> None:
-    """Move folder ``tmp_path`` to ``target``, replacing an existing folder there (old one moved aside first)."""
+    """Move folder ``tmp_path`` to ``target``, replacing the folder there with no moment without one.
+
+    Where the file system can exchange two names atomically the old and new folders
+    swap names in one step; elsewhere the old folder is first renamed to
+    ``.hierface-tmp-PID-old-NAME``, which :func:`recover_swapped_folder` puts back if
+    the process dies before the new one is in place.
+    """
     if not target.exists():
-        os.replace(tmp_path, target)
+        _replace(tmp_path, target)
         return
     if not target.is_dir():
-        raise ModelFileError(f"{target} exists and is not a folder; choose another output name")
-    old = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=target.parent))
-    os.rmdir(old)
+        raise OutputError(f"{target} exists and is not a folder; choose another output name")
+    if _exchange(tmp_path, target):
+        shutil.rmtree(tmp_path, ignore_errors=True)   # now the old folder
+        return
+    old = target.parent / f"{_temp_prefix()}old-{target.name}"
     os.replace(target, old)
     try:
         os.replace(tmp_path, target)
@@ -148,16 +311,37 @@ def _swap_folder(tmp_path: Path, target: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
+def recover_swapped_folder(target: str | os.PathLike) -> bool:
+    """Put back a folder left aside by a swap that was killed half-way (see :func:`_swap_folder`)."""
+    target = Path(target)
+    if target.exists():
+        return False
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(target.parent):
+            if entry.name.startswith(TMP_PREFIX) and entry.name.endswith(f"-old-{target.name}") \
+                    and entry.is_dir() and not _writer_alive(entry.name):
+                os.replace(entry.path, target)
+                return True
+    return False
+
+
 @contextlib.contextmanager
 def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
-    """Like :func:`atomic_path` for a folder: yields an empty temporary folder."""
+    """Like :func:`atomic_path` for a folder: yields an empty temporary folder.
+
+    Its files are fsynced (and the folder) before it replaces ``target``.
+    """
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp_path = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=target.parent))
-    _default_permissions(tmp_path, directory=True)
+    folder = _output_folder(target)
+    tmp_path = new_temp_dir(folder)
     try:
         yield tmp_path
+        for p in tmp_path.rglob("*"):
+            if p.is_file():
+                fsync_path(p)
+        fsync_path(tmp_path, directory=True)
         _swap_folder(tmp_path, target)
+        fsync_path(folder, directory=True)
     except BaseException:
         shutil.rmtree(tmp_path, ignore_errors=True)
         raise
