@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from .appearance import AppearanceModel
-from .clusters import ClusterModel
-from .errors import ModelFileError
+from .clusters import CHOICES, PROJECTIONS, ClusterModel
+from .errors import HierfaceError, ModelFileError
 from .hierarchy import ChildPlacement, Hierarchy, NodeSpec
 from .pca import PCAModel
 from .speech import MfccConfig
-from .store import folder_size, load_model_files, save_model_files
+from .store import folder_size, load_model_files, read_manifest, save_model_files
 from .warp import ReferenceFrame
 
 
@@ -161,30 +161,245 @@ class HierfaceModel:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "HierfaceModel":
-        """Read a model folder.
+        """Read a model folder, checking every array against the others and the manifest.
 
         Raises
         ------
         ModelFileError
+            Missing, corrupt or truncated files; arrays of the wrong shape or type;
+            indices out of range; an invalid hierarchy or setting (naming the file).
         """
         manifest, a = load_model_files(path)
+        where = Path(path) / "manifest.json"
         try:
             hierarchy = Hierarchy.from_dict(manifest["hierarchy"])
+        except HierfaceError as exc:
+            raise ModelFileError(f"{where}: its hierarchy is invalid ({exc}); retrain the model") from None
+        except (KeyError, ValueError, TypeError, AttributeError) as exc:
+            raise ModelFileError(f"{where}: its hierarchy is damaged ({type(exc).__name__}: {exc})") from None
+        try:
+            mfcc = MfccConfig.from_dict(manifest["mfcc"])
+        except (KeyError, ValueError, TypeError, AttributeError) as exc:
+            raise ModelFileError(f"{where}: its speech settings are damaged ({exc})") from None
+        image_size, fps, smoothing = _checked_settings(manifest, where)
+        norm = manifest.get("speaker_normalisation", "none")
+        if norm not in ("none", "cmvn"):
+            raise ModelFileError(f"{where}: unknown speaker_normalisation {norm!r}")
+        info = manifest.get("info", {})
+        if not isinstance(info, dict):
+            raise ModelFileError(f"{where}: its 'info' record is damaged (not an object)")
+        check = _ArrayCheck(Path(path) / "arrays.npz", a)
+        for spec in hierarchy.nodes:
+            check.node(spec, hierarchy)
+        check.frame("chroma_frame")
+        check.pca("speech_pca")
+        try:
             nodes = {spec.name: NodeModel.from_arrays(spec, a) for spec in hierarchy.nodes}
             cf = ReferenceFrame(a["chroma_frame.shape"], a["chroma_frame.triangles"],
                                 tuple(int(v) for v in a["chroma_frame.size"]), a["chroma_frame.pixels"],
                                 a["chroma_frame.pixel_triangle"], a["chroma_frame.barycentric"],
                                 a["chroma_frame.pad_pixels"], a["chroma_frame.pad_sources"])
-            bg_video = Path(path) / "background.mp4" if manifest.get("has_background_video") else None
-            return cls(hierarchy, nodes, PCAModel.from_arrays(a, "speech_pca"),
-                       MfccConfig.from_dict(manifest["mfcc"]), manifest.get("speaker_normalisation", "none"),
-                       cf, a["chroma"], a["background"], a["background_pose"], a["train_poses"],
-                       a["train_frames"], tuple(manifest["image_size"]), float(manifest["fps"]),
-                       int(manifest["smoothing"]), manifest.get("info", {}),
-                       bg_video if bg_video is not None and bg_video.exists() else None)
-        except (KeyError, ValueError, TypeError) as exc:
-            raise ModelFileError(f"{path} is incomplete or inconsistent (missing {exc}); retrain the model") from None
+            speech_pca = PCAModel.from_arrays(a, "speech_pca")
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
+            raise ModelFileError(f"{path} is incomplete or inconsistent ({type(exc).__name__}: {exc}); "
+                                 "retrain the model") from None
+        check.whole(nodes, hierarchy, cf, speech_pca, image_size)
+        bg_video = Path(path) / "background.mp4" if manifest.get("has_background_video") else None
+        return cls(hierarchy, nodes, speech_pca, mfcc, norm, cf, a["chroma"], a["background"],
+                   a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
+                   bg_video if bg_video is not None and bg_video.exists() else None)
+
+    @staticmethod
+    def read_info(path: str | os.PathLike) -> dict:
+        """The manifest of a model folder alone (what ``hierface info`` prints); no array is read.
+
+        Raises
+        ------
+        ModelFileError
+        """
+        manifest = read_manifest(path)
+        where = Path(path) / "manifest.json"
+        _checked_settings(manifest, where)
+        if not isinstance(manifest.get("info", {}), dict):
+            raise ModelFileError(f"{where}: its 'info' record is damaged (not an object)")
+        return manifest
 
     @staticmethod
     def size_on_disk(path: str | os.PathLike) -> int:
         return folder_size(path)
+
+
+#: Largest image side a model may describe, in pixels.
+MAX_IMAGE_SIDE = 16384
+
+
+def _checked_settings(manifest: dict, where: Path) -> tuple[tuple[int, int], float, int]:
+    """``(image_size, fps, smoothing)`` of a manifest, each type- and range-checked."""
+    from .synthesis import MAX_SMOOTHING
+
+    size = manifest.get("image_size")
+    if not (isinstance(size, list) and len(size) == 2 and all(_is_int(v) and 0 < v <= MAX_IMAGE_SIDE for v in size)):
+        raise ModelFileError(f"{where}: image_size must be two whole numbers of pixels, got {size!r}")
+    fps = manifest.get("fps")
+    if not (_is_number(fps) and np.isfinite(fps) and 0 < fps <= 1000):
+        raise ModelFileError(f"{where}: fps must be a number of frames per second, got {fps!r}")
+    smoothing = manifest.get("smoothing")
+    if not (_is_int(smoothing) and 1 <= smoothing <= MAX_SMOOTHING):
+        raise ModelFileError(f"{where}: smoothing must be a whole number of frames in 1..{MAX_SMOOTHING}, "
+                             f"got {smoothing!r}")
+    return (int(size[0]), int(size[1])), float(fps), int(smoothing)
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+class _ArrayCheck:
+    """Shape, dtype and index-range checks of a model's arrays, each failure a ModelFileError naming the file."""
+
+    def __init__(self, where: Path, arrays: dict[str, np.ndarray]):
+        self.where = where
+        self.a = arrays
+
+    def fail(self, what: str):
+        raise ModelFileError(f"{self.where}: {what}; the model is damaged, retrain it")
+
+    def get(self, name: str, ndim: int, kind: str = "f") -> np.ndarray:
+        if name not in self.a:
+            self.fail(f"array {name} is missing")
+        x = self.a[name]
+        if x.ndim != ndim:
+            self.fail(f"array {name} has {x.ndim} dimensions, expected {ndim}")
+        if x.dtype.kind not in kind:
+            self.fail(f"array {name} is of type {x.dtype}, expected {'integers' if kind in 'iu' else 'numbers'}")
+        if x.dtype.kind in "fc" and not np.isfinite(x).all():
+            self.fail(f"array {name} holds NaN or infinite values")
+        return x
+
+    def shape(self, name: str, x: np.ndarray, want: tuple) -> None:
+        if x.shape != tuple(want):
+            self.fail(f"array {name} has shape {list(x.shape)}, expected {list(want)}")
+
+    def index(self, name: str, x: np.ndarray, bound: int) -> None:
+        if x.size and (int(x.min()) < 0 or int(x.max()) >= bound):
+            self.fail(f"array {name} holds indices outside 0..{bound - 1}")
+
+    def scalar(self, name: str) -> float:
+        x = self.get(name, 0, "fiu")
+        return float(x)
+
+    def pca(self, p: str, n_features: int | None = None) -> int:
+        mean = self.get(f"{p}.mean", 1)
+        comp = self.get(f"{p}.components", 2)
+        if n_features is not None:
+            self.shape(f"{p}.mean", mean, (n_features,))
+        self.shape(f"{p}.components", comp, (mean.shape[0], comp.shape[1]))
+        self.shape(f"{p}.variances", self.get(f"{p}.variances", 1), (comp.shape[1],))
+        if comp.shape[1] < 1:
+            self.fail(f"{p} has no modes")
+        self.scalar(f"{p}.total_variance")
+        return int(comp.shape[1])
+
+    def frame(self, p: str, n_mesh: int | None = None) -> int:
+        """Checks a ReferenceFrame's arrays; returns its pixel count."""
+        shape = self.get(f"{p}.shape", 2)
+        if shape.shape[1:] != (2,) or (n_mesh is not None and shape.shape[0] != n_mesh):
+            self.fail(f"array {p}.shape has shape {list(shape.shape)}")
+        tri = self.get(f"{p}.triangles", 2, "iu")
+        if tri.shape[1:] != (3,) or tri.shape[0] < 1:
+            self.fail(f"array {p}.triangles has shape {list(tri.shape)}, expected [m, 3]")
+        self.index(f"{p}.triangles", tri, shape.shape[0])
+        size = self.get(f"{p}.size", 1, "iu")
+        if size.shape != (2,) or not all(0 < int(v) <= MAX_IMAGE_SIDE for v in size):
+            self.fail(f"array {p}.size must be two positive sizes, got {size.tolist()}")
+        n_area = int(size[0]) * int(size[1])
+        pixels = self.get(f"{p}.pixels", 1, "iu")
+        self.index(f"{p}.pixels", pixels, n_area)
+        n = pixels.shape[0]
+        pt = self.get(f"{p}.pixel_triangle", 1, "iu")
+        self.shape(f"{p}.pixel_triangle", pt, (n,))
+        self.index(f"{p}.pixel_triangle", pt, tri.shape[0])
+        self.shape(f"{p}.barycentric", self.get(f"{p}.barycentric", 2), (n, 3))
+        pad = self.get(f"{p}.pad_pixels", 1, "iu")
+        self.index(f"{p}.pad_pixels", pad, n_area)
+        src = self.get(f"{p}.pad_sources", 1, "iu")
+        self.shape(f"{p}.pad_sources", src, pad.shape)
+        self.index(f"{p}.pad_sources", src, n_area)
+        return n
+
+    def node(self, spec: NodeSpec, hierarchy: Hierarchy) -> None:
+        p = f"node.{spec.name}"
+        n_pts = len(spec.points)
+        outline = self.get(f"{p}.outline", 1, "iu")
+        self.index(f"{p}.outline", outline, n_pts)
+        n_pix = self.frame(f"{p}.app.frame")
+        n_b = self.pca(f"{p}.app.shape", 2 * n_pts)
+        n_t = self.pca(f"{p}.app.texture", n_pix)
+        n_c = self.pca(f"{p}.app.combined", n_b + n_t)
+        self.scalar(f"{p}.app.shape_weight")
+        c = f"{p}.clusters"
+        centres = self.get(f"{c}.centres", 2)
+        k = centres.shape[0]
+        if k < 1:
+            self.fail(f"{c} has no clusters")
+        self.shape(f"{c}.centres", centres, (k, n_c))
+        means = self.get(f"{c}.means", 2)
+        n_s = means.shape[1] - n_c
+        self.shape(f"{c}.means", means, (k, n_c + max(n_s, 1)))
+        comp = self.get(f"{c}.components", 3)
+        self.shape(f"{c}.components", comp, (k, n_c + n_s, comp.shape[2]))
+        self.shape(f"{c}.eigenvalues", self.get(f"{c}.eigenvalues", 2), (k, comp.shape[2]))
+        n_modes = self.get(f"{c}.n_modes", 1, "iu")
+        self.shape(f"{c}.n_modes", n_modes, (k,))
+        self.index(f"{c}.n_modes", n_modes, comp.shape[2] + 1)
+        self.shape(f"{c}.c_std", self.get(f"{c}.c_std", 2), (k, n_c))
+        self.shape(f"{c}.speech_precision", self.get(f"{c}.speech_precision", 2), (n_s, n_s))
+        self.shape(f"{c}.sizes", self.get(f"{c}.sizes", 1, "iu"), (k,))
+        for name, allowed in (("projection", PROJECTIONS), ("choice", CHOICES)):
+            x = self.a.get(f"{c}.{name}")
+            if x is None or x.ndim != 0 or x.dtype.kind != "U" or str(x) not in allowed:
+                self.fail(f"array {c}.{name} must be one of {allowed}")
+        for name in ("w_c", "d_clamp_std", "c_clamp_std"):
+            self.scalar(f"{c}.{name}")
+        params = self.get(f"{p}.train_params", 2)
+        if params.shape[0] < 1:
+            self.fail(f"array {p}.train_params holds no training frame")
+        self.shape(f"{p}.train_params", params, (params.shape[0], n_c))
+        for name in ("train_scale", "train_offset"):
+            self.shape(f"{p}.{name}", self.get(f"{p}.{name}", 1), (params.shape[0],))
+        if spec.parent is not None:
+            q = f"{p}.placement"
+            parent = hierarchy[spec.parent]
+            cip = self.get(f"{q}.child_in_parent", 1, "iu")
+            self.shape(f"{q}.child_in_parent", cip, (n_pts,))
+            self.index(f"{q}.child_in_parent", cip, len(parent.points))
+            self.shape(f"{q}.to_parent", self.get(f"{q}.to_parent", 1), (3,))
+            paste = self.get(f"{q}.paste_pixels", 1, "iu")
+            parent_pixels = self.a.get(f"node.{parent.name}.app.frame.pixels")
+            self.index(f"{q}.paste_pixels", paste, parent_pixels.shape[0] if parent_pixels is not None else 0)
+            self.shape(f"{q}.paste_source", self.get(f"{q}.paste_source", 2), (paste.shape[0], 2))
+
+    def whole(self, nodes: dict, hierarchy: Hierarchy, chroma_frame: ReferenceFrame, speech_pca: PCAModel,
+              image_size: tuple[int, int]) -> None:
+        root = nodes[hierarchy.root.name]
+        n_train = root.train_params.shape[0]
+        for name, node in nodes.items():
+            if node.train_params.shape[0] != n_train:
+                self.fail(f"node {name} has {node.train_params.shape[0]} training frames, the root {n_train}")
+            if node.clusters.n_s != speech_pca.n_components:
+                self.fail(f"node {name}'s clusters have {node.clusters.n_s} speech parameters, the speech "
+                          f"model {speech_pca.n_components}")
+        self.shape("chroma", self.get("chroma", 3, "i"), (n_train, chroma_frame.n_pixels, 2))
+        w, h = image_size
+        bg = self.get("background", 3, "u")
+        self.shape("background", bg, (h, w, 3))
+        self.shape("background_pose", self.get("background_pose", 1), (3,))
+        self.shape("train_poses", self.get("train_poses", 2), (n_train, 3))
+        frames = self.get("train_frames", 1, "iu")
+        self.shape("train_frames", frames, (n_train,))
+        if frames.size and int(frames.min()) < 0:
+            self.fail("array train_frames holds negative frame numbers")

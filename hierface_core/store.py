@@ -38,12 +38,14 @@ TMP_PREFIX = ".hierface-tmp-"  # then the writer's pid: see _temp_prefix
 MODEL_FORMAT = "hierface-model"
 MODEL_FORMAT_VERSION = 1
 
-#: ``MIGRATIONS[v]`` upgrades a (manifest, arrays) pair from version v to v + 1.
-MIGRATIONS: dict[int, Callable[[dict, dict], tuple[dict, dict]]] = {}
+#: ``MIGRATIONS[v]`` upgrades a manifest from version v to v + 1 (arrays are renamed through it).
+MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
 
 
 #: Largest JSON document hierface reads (a landmark file of 4 hours of video is about 300 MB).
 MAX_JSON_BYTES = 512 * 1024 * 1024
+#: Largest model manifest read (a manifest is a few hundred kB).
+MAX_MANIFEST_BYTES = 64 * 1024 * 1024
 
 
 def read_bytes_bounded(path: str | os.PathLike, limit: int, error: type[HierfaceError] = HierfaceError,
@@ -285,7 +287,7 @@ def _exchange(a: Path, b: Path) -> bool:
     return rc == 0
 
 
-def _swap_folder(tmp_path: Path, target: Path) -> None:
+def _swap_folder(tmp_path: Path, target: Path, replaceable: Callable[[Path], bool] | None = None) -> None:
     """Move folder ``tmp_path`` to ``target``, replacing the folder there with no moment without one.
 
     Where the file system can exchange two names atomically the old and new folders
@@ -298,6 +300,9 @@ def _swap_folder(tmp_path: Path, target: Path) -> None:
         return
     if not target.is_dir():
         raise OutputError(f"{target} exists and is not a folder; choose another output name")
+    if replaceable is not None and any(True for _ in target.iterdir()) and not replaceable(target):
+        raise OutputError(f"{target} is a folder hierface did not write; it was left as it is. "
+                          "Choose a new output name")
     if _exchange(tmp_path, target):
         shutil.rmtree(tmp_path, ignore_errors=True)   # now the old folder
         return
@@ -326,10 +331,13 @@ def recover_swapped_folder(target: str | os.PathLike) -> bool:
 
 
 @contextlib.contextmanager
-def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
+def atomic_dir(target: str | os.PathLike, *, replaceable: Callable[[Path], bool] | None = None
+               ) -> Iterator[Path]:
     """Like :func:`atomic_path` for a folder: yields an empty temporary folder.
 
-    Its files are fsynced (and the folder) before it replaces ``target``.
+    Its files are fsynced (and the folder) before it replaces ``target``. An existing
+    non-empty ``target`` is replaced only if ``replaceable(target)`` (default: always);
+    otherwise OutputError, and ``target`` is untouched.
     """
     target = Path(target)
     folder = _output_folder(target)
@@ -340,11 +348,117 @@ def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
             if p.is_file():
                 fsync_path(p)
         fsync_path(tmp_path, directory=True)
-        _swap_folder(tmp_path, target)
+        _swap_folder(tmp_path, target, replaceable)
         fsync_path(folder, directory=True)
     except BaseException:
         shutil.rmtree(tmp_path, ignore_errors=True)
         raise
+
+
+# --------------------------------------------------------------------------- outputs a command may replace
+
+#: The files a model folder holds; a folder holding anything else is not replaced.
+MODEL_FILES = frozenset({"manifest.json", "arrays.npz", "background.mp4"})
+#: The mark hierface leaves in every file it writes that has room for one (mp4 metadata, JSON field).
+WRITTEN_BY = "written by hierface"
+
+
+def is_model_folder(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a folder hierface wrote as a model (its manifest says so, it holds nothing else)."""
+    path = Path(path)
+    try:
+        names = set(os.listdir(path))
+    except OSError:
+        return False
+    names = {n for n in names if not n.startswith(TMP_PREFIX)}
+    if "manifest.json" not in names or not names <= MODEL_FILES:
+        return False
+    try:
+        doc = json.loads(read_bytes_bounded(path / "manifest.json", MAX_MANIFEST_BYTES).decode("utf-8"))
+    except (HierfaceError, ValueError, RecursionError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == MODEL_FORMAT
+
+
+def _hierface_file(path: Path) -> bool:
+    """Whether the file at ``path`` carries hierface's mark in its first 4 MB (see :data:`WRITTEN_BY`)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4 << 20)
+    except OSError:
+        return False
+    if path.suffix.lower() == ".csv":
+        return head.startswith(b"frame,time_s,")
+    return WRITTEN_BY.encode() in head or b'"written_by":"hierface' in head or b'"written_by": "hierface' in head
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _inside(child: Path, parent: Path) -> bool:
+    child, parent = Path(os.path.realpath(child)), Path(os.path.realpath(parent))
+    return child == parent or parent in child.parents
+
+
+def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: dict[str, str | os.PathLike | None],
+                  *, folders: frozenset[str] = frozenset()) -> None:
+    """Refuse outputs that would destroy what the user has; call before any work.
+
+    Parameters
+    ----------
+    outputs : dict of str to path or None
+        What each output is called in messages (``"-o"``, ``"--landmarks-out"``) and its path.
+    inputs : dict of str to path or None
+        The same for the inputs (a model folder, an audio file, ...).
+    folders : set of str
+        The outputs that are model folders (replaced only if :func:`is_model_folder`).
+
+    Raises
+    ------
+    OutputError
+        An output is an input, lies inside one (or holds one), two outputs are the same
+        path, an output is a folder where a file goes, or something at an output path was
+        not written by hierface.
+    """
+    outs = {k: Path(v) for k, v in outputs.items() if v is not None}
+    ins = {k: Path(v) for k, v in inputs.items() if v is not None}
+    seen: dict[str, str] = {}
+    for name, out in outs.items():
+        real = os.path.realpath(out)
+        if real in seen:
+            raise OutputError(f"{name} and {seen[real]} are the same file {out}; give them different names")
+        seen[real] = name
+        for iname, inp in ins.items():
+            if _same(out, inp) or os.path.realpath(out) == os.path.realpath(inp):
+                raise OutputError(f"{name} {out} is the {iname}; hierface never writes over its inputs. "
+                                  "Give another output name")
+            if inp.is_dir() and _inside(out, inp):
+                raise OutputError(f"{name} {out} lies inside the {iname} {inp}; give an output outside it")
+            if name in folders and _inside(inp, out):
+                raise OutputError(f"the {iname} {inp} lies inside {name} {out}, which would be replaced; "
+                                  "give another output folder")
+        if not (out.exists() or out.is_symlink()):
+            continue
+        if name in folders:
+            if not out.is_dir():
+                raise OutputError(f"{name} {out} exists and is not a folder; choose another name for the model")
+            if any(True for _ in out.iterdir()) and not is_model_folder(out):
+                raise OutputError(
+                    f"{name} {out} is a folder that is not a hierface model; hierface replaces only a model "
+                    f"folder it wrote. Choose a new name (e.g. {out / 'model'})")
+            continue
+        if out.is_dir():
+            raise OutputError(f"{name} {out} is a folder; give a file name for the output")
+        if not out.is_file():
+            raise OutputError(f"{name} {out} is not a regular file (a device or pipe); give another output name")
+        if not _hierface_file(out):
+            raise OutputError(
+                f"{name} {out} exists and was not written by hierface; hierface replaces only files it wrote. "
+                "Move it away or choose another name")
 
 
 def atomic_write_bytes(target: str | os.PathLike, data: bytes) -> None:
@@ -389,6 +503,11 @@ def _json_default(obj):
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def array_spec(arrays: dict[str, np.ndarray]) -> dict[str, dict]:
+    """``{name: {"dtype": "<f4", "shape": [..]}}`` of every array, as the manifest records it."""
+    return {k: {"dtype": np.asarray(v).dtype.str, "shape": list(np.asarray(v).shape)} for k, v in arrays.items()}
+
+
 def save_model_files(target: str | os.PathLike, manifest: dict, arrays: dict[str, np.ndarray],
                      extra_files: dict[str, Path] | None = None) -> None:
     """Write a model folder atomically.
@@ -396,17 +515,24 @@ def save_model_files(target: str | os.PathLike, manifest: dict, arrays: dict[str
     Parameters
     ----------
     manifest : dict
-        JSON-serialisable description; ``format`` and ``format_version`` are added.
+        JSON-serialisable description; ``format``, ``format_version`` and ``arrays`` (the
+        dtype and shape of every array, checked when the model is read) are added.
     arrays : dict of str to ndarray
         Saved uncompressed in ``arrays.npz`` (no object arrays).
     extra_files : dict of str to Path
         Further files copied into the folder under the given names.
+
+    Raises
+    ------
+    OutputError
+        ``target`` exists and is not a model folder hierface wrote (it is left as it is).
     """
-    manifest = {"format": MODEL_FORMAT, "format_version": MODEL_FORMAT_VERSION, **manifest}
     for k, v in arrays.items():
         if np.asarray(v).dtype == object:
             raise TypeError(f"array {k!r} has dtype object; models never hold pickled data")
-    with atomic_dir(target) as tmp:
+    manifest = {"format": MODEL_FORMAT, "format_version": MODEL_FORMAT_VERSION, **manifest,
+                "arrays": array_spec(arrays)}
+    with atomic_dir(target, replaceable=is_model_folder) as tmp:
         with open(tmp / "arrays.npz", "wb") as fh:
             np.savez(fh, **arrays)
         for name, src in (extra_files or {}).items():
@@ -415,47 +541,123 @@ def save_model_files(target: str | os.PathLike, manifest: dict, arrays: dict[str
             json.dumps(manifest, indent=1, default=_json_default), encoding="utf-8")
 
 
-def load_model_files(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
-    """Read a model folder; returns ``(manifest, arrays)`` migrated to the current version.
+def read_manifest(path: str | os.PathLike) -> dict:
+    """The manifest of a model folder alone (no array is read), migrated to the current version.
 
     Raises
     ------
     ModelFileError
-        Missing, corrupt or truncated files, or a newer format version.
+        Missing, not a model, corrupt, or of a newer format version.
     """
     path = Path(path)
+    if not path.exists():
+        recover_swapped_folder(path)
     if not path.exists():
         raise ModelFileError(f"model not found: {path}")
     if not path.is_dir():
         raise ModelFileError(f"{path} is not a hierface model folder (expected manifest.json and arrays.npz inside)")
     mpath = path / "manifest.json"
-    try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ModelFileError(f"{path} has no manifest.json; it is not a hierface model") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ModelFileError(f"{mpath} is corrupt ({exc}); retrain or restore the model") from None
+    if not mpath.exists():
+        raise ModelFileError(f"{path} has no manifest.json; it is not a hierface model")
+    manifest = parse_json_bounded(read_bytes_bounded(mpath, MAX_MANIFEST_BYTES, ModelFileError, "model manifest"),
+                                  mpath, ModelFileError, "model manifest")
     if not isinstance(manifest, dict) or manifest.get("format") != MODEL_FORMAT:
         raise ModelFileError(f"{path} is not a hierface model (manifest format is not {MODEL_FORMAT!r})")
     version = manifest.get("format_version")
-    if not isinstance(version, int) or version < 1:
-        raise ModelFileError(f"{mpath} has no valid format_version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise ModelFileError(f"{mpath} has no valid format_version (a whole number from 1)")
     if version > MODEL_FORMAT_VERSION:
         raise ModelFileError(
             f"{path} was written by a newer hierface (model format {version}; this one reads up to "
             f"{MODEL_FORMAT_VERSION}). Update hierface to open it"
         )
-    try:
-        with np.load(path / "arrays.npz", allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except FileNotFoundError:
-        raise ModelFileError(f"{path} has no arrays.npz; the model is incomplete, retrain it") from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise ModelFileError(f"{path / 'arrays.npz'} is corrupt or truncated ({exc}); retrain the model") from None
     while version < MODEL_FORMAT_VERSION:
-        manifest, arrays = MIGRATIONS[version](manifest, arrays)
+        manifest = MIGRATIONS[version](manifest)
         version += 1
         manifest["format_version"] = version
+    return manifest
+
+
+def _npz_headers(npz_path: Path) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """Dtype and shape of every member of an ``.npz``, read from the headers alone.
+
+    Every member must be stored uncompressed (as :func:`numpy.savez` writes them), be an
+    ``.npy`` array of a plain numeric or boolean dtype, and its header's shape must account
+    for exactly its size: a tampered file can then never make the reader allocate more
+    than the file's own size.
+    """
+    where = f"{npz_path}"
+    out: dict[str, tuple[np.dtype, tuple[int, ...]]] = {}
+    with zipfile.ZipFile(npz_path) as zf:
+        infos = zf.infolist()
+        if len(infos) > 100_000:
+            raise ModelFileError(f"{where} holds {len(infos)} arrays; it is not a hierface model file")
+        file_size = npz_path.stat().st_size
+        for info in infos:
+            if info.compress_type != zipfile.ZIP_STORED or info.file_size != info.compress_size \
+                    or info.file_size > file_size:
+                raise ModelFileError(f"{where}: member {info.filename} is compressed or larger than the file; "
+                                     "hierface writes models uncompressed, so this one was altered")
+            if not info.filename.endswith(".npy"):
+                raise ModelFileError(f"{where}: member {info.filename} is not an array")
+            with zf.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+                elif version in ((2, 0), (3, 0)):
+                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+                else:
+                    raise ValueError(f"npy version {version}")
+                header_len = fh.tell()
+            if dtype.hasobject or dtype.kind not in "biufcU":
+                raise ModelFileError(f"{where}: array {info.filename} has dtype {dtype}; models hold numbers and text only")
+            if any(int(n) < 0 for n in shape):
+                raise ModelFileError(f"{where}: array {info.filename} has a negative dimension")
+            nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if header_len + nbytes != info.file_size:
+                raise ModelFileError(f"{where}: array {info.filename} declares {nbytes} bytes but holds "
+                                     f"{info.file_size - header_len}; the file is damaged")
+            out[info.filename[:-4]] = (dtype, tuple(int(n) for n in shape))
+    return out
+
+
+def load_model_files(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a model folder; returns ``(manifest, arrays)`` migrated to the current version.
+
+    Each array's dtype and shape is read from its header and checked against the
+    manifest's record (``manifest["arrays"]``) before any data is read.
+
+    Raises
+    ------
+    ModelFileError
+        Missing, corrupt or truncated files, arrays that disagree with the manifest, or a
+        newer format version.
+    """
+    path = Path(path)
+    manifest = read_manifest(path)
+    npz_path = path / "arrays.npz"
+    if not npz_path.is_file():
+        raise ModelFileError(f"{path} has no arrays.npz; the model is incomplete, retrain it")
+    try:
+        headers = _npz_headers(npz_path)
+        spec = manifest.get("arrays")
+        if spec is not None:
+            if not isinstance(spec, dict):
+                raise ModelFileError(f"{path / 'manifest.json'}: its 'arrays' record is damaged")
+            if set(spec) != set(headers):
+                missing = sorted(set(spec) - set(headers))[:3]
+                extra = sorted(set(headers) - set(spec))[:3]
+                raise ModelFileError(f"{npz_path} does not hold the arrays its manifest lists "
+                                     f"(missing {missing}, unexpected {extra}); the model is damaged")
+            for name, (dtype, shape) in headers.items():
+                want = spec[name]
+                if not isinstance(want, dict) or want.get("dtype") != dtype.str or want.get("shape") != list(shape):
+                    raise ModelFileError(f"{npz_path}: array {name} is {dtype.str} {list(shape)}, its manifest "
+                                         f"says {want}; the model is damaged")
+        with np.load(npz_path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, zipfile.LargeZipFile) as exc:
+        raise ModelFileError(f"{npz_path} is corrupt or truncated ({exc}); retrain the model") from None
     return manifest, arrays
 
 

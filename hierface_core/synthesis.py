@@ -22,6 +22,10 @@ from .model import HierfaceModel
 from .speech import cmvn
 
 
+#: Widest smoothing window, in frames (4 s at 25 frames/s): the window costs its width squared.
+MAX_SMOOTHING = 101
+
+
 def smoothing_weights(width: int) -> np.ndarray:
     """Binomial window of ``width`` frames (odd; 1 means no smoothing), summing to 1."""
     width = max(1, int(width))

@@ -73,7 +73,7 @@ def test_bad_model_files_raise_typed_errors(tmp_path, damage):
         match = "no manifest"
     elif damage == "bad_json":
         (path / "manifest.json").write_text("{not json")
-        match = "corrupt"
+        match = "not a readable model manifest"
     elif damage == "not_a_model":
         (path / "manifest.json").write_text(json.dumps({"format": "something-else"}))
         match = "not a hierface model"
