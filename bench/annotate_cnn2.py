@@ -101,7 +101,7 @@ def run_task(name: str, video: Path, ref_path: Path, seeds: list[int], args) -> 
     with tempfile.TemporaryDirectory() as tmp:
         seed_path, out_path = Path(tmp) / "seed.json", Path(tmp) / "out.json"
         _seed_file(seed_path, ref, seeds)
-        argv = ["annotate", str(video), "--seed", str(seed_path), "-o", str(out_path)]
+        argv = ["annotate", str(video), "--landmarks", str(seed_path), "-o", str(out_path)]
         if args.rounds is not None:
             argv += ["--rounds", str(args.rounds)]
         if args.profile_search:

@@ -17,7 +17,7 @@ from typing import Iterator
 import numpy as np
 
 from .audio import Audio
-from .errors import AudioError, ModelFileError
+from .errors import AudioError, ConfigError, ModelFileError
 from .landmarks import LandmarkSequence, write_landmarks_json
 from .model import HierfaceModel
 from .progress import Progress, Work
@@ -27,6 +27,11 @@ from .synthesis import SynthesisResult, synthesize
 from .video import VideoWriter, iter_frames
 
 BATCH = 25
+#: Largest output side in pixels.
+MAX_OUTPUT_SIDE = 4096
+#: libx264's speed presets, fastest first.
+X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow",
+                "placebo")
 SILENCE_RMS = 1e-4
 
 
@@ -59,6 +64,30 @@ class SynthOptions:
     choice: str | None = None
     crf: int = 20
     preset: str = "veryfast"
+
+    def __post_init__(self) -> None:
+        """Every value range-checked before any work (ConfigError naming the option)."""
+        from .clusters import CHOICES, PROJECTIONS, check_int
+        from .synthesis import MAX_SMOOTHING
+
+        if self.size is not None:
+            check_int("output size (--size)", self.size, 16, MAX_OUTPUT_SIDE, "pixels")
+        if self.frames is not None:
+            f = self.frames
+            if not (isinstance(f, tuple) and len(f) == 2 and all(isinstance(v, int) for v in f)
+                    and 0 <= f[0] < f[1]):
+                raise ConfigError(f"--frames must be START:END with 0 <= START < END, got {f!r}")
+        if self.background not in ("still", "loop"):
+            raise ConfigError(f"--background must be still or loop, got {self.background!r}")
+        if self.smoothing is not None:
+            check_int("smoothing (--smoothing)", self.smoothing, 1, MAX_SMOOTHING, "frames")
+        if self.projection is not None and self.projection not in PROJECTIONS:
+            raise ConfigError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {self.projection!r}")
+        if self.choice is not None and self.choice not in CHOICES:
+            raise ConfigError(f"--choice must be one of {', '.join(CHOICES)}, got {self.choice!r}")
+        check_int("libx264 quality (--crf)", self.crf, 0, 51)
+        if self.preset not in X264_PRESETS:
+            raise ConfigError(f"--preset must be one of {', '.join(X264_PRESETS)}, got {self.preset!r}")
 
 
 def output_size(model: HierfaceModel, size: int | None) -> tuple[int, int]:

@@ -5,35 +5,101 @@
     hierface synth MODEL INPUT -o OUT.mp4 [--landmarks-out L.json] [--params-out P.csv] [--size 256]
                    [--frames START:END] [--background still|loop]
     hierface info MODEL
-    hierface annotate VIDEO --seed SEED.json -o OUT.json [--rounds R]
+    hierface annotate VIDEO --landmarks SEED.json -o OUT.json [--rounds R]
     hierface demo [-o DIR]
 
-Errors a user can cause print one message (no traceback) and exit non-zero; Ctrl-C
-stops cleanly and leaves no partial output.
+Errors a user can cause print one line (no traceback; ``--verbose`` adds the details,
+such as ffmpeg's own output) and exit non-zero. Ctrl-C, SIGTERM and SIGHUP stop cleanly:
+no partial output is left and child processes end with hierface. Every option is checked
+before any work starts, and no command writes over its inputs or over a file or folder
+hierface did not write.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import json
+import signal
 import sys
-import tempfile
 import time
+import traceback
 import warnings
 from pathlib import Path
 
 from . import __version__
-from .errors import Cancelled, HierfaceError, InputFileError
+from .errors import Cancelled, ConfigError, HierfaceError, InputFileError, InputWarning
 
 EPILOG = "Every number the paper gives is a default; see `hierface COMMAND --help` for each parameter."
 
+#: Exit code of an error inside hierface itself (a bug): EX_SOFTWARE.
+EXIT_INTERNAL = 70
+#: Most training frames kept for ``--background loop``.
+MAX_BACKGROUND_FRAMES = 10_000
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where the program is, so that every cleanup runs as for Ctrl-C."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum, _frame):
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def _signals_as_interrupts():
+    """SIGTERM and SIGHUP raise :class:`Interrupted` for the duration (main thread only)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {}
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None:
+            old[sig] = signal.signal(sig, _on_signal)
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
 
 def _range(text: str) -> tuple[int, int]:
+    """``START:END`` (end exclusive, START may be empty for 0) as two whole numbers, 0 <= START < END."""
     try:
         a, b = text.split(":")
-        return int(a or 0), int(b)
+        start, end = int(a or 0), int(b)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected START:END (end exclusive), got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected START:END (whole numbers, end exclusive), got {text!r}") from None
+    if start < 0 or end <= start:
+        raise argparse.ArgumentTypeError(f"expected 0 <= START < END, got {text!r}")
+    return start, end
+
+
+def _bounded_int(low: int, high: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number of {what}, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected {low}..{high} {what}, got {value}")
+        return value
+    parse.__name__ = what
+    return parse
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
 def _thread_limits():
@@ -48,51 +114,73 @@ def _progress():
     return ConsoleProgress(sys.stderr)
 
 
+def _default(cls, name: str):
+    """The default of field ``name`` of dataclass ``cls``: the one definition of every default."""
+    f = cls.__dataclass_fields__[name]
+    return f.default if f.default is not dataclasses.MISSING else f.default_factory()
+
+
 # -- train ---------------------------------------------------------------------------------
 
 def _train_config(args) -> "TrainConfig":  # noqa: F821
+    """The configuration objects with the options given on the command line (the rest their defaults)."""
     from .clusters import ClusterConfig
     from .train import TrainConfig
 
-    cl = ClusterConfig(k_min=args.k_min, k_max=args.k_max, k_step=args.k_step, n_starts=args.starts,
-                       projection=args.projection, choice=args.choice)
-    return TrainConfig(variance_kept=args.variance, clusters=cl, smoothing=args.smoothing, seed=args.seed,
-                       speaker_normalisation=args.normalisation)
+    cl = {k: v for k, v in (("k_min", args.k_min), ("k_max", args.k_max), ("k_step", args.k_step),
+                            ("n_starts", args.starts), ("projection", args.projection),
+                            ("choice", args.choice)) if v is not None}
+    tc = {k: v for k, v in (("variance_kept", args.variance), ("smoothing", args.smoothing),
+                            ("seed", args.seed), ("speaker_normalisation", args.normalisation)) if v is not None}
+    return TrainConfig(clusters=ClusterConfig(**cl), **tc)
 
 
 def cmd_train(args) -> int:
     from .progress import run
+    from .store import check_outputs, new_temp_dir
     from .train import TrainingInput, train
 
     video = Path(args.video)
     if not video.exists():
         raise InputFileError(f"video not found: {video}")
-    config = _train_config(args)
+    config = _train_config(args)                      # every option checked before any work
+    inputs = {"video": video, "landmarks": args.landmarks}
     if video.suffix == ".hfproj":  # a project: its video, landmarks and hierarchy
-        from .project import train_config, training_input
+        from .project import project_landmarks_path, train_config, training_input
 
         if args.landmarks is not None:
             raise InputFileError("a project holds its own landmarks; drop --landmarks")
         inp = training_input(video, include_automatic=not args.confirmed_only)
-        inp = TrainingInput(inp.video, inp.landmarks, args.frames)
+        inp = TrainingInput(inp.video, inp.landmarks, args.frames, args.partial)
         config = train_config(video, config)
+        inputs = {"project": video, "video": inp.video, "landmarks": project_landmarks_path(video)}
         video = inp.video
     elif args.landmarks is None:
         raise InputFileError("give the training landmarks with --landmarks FILE.json (or a folder of .pts files), "
                              "or train a project file (.hfproj)")
     else:
-        inp = TrainingInput(video, Path(args.landmarks), args.frames)
+        inp = TrainingInput(video, Path(args.landmarks), args.frames, args.partial)
+    out = Path(args.output)
+    check_outputs({"-o": out}, inputs, folders=frozenset({"-o"}))
     progress = _progress()
     t = time.perf_counter()
     with _thread_limits():
-        model = run(train(inp, config), progress)
-        progress.close()
-        with tempfile.TemporaryDirectory(prefix=".hierface-tmp-", dir=Path(args.output).resolve().parent) as tmp:
-            bg = _write_background_video(model, video, Path(tmp) / "background.mp4", args.background_frames)
-            model.save(args.output, background_video=bg)
+        try:
+            model = run(train(inp, config), progress)
+        finally:
+            progress.close()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = new_temp_dir(out.resolve().parent)
+        try:
+            bg = _write_background_video(model, video, tmp / "background.mp4", args.background_frames)
+            model.save(out, background_video=bg)
+        finally:
+            import shutil
+
+            shutil.rmtree(tmp, ignore_errors=True)
     for w in model.info.get("warnings", []):
         print(f"warning: {w}", file=sys.stderr)
-    print(f"trained on {model.n_train} frames in {time.perf_counter() - t:.1f} s: {args.output}")
+    print(f"trained on {model.n_train} frames in {time.perf_counter() - t:.1f} s: {out}")
     for name, node in model.info["nodes"].items():
         print(f"  {name}: {node['appearance_modes']} appearance modes, k={node['k']}")
     return 0
@@ -119,75 +207,132 @@ def cmd_synth(args) -> int:
     from .animate import SilenceWarning, SynthOptions, render_video
     from .model import HierfaceModel
     from .progress import run
+    from .store import check_outputs
 
+    opts = {k: v for k, v in (("size", args.size), ("frames", args.frames), ("background", args.background),
+                              ("smoothing", args.smoothing), ("projection", args.projection),
+                              ("choice", args.choice), ("preset", args.preset), ("crf", args.crf))
+            if v is not None}
+    options = SynthOptions(**opts)                    # every option checked before any work
+    audio = Path(args.input)  # decoded block by block: memory does not grow with its length
+    check_outputs({"-o": args.output, "--landmarks-out": args.landmarks_out, "--params-out": args.params_out},
+                  {"model": args.model, "input": audio})
     model = HierfaceModel.load(args.model)
-    if args.background == "loop" and model.background_video is None:
+    if options.background == "loop" and model.background_video is None:
         raise InputFileError("this model holds no background video; use --background still "
                              "(or retrain with --background-frames N)")
-    audio = Path(args.input)  # decoded block by block: memory does not grow with its length
-    options = SynthOptions(size=args.size, frames=args.frames, background=args.background,
-                           smoothing=args.smoothing, projection=args.projection, choice=args.choice,
-                           preset=args.preset, crf=args.crf)
     progress = _progress()
     t = time.perf_counter()
     with _thread_limits(), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SilenceWarning)
-        report = run(render_video(model, audio, Path(args.output), options=options,
-                                  landmarks_out=Path(args.landmarks_out) if args.landmarks_out else None,
-                                  params_out=Path(args.params_out) if args.params_out else None,
-                                  source_name=Path(args.input).name), progress)
-    progress.close()
-    for w in caught:
-        if issubclass(w.category, SilenceWarning):
-            print(f"warning: {w.message}", file=sys.stderr)
+        try:
+            report = run(render_video(model, audio, Path(args.output), options=options,
+                                      landmarks_out=Path(args.landmarks_out) if args.landmarks_out else None,
+                                      params_out=Path(args.params_out) if args.params_out else None,
+                                      source_name=Path(args.input).name), progress)
+        finally:
+            progress.close()
+            _print_warnings(caught)
     dt = time.perf_counter() - t
     print(f"wrote {args.output}: {report['frames']} frames ({report['duration_s']:.1f} s) at "
           f"{report['size'][0]}x{report['size'][1]} in {dt:.1f} s ({report['frames'] / dt:.0f} frames/s)")
     return 0
 
 
+def _print_warnings(caught) -> None:
+    """Each warning a user should see, as one line (duplicates once)."""
+    from .animate import SilenceWarning
+
+    seen = set()
+    for w in caught:
+        if issubclass(w.category, (SilenceWarning, InputWarning)) and str(w.message) not in seen:
+            seen.add(str(w.message))
+            print(f"warning: {w.message}", file=sys.stderr)
+
+
 # -- info ----------------------------------------------------------------------------------
+
+class _Info:
+    """Read-only access to a manifest's ``info`` record that shows "?" for whatever an edit removed."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def __getitem__(self, key) -> "_Info":
+        v = self.value
+        if isinstance(v, dict):
+            return _Info(v.get(key))
+        return _Info(None)
+
+    def num(self, fmt: str = "", scale: float = 1.0) -> str:
+        v = self.value
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            if fmt == "d":
+                return str(int(v)) if float(v).is_integer() else "?"
+            return format(v * scale, fmt)
+        return "?"
+
+    def items(self):
+        return [(k, _Info(v)) for k, v in self.value.items()] if isinstance(self.value, dict) else []
+
+    def list(self):
+        return [_Info(v) for v in self.value] if isinstance(self.value, list) else []
+
+    def __str__(self) -> str:
+        return "?" if self.value is None else str(self.value)
+
+
+def _frames_text(fr: _Info, inp: _Info) -> str:
+    used = fr["used"].num("d")
+    skipped = fr["skipped_without_landmarks"].num("d")
+    rng = inp["frames"].value
+    if isinstance(rng, list) and len(rng) == 2:
+        where = f"frames {rng[0]}:{rng[1]} of the video"
+    else:
+        where = "all frames of the video"
+    return (f"{used} used ({fr['first'].num('d')}..{fr['last'].num('d')}) from {where}, "
+            f"{skipped} skipped without landmarks")
+
 
 def cmd_info(args) -> int:
     from .model import HierfaceModel
 
-    model = HierfaceModel.load(args.model)
-    info = model.info
+    manifest = HierfaceModel.read_info(args.model)   # the manifest alone: no array is read
     size = HierfaceModel.size_on_disk(args.model)
     if args.json:
-        print(json.dumps({**info, "size_bytes": size}, indent=1))
+        print(json.dumps({**manifest.get("info", {}), "size_bytes": size}, indent=1))
         return 0
-    inp = info.get("inputs", {})
-    fr = info.get("frames", {})
+    info = _Info(manifest.get("info", {}))
+    inp, fr = info["inputs"], info["frames"]
+    w, h = manifest["image_size"]
     print(f"hierface model {args.model}")
-    print(f"  created       {info.get('created')} by hierface {info.get('hierface_version')}, "
-          f"Python {info.get('python')}")
-    print(f"  video         {inp.get('video')}  sha256 {str(inp.get('video_sha256'))[:16]}...")
-    print(f"  landmarks     {inp.get('landmarks')}  sha256 {str(inp.get('landmarks_sha256'))[:16]}...")
-    print(f"  frames        {fr.get('used')} used ({fr.get('first')}..{fr.get('last')}), "
-          f"{fr.get('skipped_without_landmarks')} skipped without landmarks; range {inp.get('frames')}")
-    print(f"  image         {model.image_size[0]}x{model.image_size[1]} at {model.fps:g} frames/s")
-    print(f"  speech        {info['speech']['modes']} PCA modes ({100 * info['speech']['variance_kept']:.1f}% "
-          f"variance) of {model.mfcc.n_mfcc} MFCCs; normalisation {model.speaker_normalisation}")
-    print(f"  smoothing     {model.smoothing} frames")
+    print(f"  created       {info['created']} by hierface {info['hierface_version']}, Python {info['python']}")
+    print(f"  video         {inp['video']}  sha256 {str(inp['video_sha256'])[:16]}...")
+    print(f"  landmarks     {inp['landmarks']}  sha256 {str(inp['landmarks_sha256'])[:16]}...")
+    print(f"  frames        {_frames_text(fr, inp)}")
+    print(f"  image         {w}x{h} at {manifest['fps']:g} frames/s")
+    print(f"  speech        {info['speech']['modes'].num('d')} PCA modes "
+          f"({info['speech']['variance_kept'].num('.1f', 100)}% variance) of {_Info(manifest.get('mfcc'))['n_mfcc'].num('d')} MFCCs; "
+          f"normalisation {manifest.get('speaker_normalisation', 'none')}")
+    print(f"  smoothing     {manifest['smoothing']} frames")
     for name, n in info["nodes"].items():
-        print(f"  node {name:<8} {n['points']} points, {n['pixels']} pixels; modes: shape {n['shape_modes']} "
-              f"({100 * n['shape_variance_kept']:.1f}%), texture {n['texture_modes']} "
-              f"({100 * n['texture_variance_kept']:.1f}%), appearance {n['appearance_modes']} "
-              f"({100 * n['appearance_variance_kept']:.1f}%)")
-        print(f"                k={n['k']}, W_s r={n['shape_weight']:.3g}, W_c={n['w_c']:.3g}")
-        rows = n["k_selection"]
-        table = {}
-        for r in rows:
-            table.setdefault(r["k"], []).append(r["error"])
-        print("                k selection (held-out error per start): " + "; ".join(
-            f"k={k}: " + " ".join(f"{e:.3f}" for e in errs) for k, errs in table.items()))
-    cfg = info.get("config", {})
-    print(f"  parameters    variance kept {cfg.get('variance_kept')}, seed {cfg.get('seed')}, "
-          f"clusters {json.dumps(cfg.get('clusters'))}")
-    print("  packages      " + ", ".join(f"{k} {v}" for k, v in info.get("packages", {}).items()))
-    for w in info.get("warnings", []):
-        print(f"  warning       {w}")
+        print(f"  node {name:<8} {n['points'].num('d')} points, {n['pixels'].num('d')} pixels; modes: shape "
+              f"{n['shape_modes'].num('d')} ({n['shape_variance_kept'].num('.1f', 100)}%), texture "
+              f"{n['texture_modes'].num('d')} ({n['texture_variance_kept'].num('.1f', 100)}%), appearance "
+              f"{n['appearance_modes'].num('d')} ({n['appearance_variance_kept'].num('.1f', 100)}%)")
+        print(f"                k={n['k'].num('d')}, W_s r={n['shape_weight'].num('.3g')}, W_c={n['w_c'].num('.3g')}")
+        table: dict[str, list[str]] = {}
+        for r in n["k_selection"].list():
+            table.setdefault(r["k"].num("d"), []).append(r["error"].num(".3f"))
+        if table:
+            print("                k selection (held-out error per start): " + "; ".join(
+                f"k={k}: " + " ".join(errs) for k, errs in table.items()))
+    cfg = info["config"]
+    print(f"  parameters    variance kept {cfg['variance_kept']}, seed {cfg['seed']}, "
+          f"clusters {json.dumps(cfg['clusters'].value)}")
+    print("  packages      " + ", ".join(f"{k} {v}" for k, v in info["packages"].items()))
+    for w_ in info["warnings"].list():
+        print(f"  warning       {w_}")
     print(f"  size on disk  {size / 1e6:.1f} MB")
     return 0
 
@@ -198,17 +343,21 @@ def cmd_annotate(args) -> int:
     from .annotate import AnnotateConfig, bootstrap
     from .landmarks import read_landmarks_json, write_landmarks_json
     from .progress import run
+    from .store import check_outputs
 
     video = Path(args.video)
     if not video.exists():
         raise InputFileError(f"video not found: {video}")
-    seed = read_landmarks_json(args.seed)
+    check_outputs({"-o": args.output}, {"video": video, "--landmarks": args.landmarks})
+    seed = read_landmarks_json(args.landmarks)
     config = AnnotateConfig(profile_search="on" if args.profile_search else "auto")
     progress = _progress()
     t = time.perf_counter()
     with _thread_limits():
-        out = run(bootstrap(video, seed, rounds=args.rounds, config=config), progress)
-    progress.close()
+        try:
+            out = run(bootstrap(video, seed, rounds=args.rounds, config=config), progress)
+        finally:
+            progress.close()
     dt = time.perf_counter() - t
     write_landmarks_json(args.output, out)
     n_auto = sum(1 for s in out.states if s == "automatic")
@@ -225,6 +374,8 @@ def _rounds(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a whole number of rounds, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError("--rounds must be at least 1")
+    if value > 20:
+        raise argparse.ArgumentTypeError("--rounds must be at most 20")
     return value
 
 
@@ -239,94 +390,168 @@ def cmd_demo(args) -> int:
 # -- parser --------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hierface", description="Speech-driven facial animation with a hierarchical "
-                                "model (Cosker et al. 2004).", epilog=EPILOG)
-    p.add_argument("--version", action="version", version=f"hierface {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
+    from .clusters import CHOICES, PROJECTIONS, ClusterConfig
+    from .animate import MAX_OUTPUT_SIDE, X264_PRESETS
+    from .synthesis import MAX_SMOOTHING
+    from .train import TrainConfig
 
-    t = sub.add_parser("train", help="train a model from a landmarked video")
-    t.add_argument("video", help="training video (25 frames/s, with the speaker's voice), or a project (.hfproj)")
-    t.add_argument("--landmarks", help="landmark JSON (or a folder of .pts files, one per frame)")
-    t.add_argument("-o", "--output", required=True, help="model folder to write")
-    t.add_argument("--frames", type=_range, help="train on START:END of the video (end exclusive)")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                        help="on an error, also print its details (ffmpeg's output, the traceback of a bug)")
+    p = argparse.ArgumentParser(prog="hierface", description="Speech-driven facial animation with a hierarchical "
+                                "model (Cosker et al. 2004).", epilog=EPILOG, parents=[common])
+    p.add_argument("--version", action="version", version=f"hierface {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    tc, cc = TrainConfig, ClusterConfig
+    t = sub.add_parser("train", parents=[common], help="train a model from a landmarked video",
+                       description="Train a hierarchical speech-appearance model of one speaker from a video "
+                       "with landmarks on its frames (sections 3-5 of the paper).")
+    t.add_argument("video", help="training video (25 frames/s, with the speaker's voice), or a project (.hfproj), "
+                   "whose video, landmarks and hierarchy are used")
+    t.add_argument("--landmarks", help="landmark JSON (docs/file-formats.md) or a folder of .pts files, one per "
+                   "frame; not with a project")
+    t.add_argument("-o", "--output", required=True, help="model folder to write; an existing folder is replaced "
+                   "only if it is a hierface model")
+    t.add_argument("--frames", type=_range, metavar="START:END",
+                   help="train on frames START to END-1 of the video (default: all)")
+    t.add_argument("--partial", action="store_true",
+                   help=f"train even if fewer than half of the frames in the range have landmarks "
+                   "(by default that is refused: the file and the video disagree, or the annotation is unfinished)")
     t.add_argument("--confirmed-only", action="store_true",
                    help="with a project: train on confirmed frames only (default: every labelled frame)")
-    t.add_argument("--seed", type=int, default=0, help="k-means starts (default 0)")
-    t.add_argument("--variance", type=float, default=0.98, help="variance kept by each PCA (default 0.98)")
-    t.add_argument("--k-min", type=int, default=5, help="smallest k tried (default 5; see docs/adr/0006)")
-    t.add_argument("--k-max", type=int, default=80, help="largest k tried (default 80, and never more than a "
-                   "tenth of the frames)")
-    t.add_argument("--k-step", type=int, default=5, help="step of the k grid (default 5)")
-    t.add_argument("--starts", type=int, default=3, help="random k-means starts per k (default 3)")
-    t.add_argument("--projection", choices=["paper", "lstsq"], default="paper", help="eq 11 (default paper)")
-    t.add_argument("--choice", choices=["hard", "soft"], default="hard",
-                   help="cluster choice: hard = eq 8 (default), soft = posterior-weighted")
-    t.add_argument("--smoothing", type=int, default=5, help="smoothing window in frames (default 5)")
-    t.add_argument("--normalisation", choices=["none", "cmvn"], default="none",
-                   help="speaker normalisation of the speech features (default none)")
-    t.add_argument("--background-frames", type=int, default=250,
-                   help="training frames kept for --background loop (default 250; 0: none)")
+    t.add_argument("--seed", type=_bounded_int(0, 2**32 - 1, "seed"),
+                   help=f"random seed of the k-means starts, a whole number (default {_default(tc, 'seed')})")
+    t.add_argument("--variance", type=_number, help="share of the variance kept by each PCA, in (0, 1] "
+                   f"(default {_default(tc, 'variance_kept')})")
+    t.add_argument("--k-min", type=int, help=f"smallest k tried (default {_default(cc, 'k_min')}; docs/adr/0006)")
+    t.add_argument("--k-max", type=int, help=f"largest k tried (default {_default(cc, 'k_max')}, and never more "
+                   "than a tenth of the frames)")
+    t.add_argument("--k-step", type=int, help=f"step of the k grid (default {_default(cc, 'k_step')})")
+    t.add_argument("--starts", type=int, help=f"random k-means starts per k (default {_default(cc, 'n_starts')})")
+    t.add_argument("--projection", choices=PROJECTIONS,
+                   help="how a cluster predicts appearance from speech (eq 11): paper = the transposed speech "
+                   "rows R_s^T of the cluster's eigenvectors, lstsq = their least-squares pseudo-inverse "
+                   f"(default {_default(cc, 'projection')})")
+    t.add_argument("--choice", choices=CHOICES,
+                   help="cluster choice per frame: hard = the nearest cluster by speech Mahalanobis distance "
+                   "(eq 8), soft = every cluster's estimate weighted by its posterior "
+                   f"(default {_default(cc, 'choice')})")
+    t.add_argument("--smoothing", type=int, help=f"temporal smoothing window in frames, 1..{MAX_SMOOTHING} "
+                   f"(1: none; default {_default(tc, 'smoothing')})")
+    t.add_argument("--normalisation", choices=["none", "cmvn"],
+                   help="speaker normalisation of the speech features: none, or cmvn = per-utterance cepstral "
+                   f"mean and variance normalisation (default {_default(tc, 'speaker_normalisation')})")
+    t.add_argument("--background-frames", type=_bounded_int(0, MAX_BACKGROUND_FRAMES, "frames"), default=250,
+                   help="training frames kept in the model for synth --background loop (default 250; 0: none)")
     t.set_defaults(func=cmd_train)
 
-    s = sub.add_parser("synth", help="synthesize a video of the trained speaker from new audio")
-    s.add_argument("model")
+    s = sub.add_parser("synth", parents=[common], help="synthesize a video of the trained speaker from new audio",
+                       description="Animate the trained speaker from speech alone: one frame per 40 ms of audio, "
+                       "H.264 with the input's audio muxed in.")
+    s.add_argument("model", help="model folder written by hierface train")
     s.add_argument("input", help="audio file (wav, flac, ogg, mp3) or a video (only its audio is read)")
-    s.add_argument("-o", "--output", required=True, help="output .mp4")
-    s.add_argument("--landmarks-out", help="write the synthesized 82 landmarks of every frame (JSON)")
-    s.add_argument("--params-out", help="write per-frame clusters and appearance parameters (CSV)")
-    s.add_argument("--size", type=int, help="output's larger side in pixels (default: the training video's)")
-    s.add_argument("--frames", type=_range, help="only output frames START:END")
-    s.add_argument("--background", choices=["still", "loop"], default="still")
-    s.add_argument("--smoothing", type=int, help="override the model's smoothing window")
-    s.add_argument("--projection", choices=["paper", "lstsq"], help="override eq 11's projection")
-    s.add_argument("--choice", choices=["hard", "soft"], help="override the cluster choice")
-    s.add_argument("--preset", default="veryfast", help="libx264 preset (default veryfast)")
-    s.add_argument("--crf", type=int, default=20, help="libx264 quality (default 20)")
+    s.add_argument("-o", "--output", required=True, help="output .mp4 (never one of the inputs)")
+    s.add_argument("--landmarks-out", metavar="FILE.json", help="also write the synthesized 82 landmarks of every "
+                   "frame (landmark JSON)")
+    s.add_argument("--params-out", metavar="FILE.csv", help="also write each frame's chosen clusters and appearance "
+                   "parameters (CSV)")
+    s.add_argument("--size", type=_bounded_int(16, MAX_OUTPUT_SIDE, "pixels"),
+                   help="output's larger side in pixels (default: the training video's)")
+    s.add_argument("--frames", type=_range, metavar="START:END", help="only output frames START to END-1")
+    s.add_argument("--background", choices=["still", "loop"],
+                   help="what surrounds the face: still = the training frame nearest the mean shape (default), "
+                   "loop = the training video forwards and backwards (needs --background-frames at training)")
+    s.add_argument("--smoothing", type=int, help=f"override the model's smoothing window (frames, 1..{MAX_SMOOTHING})")
+    s.add_argument("--projection", choices=PROJECTIONS, help="override the model's eq 11 projection: paper (R_s^T) "
+                   "or lstsq (pseudo-inverse)")
+    s.add_argument("--choice", choices=CHOICES, help="override the model's cluster choice: hard (eq 8) or soft")
+    s.add_argument("--preset", choices=X264_PRESETS, metavar="PRESET",
+                   help="libx264 speed preset, ultrafast..veryslow (default veryfast)")
+    s.add_argument("--crf", type=_bounded_int(0, 51, "(libx264 quality)"),
+                   help="libx264 quality, 0 (lossless) to 51 (worst) (default 20)")
     s.set_defaults(func=cmd_synth)
 
-    i = sub.add_parser("info", help="what a model was built from and with")
-    i.add_argument("model")
+    i = sub.add_parser("info", parents=[common], help="what a model was built from and with",
+                       description="Print what a model was built from and with (read from its manifest alone).")
+    i.add_argument("model", help="model folder written by hierface train")
     i.add_argument("--json", action="store_true", help="print the full record as JSON")
     i.set_defaults(func=cmd_info)
 
-    a = sub.add_parser("annotate", help="label every frame of a video from a few confirmed frames "
-                       "(bootstrapped ASM/AAM)")
+    a = sub.add_parser("annotate", parents=[common], help="label every frame of a video from a few confirmed "
+                       "frames (bootstrapped ASM/AAM)",
+                       description="Label every frame of a video from a few confirmed frames (section 6).")
     a.add_argument("video", help="the video (or a folder of images) to label")
-    a.add_argument("--seed", required=True, help="landmark JSON with some confirmed frames (other frames "
-                   "\"points\": null)")
+    a.add_argument("--landmarks", required=True, metavar="SEED.json",
+                   help="landmark JSON with some confirmed frames (the other frames \"points\": null)")
     a.add_argument("-o", "--output", required=True, help="landmark JSON to write, every frame labelled")
     a.add_argument("--rounds", type=_rounds, default=2,
-                   help="labelling passes: the first from the confirmed frames, each further one from models "
-                   "rebuilt with the best automatic frames (default 2)")
+                   help="labelling passes, 1..20: the first from the confirmed frames, each further one from "
+                   "models rebuilt with the best automatic frames (default 2)")
     a.add_argument("--profile-search", action="store_true",
                    help="run the ASM profile search before every appearance fit, also when tracking "
                    "(slower; by default only fits without a neighbouring frame use it)")
     a.set_defaults(func=cmd_annotate)
 
-    d = sub.add_parser("demo", help="train and animate the embedded synthetic sample speaker")
-    d.add_argument("-o", "--output", default="demo-output", help="folder for the demo's files (default demo-output)")
+    d = sub.add_parser("demo", parents=[common], help="train and animate the embedded synthetic sample speaker",
+                       description="Generate a synthetic sample speaker, train on it and animate a sentence the "
+                       "model never heard.")
+    d.add_argument("-o", "--output", default="demo-output", help="folder for the demo's files (default demo-output; "
+                   "an existing folder is reused only if it is empty or an earlier demo's)")
     d.set_defaults(func=cmd_demo)
     return p
+
+
+def _error(text: str) -> None:
+    print(f"hierface: error: {text}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print("\nhierface: stopped; nothing was written", file=sys.stderr)
-        return 130
-    except Cancelled as exc:
-        print(f"hierface: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except HierfaceError as exc:
-        print(f"hierface: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except MemoryError:
-        print("hierface: error: out of memory; train on fewer frames (--frames) or a smaller video",
-              file=sys.stderr)
-        return 3
+    verbose = bool(getattr(args, "verbose", False))
+    with _signals_as_interrupts(), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", InputWarning)
+        try:
+            return int(args.func(args) or 0)
+        except Interrupted as exc:
+            name = signal.Signals(exc.signum).name
+            print(f"\nhierface: stopped by {name}; nothing was written", file=sys.stderr)
+            return 128 + exc.signum
+        except KeyboardInterrupt:
+            print("\nhierface: stopped; nothing was written", file=sys.stderr)
+            return 130
+        except Cancelled as exc:
+            print(f"hierface: {exc}", file=sys.stderr)
+            return exc.exit_code
+        except HierfaceError as exc:
+            _error(str(exc))
+            if exc.details:
+                if verbose:
+                    print(exc.details, file=sys.stderr)
+                else:
+                    print("hierface: (run with --verbose for the details)", file=sys.stderr)
+            return exc.exit_code
+        except MemoryError:
+            _error("out of memory; train on fewer frames (--frames) or a smaller video")
+            return 3
+        except OSError as exc:   # a file system refusal not caught nearer its cause
+            where = f" {exc.filename}" if exc.filename else ""
+            _error(f"cannot access{where}: {exc.strerror or exc}")
+            if verbose:
+                traceback.print_exc()
+            return 2
+        except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback on request
+            _error(f"internal error ({type(exc).__name__}: {exc}); this is a bug in hierface, please report it"
+                   + ("" if verbose else " with the output of --verbose"))
+            if verbose:
+                traceback.print_exc()
+            return EXIT_INTERNAL
+        finally:
+            # Warnings of inputs accepted as they are (a truncated file): one line each, after any progress.
+            for w in caught:
+                if issubclass(w.category, InputWarning):
+                    print(f"warning: {w.message}", file=sys.stderr)
 
 
 if __name__ == "__main__":

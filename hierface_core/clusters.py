@@ -17,15 +17,37 @@ kept in the model.
 
 from __future__ import annotations
 
+import math
+
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import TrainingError
+from .errors import ConfigError, TrainingError
 from .progress import Progress, Work, run
 
 PROJECTIONS = ("paper", "lstsq")
+#: Largest k of the grid.
+MAX_K = 1000
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def check_int(what: str, value, low: int, high: int, unit: str = "") -> None:
+    """ConfigError unless ``value`` is a whole number in ``low..high``."""
+    if not (isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+            and low <= value <= high):
+        unit = f" {unit}" if unit else ""
+        raise ConfigError(f"{what} must be a whole number in {low}..{high}{unit}, got {value!r}")
+
+
+def check_fraction(what: str, value) -> None:
+    """ConfigError unless ``value`` is a number in (0, 1]."""
+    if not (_is_number(value) and 0 < value <= 1):
+        raise ConfigError(f"{what} must be a fraction in (0, 1] (e.g. 0.98), got {value!r}")
 CHOICES = ("hard", "soft")
 
 
@@ -46,6 +68,29 @@ class ClusterConfig:
     c_clamp_std: float = 3.0
     holdout_block: int = 25
     holdout_every: int = 5
+
+    def __post_init__(self) -> None:
+        """Every value range-checked before any work (ConfigError naming the option)."""
+        check_int("smallest k (--k-min)", self.k_min, 1, MAX_K)
+        check_int("largest k (--k-max)", self.k_max, 1, MAX_K)
+        if self.k_max < self.k_min:
+            raise ConfigError(f"the largest k (--k-max {self.k_max}) is below the smallest (--k-min {self.k_min})")
+        check_int("k step (--k-step)", self.k_step, 1, MAX_K)
+        check_int("k-means starts (--starts)", self.n_starts, 1, 100)
+        check_fraction("largest k as a share of the frames", self.max_k_fraction)
+        check_fraction("cluster variance kept", self.cluster_variance_kept)
+        check_int("modes per cluster", self.max_cluster_modes, 1, 100)
+        if self.projection not in PROJECTIONS:
+            raise ConfigError(f"projection (--projection) must be one of {', '.join(PROJECTIONS)}, "
+                              f"got {self.projection!r}")
+        if self.choice not in CHOICES:
+            raise ConfigError(f"cluster choice (--choice) must be one of {', '.join(CHOICES)}, got {self.choice!r}")
+        for name in ("d_clamp_std", "c_clamp_std"):
+            v = getattr(self, name)
+            if not (_is_number(v) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be a positive number of standard deviations, got {v!r}")
+        check_int("held-out block", self.holdout_block, 1, 10_000, "frames")
+        check_int("held-out spacing", self.holdout_every, 2, 1000)
 
     def k_grid(self, n_frames: int) -> list[int]:
         cap = max(2, int(n_frames * self.max_k_fraction))

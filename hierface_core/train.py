@@ -19,6 +19,7 @@ dominated by the root's texture matrix (n_frames x n_pixels float32).
 from __future__ import annotations
 
 import dataclasses
+import math
 import platform
 import time
 from dataclasses import dataclass, field
@@ -29,8 +30,8 @@ import numpy as np
 from . import __version__
 from .appearance import AppearanceModel, normalise_textures
 from .audio import load_audio
-from .clusters import ClusterConfig, iter_fit_clustered_model
-from .errors import LandmarkError, TrainingError, VideoError
+from .clusters import ClusterConfig, check_fraction, check_int, iter_fit_clustered_model
+from .errors import ConfigError, LandmarkError, TrainingError, VideoError
 from .hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
 from .landmarks import LandmarkSequence, read_landmarks
 from .model import HierfaceModel, NodeModel
@@ -44,6 +45,8 @@ from .warp import ReferenceFrame, triangulate
 from .colour import bgr_to_yiq
 
 MIN_FRAMES_WARNING = 400
+#: Below this share of landmarked frames in the range, training is refused unless asked for (``--partial``).
+MIN_COVERAGE = 0.5
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,25 @@ class TrainConfig:
     chroma_scale: float = 0.5
     seed: int = 0
     fps: float = 25.0
+
+    def __post_init__(self) -> None:
+        """Every value range-checked before any work (ConfigError naming the option)."""
+        from .synthesis import MAX_SMOOTHING
+
+        if not isinstance(self.hierarchy, Hierarchy):
+            raise ConfigError(f"hierarchy must be a Hierarchy, got {type(self.hierarchy).__name__}")
+        if not isinstance(self.clusters, ClusterConfig) or not isinstance(self.mfcc, MfccConfig):
+            raise ConfigError("clusters and mfcc must be a ClusterConfig and an MfccConfig")
+        check_fraction("variance kept (--variance)", self.variance_kept)
+        check_fraction("speech variance kept", self.speech_variance_kept)
+        check_fraction("chroma scale", self.chroma_scale)
+        if self.speaker_normalisation not in ("none", "cmvn"):
+            raise ConfigError(f"speaker normalisation must be 'none' or 'cmvn', got {self.speaker_normalisation!r}")
+        check_int("smoothing (--smoothing)", self.smoothing, 1, MAX_SMOOTHING, "frames")
+        check_int("seed (--seed)", self.seed, 0, 2**32 - 1)
+        if not (isinstance(self.fps, (int, float)) and not isinstance(self.fps, bool) and math.isfinite(self.fps)
+                and 1 <= self.fps <= 1000):
+            raise ConfigError(f"fps must be a number of frames per second in 1..1000, got {self.fps!r}")
 
     def to_dict(self) -> dict:
         return {
@@ -80,11 +102,15 @@ class TrainingInput:
     landmarks : LandmarkSequence or Path
     frames : (start, end) or None
         A range of the video (end exclusive).
+    partial : bool
+        Train even when landmarks cover less than :data:`MIN_COVERAGE` of the range (the
+        file and the video disagree, or the annotation is unfinished): the user asked for it.
     """
 
     video: Path
     landmarks: LandmarkSequence | Path
     frames: tuple[int, int] | None = None
+    partial: bool = False
 
 
 @dataclass(frozen=True)
@@ -135,6 +161,13 @@ def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
     present[end:] = False
     idx = np.flatnonzero(present)
     n_skipped = int((end - start) - len(idx))
+    if not inp.partial and len(idx) < MIN_COVERAGE * (end - start):
+        covered = f"frames {int(idx[0])}-{int(idx[-1])}" if len(idx) else "no frame"
+        raise LandmarkError(
+            f"the landmarks cover only {len(idx)} of the {end - start} frames of {inp.video.name} in {start}:{end} "
+            f"({covered}): the landmark file and the video disagree, or the annotation is unfinished. "
+            "To train on a stretch on purpose give --frames START:END; to train on the labelled frames alone "
+            "give --partial")
     if len(idx) < 10:
         raise LandmarkError(f"only {len(idx)} frames of {inp.video} in {start}:{end} have landmarks; "
                             "at least 10 are needed (the paper used about 700)")
@@ -285,8 +318,8 @@ def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[Hierf
         "packages": _package_versions(),
         "config": config.to_dict(),
         "inputs": {
-            "video": str(inp.video), "video_sha256": file_sha256(inp.video),
-            "landmarks": None if isinstance(inp.landmarks, LandmarkSequence) else str(inp.landmarks),
+            "video": Path(inp.video).name, "video_sha256": file_sha256(inp.video),
+            "landmarks": None if isinstance(inp.landmarks, LandmarkSequence) else Path(inp.landmarks).name,
             "landmarks_sha256": (None if isinstance(inp.landmarks, LandmarkSequence) or Path(inp.landmarks).is_dir()
                                  else file_sha256(inp.landmarks)),
             "frames": list(inp.frames) if inp.frames else None,

@@ -233,7 +233,7 @@ def test_cli_annotate(short_video, tmp_path, capsys):
     seeds = [0, 11, 15]
     seed_path, out_path = tmp_path / "seed.json", tmp_path / "out.json"
     write_landmarks_json(seed_path, _seed(truth, seeds))
-    code = cli.main(["annotate", str(video), "--seed", str(seed_path), "-o", str(out_path), "--rounds", "1"])
+    code = cli.main(["annotate", str(video), "--landmarks", str(seed_path), "-o", str(out_path), "--rounds", "1"])
     captured = capsys.readouterr()
     assert code == 0, captured.err
     assert "labelled 13 frames from 3 confirmed" in captured.out
@@ -261,7 +261,7 @@ def test_cli_annotate_bad_input(short_video, tmp_path, capsys, case, needle):
     video, truth = short_video
     seed_path, out_path = tmp_path / "seed.json", tmp_path / "out.json"
     write_landmarks_json(seed_path, _seed(truth, [0, 15]))
-    argv = ["annotate", str(video), "--seed", str(seed_path), "-o", str(out_path)]
+    argv = ["annotate", str(video), "--landmarks", str(seed_path), "-o", str(out_path)]
     if case == "68 points":
         doc = json.loads(seed_path.read_text())
         doc["frames"][0]["points"] = doc["frames"][0]["points"][:68]
@@ -288,9 +288,9 @@ def test_cli_annotate_missing_files(short_video, tmp_path, capsys):
     video, truth = short_video
     seed_path = tmp_path / "seed.json"
     write_landmarks_json(seed_path, _seed(truth, [0]))
-    assert cli.main(["annotate", str(tmp_path / "nope.mp4"), "--seed", str(seed_path), "-o",
+    assert cli.main(["annotate", str(tmp_path / "nope.mp4"), "--landmarks", str(seed_path), "-o",
                      str(tmp_path / "o.json")]) == 2
     assert "video not found" in capsys.readouterr().err
-    assert cli.main(["annotate", str(video), "--seed", str(tmp_path / "nope.json"), "-o",
+    assert cli.main(["annotate", str(video), "--landmarks", str(tmp_path / "nope.json"), "-o",
                      str(tmp_path / "o.json")]) == 2
     assert "landmark file not found" in capsys.readouterr().err

@@ -77,7 +77,7 @@ def test_same_seed_same_model(sample_speaker, tmp_path, capsys):
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
-def test_silence_gives_still_closed_mouth_and_a_warning(trained_sample, tmp_path, capsys):
+def test_silence_gives_still_closed_mouth_and_a_warning(trained_sample, sample_speaker, tmp_path, capsys):
     wav = tmp_path / "silence.wav"
     write_wav(wav, Audio(np.zeros(16000 * 2, np.float32), 16000))
     out = tmp_path / "still.mp4"
@@ -86,8 +86,7 @@ def test_silence_gives_still_closed_mouth_and_a_warning(trained_sample, tmp_path
     pts = read_landmarks(tmp_path / "s.json").points
     assert len(pts) == 50
     assert np.ptp(metrics.opening(pts)) < 1e-6  # still
-    model = HierfaceModel.load(trained_sample)
-    train_open = metrics.opening(read_landmarks(model.info["inputs"]["landmarks"]).points)
+    train_open = metrics.opening(read_landmarks(sample_speaker.landmarks_path).points)
     assert metrics.opening(pts)[0] <= np.percentile(train_open, 5) + 0.5  # closed
 
 
@@ -198,7 +197,9 @@ def test_interrupt_leaves_no_partial_output(trained_sample, sample_test_clip, tm
     from hierface_core import render
 
     out = tmp_path / "o.mp4"
-    out.write_bytes(b"previous output")
+    code, _, _ = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", out, "--frames", "0:10")
+    assert code == 0
+    previous = out.read_bytes()
     calls = {"n": 0}
     original = render.FrameRenderer.render
 
@@ -212,7 +213,7 @@ def test_interrupt_leaves_no_partial_output(trained_sample, sample_test_clip, tm
     code, _, err = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", out,
                         "--landmarks-out", tmp_path / "o.json")
     assert code == 130 and "nothing was written" in err
-    assert out.read_bytes() == b"previous output"
+    assert out.read_bytes() == previous
     assert _names(tmp_path, "o") == ["o.mp4"]
 
 

@@ -1,0 +1,427 @@
+"""Nothing a user has is destroyed, nothing hangs, every bad input is one typed line (issue 6).
+
+Each test reproduces one finding of the issue on the real command line (``cli.main`` in
+process, or ``python -m hierface_core.cli`` in a child process where signals are sent).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hierface_core import cli
+from hierface_core.errors import ModelFileError, OutputError
+from hierface_core.model import HierfaceModel
+from hierface_core.store import (TMP_PREFIX, check_outputs, clear_stale_temporaries, is_model_folder,
+                                 load_model_files, recover_swapped_folder, save_model_files)
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _run(capsys, *argv):
+    code = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    return code, out, err
+
+
+def _one_error_line(err: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.startswith("hierface: error:")]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _copy_model(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+# -- nothing a user has is destroyed -----------------------------------------------------------------------
+
+def test_train_refuses_an_output_folder_that_is_not_a_model(sample_speaker, tmp_path, capsys):
+    thesis = tmp_path / "work"
+    thesis.mkdir()
+    (thesis / "thesis.tex").write_text("three years of work")
+    (thesis / "notes").mkdir()
+    (thesis / "notes" / "n.txt").write_text("notes")
+    before = _tree(thesis)
+    code, _, err = _run(capsys, "train", sample_speaker.video_path, "--landmarks", sample_speaker.landmarks_path,
+                        "-o", thesis, "--background-frames", 0)
+    assert code == 2
+    assert "not a hierface model" in _one_error_line(err)
+    assert _tree(thesis) == before
+    assert "textures" not in err          # refused at the door, before any work
+
+
+def test_train_refuses_an_output_folder_holding_its_inputs(sample_speaker, capsys):
+    folder = Path(sample_speaker.video_path).parent
+    before = sorted(p.name for p in folder.iterdir())
+    code, _, err = _run(capsys, "train", sample_speaker.video_path, "--landmarks", sample_speaker.landmarks_path,
+                        "-o", folder)
+    assert code == 2 and "lies inside -o" in err or "not a hierface model" in err
+    assert sorted(p.name for p in folder.iterdir()) == before
+
+
+def test_a_model_folder_with_a_users_file_in_it_is_not_replaced(trained_sample, tmp_path):
+    model = _copy_model(trained_sample, tmp_path / "m")
+    assert is_model_folder(model)
+    (model / "my-notes.txt").write_text("mine")
+    assert not is_model_folder(model)
+    with pytest.raises(OutputError, match="hierface did not write"):
+        save_model_files(model, {}, {"a": np.zeros(2)})
+    assert (model / "my-notes.txt").read_text() == "mine"
+
+
+def test_train_replaces_its_own_model_and_an_empty_folder(sample_speaker, trained_sample, tmp_path, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    mine = _copy_model(trained_sample, tmp_path / "mine")
+    for out in (empty, mine):
+        code, _, err = _run(capsys, "train", sample_speaker.video_path, "--landmarks",
+                            sample_speaker.landmarks_path, "-o", out, "--frames", "0:300", "--background-frames", 0,
+                            "--k-max", 10)
+        assert code == 0, err
+        assert HierfaceModel.load(out).n_train == 300
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(TMP_PREFIX)]
+
+
+def test_synth_refuses_an_output_that_is_an_input(trained_sample, sample_test_clip, tmp_path, capsys):
+    wav = tmp_path / "in.wav"
+    wav.write_bytes(Path(sample_test_clip.audio_path).read_bytes())
+    before = wav.read_bytes()
+    code, _, err = _run(capsys, "synth", trained_sample, wav, "-o", wav)
+    assert code == 2 and "is the input" in _one_error_line(err)
+    assert wav.read_bytes() == before
+    # the same file under another name (a hard link), and a file inside the model folder
+    link = tmp_path / "link.wav"
+    os.link(wav, link)
+    code, _, err = _run(capsys, "synth", trained_sample, wav, "-o", link)
+    assert code == 2 and "is the input" in err
+    code, _, err = _run(capsys, "synth", trained_sample, wav, "-o", trained_sample / "arrays.npz")
+    assert code == 2 and "inside the model" in err
+    code, _, err = _run(capsys, "synth", trained_sample, wav, "-o", tmp_path / "o.mp4", "--params-out",
+                        tmp_path / "o.mp4")
+    assert code == 2 and "the same file" in err
+    assert wav.read_bytes() == before and link.read_bytes() == before
+
+
+def test_synth_refuses_to_replace_a_file_it_did_not_write(trained_sample, sample_test_clip, tmp_path, capsys):
+    users = tmp_path / "holiday.mp4"
+    users.write_bytes(b"\x00\x00\x00\x18ftypmp42 someone else's video")
+    code, _, err = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", users)
+    assert code == 2 and "not written by hierface" in _one_error_line(err)
+    assert users.read_bytes().endswith(b"someone else's video")
+    # its own earlier output is replaced
+    out = tmp_path / "o.mp4"
+    for _ in range(2):
+        code, _, err = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", out,
+                            "--frames", "0:5", "--params-out", tmp_path / "o.csv")
+        assert code == 0, err
+
+
+def test_check_outputs_refuses_folders_devices_and_duplicates(tmp_path):
+    (tmp_path / "d").mkdir()
+    with pytest.raises(OutputError, match="is a folder"):
+        check_outputs({"-o": tmp_path / "d"}, {})
+    with pytest.raises(OutputError, match="not a regular file"):
+        check_outputs({"-o": "/dev/null"}, {})
+    with pytest.raises(OutputError, match="the same file"):
+        check_outputs({"-o": tmp_path / "a.mp4", "--x": tmp_path / "." / "a.mp4"}, {})
+    check_outputs({"-o": tmp_path / "new.mp4"}, {"input": tmp_path / "in.wav"})
+
+
+@pytest.mark.parametrize("target", ["/proc/hierface.mp4", "/proc/self/nope/o.mp4", "dir"])
+def test_unwritable_outputs_are_one_line_errors(trained_sample, sample_test_clip, tmp_path, capsys, target):
+    if target == "dir":
+        target = tmp_path
+    code, _, err = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", target, "--frames", "0:3")
+    assert code == 2
+    _one_error_line(err)
+
+
+# -- nothing hangs: bounds on every size read from an option or a file ----------------------------------------
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--smoothing", "1000000000"], "smoothing"),
+    (["--smoothing", "-3"], "smoothing"),
+    (["--k-step", "0"], "k step"),
+    (["--starts", "0"], "starts"),
+    (["--variance", "1.5"], "variance"),
+    (["--k-min", "20", "--k-max", "10"], "largest k"),
+])
+def test_train_options_are_checked_before_any_work(sample_speaker, tmp_path, capsys, argv, needle):
+    t = time.perf_counter()
+    code, _, err = _run(capsys, "train", sample_speaker.video_path, "--landmarks", sample_speaker.landmarks_path,
+                        "-o", tmp_path / "m", *argv)
+    assert code == 2 and needle in _one_error_line(err)
+    assert "textures" not in err and not (tmp_path / "m").exists()
+    assert time.perf_counter() - t < 5
+
+
+@pytest.mark.parametrize("argv", [["--size", "0"], ["--smoothing", "-1"], ["--smoothing", "1000000000"],
+                                  ["--frames", "-1:5"], ["--frames", "5:5"], ["--crf", "99"], ["--preset", "x"]])
+def test_synth_options_are_refused(trained_sample, sample_test_clip, tmp_path, capsys, argv):
+    try:   # argparse's own refusal (usage + error, exit 2) or the configuration's typed error (exit 2)
+        code = cli.main(["synth", str(trained_sample), str(sample_test_clip.audio_path), "-o",
+                         str(tmp_path / "o.mp4"), *argv])
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and "Traceback" not in err
+    assert not (tmp_path / "o.mp4").exists()
+
+
+def _edit_manifest(model: Path, **changes) -> None:
+    m = json.loads((model / "manifest.json").read_text())
+    for k, v in changes.items():
+        m[k] = v
+    (model / "manifest.json").write_text(json.dumps(m))
+
+
+def test_a_model_with_a_huge_smoothing_is_refused_on_load(trained_sample, tmp_path):
+    model = _copy_model(trained_sample, tmp_path / "m")
+    _edit_manifest(model, smoothing=1_000_000_000)
+    t = time.perf_counter()
+    with pytest.raises(ModelFileError, match="smoothing"):
+        HierfaceModel.load(model)
+    assert time.perf_counter() - t < 5
+
+
+def test_a_zip_bomb_arrays_file_is_refused_without_reading_it(trained_sample, tmp_path, capsys):
+    import resource
+
+    model = _copy_model(trained_sample, tmp_path / "m")
+    npz = model / "arrays.npz"
+    with zipfile.ZipFile(npz, "a", compression=zipfile.ZIP_DEFLATED) as zf:   # 3 GB of zeros in ~3 MB
+        with zf.open("node.face.bomb.npy", "w", force_zip64=True) as fh:
+            header = b"\x93NUMPY\x01\x00" + b"v\x00{'descr': '<f8', 'fortran_order': False, 'shape': (375000000,), }"
+            fh.write(header.ljust(128 - 2, b" ")[:118] + b"\n")
+            block = bytes(1 << 24)
+            for _ in range(3 * 1024 // 16):
+                fh.write(block)
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(ModelFileError, match="compressed"):
+        load_model_files(model)
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0 < 200_000   # kB: never near 3 GB
+    code, out, _ = _run(capsys, "info", model)          # info reads the manifest alone
+    assert code == 0 and "node face" in out
+
+
+def test_info_needs_no_arrays_and_survives_an_edited_info(trained_sample, tmp_path, capsys):
+    model = _copy_model(trained_sample, tmp_path / "m")
+    (model / "arrays.npz").unlink()
+    code, out, _ = _run(capsys, "info", model)
+    assert code == 0 and "all frames of the video" in out and "range None" not in out
+    m = json.loads((model / "manifest.json").read_text())
+    m["info"]["speech"] = "edited"
+    m["info"]["nodes"]["face"]["k_selection"] = [{"k": "x"}]
+    del m["info"]["frames"]
+    (model / "manifest.json").write_text(json.dumps(m))
+    code, out, _ = _run(capsys, "info", model)
+    assert code == 0 and "?" in out
+    _edit_manifest(model, info="edited")
+    code, _, err = _run(capsys, "info", model)
+    assert code == 2 and "info" in _one_error_line(err)
+
+
+def _rewrite_array(model: Path, name: str, value: np.ndarray, *, update_manifest: bool) -> None:
+    manifest, arrays = load_model_files(model)
+    arrays[name] = value
+    np.savez(model / "arrays.npz", **arrays)
+    if update_manifest:
+        m = json.loads((model / "manifest.json").read_text())
+        m["arrays"][name] = {"dtype": value.dtype.str, "shape": list(value.shape)}
+        (model / "manifest.json").write_text(json.dumps(m))
+
+
+@pytest.mark.parametrize("case", ["shape vs manifest", "wrong shape", "index out of range", "nan", "hierarchy"])
+def test_damaged_model_arrays_are_model_file_errors(trained_sample, tmp_path, case):
+    model = _copy_model(trained_sample, tmp_path / "m")
+    _, arrays = load_model_files(model)
+    if case == "shape vs manifest":
+        _rewrite_array(model, "node.face.train_scale", arrays["node.face.train_scale"][:-1], update_manifest=False)
+        match = "manifest says"
+    elif case == "wrong shape":
+        _rewrite_array(model, "node.face.train_scale", arrays["node.face.train_scale"][:-1], update_manifest=True)
+        match = "train_scale has shape"
+    elif case == "index out of range":
+        tri = arrays["node.mouth.app.frame.triangles"].copy()
+        tri[0, 0] = 10_000
+        _rewrite_array(model, "node.mouth.app.frame.triangles", tri, update_manifest=True)
+        match = "indices outside"
+    elif case == "nan":
+        mean = arrays["speech_pca.mean"].copy()
+        mean[0] = np.nan
+        _rewrite_array(model, "speech_pca.mean", mean, update_manifest=True)
+        match = "NaN"
+    else:
+        m = json.loads((model / "manifest.json").read_text())
+        m["hierarchy"][1]["groups"] = ["no_such_group"]
+        (model / "manifest.json").write_text(json.dumps(m))
+        match = "hierarchy is invalid"
+    with pytest.raises(ModelFileError, match=match) as exc:
+        HierfaceModel.load(model)
+    assert str(model) in str(exc.value)
+
+
+def test_landmarks_covering_part_of_the_video_are_refused_unless_asked(sample_speaker, tmp_path, capsys):
+    from hierface_core.landmarks import LandmarkSequence, read_landmarks, write_landmarks_json
+
+    seq = read_landmarks(sample_speaker.landmarks_path)
+    pts = seq.points.copy()
+    pts[100:] = np.nan
+    part = tmp_path / "part.json"
+    write_landmarks_json(part, LandmarkSequence(pts, tuple("confirmed" if i < 100 else "empty"
+                                                          for i in range(seq.n_frames)), seq.image_size, seq.fps))
+    argv = ["train", sample_speaker.video_path, "--landmarks", part, "-o", tmp_path / "m", "--background-frames", 0,
+            "--k-max", 10]
+    code, _, err = _run(capsys, *argv)
+    assert code == 2 and "cover only 100" in _one_error_line(err) and "--frames" in err and "--partial" in err
+    code, _, err = _run(capsys, *argv, "--frames", "0:100")
+    assert code == 0, err
+    code, _, err = _run(capsys, *argv, "--partial")
+    assert code == 0, err
+
+
+def test_models_store_input_names_not_absolute_paths(trained_sample):
+    inputs = HierfaceModel.read_info(trained_sample)["info"]["inputs"]
+    assert inputs["video"] == "sample.mp4" and not os.path.isabs(inputs["landmarks"])
+    assert len(inputs["video_sha256"]) == 64
+
+
+# -- signals: stop as Ctrl-C does; a killed run's leftovers are cleared ----------------------------------------
+
+def _start(argv, **kw):
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    return subprocess.Popen([sys.executable, "-m", "hierface_core.cli", *map(str, argv)], cwd=REPO, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+
+
+def _wait_for(proc, needle: bytes, timeout: float = 60) -> bytes:
+    """Read stderr until ``needle`` appears (progress lines are plain when stderr is a pipe)."""
+    import selectors
+
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stderr, selectors.EVENT_READ)
+    got = b""
+    t = time.monotonic()
+    while needle not in got:
+        if time.monotonic() - t > timeout or proc.poll() is not None:
+            raise AssertionError(f"did not see {needle!r}: {got.decode(errors='replace')}")
+        if sel.select(0.2):
+            got += os.read(proc.stderr.fileno(), 65536)
+    return got
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_stop_train_cleanly(sample_speaker, tmp_path, sig):
+    out = tmp_path / "m"
+    proc = _start(["train", sample_speaker.video_path, "--landmarks", sample_speaker.landmarks_path, "-o", out])
+    _wait_for(proc, b"textures")
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + sig, err
+    assert b"nothing was written" in err and b"Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_stops_synth_and_its_ffmpeg(trained_sample, sample_test_clip, tmp_path):
+    out = tmp_path / "o.mp4"
+    proc = _start(["synth", trained_sample, sample_test_clip.audio_path, "-o", out, "--size", "512",
+                   "--preset", "slow"])
+    _wait_for(proc, b"render")
+    children = _children(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert list(tmp_path.iterdir()) == []
+    time.sleep(0.5)
+    assert not [c for c in children if _alive(c)]
+
+
+def test_a_sigkilled_runs_temporaries_are_cleared_by_the_next_run(trained_sample, sample_test_clip, tmp_path,
+                                                                   capsys):
+    out = tmp_path / "o.mp4"
+    proc = _start(["synth", trained_sample, sample_test_clip.audio_path, "-o", out, "--size", "512"])
+    _wait_for(proc, b"render")
+    children = _children(proc.pid)
+    proc.kill()
+    proc.wait()
+    left = [p.name for p in tmp_path.iterdir()]
+    assert left and all(n.startswith(TMP_PREFIX) for n in left)
+    time.sleep(1.0)
+    assert not [c for c in children if _alive(c)], "ffmpeg outlived its parent"
+    code, _, err = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", out, "--frames", "0:3")
+    assert code == 0, err
+    assert [p.name for p in tmp_path.iterdir()] == ["o.mp4"]
+
+
+def test_clear_stale_temporaries_keeps_a_live_writers_files(tmp_path):
+    live = tmp_path / f"{TMP_PREFIX}{os.getpid()}-abc.mp4"
+    live.write_bytes(b"x")
+    dead_pid = _dead_pid()
+    dead = tmp_path / f"{TMP_PREFIX}{dead_pid}-abc"
+    dead.mkdir()
+    (dead / "arrays.npz").write_bytes(b"x")
+    old = tmp_path / f"{TMP_PREFIX}abcdefgh.mp4"      # an older version's name: stale after a day
+    old.write_bytes(b"x")
+    os.utime(old, (time.time() - 3 * 86400,) * 2)
+    young = tmp_path / f"{TMP_PREFIX}ijklmnop.mp4"
+    young.write_bytes(b"x")
+    mine = tmp_path / "users.mp4"
+    mine.write_bytes(b"x")
+    removed = clear_stale_temporaries(tmp_path)
+    assert sorted(p.name for p in removed) == sorted([dead.name, old.name])
+    assert live.exists() and young.exists() and mine.exists()
+
+
+def test_a_folder_swap_killed_half_way_is_recovered_on_open(trained_sample, tmp_path):
+    model = _copy_model(trained_sample, tmp_path / "m")
+    aside = tmp_path / f"{TMP_PREFIX}{_dead_pid()}-old-m"
+    os.replace(model, aside)                 # the moment between the two renames of the fallback swap
+    assert recover_swapped_folder(model) is False or model.exists()
+    HierfaceModel.load(model)
+    assert not aside.exists()
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
