@@ -17,20 +17,48 @@ import numpy as np
 from . import metrics
 from .animate import render_video
 from .audio import load_audio
+from .errors import OutputError
 from .landmarks import read_landmarks
 from .model import HierfaceModel
 from .progress import ConsoleProgress, run
 from .sample import SYNTHETIC_NOTICE
+from .store import atomic_write_text
 from .sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
 from .synthesis import merged_shapes, speech_features, synthesize
 from .train import TrainConfig, TrainingInput, train
+
+
+#: The mark a demo leaves in its folder: only such a folder (or an empty one) is written into again.
+DEMO_MARK = ".hierface-demo"
+
+
+def check_demo_folder(out_dir: Path) -> None:
+    """Refuse a demo folder that holds anything but an earlier demo's files.
+
+    Raises
+    ------
+    OutputError
+    """
+    if not out_dir.exists():
+        return
+    if not out_dir.is_dir():
+        raise OutputError(f"{out_dir} exists and is not a folder; give the demo another folder (-o DIR)")
+    if (out_dir / DEMO_MARK).is_file() or not any(True for _ in out_dir.iterdir()):
+        return
+    raise OutputError(f"{out_dir} holds files that are not an earlier demo's; the demo writes only into a new, "
+                      "empty or earlier demo folder. Give it another folder (-o DIR)")
 
 
 def run_demo(out_dir: Path, *, config: TrainConfig = TrainConfig(), stream=sys.stdout) -> int:
     from threadpoolctl import threadpool_limits
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_demo_folder(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create the demo folder {out_dir}: {exc.strerror or exc}") from None
+    atomic_write_text(out_dir / DEMO_MARK, "written by hierface demo: this folder may be replaced by the next demo\n")
     say = lambda text: print(text, file=stream, flush=True)  # noqa: E731
     say(f"hierface demo\n  {SYNTHETIC_NOTICE}")
     t0 = time.perf_counter()

@@ -317,6 +317,8 @@ class _ArrayCheck:
         if size.shape != (2,) or not all(0 < int(v) <= MAX_IMAGE_SIDE for v in size):
             self.fail(f"array {p}.size must be two positive sizes, got {size.tolist()}")
         n_area = int(size[0]) * int(size[1])
+        if shape.size and ((shape < 0).any() or (shape[:, 0] > size[0]).any() or (shape[:, 1] > size[1]).any()):
+            self.fail(f"array {p}.shape has points outside its {int(size[0])}x{int(size[1])} frame")
         pixels = self.get(f"{p}.pixels", 1, "iu")
         self.index(f"{p}.pixels", pixels, n_area)
         n = pixels.shape[0]
@@ -336,7 +338,8 @@ class _ArrayCheck:
         n_pts = len(spec.points)
         outline = self.get(f"{p}.outline", 1, "iu")
         self.index(f"{p}.outline", outline, n_pts)
-        n_pix = self.frame(f"{p}.app.frame")
+        n_mesh = n_pts + (len(outline) if spec.margin > 0 else 0)     # the landmarks, then the margin ring
+        n_pix = self.frame(f"{p}.app.frame", n_mesh)
         n_b = self.pca(f"{p}.app.shape", 2 * n_pts)
         n_t = self.pca(f"{p}.app.texture", n_pix)
         n_c = self.pca(f"{p}.app.combined", n_b + n_t)
@@ -386,6 +389,9 @@ class _ArrayCheck:
     def whole(self, nodes: dict, hierarchy: Hierarchy, chroma_frame: ReferenceFrame, speech_pca: PCAModel,
               image_size: tuple[int, int]) -> None:
         root = nodes[hierarchy.root.name]
+        if chroma_frame.shape.shape != root.appearance.frame.shape.shape:
+            self.fail(f"the chroma frame's mesh has {len(chroma_frame.shape)} points, the root's "
+                      f"{len(root.appearance.frame.shape)}")
         n_train = root.train_params.shape[0]
         for name, node in nodes.items():
             if node.train_params.shape[0] != n_train:

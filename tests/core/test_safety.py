@@ -425,3 +425,19 @@ def _alive(pid: int) -> bool:
     except OSError:
         return False
     return state != "Z"
+
+
+def test_demo_writes_only_into_a_new_empty_or_earlier_demo_folder(tmp_path, capsys):
+    from hierface_core.demo import DEMO_MARK, check_demo_folder
+
+    users = tmp_path / "work"
+    users.mkdir()
+    (users / "thesis.tex").write_text("mine")
+    code, _, err = _run(capsys, "demo", "-o", users)
+    assert code == 2 and "not an earlier demo's" in _one_error_line(err)
+    assert [p.name for p in users.iterdir()] == ["thesis.tex"]
+    check_demo_folder(tmp_path / "new")
+    (tmp_path / "empty").mkdir()
+    check_demo_folder(tmp_path / "empty")
+    (users / DEMO_MARK).write_text("x")
+    check_demo_folder(users)
