@@ -57,6 +57,7 @@ save(v)
 print("ready", flush=True)
 while True:
     v += 1
+    print("begin", v, flush=True)
     save(v)
     print("saved", v, flush=True)
 """
@@ -99,7 +100,7 @@ def test_sigkill_while_saving_leaves_the_last_good_version(kind, tmp_path, image
     name = {"model": "m", "project": "p.hfproj", "recovery": ".p.recovery.hfproj"}[kind]
     target = tmp_path / name
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    seen_versions = set()
+    inside = 0
     for _ in range(KILLS):
         proc = subprocess.Popen([sys.executable, "-c", script, str(target), str(image_video)], env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -123,9 +124,12 @@ def test_sigkill_while_saving_leaves_the_last_good_version(kind, tmp_path, image
             assert data_v in (doc_v, doc_v + 1)
         else:
             assert data_v == doc_v
-        seen_versions.add(data_v - last)
-    # the kills landed both between saves and inside them
-    assert len(seen_versions) >= 1
+        inside += bool(complete) and complete[-1].startswith("begin ")
+    report = os.environ.get("HIERFACE_KILL_REPORT")
+    if report:
+        with open(report, "a") as fh:
+            fh.write(f"{kind} {KILLS} {inside}\n")
+    assert inside >= 1, "no kill landed inside a save: the test proved nothing"
 
 
 def _read_until(proc, needle: bytes, timeout: float) -> bytes:
