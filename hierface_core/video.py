@@ -9,17 +9,27 @@ A folder of images (``*.png *.jpg *.jpeg *.bmp *.ppm``, in name order) is also a
 
 Frames are ``(H, W, 3)`` uint8 BGR arrays, as OpenCV has them. Sizes are
 ``(width, height)``.
+
+A video that decodes to fewer frames than its container promises (a damaged or
+truncated file) is accepted with an :class:`~hierface_core.errors.InputWarning` from
+:func:`probe_video`; a frame inside a requested range that fails to decode is a
+:class:`~hierface_core.errors.VideoError` from :func:`iter_frames`. ffmpeg runs through
+:mod:`hierface_core.ffmpeg` (it dies with hierface; its output goes to an error's
+``details``).
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import math
+import numbers
 import os
 import re
 import struct
 import subprocess
 import tempfile
+import warnings
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -28,14 +38,16 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from .errors import InputFileError, VideoError
-from .store import TMP_PREFIX, atomic_path
+from . import ffmpeg as _ffmpeg
+from .errors import ConfigError, InputFileError, InputWarning, VideoError
+from .store import WRITTEN_BY, atomic_path, new_temp_file
 
 __all__ = [
     "IMAGE_EXTENSIONS",
     "IMAGE_FOLDER_FPS",
     "VideoInfo",
     "VideoWriter",
+    "X264_PRESETS",
     "ffmpeg_exe",
     "iter_frames",
     "list_image_files",
@@ -49,6 +61,15 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".ppm")
 IMAGE_FOLDER_FPS = 25.0
 #: Containers whose frame count and seeking OpenCV gets right (they carry an index).
 _INDEXED_CONTAINERS = (".mp4", ".m4v", ".mov")
+#: libx264's speed presets, fastest first.
+X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow",
+                "placebo")
+#: Largest frame side :class:`VideoWriter` accepts, pixels.
+MAX_WRITE_SIDE = 8192
+#: Highest frame rate :class:`VideoWriter` accepts.
+MAX_WRITE_FPS = 1000.0
+#: Seconds an ffmpeg inspecting a file may take (it reads the packets, never decodes them).
+PROBE_TIMEOUT_S = 600.0
 
 
 @dataclass(frozen=True)
@@ -77,21 +98,19 @@ class VideoInfo:
 
 
 def ffmpeg_exe() -> str:
-    """Path of the ffmpeg executable bundled with imageio-ffmpeg.
+    """Path of the bundled ffmpeg (:func:`hierface_core.ffmpeg.ffmpeg_exe`).
 
     Raises
     ------
     VideoError
         If imageio-ffmpeg or its binary is missing.
     """
-    try:
-        import imageio_ffmpeg
-        return imageio_ffmpeg.get_ffmpeg_exe()
-    except Exception as exc:  # ImportError, RuntimeError when the binary is missing
-        raise VideoError(
-            f"ffmpeg is not available ({exc}); reinstall hierface's dependencies "
-            "(pip install imageio-ffmpeg)"
-        ) from None
+    return _ffmpeg.ffmpeg_exe(VideoError)
+
+
+def _ffmpeg_url(path: Path) -> str:
+    # Absolute and with the file: protocol, so names starting with '-' or holding ':' are read as files.
+    return "file:" + os.fspath(Path(path).absolute())
 
 
 # --------------------------------------------------------------------------- probing
@@ -175,18 +194,84 @@ def _folder_info(folder: Path) -> tuple[VideoInfo, list[Path]]:
     return VideoInfo(n, IMAGE_FOLDER_FPS, size0, False, n / IMAGE_FOLDER_FPS), files
 
 
-def _ffmpeg_stream_report(path: Path) -> str:
-    """ffmpeg's ``-i`` report (stderr) for ``path``."""
-    try:
-        proc = subprocess.run([ffmpeg_exe(), "-hide_banner", "-nostdin", "-i", str(path)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=60)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        raise VideoError(f"cannot run ffmpeg to inspect {path}: {exc}") from None
-    return proc.stderr.decode("utf-8", "replace")
+def _ffmpeg_stream_report(path: Path, packets: bool = False) -> tuple[str, str]:
+    """ffmpeg's ``-i`` report (its standard error) for ``path``, and optionally its video packets.
+
+    With ``packets`` the first video stream is also copied (not decoded) to ffmpeg's
+    ``framecrc`` listing, one line per packet (``stream, dts, pts, duration, size, crc``
+    after ``#tb`` time-base lines): what the container holds, read in about the time it
+    takes to read the file. Returns ``(report, listing)``; the listing is "" without
+    ``packets`` or when ffmpeg finds no video stream.
+    """
+    cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-nostats", "-i", _ffmpeg_url(path)]
+    if packets:
+        cmd += ["-map", "0:v:0", "-c", "copy", "-f", "framecrc", "pipe:1"]
+    with tempfile.TemporaryFile() as log:
+        try:
+            proc = _ffmpeg.run(cmd, timeout=PROBE_TIMEOUT_S, stdout=subprocess.PIPE if packets else subprocess.DEVNULL,
+                               stderr=log)
+        except OSError as exc:
+            raise VideoError(f"cannot run ffmpeg to inspect {path}: {exc}") from None
+        except subprocess.TimeoutExpired:
+            raise VideoError(f"ffmpeg took over {PROBE_TIMEOUT_S:.0f} s to inspect {path}; "
+                             "is it on a slow or stalled drive?") from None
+        report = _ffmpeg.read_log(log)
+    listing = proc.stdout.decode("ascii", "replace") if packets and proc.returncode == 0 else ""
+    return report, listing
 
 
 _AUDIO_RE = re.compile(r"^\s*Stream #\d+:\d+.*?: Audio:", re.MULTILINE)
 _DURATION_RE = re.compile(r"Duration:\s*(\d+):(\d+):(\d+(?:\.\d+)?)")
+#: FFmpeg's AV_NOPTS_VALUE: a packet without a time stamp.
+_NO_TIMESTAMP = -(1 << 63)
+_TB_RE = re.compile(r"^#tb 0: (\d+)/(\d+)\s*$", re.MULTILINE)
+
+
+def _packet_promise(listing: str, fps: float) -> tuple[int, int] | None:
+    """Frames the container's timeline promises, and the first index where packets are missing.
+
+    From a ``framecrc`` listing of the video packets (see :func:`_ffmpeg_stream_report`):
+    the span from the first to the last decoding time stamp (MPEG-PS leaves most
+    presentation times unset) at ``fps``, plus one, and the first frame after the
+    widest gap between packets if it exceeds 1.5 frame intervals (else the packet
+    count: frames are missing at the end). None when the listing has no usable time
+    base or packets.
+    """
+    m = _TB_RE.search(listing)
+    if not m or not (np.isfinite(fps) and fps > 0):
+        return None
+    num, den = int(m.group(1)), int(m.group(2))
+    if num <= 0 or den <= 0:
+        return None
+    dts = []
+    for line in listing.splitlines():
+        if line.startswith("#"):
+            continue
+        parts = line.split(",")
+        if len(parts) >= 3 and parts[0].strip() == "0":
+            with contextlib.suppress(ValueError):
+                value = int(parts[1])
+                if value != _NO_TIMESTAMP:
+                    dts.append(value)
+    if not dts:
+        return None
+    t = np.sort(np.asarray(dts, dtype=np.float64)) * (num / den)      # seconds
+    step = 1.0 / fps
+    promised = int(round((t[-1] - t[0]) / step)) + 1
+    gaps = np.diff(t)
+    widest = int(np.argmax(gaps)) if gaps.size else 0
+    first_missing = widest + 1 if gaps.size and gaps[widest] > 1.5 * step else len(t)
+    return promised, first_missing
+
+
+def _shortfall_message(p: Path, decoded: int, promised: int, first_missing: int) -> str | None:
+    """The warning for a video that decodes to fewer frames than promised (None: close enough)."""
+    # Clean files of every container tried (mpg, ts, avi, mkv, webm, flv) were within one frame.
+    if promised - decoded <= max(1, promised // 1000):
+        return None
+    first = min(first_missing, decoded)
+    return (f"{p} decoded {decoded} of the {promised} frames its header promises; frames from {first} on "
+            "are missing or damaged (re-encode it or copy it again: ffmpeg -i IN -c:v libx264 OUT.mp4)")
 
 
 def _decode_count(path: Path) -> int:
@@ -212,7 +297,8 @@ def _open_capture(path: Path) -> cv2.VideoCapture:
 
 
 @functools.lru_cache(maxsize=64)
-def _probe_cached(path: str, mtime_ns: int, size_bytes: int) -> VideoInfo:
+def _probe_cached(path: str, mtime_ns: int, size_bytes: int) -> tuple[VideoInfo, str | None]:
+    """VideoInfo of a video file and the warning to give about it (None if it is whole)."""
     p = Path(path)
     cap = _open_capture(p)
     try:
@@ -228,11 +314,12 @@ def _probe_cached(path: str, mtime_ns: int, size_bytes: int) -> VideoInfo:
             f"not a video hierface can decode: {p} (no decodable video frame; "
             "it may be audio-only, truncated or in an unsupported codec)"
         )
-    report = _ffmpeg_stream_report(p)
-    has_audio = bool(_AUDIO_RE.search(report))
     if not (np.isfinite(fps) and fps > 0):
         raise VideoError(f"{p} has no usable frame rate; re-encode it with a fixed rate (ffmpeg -r 25)")
-    trusted = p.suffix.lower() in _INDEXED_CONTAINERS and count > 0
+    indexed = p.suffix.lower() in _INDEXED_CONTAINERS and count > 0
+    report, listing = _ffmpeg_stream_report(p, packets=not indexed)
+    has_audio = bool(_AUDIO_RE.search(report))
+    trusted = indexed
     if trusted:
         m = _DURATION_RE.search(report)
         if m:
@@ -240,10 +327,18 @@ def _probe_cached(path: str, mtime_ns: int, size_bytes: int) -> VideoInfo:
             # The container's duration may include a longer audio track: only a count
             # *above* what the duration allows is suspicious.
             trusted = count <= dur * fps + 1.5
-    n = count if trusted else _decode_count(p)
+    if trusted:
+        # An index is exact; a frame that then fails to decode is iter_frames' VideoError.
+        return VideoInfo(count, fps, (w, h), has_audio, count / fps), None
+    if indexed:
+        # An index whose count the duration does not allow: judge by the packets instead.
+        listing = _ffmpeg_stream_report(p, packets=True)[1]
+    n = _decode_count(p)
     if n <= 0:
         raise VideoError(f"not a video hierface can decode: {p} (no frames could be decoded)")
-    return VideoInfo(n, fps, (w, h), has_audio, n / fps)
+    promise = _packet_promise(listing, fps) if listing else None
+    warning = _shortfall_message(p, n, *promise) if promise else None
+    return VideoInfo(n, fps, (w, h), has_audio, n / fps), warning
 
 
 def probe_video(path: str | os.PathLike) -> VideoInfo:
@@ -257,6 +352,7 @@ def probe_video(path: str | os.PathLike) -> VideoInfo:
     Returns
     -------
     VideoInfo
+        ``n_frames`` is the number of frames that decode.
 
     Raises
     ------
@@ -264,12 +360,28 @@ def probe_video(path: str | os.PathLike) -> VideoInfo:
         If ``path`` does not exist.
     VideoError
         If it cannot be decoded, or an image folder's images differ in size.
+
+    Warns
+    -----
+    InputWarning
+        A file without an index (mpg, ts, mkv, ...; decoded to count) decodes to fewer
+        frames than its packets' timeline promises (a damaged middle, a truncated end),
+        on every call. Files with an index (mp4, mov) report a frame that fails to
+        decode from :func:`iter_frames` instead.
     """
+    info, warning = _probe(path)
+    if warning:
+        warnings.warn(warning, InputWarning, stacklevel=2)
+    return info
+
+
+def _probe(path: str | os.PathLike) -> tuple[VideoInfo, str | None]:
+    """:func:`probe_video` without the warning: (info, warning text or None)."""
     p = Path(path)
     if not p.exists():
         raise InputFileError(f"video not found: {p}")
     if p.is_dir():
-        return _folder_info(p)[0]
+        return _folder_info(p)[0], None
     st = p.stat()
     return _probe_cached(str(p.resolve()), st.st_mtime_ns, st.st_size)
 
@@ -320,7 +432,7 @@ def iter_frames(path: str | os.PathLike, start: int = 0, stop: int | None = None
                     f"{files[i].name} is {img.shape[1]}x{img.shape[0]} but the other frames are {w}x{h}")
             yield img
         return
-    info = probe_video(p)
+    info = _probe(p)[0]      # probe_video warns about a shortened file; iterating does not repeat it
     start, stop = _check_range(start, stop, info.n_frames, p)
     cap = _open_capture(p)
     try:
@@ -358,6 +470,42 @@ def read_frame(path: str | os.PathLike, index: int) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- writing
+
+_BITRATE_RE = re.compile(r"^[1-9][0-9]{0,6}(\.[0-9]+)?[kKM]?$")
+
+
+def _is_whole(value) -> bool:
+    """A whole number (an int, a numpy integer, or a float such as 256.0), never a bool."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, numbers.Integral):
+        return True
+    return isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer()
+
+
+def _checked_fps(fps) -> float:
+    """``fps`` as a float, or ConfigError unless it is a finite number in (0, MAX_WRITE_FPS]."""
+    try:
+        value = float(fps)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(fps, (bool, np.bool_)) or not (math.isfinite(value) and 0 < value <= MAX_WRITE_FPS):
+        raise ConfigError(f"the frame rate must be a number of frames per second in (0, {MAX_WRITE_FPS:g}], "
+                          f"got {fps!r}")
+    return value
+
+
+def _checked_size(size) -> tuple[int, int]:
+    """``(width, height)`` as ints, or ConfigError unless both are whole numbers in 1..MAX_WRITE_SIDE."""
+    try:
+        w, h = size
+    except (TypeError, ValueError):
+        raise ConfigError(f"the frame size must be (width, height), got {size!r}") from None
+    if not (_is_whole(w) and _is_whole(h) and 1 <= w <= MAX_WRITE_SIDE and 1 <= h <= MAX_WRITE_SIDE):
+        raise ConfigError(f"the frame size must be (width, height) in whole pixels from 1 to {MAX_WRITE_SIDE}, "
+                          f"got {tuple(size)!r}")
+    return int(w), int(h)
+
 
 def _write_wav16(path: Path, samples: np.ndarray, rate: int) -> None:
     import soundfile as sf
@@ -397,17 +545,21 @@ class VideoWriter:
         Instead of samples: mux that stretch of the first audio stream of a file
         (mixed to mono, AAC), read by ffmpeg itself, so long audio never sits in memory.
     crf : int
-        libx264 constant rate factor (lower is better quality, bigger files).
+        libx264 constant rate factor, 0..51 (lower is better quality, bigger files).
     preset : str
-        libx264 speed preset.
+        libx264 speed preset, one of :data:`X264_PRESETS`.
     audio_bitrate : str
-        AAC bit rate.
+        AAC bit rate, e.g. ``"128k"``.
 
     Raises
     ------
+    ConfigError
+        From the constructor: a side outside 1..8192, a frame rate that is not a
+        positive finite number up to 1000, ``crf`` outside 0..51, an unknown preset or a
+        malformed bit rate.
     VideoError
-        If ffmpeg fails (with ffmpeg's last lines of output) or a frame has the
-        wrong size or type.
+        If ffmpeg fails (one line; ffmpeg's output is in the error's ``details``) or a
+        frame has the wrong size or type.
     """
 
     def __init__(self, path: str | os.PathLike, *, fps: float = 25.0,
@@ -415,19 +567,22 @@ class VideoWriter:
                  audio_file: tuple[str | os.PathLike, float, float] | None = None,
                  crf: int = 20, preset: str = "veryfast", audio_bitrate: str = "128k") -> None:
         self.path = Path(path)
-        self.fps = float(fps)
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise VideoError(f"frame rate must be positive, got {fps}")
-        w, h = (int(v) for v in size)
-        if w <= 0 or h <= 0:
-            raise VideoError(f"frame size must be positive, got {size}")
-        self.size = (w, h)
+        self.fps = _checked_fps(fps)
+        self.size = _checked_size(size)
+        w, h = self.size
         if audio is not None and audio_file is not None:
             raise ValueError("give audio samples or an audio file, not both")
         self.audio = audio
         self.audio_file = audio_file
+        if not (_is_whole(crf) and 0 <= crf <= 51):
+            raise ConfigError(f"the libx264 quality (crf) must be a whole number in 0..51, got {crf!r}")
         self.crf = int(crf)
+        if preset not in X264_PRESETS:
+            raise ConfigError(f"the libx264 preset must be one of {', '.join(X264_PRESETS)}, got {preset!r}")
         self.preset = str(preset)
+        if not (isinstance(audio_bitrate, str) and _BITRATE_RE.match(audio_bitrate)):
+            raise ConfigError(f"the AAC bit rate must be a number of bits per second such as '128k', "
+                              f"got {audio_bitrate!r}")
         self.audio_bitrate = audio_bitrate
         self.n_written = 0
         self._frame_shape = (h, w, 3)
@@ -441,7 +596,7 @@ class VideoWriter:
         stack = contextlib.ExitStack()
         try:
             self._tmp_video = stack.enter_context(atomic_path(self.path, suffix=".mp4"))
-            cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-loglevel", "error", "-y",
+            cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-nostats", "-loglevel", "error", "-y",
                    "-f", "rawvideo", "-pix_fmt", "bgr24", "-s", f"{self.size[0]}x{self.size[1]}",
                    "-r", str(Fraction(self.fps).limit_denominator(1001)), "-i", "pipe:0"]
             if self.audio is not None:
@@ -449,9 +604,7 @@ class VideoWriter:
                     samples, rate = self.audio.samples, self.audio.rate   # an audio.Audio
                 else:
                     samples, rate = self.audio
-                fd, wav = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=".wav", dir=self.path.parent)
-                os.close(fd)
-                wav_path = Path(wav)
+                wav_path = new_temp_file(self._tmp_video.parent, ".wav")
                 stack.callback(lambda: wav_path.unlink(missing_ok=True))
                 _write_wav16(wav_path, samples, rate)
                 cmd += ["-i", str(wav_path), "-map", "0:v:0", "-map", "1:a:0",
@@ -466,14 +619,15 @@ class VideoWriter:
                 cmd += ["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2:0:0,fillborders=right=%d:bottom=%d:mode=smear"
                         % (w % 2, h % 2)]
             cmd += ["-c:v", "libx264", "-preset", self.preset, "-crf", str(self.crf),
-                    "-pix_fmt", "yuv420p", "-movflags", "+faststart", "-f", "mp4",
+                    "-pix_fmt", "yuv420p", "-metadata", f"comment={WRITTEN_BY}", "-movflags", "+faststart", "-f", "mp4",
                     str(self._tmp_video)]
             self._stderr = stack.enter_context(tempfile.TemporaryFile())
             try:
-                self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                                              stderr=self._stderr)
+                self._proc = _ffmpeg.popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                           stderr=self._stderr)
             except OSError as exc:
-                raise VideoError(f"cannot start ffmpeg: {exc}") from None
+                raise VideoError(f"cannot start ffmpeg to write {self.path}: {exc}; "
+                                 "reinstall hierface's dependencies (pip install imageio-ffmpeg)") from None
             stack.callback(self._kill)
         except BaseException:
             stack.close()
@@ -494,16 +648,12 @@ class VideoWriter:
         with contextlib.suppress(Exception):
             proc.wait(timeout=10)
 
-    def _ffmpeg_message(self) -> str:
-        if self._stderr is None:
-            return ""
-        with contextlib.suppress(OSError, ValueError):
-            self._stderr.flush()
-            self._stderr.seek(0)
-            text = self._stderr.read().decode("utf-8", "replace").strip()
-            lines = [ln for ln in text.splitlines() if ln.strip()]
-            return "\n".join(lines[-8:])
-        return ""
+    def _ffmpeg_error(self, what: str) -> VideoError:
+        """``what`` plus ffmpeg's first cause, in one line; ffmpeg's whole output in ``details``."""
+        log = _ffmpeg.read_log(self._stderr) if self._stderr is not None else ""
+        line, details = _ffmpeg.summarise(log)
+        return VideoError(f"{what} ({line}); check the output folder's free space and the audio input",
+                          details=details or None)
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         stack, self._stack = self._stack, None
@@ -533,7 +683,7 @@ class VideoWriter:
             proc.stdin.close()
         rc = proc.wait()
         if rc != 0:
-            raise VideoError(f"ffmpeg failed writing {self.path} (exit {rc}):\n{self._ffmpeg_message()}")
+            raise self._ffmpeg_error(f"ffmpeg failed writing {self.path} (exit {rc})")
 
     # -- frames
     def write(self, frame: np.ndarray) -> None:
@@ -551,8 +701,5 @@ class VideoWriter:
             self._proc.stdin.write(memoryview(frame).cast("B"))
         except (BrokenPipeError, OSError, ValueError):
             self._proc.wait()
-            raise VideoError(
-                f"ffmpeg stopped while writing {self.path} (exit {self._proc.returncode}):\n"
-                f"{self._ffmpeg_message()}"
-            ) from None
+            raise self._ffmpeg_error(f"ffmpeg stopped while writing {self.path} (exit {self._proc.returncode})") from None
         self.n_written += 1

@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import re
+import struct
 import subprocess
+import sys
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +20,7 @@ from _shared import shared_file
 from hierface_core import audio as A
 from hierface_core.audio import (Audio, default_resample_fir, kaiser_lowpass, kaiser_order, load_audio,
                                  polyphase_resample, resample, resample_ratio, write_wav)
-from hierface_core.errors import AudioError, InputFileError
+from hierface_core.errors import AudioError, InputFileError, InputWarning
 
 
 def tone(freq: float, seconds: float, rate: int, amp: float = 0.5) -> np.ndarray:
@@ -450,3 +456,291 @@ def test_write_wav_replaces_whole_or_not_at_all(tmp_path, monkeypatch):
         write_wav(path, Audio(tone(440, 0.1, 8000), 8000))
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.wav"]
+
+
+# ----------------------------------------------------------------------------- damaged and hostile input
+
+
+def wav_bytes(data: bytes, *, tag: int = 1, channels: int = 1, rate: int = 16000, bits: int = 16,
+              data_size: int | None = None, fmt_size: int | None = None) -> bytes:
+    """A RIFF WAVE file: a 16-byte fmt chunk (its declared size may lie) and a data chunk."""
+    fmt = struct.pack("<HHIIHH", tag, channels, rate, rate * channels * bits // 8, channels * bits // 8, bits)
+    size = len(data) if data_size is None else data_size
+    body = (b"WAVE" + b"fmt " + struct.pack("<I", len(fmt) if fmt_size is None else fmt_size) + fmt
+            + b"data" + struct.pack("<I", size) + data)
+    return b"RIFF" + struct.pack("<I", len(body)) + body
+
+
+def run_python(code: str, timeout: float) -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh interpreter; a hang fails the test after ``timeout`` seconds instead of hanging it."""
+    try:
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"hung: no answer within {timeout} s")
+
+
+def bogus_adpcm(path: Path, n_bytes: int = 1 << 20) -> Path:
+    """A WAV header claiming 1-channel MS ADPCM over random bytes: ffmpeg prints an error per packet (~40% of
+    the input's size), far more than a pipe holds."""
+    data = np.random.default_rng(0).integers(0, 256, n_bytes, dtype=np.uint8).tobytes()
+    path.write_bytes(wav_bytes(data, tag=2))
+    return path
+
+
+@pytest.mark.parametrize("name", ["bogus.mp3", "bogus.wav"])
+def test_ffmpeg_error_flood_does_not_hang_the_stream(tmp_path, name):
+    """Issue 1: stderr was a pipe read only on failure; ffmpeg filled it and both processes waited for ever.
+
+    ``.mp3`` goes to ffmpeg directly; ``.wav`` is refused by libsndfile first and falls through to ffmpeg.
+    """
+    path = bogus_adpcm(tmp_path / name)
+    code = f"""
+import time
+from hierface_core.audio import AudioStream, load_audio
+from hierface_core.errors import AudioError
+for reader in ("stream", "load"):
+    t = time.time()
+    try:
+        if reader == "stream":
+            with AudioStream({str(path)!r}) as s:
+                for _ in s.blocks():
+                    pass
+        else:
+            load_audio({str(path)!r})
+        print(reader, "no error")
+    except AudioError as exc:
+        assert "\\n" not in str(exc), str(exc)
+        assert exc.details and len(exc.details) > 64 * 1024 and len(exc.details) < 300 * 1024, len(exc.details or "")
+        print(reader, "AudioError %.1f s" % (time.time() - t))
+"""
+    proc = run_python(code, timeout=30)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.split("\n")
+    assert lines[0].startswith("stream AudioError") and lines[1].startswith("load AudioError"), proc.stdout
+
+
+def fake_ffmpeg(tmp_path: Path, monkeypatch, output: bytes) -> Path:
+    """Make ``$IMAGEIO_FFMPEG_EXE`` a script that writes ``output`` whatever it is asked; returns an input for it."""
+    blob = tmp_path / "ffmpeg-output.bin"
+    blob.write_bytes(output)
+    exe = tmp_path / "fake-ffmpeg"
+    exe.write_text(f"#!/bin/sh\nexec cat '{blob}'\n")
+    exe.chmod(0o755)
+    monkeypatch.setenv("IMAGEIO_FFMPEG_EXE", str(exe))
+    src = tmp_path / "input.mkv"
+    src.write_bytes(b"\0" * 100)
+    return src
+
+
+def float_stream_header(*, channels: int = 1, rate: int = 16000, fmt_size: int = 16, extra: bytes = b"") -> bytes:
+    fmt = struct.pack("<HHIIHH", 3, channels, rate, rate * 4 * channels, 4 * channels, 32)
+    return (b"RIFF\xff\xff\xff\xffWAVE" + b"fmt " + struct.pack("<I", fmt_size) + fmt + extra
+            + b"data\xff\xff\xff\xff")
+
+
+@pytest.mark.parametrize("header, message", [
+    (float_stream_header(channels=0), "0 channels"),
+    (float_stream_header(channels=65), "65 channels"),
+    (float_stream_header(rate=4000), "4000 Hz"),
+    (float_stream_header(fmt_size=0xFFFFFF00), "format chunk of 4294967040 bytes"),
+    (b"RIFF\xff\xff\xff\xffWAVEdata\xff\xff\xff\xff", "no format chunk"),
+    (b"RIFF\xff\xff\xff\xffWAVEfmt \x04\x00\x00\x00abcd", "format chunk of 4 bytes"),
+    (b"RIFX\xff\xff\xff\xffWAVE", "not a WAV stream"),
+], ids=["0-channels", "65-channels", "4-khz", "4-gb-fmt", "no-fmt", "short-fmt", "not-riff"])
+def test_ffmpeg_wav_header_values_are_checked(tmp_path, monkeypatch, header, message):
+    """Issue 1: channels, rate and chunk sizes from ffmpeg's WAV header are bounded (0 channels was a reshape error)."""
+    src = fake_ffmpeg(tmp_path, monkeypatch, header + b"\0" * 4000)
+    for read in (load_audio, lambda p: list(A.AudioStream(p).__enter__().blocks())):
+        with pytest.raises(AudioError, match=message):
+            read(src)
+
+
+def test_ffmpeg_wav_header_chunk_sizes_never_allocate_them(tmp_path):
+    """Issue 1: a chunk claiming ~4 GB was read in one piece (a 4 GB allocation); now skipped in 64 KB pieces.
+
+    Run under an address-space limit of 1 GB above the interpreter's size: reading the chunk whole is a
+    MemoryError there, skipping it ends in the AudioError for a stream that stops inside its header.
+    """
+    out = float_stream_header()[:-8] + b"LIST" + struct.pack("<I", 0xFFFFFF00) + b"\0" * 200_000
+    blob = tmp_path / "out.bin"
+    blob.write_bytes(out)
+    exe = tmp_path / "fake-ffmpeg"
+    exe.write_text(f"#!/bin/sh\nexec cat '{blob}'\n")
+    exe.chmod(0o755)
+    src = tmp_path / "in.mkv"
+    src.write_bytes(b"\0" * 100)
+    code = f"""
+import os, resource
+os.environ["IMAGEIO_FFMPEG_EXE"] = {str(exe)!r}
+from hierface_core.audio import AudioStream
+from hierface_core.errors import AudioError
+vm = int([l for l in open("/proc/self/status") if l.startswith("VmSize")][0].split()[1]) * 1024
+resource.setrlimit(resource.RLIMIT_AS, (vm + (1 << 30), resource.RLIM_INFINITY))
+try:
+    with AudioStream({str(src)!r}) as s:
+        list(s.blocks())
+except AudioError as exc:
+    print("AudioError", exc)
+"""
+    proc = run_python(code, timeout=30)
+    assert proc.returncode == 0 and proc.stdout.startswith("AudioError"), proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("suffix, channels", [(".wav", 1), (".wav", 2), (".mkv", 1)])
+def test_nan_or_inf_samples_are_refused(tmp_path, bad, suffix, channels):
+    """Issue 3: NaN/inf were silently replaced by 0/±1 (and synth failed later at muxing)."""
+    x = np.tile(tone(440, 2.0, 16000)[:, None], (1, channels))
+    x[19680, channels - 1] = bad           # 1.23 s
+    wav = tmp_path / "float.wav"
+    sf.write(wav, x, 16000, subtype="FLOAT")
+    path = wav
+    if suffix == ".mkv":
+        path = tmp_path / "float.mkv"
+        ffmpeg("-i", str(wav), "-c:a", "pcm_f32le", str(path))
+    message = rf"{re.escape(str(path))} holds NaN or infinite samples at 1\.23 s; it is damaged"
+    with pytest.raises(AudioError, match=message) as info:
+        load_audio(path)
+    assert "\n" not in str(info.value)
+    with A.AudioStream(path, block_frames=4096) as stream:
+        blocks = stream.blocks()
+        assert next(blocks).size == 4096       # the blocks before the damage are given
+        with pytest.raises(AudioError, match=message):
+            list(blocks)
+
+
+def test_finite_samples_beyond_full_scale_are_clipped_even_when_their_mean_overflows(tmp_path):
+    x = np.zeros((1600, 4), np.float32)
+    x[:, :2] = 3e38                      # float32 sum of the first two rows overflows
+    x[:, 2:] = -3e38                     # and of the last two: inf + -inf would be NaN
+    x[800:] = [[2.0, 0.5, -0.5, 0.0]]
+    path = tmp_path / "loud.wav"
+    sf.write(path, x, 16000, subtype="FLOAT")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a = load_audio(path)
+    assert np.isfinite(a.samples).all()
+    assert_allclose(a.samples[:800], 0.0, atol=1e-6)
+    assert_allclose(a.samples[800:], 0.5, atol=1e-7)
+
+
+def test_truncated_wav_warns(tmp_path):
+    """Issue 4: a WAV whose header promises 3.6 s but holds 0.4 s was silently shortened."""
+    full = tmp_path / "full.wav"
+    sf.write(full, tone(440, 3.6, 16000), 16000, subtype="PCM_16")
+    data = full.read_bytes()
+    cut = tmp_path / "cut.wav"
+    cut.write_bytes(data[:44 + 2 * 6400])
+    message = rf"{re.escape(str(cut))} is truncated: its header promises 3\.6 s of audio, the file holds 0\.4 s"
+    with pytest.warns(InputWarning, match=message):
+        assert load_audio(cut).n_samples == 6400
+    with pytest.warns(InputWarning, match=message):
+        with A.AudioStream(cut) as stream:
+            assert sum(b.size for b in stream.blocks()) == 6400
+    renamed = tmp_path / "cut.mp3"               # decoded by ffmpeg: the header is read all the same
+    renamed.write_bytes(cut.read_bytes())
+    with pytest.warns(InputWarning, match="promises 3.6 s of audio, the file holds 0.4 s"):
+        load_audio(renamed)
+
+
+@pytest.mark.parametrize("size", [0, 0xFFFFFFFF])
+def test_streamed_wav_placeholder_sizes_are_not_truncation(tmp_path, size):
+    """A recorder streaming to a pipe cannot go back to fill in the size: 0 and 0xFFFFFFFF mean "to the end"."""
+    pcm = (tone(440, 0.5, 16000) * 32767).astype("<i2").tobytes()
+    path = tmp_path / "streamed.wav"
+    path.write_bytes(wav_bytes(pcm, data_size=size))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InputWarning)
+        assert load_audio(path).n_samples == 8000
+
+
+def test_whole_files_do_not_warn(tmp_path):
+    x = tone(440, 1.0, 16000)
+    paths = []
+    for name, kw in [("a.wav", {}), ("a.flac", {}), ("a.ogg", {"format": "OGG", "subtype": "VORBIS"})]:
+        sf.write(tmp_path / name, x, 16000, **kw)
+        paths.append(tmp_path / name)
+    ffmpeg("-i", str(paths[0]), "-c:a", "libmp3lame", str(tmp_path / "a.mp3"))
+    ffmpeg("-i", str(paths[0]), "-c:a", "aac", str(tmp_path / "a.m4a"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InputWarning)
+        for p in paths + [tmp_path / "a.mp3", tmp_path / "a.m4a"]:
+            load_audio(p)
+
+
+@pytest.mark.parametrize("fmt", ["flac", "mp3", "mkv", "m4a"])
+def test_truncated_compressed_files_warn(tmp_path, fmt):
+    """Issue 4, other formats: FLAC's STREAMINFO and MP3's Xing count, or ffmpeg's own complaint."""
+    wav = tmp_path / "full.wav"
+    sf.write(wav, tone(440, 3.6, 16000), 16000)
+    full = tmp_path / f"full.{fmt}"
+    if fmt == "flac":
+        sf.write(full, tone(440, 3.6, 16000), 16000)
+    else:
+        codec = {"mp3": ["libmp3lame"], "mkv": ["pcm_s16le"], "m4a": ["aac", "-movflags", "+faststart"]}[fmt]
+        ffmpeg("-i", str(wav), "-c:a", *codec, str(full))
+    data = full.read_bytes()
+    cut = tmp_path / f"cut.{fmt}"
+    cut.write_bytes(data[:len(data) // 4])
+    expected = {"flac": r"promises 3\.6 s of audio, only 0\.\d s could be decoded",
+                "mp3": r"promises 3\.6 s of audio, only 0\.\d s could be decoded",
+                "mkv": r"ffmpeg reported damage in .*File ended prematurely",
+                "m4a": r"ffmpeg reported damage in .*partial file"}[fmt]
+    for read in (load_audio, lambda p: list(A.AudioStream(p).__enter__().blocks())):
+        with pytest.warns(InputWarning, match=expected):
+            read(cut)
+
+
+def test_stream_carries_on_with_ffmpeg_when_libsndfile_fails_part_way(tmp_path, monkeypatch):
+    """libsndfile raising after some blocks (a lost sync): ffmpeg decodes the rest, no sample twice or lost."""
+    x = np.clip(0.2 * np.random.default_rng(0).standard_normal(48000), -1, 1).astype(np.float32)
+    path = tmp_path / "speech.wav"
+    sf.write(path, x, 16000, subtype="FLOAT")
+    real_blocks = sf.SoundFile.blocks
+
+    def failing_blocks(self, *args, **kwargs):
+        for i, block in enumerate(real_blocks(self, *args, **kwargs)):
+            if i == 2:
+                raise sf.LibsndfileError(0, "flac decoder lost sync")
+            yield block
+
+    monkeypatch.setattr(sf.SoundFile, "blocks", failing_blocks)
+    with A.AudioStream(path, block_frames=4096) as stream:
+        streamed = np.concatenate(list(stream.blocks()))
+    np.testing.assert_array_equal(streamed, x)
+    np.testing.assert_array_equal(load_audio(path).samples, x)
+
+
+def test_flac_and_mp3_under_a_wav_name_go_to_ffmpeg(tmp_path):
+    """libsndfile decodes damaged FLAC to uninitialised memory (different on each read) and damaged MP3 to NaN in
+    some reads only (the fuzz tests found both): files of those kinds are decoded by ffmpeg, whatever their name."""
+    x = tone(440, 0.5, 16000)
+    flac = tmp_path / "a.flac"
+    sf.write(flac, x, 16000)
+    renamed = tmp_path / "flac-inside.wav"
+    renamed.write_bytes(flac.read_bytes())
+    with A.AudioStream(renamed) as stream:
+        assert stream._sf is None and stream._proc is not None
+        assert_allclose(np.concatenate(list(stream.blocks())), x, atol=1 / 32768 + 1e-7)
+
+
+def test_a_fifo_is_refused_not_waited_on(tmp_path):
+    """Opening a FIFO blocks until a writer comes; a device like /dev/zero never ends."""
+    fifo = tmp_path / "pipe.wav"
+    os.mkfifo(fifo)
+    proc = run_python(f"""
+from hierface_core.audio import load_audio
+from hierface_core.errors import AudioError
+try:
+    load_audio({str(fifo)!r})
+except AudioError as exc:
+    print(exc)
+""", timeout=20)
+    assert "is not a regular file" in proc.stdout, proc.stdout + proc.stderr
+
+
+def test_too_many_channels_through_libsndfile(tmp_path):
+    path = tmp_path / "many.wav"
+    sf.write(path, np.zeros((800, 65), np.float32), 16000)
+    with pytest.raises(AudioError, match="65 channels"):
+        load_audio(path)

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import os
+import re
+import subprocess
+import warnings
+
 import cv2
 import numpy as np
 import pytest
 
-from hierface_core.errors import InputFileError, VideoError
-from hierface_core.video import VideoWriter, iter_frames, probe_video, read_frame
+from hierface_core.errors import ConfigError, InputFileError, InputWarning, VideoError
+from hierface_core.video import VideoWriter, ffmpeg_exe, iter_frames, probe_video, read_frame
 
 W, H, N = 64, 48, 50
 
@@ -109,13 +114,133 @@ def test_exception_leaves_existing_output_byte_identical(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["result.mp4"]
 
 
-def test_ffmpeg_failure_is_a_video_error(tmp_path):
+def test_ffmpeg_failure_is_a_one_line_video_error(tmp_path):
+    """An audio file ffmpeg cannot read: one line naming the cause; ffmpeg's output only in ``details``.
+
+    (Before, the message held ffmpeg's last 8 lines.)
+    """
+    junk = tmp_path / "junk.m4a"
+    junk.write_bytes(b"not audio at all\n" * 100)
     out = tmp_path / "bad.mp4"
-    with pytest.raises(VideoError, match="ffmpeg"):
-        with VideoWriter(out, fps=25, size=(W, H), preset="no-such-preset") as vw:
+    with pytest.raises(VideoError, match="ffmpeg") as info:
+        with VideoWriter(out, fps=25, size=(W, H), audio_file=(junk, 0.0, 1.0)) as vw:
             for f in _frames(200):
                 vw.write(f)
+    message = str(info.value)
+    assert "\n" not in message and "moov atom not found" in message, message
+    assert "Error opening input file" in info.value.details and "\n" in info.value.details
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["junk.m4a"]
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"size": (0, 48)}, "frame size"), ({"size": (64, -2)}, "frame size"), ({"size": (8194, 48)}, "frame size"),
+    ({"size": (64.5, 48)}, "frame size"), ({"size": (64,)}, "frame size"),
+    ({"fps": 0}, "frame rate"), ({"fps": -25}, "frame rate"), ({"fps": float("nan")}, "frame rate"),
+    ({"fps": float("inf")}, "frame rate"), ({"fps": "fast"}, "frame rate"), ({"fps": 1e6}, "frame rate"),
+    ({"crf": -1}, "crf"), ({"crf": 52}, "crf"), ({"crf": 20.5}, "crf"),
+    ({"preset": "no-such-preset"}, "preset"), ({"preset": "-y"}, "preset"),
+    ({"audio_bitrate": "lots"}, "bit rate"), ({"audio_bitrate": "-1k"}, "bit rate"),
+])
+def test_writer_refuses_bad_options(tmp_path, kw, message):
+    """Issue 6: sizes, rates and encoder settings are bounded before ffmpeg starts (an unknown preset
+    was an ffmpeg failure after the first frames; a 0x0 or 100000-pixel size reached ffmpeg)."""
+    args = {"fps": 25, "size": (W, H), **kw}
+    with pytest.raises(ConfigError, match=message) as info:
+        VideoWriter(tmp_path / "x.mp4", **args)
+    assert "\n" not in str(info.value)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_writer_accepts_edge_options(tmp_path):
+    for kw in ({"crf": 0, "preset": "ultrafast"}, {"crf": 51, "preset": "placebo"}, {"size": (np.int64(W), H)},
+               {"size": (1, 1)}, {"fps": 29.97}):
+        VideoWriter(tmp_path / "x.mp4", **{"fps": 25, "size": (W, H), **kw})
+
+
+def test_temporary_wav_is_a_store_temporary(tmp_path):
+    """Issue 6: the muxed WAV is named .hierface-tmp-PID-*, so a later run clears it if this one is killed."""
+    seen = []
+    with VideoWriter(tmp_path / "clip.mp4", fps=25, size=(W, H), audio=_tone(0.4)) as vw:
+        seen = sorted(p.name for p in tmp_path.iterdir())
+        for f in _frames(10):
+            vw.write(f)
+    wavs = [n for n in seen if n.endswith(".wav")]
+    assert len(wavs) == 1 and wavs[0].startswith(f".hierface-tmp-{os.getpid()}-"), seen
+    assert [p.name for p in tmp_path.iterdir()] == ["clip.mp4"]
+
+
+# --------------------------------------------------------------------------- damaged input
+
+
+@pytest.fixture(scope="module")
+def clean_videos(tmp_path_factory):
+    """A 250-frame H.264 mp4 written by VideoWriter, and the same as MPEG-1 .mpg and as .mkv."""
+    folder = tmp_path_factory.mktemp("videos")
+    mp4 = folder / "clean.mp4"
+    _write(mp4, _frames(250))
+    mpg, mkv = folder / "clean.mpg", folder / "clean.mkv"
+    _ffmpeg_cli("-i", str(mp4), "-c:v", "mpeg1video", "-q:v", "4", str(mpg))
+    _ffmpeg_cli("-i", str(mp4), "-c", "copy", str(mkv))
+    return {"mp4": mp4, "mpg": mpg, "mkv": mkv}
+
+
+def _ffmpeg_cli(*args):
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-nostdin", "-v", "error", "-y", *args], check=True)
+
+
+def _corrupt_middle(src, dst, n_bytes):
+    data = bytearray(src.read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + n_bytes] = np.random.default_rng(1).integers(0, 256, n_bytes, dtype=np.uint8).tobytes()
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+def test_clean_videos_probe_without_warnings(clean_videos):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InputWarning)
+        for path in clean_videos.values():
+            info = probe_video(path)
+            assert info.n_frames == 250
+            assert sum(1 for _ in iter_frames(path)) == 250
+
+
+@pytest.mark.parametrize("kind, n_bytes", [("mpg", 2000), ("mkv", 500)])
+def test_corrupt_middle_of_an_unindexed_video_warns(clean_videos, tmp_path, kind, n_bytes):
+    """Issue 5: a file without an index is decoded to count its frames; a damaged middle silently gave fewer."""
+    bad = _corrupt_middle(clean_videos[kind], tmp_path / f"bad.{kind}", n_bytes)
+    pattern = (r"bad\.%s decoded (\d+) of the 250 frames its header promises; frames from (\d+) on "
+               r"are missing or damaged" % kind)
+    with pytest.warns(InputWarning, match=pattern) as record:
+        info = probe_video(bad)
+    decoded, first = (int(v) for v in re.search(pattern, str(record[0].message)).groups())
+    assert info.n_frames == decoded < 248
+    assert 100 <= first <= 150                 # near the middle, where the bytes were damaged
+    assert "\n" not in str(record[0].message)
+    # each probe says so (the result is cached, the warning is not); reading the frames does not repeat it
+    with pytest.warns(InputWarning, match=pattern):
+        probe_video(bad)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InputWarning)
+        assert sum(1 for _ in iter_frames(bad)) == decoded
+
+
+def test_corrupt_middle_of_an_indexed_video_is_an_error_at_that_frame(clean_videos, tmp_path):
+    """Issue 5, mp4: the index gives the count; the first frame that fails to decode is a VideoError naming it."""
+    bad = _corrupt_middle(clean_videos["mp4"], tmp_path / "bad.mp4", 2000)
+    assert probe_video(bad).n_frames == 250
+    with pytest.raises(VideoError, match=r"frame \d+ of .*bad\.mp4 could not be decoded") as info:
+        for _ in iter_frames(bad):
+            pass
+    assert "\n" not in str(info.value)
+    frames = list(iter_frames(bad, 0, 50))     # frames before the damage are read without complaint
+    assert len(frames) == 50
+
+
+def test_names_that_look_like_options_are_probed_as_files(clean_videos, tmp_path):
+    odd = tmp_path / "-i:odd.mkv"
+    odd.write_bytes(clean_videos["mkv"].read_bytes())
+    assert probe_video(odd).n_frames == 250
 
 
 def test_wrong_frame_and_no_frames(tmp_path):
