@@ -24,14 +24,11 @@ from .progress import Progress, Work
 from .render import FrameRenderer
 from .store import atomic_write_text
 from .synthesis import SynthesisResult, synthesize
-from .video import VideoWriter, iter_frames
+from .video import X264_PRESETS, VideoWriter, iter_frames
 
 BATCH = 25
 #: Largest output side in pixels.
 MAX_OUTPUT_SIDE = 4096
-#: libx264's speed presets, fastest first.
-X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow",
-                "placebo")
 SILENCE_RMS = 1e-4
 
 
