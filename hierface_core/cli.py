@@ -512,19 +512,33 @@ def main(argv: list[str] | None = None) -> int:
     verbose = bool(getattr(args, "verbose", False))
     with _signals_as_interrupts(), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", InputWarning)
+
+        def flush_warnings() -> None:
+            """Warnings of inputs accepted as they are (a truncated file): one line each, before any error."""
+            for w in caught:
+                if issubclass(w.category, InputWarning):
+                    print(f"warning: {w.message}", file=sys.stderr)
+            caught.clear()
+
         try:
-            return int(args.func(args) or 0)
+            code = int(args.func(args) or 0)
+            flush_warnings()
+            return code
         except Interrupted as exc:
+            flush_warnings()
             name = signal.Signals(exc.signum).name
             print(f"\nhierface: stopped by {name}; nothing was written", file=sys.stderr)
             return 128 + exc.signum
         except KeyboardInterrupt:
+            flush_warnings()
             print("\nhierface: stopped; nothing was written", file=sys.stderr)
             return 130
         except Cancelled as exc:
+            flush_warnings()
             print(f"hierface: {exc}", file=sys.stderr)
             return exc.exit_code
         except HierfaceError as exc:
+            flush_warnings()
             _error(str(exc))
             if exc.details:
                 if verbose:
@@ -533,25 +547,23 @@ def main(argv: list[str] | None = None) -> int:
                     print("hierface: (run with --verbose for the details)", file=sys.stderr)
             return exc.exit_code
         except MemoryError:
+            flush_warnings()
             _error("out of memory; train on fewer frames (--frames) or a smaller video")
             return 3
         except OSError as exc:   # a file system refusal not caught nearer its cause
+            flush_warnings()
             where = f" {exc.filename}" if exc.filename else ""
             _error(f"cannot access{where}: {exc.strerror or exc}")
             if verbose:
                 traceback.print_exc()
             return 2
         except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback on request
+            flush_warnings()
             _error(f"internal error ({type(exc).__name__}: {exc}); this is a bug in hierface, please report it"
                    + ("" if verbose else " with the output of --verbose"))
             if verbose:
                 traceback.print_exc()
             return EXIT_INTERNAL
-        finally:
-            # Warnings of inputs accepted as they are (a truncated file): one line each, after any progress.
-            for w in caught:
-                if issubclass(w.category, InputWarning):
-                    print(f"warning: {w.message}", file=sys.stderr)
 
 
 if __name__ == "__main__":
