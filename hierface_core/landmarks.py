@@ -16,11 +16,22 @@ Landmark JSON (version 1)::
 
 ``"points": null`` marks a frame without a face; ``"state"`` is ``"confirmed"``
 (placed or checked by a person, the default) or ``"automatic"`` (placed by a model).
+
+Reading is strict and bounded: a file is at most :data:`~hierface_core.store.MAX_JSON_BYTES`,
+devices and pipes are refused without being opened, ``version`` and ``n_frames`` are
+whole numbers (``n_frames`` at most :data:`MAX_FRAMES`), every entry of ``frames`` is an
+object (or, in older files, a bare list of points) whose ``"frame"`` is a whole number in
+``[0, n_frames)`` given once, ``points`` is null or 82 ``[x, y]`` pairs of finite
+numbers, ``fps`` is null or a finite number above 0 and ``image_size`` is null or two
+whole numbers of pixels in ``[1, MAX_IMAGE_SIDE]``. Anything else is a one-line
+:class:`~hierface_core.errors.LandmarkError` naming the file and what is wrong.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import numbers
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,11 +40,21 @@ from typing import Iterable
 import numpy as np
 
 from .errors import LandmarkError
-from .store import atomic_write_text
+from .store import MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded
 
 N_POINTS = 82
 SCHEME_NAME = "landmarks82.json"
 FORMAT_VERSION = 1
+
+#: Most frames a landmark file (or a project) may have: 4 hours at 25 fps. The points of
+#: that many frames take 470 MB; a larger ``n_frames`` is refused, not allocated.
+MAX_FRAMES = 360_000
+
+#: Largest image width or height, in pixels, a landmark file or project may declare.
+MAX_IMAGE_SIDE = 65_536
+
+#: Largest ``.pts`` file read (an 82-point file is about 2 kB).
+MAX_PTS_BYTES = 1024 * 1024
 
 #: (name, start, count, closed) for each group, in template order.
 GROUP_TABLE: tuple[tuple[str, int, int, bool], ...] = (
@@ -170,8 +191,16 @@ class LandmarkSequence:
             )
         if len(self.states) != pts.shape[0]:
             raise LandmarkError("one state per frame is needed")
+        for k, s in enumerate(self.states):
+            if not isinstance(s, str) or s not in STATES:
+                raise LandmarkError(f"frame {k}: state must be one of {', '.join(STATES)}, got {describe_value(s)}")
         pts.setflags(write=False)
         object.__setattr__(self, "points", pts)
+        object.__setattr__(self, "states", tuple(self.states))
+        if self.fps is not None:
+            object.__setattr__(self, "fps", check_fps(self.fps, "the landmarks' fps"))
+        if self.image_size is not None:
+            object.__setattr__(self, "image_size", check_image_size(self.image_size, "the landmarks' image_size"))
 
     @property
     def n_frames(self) -> int:
@@ -231,17 +260,110 @@ class LandmarkSequence:
                     )
 
 
+# --------------------------------------------------------------------------- checking JSON values
+
+def describe_value(value) -> str:
+    """A short phrase naming a (JSON) value in a message: ``the string '1'``, ``null``, ``a list of 3 items``."""
+    if value is None:
+        return "null"
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        text = repr(value)
+        return f"the string {text if len(text) <= 40 else text[:36] + '...' + text[0]}"
+    if isinstance(value, numbers.Integral):
+        value = int(value)
+        if value.bit_length() > 64:
+            sign = "a negative" if value < 0 else "a"
+            return f"{sign} whole number of about {int(value.bit_length() * 0.30103) + 1} digits"
+        return str(value)
+    if isinstance(value, numbers.Real):
+        return repr(float(value))
+    if isinstance(value, list):
+        return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
+    if isinstance(value, dict):
+        return "an object"
+    return f"a {type(value).__name__}"
+
+
+def describe_items(value, most: int = 4) -> str:
+    """Like :func:`describe_value`, but a short list shows its items: ``[0, the string 'w', 1]``."""
+    if isinstance(value, (list, tuple)) and len(value) <= most:
+        return f"[{', '.join(describe_value(v) for v in value)}]"
+    return describe_value(value)
+
+
+def is_whole_number(value) -> bool:
+    """True for ints (Python or NumPy), False for bools, floats and everything else."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def is_real_number(value) -> bool:
+    """True for ints and floats (Python or NumPy), False for bools and everything else."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def check_fps(value, what: str = "fps") -> float:
+    """``value`` as a float frame rate, or LandmarkError: it must be a finite number above 0."""
+    if is_real_number(value):
+        try:
+            fps = float(value)
+        except OverflowError:
+            fps = math.inf
+        if math.isfinite(fps) and fps > 0:
+            return fps
+    raise LandmarkError(f"{what} must be a finite number above 0, got {describe_value(value)}")
+
+
+def check_image_size(value, what: str = "image_size") -> tuple[int, int]:
+    """``value`` as ``(width, height)``, or LandmarkError: two whole numbers in ``[1, MAX_IMAGE_SIDE]``."""
+    ok = (isinstance(value, (list, tuple)) and len(value) == 2
+          and all(is_whole_number(v) and 1 <= v <= MAX_IMAGE_SIDE for v in value))
+    if not ok:
+        raise LandmarkError(f"{what} must be [width, height] in whole pixels above 0 (at most {MAX_IMAGE_SIDE}), "
+                            f"got {describe_items(value)}")
+    return int(value[0]), int(value[1])
+
+
+def _points_message(raw, frame_no: int, n_points: int) -> str | None:
+    """What is wrong with ``raw`` as the points of one frame (None: nothing)."""
+    if not isinstance(raw, list):
+        return f"frame {frame_no}: points must be a list of {n_points} [x, y] pairs or null, got {describe_value(raw)}"
+    if len(raw) != n_points:
+        return (f"frame {frame_no} has {len(raw)} points; the template has {n_points}. This file was made for "
+                "another landmark scheme (for 68-point iBUG files use the import with its correspondence)")
+    for j, p in enumerate(raw):
+        if not isinstance(p, list):
+            return f"frame {frame_no}: point {j} is {describe_value(p)}; each point is [x, y]"
+        if len(p) != 2:
+            return f"frame {frame_no}: point {j} has {len(p)} coordinates; each point is [x, y]"
+        for c in p:
+            if not is_real_number(c):
+                return f"frame {frame_no}: point {j} has a coordinate that is not a number ({describe_value(c)})"
+    return None
+
+
+_NUMBER_TYPES = (int, float)
+
+
 def _parse_points(raw, frame_no: int, n_points: int = N_POINTS) -> np.ndarray:
+    """``(n_points, 2)`` finite float64 points of one frame from its JSON value.
+
+    Raises
+    ------
+    LandmarkError
+        Not a list of ``n_points`` ``[x, y]`` pairs of numbers (bools and strings are not
+        numbers), or a coordinate that is NaN, infinite or too large for a float.
+    """
+    # the common case checked in one pass; any doubt goes to the exact diagnosis
+    if not (type(raw) is list and len(raw) == n_points and all(
+            type(p) is list and len(p) == 2 and type(p[0]) in _NUMBER_TYPES and type(p[1]) in _NUMBER_TYPES
+            for p in raw)):
+        raise LandmarkError(_points_message(raw, frame_no, n_points) or f"frame {frame_no}: points are not valid")
     try:
-        arr = np.asarray(raw, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise LandmarkError(f"frame {frame_no}: points are not numbers ({exc})") from None
-    if arr.shape != (n_points, 2):
-        raise LandmarkError(
-            f"frame {frame_no} has {arr.shape[0] if arr.ndim else 0} points; the template has {n_points}. "
-            "This file was made for another landmark scheme (for 68-point iBUG files use the import "
-            "with its correspondence)"
-        )
+        arr = np.array(raw, dtype=np.float64)
+    except OverflowError:
+        arr = np.full((n_points, 2), np.inf)
     if not np.isfinite(arr).all():
         raise LandmarkError(
             f"frame {frame_no} has NaN or infinite coordinates; mark a frame without a face with "
@@ -250,52 +372,156 @@ def _parse_points(raw, frame_no: int, n_points: int = N_POINTS) -> np.ndarray:
     return arr
 
 
-def read_landmarks_json(path: str | os.PathLike) -> LandmarkSequence:
-    """Read a landmark JSON file (version 1).
+def check_points_array(arr: np.ndarray, where: str) -> np.ndarray:
+    """``arr`` if it is ``(82, 2)`` finite points; LandmarkError starting with ``where`` otherwise."""
+    if arr.shape != (N_POINTS, 2):
+        raise LandmarkError(
+            f"{where} has {arr.shape[0] if arr.ndim else 0} points; the template has {N_POINTS}. This file was "
+            "made for another landmark scheme (for 68-point iBUG files use the import with its correspondence)")
+    if not np.isfinite(arr).all():
+        raise LandmarkError(f"{where} has NaN or infinite coordinates")
+    return arr
+
+
+def _optional_string(doc: dict, key: str, what: str) -> str | None:
+    value = doc.get(key)
+    if value is not None and not isinstance(value, str):
+        raise LandmarkError(f"{key} must be {what} or null, got {describe_value(value)}")
+    return value
+
+
+def _whole(value, name: str) -> int:
+    if not is_whole_number(value):
+        raise LandmarkError(f"{name} must be a whole number, got {describe_value(value)}")
+    return int(value)
+
+
+def _frame_index(entry, position: int) -> int:
+    """The frame number an entry of ``frames`` gives (its position when it gives none)."""
+    if isinstance(entry, dict) and "frame" in entry:
+        return _whole(entry["frame"], f"frames[{position}]: frame")
+    return position
+
+
+_STATE_MESSAGE = 'frame {}: state must be "confirmed" or "automatic", got {}'
+
+
+def sequence_from_document(doc, *, max_frames: int = MAX_FRAMES) -> LandmarkSequence:
+    """The landmarks a parsed landmark JSON document (version 1) holds, checked strictly.
+
+    Parameters
+    ----------
+    doc : object
+        What ``json.loads`` returned for the file.
+    max_frames : int
+        Most frames accepted (``n_frames`` and the length of ``frames``).
+
+    Returns
+    -------
+    LandmarkSequence
+        ``points`` of shape ``(n_frames, 82, 2)``.
 
     Raises
     ------
-    InputFileError, LandmarkError
+    LandmarkError
+        One line saying what is wrong (the caller adds the file's name).
     """
-    path = Path(path)
-    if not path.exists():
-        raise LandmarkError(f"landmark file not found: {path}")
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise LandmarkError(f"{path} is not a readable landmark JSON file ({exc})") from None
-    if not isinstance(doc, dict) or "frames" not in doc:
-        raise LandmarkError(f"{path} has no 'frames' list; it is not a hierface landmark file")
-    version = doc.get("version", 1)
-    if not isinstance(version, int) or version > FORMAT_VERSION:
-        raise LandmarkError(
-            f"{path} is landmark format version {version}; this hierface reads up to "
-            f"{FORMAT_VERSION}. Update hierface to read it"
-        )
+    if not isinstance(doc, dict):
+        raise LandmarkError(f"the document is {describe_value(doc)}, not an object with a 'frames' list; "
+                            "it is not a hierface landmark file")
+    if "frames" not in doc:
+        raise LandmarkError("it has no 'frames' list; it is not a hierface landmark file")
+    version = _whole(doc.get("version", 1), "version")
+    if version < 1:
+        raise LandmarkError(f"version {version} is not a landmark format version (1 to {FORMAT_VERSION})")
+    if version > FORMAT_VERSION:
+        raise LandmarkError(f"it is landmark format version {version}; this hierface reads up to "
+                            f"{FORMAT_VERSION}. Update hierface to read it")
     frames = doc["frames"]
-    n = int(doc.get("n_frames", len(frames)))
-    if frames and isinstance(frames[0], dict) and "frame" in frames[0]:
-        n = max(n, max(int(f["frame"]) for f in frames) + 1)
+    if not isinstance(frames, list):
+        raise LandmarkError(f"'frames' must be a list, got {describe_value(frames)}")
+    if len(frames) > max_frames:
+        raise LandmarkError(f"it has {len(frames)} frame entries; hierface reads at most {max_frames} frames")
+    if "n_frames" in doc:
+        n = _whole(doc["n_frames"], "n_frames")
+        if n < 0:
+            raise LandmarkError(f"n_frames must be 0 or more, got {n}")
+        if n > max_frames:
+            raise LandmarkError(f"n_frames is {describe_value(n)}; hierface reads at most {max_frames} frames "
+                                "(4 hours at 25 fps): split the video")
+        if len(frames) > n:
+            raise LandmarkError(f"it has {len(frames)} frame entries but n_frames is {n}")
+    else:
+        n = None
+    indices = []
+    for i, fr in enumerate(frames):
+        if not isinstance(fr, (dict, list)):
+            raise LandmarkError(f"frames[{i}] is {describe_value(fr)}; each entry is "
+                                '{"frame": k, "points": [[x, y], ...] or null}')
+        indices.append(_frame_index(fr, i))
+    if n is None:   # an older file without n_frames: as long as its highest frame
+        n = max([len(frames)] + [k + 1 for k in indices])
+        if n > max_frames:
+            raise LandmarkError(f"it has a frame {n - 1}; hierface reads at most {max_frames} frames")
+    seen: dict[int, int] = {}
+    for i, k in enumerate(indices):
+        if not 0 <= k < n:
+            raise LandmarkError(f"frames[{i}]: frame {describe_value(k)} is outside 0-{n - 1} "
+                                f"(n_frames is {n})" if n else f"frames[{i}]: frame {k} given but n_frames is 0")
+        if k in seen:
+            raise LandmarkError(f"frames[{seen[k]}] and frames[{i}] are both frame {k}; keep one of them")
+        seen[k] = i
     pts = np.full((n, N_POINTS, 2), np.nan)
     states = ["empty"] * n
-    for i, fr in enumerate(frames):
-        k = int(fr.get("frame", i)) if isinstance(fr, dict) else i
+    for fr, k in zip(frames, indices):
         raw = fr.get("points") if isinstance(fr, dict) else fr
-        if raw is None:
-            continue
-        pts[k] = _parse_points(raw, k)
         state = fr.get("state", "confirmed") if isinstance(fr, dict) else "confirmed"
-        if state not in ("automatic", "confirmed"):
-            raise LandmarkError(f"frame {k}: unknown state {state!r}")
+        if raw is None:
+            if not isinstance(state, str) or state not in ("automatic", "confirmed", "empty"):
+                raise LandmarkError(_STATE_MESSAGE.format(k, describe_value(state)))
+            continue
+        if not isinstance(state, str) or state not in ("automatic", "confirmed"):
+            raise LandmarkError(_STATE_MESSAGE.format(k, describe_value(state)))
+        pts[k] = _parse_points(raw, k)
         states[k] = state
     size = doc.get("image_size")
+    fps = doc.get("fps")
+    video = _optional_string(doc, "video", "a file name (a string)")
+    provenance = _optional_string(doc, "provenance", "a string")
     return LandmarkSequence(
         pts, tuple(states),
-        image_size=tuple(int(v) for v in size) if size else None,
-        fps=float(doc["fps"]) if doc.get("fps") else None,
-        video=doc.get("video"),
-        provenance=str(doc.get("provenance", "")),
+        image_size=None if size is None else check_image_size(size),
+        fps=None if fps is None else check_fps(fps),
+        video=video,
+        provenance=provenance or "",
     )
+
+
+def read_landmarks_json(path: str | os.PathLike) -> LandmarkSequence:
+    """Read a landmark JSON file (version 1).
+
+    The file is read through :func:`~hierface_core.store.read_bytes_bounded` (at most
+    :data:`~hierface_core.store.MAX_JSON_BYTES`; devices, pipes and folders are refused
+    without being opened) and checked by :func:`sequence_from_document`.
+
+    Returns
+    -------
+    LandmarkSequence
+        ``points`` of shape ``(n_frames, 82, 2)``, all-NaN for frames without landmarks.
+
+    Raises
+    ------
+    LandmarkError
+        One line naming the file: missing, not a regular file, too large, not UTF-8 JSON,
+        or a document that is not a valid landmark file (see the module docstring).
+    """
+    path = Path(path)
+    data = read_bytes_bounded(path, MAX_JSON_BYTES, LandmarkError, "landmark file")
+    doc = parse_json_bounded(data, path, LandmarkError, "landmark JSON file")
+    try:
+        return sequence_from_document(doc)
+    except LandmarkError as exc:
+        raise LandmarkError(f"{path}: {exc}") from None
 
 
 def landmarks_to_json(seq: LandmarkSequence) -> str:
@@ -330,22 +556,52 @@ def write_landmarks_json(path: str | os.PathLike, seq: LandmarkSequence) -> None
 
 
 def read_pts(path: str | os.PathLike) -> np.ndarray:
-    """Read one ``.pts`` file (``version``, ``n_points``, ``{ x y ... }``) as ``(n, 2)``."""
+    """Read one ``.pts`` file (``version: 1``, ``n_points: N``, ``{ x y ... }``).
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+        Finite float64 x, y pairs in the file's order.
+
+    Raises
+    ------
+    LandmarkError
+        One line naming the file: missing, not a regular file (devices and pipes are refused
+        without being opened), larger than :data:`MAX_PTS_BYTES`, not UTF-8, no ``{ }`` body,
+        an ``n_points`` that is not a whole number or not the count of points, an odd number
+        of coordinates, or a coordinate that is not a finite number.
+    """
     path = Path(path)
+    data = read_bytes_bounded(path, MAX_PTS_BYTES, LandmarkError, ".pts file")
     try:
-        text = path.read_text(encoding="utf-8", errors="strict")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LandmarkError(f"cannot read {path}: {exc}") from None
-    try:
-        body = text[text.index("{") + 1: text.index("}")]
-        header = text[: text.index("{")]
-        n = None
-        for line in header.splitlines():
-            if line.strip().lower().startswith("n_points"):
-                n = int(line.split(":")[1])
-        arr = np.array([float(v) for v in body.split()], dtype=np.float64).reshape(-1, 2)
-    except (ValueError, IndexError) as exc:
-        raise LandmarkError(f"{path} is not a .pts file ({exc})") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise LandmarkError(f"{path} is not a .pts file: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    open_at, close_at = text.find("{"), text.find("}")
+    if open_at < 0 or close_at < open_at:
+        raise LandmarkError(f"{path} is not a .pts file: it has no {{ ... }} block of coordinates")
+    n = None
+    for line in text[:open_at].splitlines():
+        key, sep, value = line.partition(":")
+        if key.strip().lower() == "n_points":
+            value = value.strip()
+            if not sep or not value.isascii() or not value.isdigit() or len(value) > 9:
+                raise LandmarkError(f"{path} is not a .pts file: n_points must be a whole number, got "
+                                    f"{describe_value(value)}")
+            n = int(value)
+    values = text[open_at + 1: close_at].split()
+    if len(values) % 2:
+        raise LandmarkError(f"{path} holds an odd number of coordinates ({len(values)}); each point is 'x y'")
+    coords = []
+    for v in values:
+        try:
+            c = float(v)
+        except ValueError:
+            raise LandmarkError(f"{path}: coordinate {v[:40]!r} is not a number") from None
+        if not math.isfinite(c):
+            raise LandmarkError(f"{path}: coordinate {v[:40]!r} is not a finite number")
+        coords.append(c)
+    arr = np.array(coords, dtype=np.float64).reshape(-1, 2)
     if n is not None and arr.shape[0] != n:
         raise LandmarkError(f"{path} says n_points: {n} but holds {arr.shape[0]} points")
     return arr
@@ -363,20 +619,53 @@ def write_pts(path: str | os.PathLike, points: np.ndarray) -> None:
 
 
 def read_pts_folder(folder: str | os.PathLike) -> LandmarkSequence:
-    """Read a folder of ``.pts`` files, one per frame, in name order."""
+    """Read a folder of 82-point ``.pts`` files, one per frame, in name order.
+
+    Returns
+    -------
+    LandmarkSequence
+        ``points`` of shape ``(n_files, 82, 2)``, every frame ``"confirmed"``.
+
+    Raises
+    ------
+    LandmarkError
+        No ``.pts`` files, an unreadable file, or a file of another number of points (named).
+    """
     folder = Path(folder)
-    files = sorted(folder.glob("*.pts"))
-    if not files:
-        raise LandmarkError(f"no .pts files in {folder}")
-    pts = np.stack([_parse_points(read_pts(f), i) for i, f in enumerate(files)])
+    files = pts_files(folder)
+    pts = np.stack([check_points_array(read_pts(f), str(f)) for f in files])
     return LandmarkSequence(pts, ("confirmed",) * len(files), provenance=f".pts folder {folder.name}")
 
 
+def pts_files(folder: str | os.PathLike) -> list[Path]:
+    """The ``*.pts`` files of ``folder`` in name order (at most :data:`MAX_FRAMES`).
+
+    Raises
+    ------
+    LandmarkError
+        ``folder`` is not a readable folder, holds no ``.pts`` files, or more than :data:`MAX_FRAMES`.
+    """
+    folder = Path(folder)
+    try:
+        files = sorted(folder.glob("*.pts"))
+    except OSError as exc:
+        raise LandmarkError(f"cannot read the folder {folder}: {exc.strerror or exc}") from None
+    if not files:
+        raise LandmarkError(f"no .pts files in {folder}")
+    if len(files) > MAX_FRAMES:
+        raise LandmarkError(f"{folder} has {len(files)} .pts files; hierface reads at most {MAX_FRAMES} frames")
+    return files
+
+
 def read_landmarks(path: str | os.PathLike) -> LandmarkSequence:
-    """Read landmarks from a JSON file or a folder of ``.pts`` files."""
+    """Read landmarks from a JSON file or a folder of ``.pts`` files.
+
+    Raises
+    ------
+    LandmarkError
+        See :func:`read_landmarks_json` and :func:`read_pts_folder`.
+    """
     path = Path(path)
     if path.is_dir():
         return read_pts_folder(path)
-    if not path.exists():
-        raise LandmarkError(f"landmark file not found: {path}")
     return read_landmarks_json(path)

@@ -17,11 +17,21 @@ newer, never a project pointing at a half-written file.
 
 A *recovery copy* (written by the GUI's autosave) is the same project document plus
 an ``.npz`` of the landmark arrays (fast to write, exact), hidden beside the project
-file: ``.NAME.recovery.hfproj`` and ``.NAME.recovery.npz``.
+file: ``.NAME.recovery.hfproj`` and the arrays file it names,
+``.NAME.recovery.TOKEN.npz`` (a new one per write, so that the two always agree).
 
 Format versions: :data:`MIGRATIONS` ``[v]`` upgrades a version-``v`` document to
 ``v + 1``; a document of a newer version than :data:`PROJECT_FORMAT_VERSION` is
 refused with :class:`ProjectFileError`.
+
+Reading is bounded and strict: a project document is read through
+:func:`~hierface_core.store.read_bytes_bounded` (devices, pipes and folders refused
+without being opened) and every field is checked for its type and range
+(``n_frames`` 1 to :data:`~hierface_core.landmarks.MAX_FRAMES`, ``fps`` a finite number
+above 0, paths strings without control characters, ``view.frame`` a frame of the video, ...). A
+recovery copy's ``.npz`` is checked member by member (stored, not compressed; declared
+sizes within the file's size; ``.npy`` headers of the expected shape and dtype) before
+any array is read. Every failure is a one-line :class:`ProjectFileError` naming the file.
 
 This module also holds the correspondence from the 68-point iBUG (300-W) markup to
 the 82-point template (:data:`IBUG68_TO_82`), used to import a 68-point ``.pts``
@@ -30,10 +40,15 @@ file as a starting shape.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
 import re
+import secrets
+import stat
 import time
+import warnings
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -45,16 +60,25 @@ from . import __version__
 from .errors import InputFileError, LandmarkError, ModelFileError
 from .hierarchy import DEFAULT_HIERARCHY, Hierarchy
 from .landmarks import (
+    MAX_FRAMES,
     N_POINTS,
     STATES,
     LandmarkSequence,
+    check_fps,
+    check_image_size,
+    check_points_array,
+    describe_items,
+    describe_value,
+    is_real_number,
+    is_whole_number,
+    pts_files,
     read_landmarks_json,
     read_pts,
     read_pts_folder,
     write_landmarks_json,
     write_pts,
 )
-from .store import atomic_path, atomic_write_text
+from .store import MAX_JSON_BYTES, atomic_path, atomic_write_text, parse_json_bounded, read_bytes_bounded
 from .video import probe_video
 
 __all__ = [
@@ -72,6 +96,7 @@ __all__ = [
     "landmarks_path_for",
     "load_project",
     "new_project",
+    "project_landmarks_path",
     "read_pts_per_frame",
     "read_recovery",
     "read_shape_pts",
@@ -93,6 +118,19 @@ LANDMARKS_SUFFIX = ".landmarks.json"
 MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
 
 _STATE_CODES = {s: i for i, s in enumerate(STATES)}
+
+#: Largest recovery ``.npz``: the arrays of :data:`MAX_FRAMES` frames (points float64,
+#: fixed flags, state codes) and room for the zip and ``.npy`` headers.
+MAX_RECOVERY_BYTES = MAX_FRAMES * (N_POINTS * 2 * 8 + N_POINTS + 8) + (1 << 20)
+
+#: Largest ``asm_next`` setting (the GUI's "label the next N frames" count).
+MAX_ASM_NEXT = 100_000
+
+#: Deepest nesting of the free-form ``settings`` (deeper cannot be saved back reliably).
+MAX_SETTINGS_DEPTH = 16
+
+#: Largest ``view.rect`` coordinate or size, in pixels.
+MAX_VIEW_COORD = 1e7
 
 
 class ProjectFileError(ModelFileError):
@@ -127,14 +165,50 @@ class ViewState:
                 "rect": None if self.rect is None else [round(float(v), 3) for v in self.rect]}
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> ViewState:
-        d = d or {}
+    def from_dict(cls, d: dict | None, n_frames: int | None = None, source: str = "the project file"
+                  ) -> ViewState:
+        """The view a project document records (``None``: the start of the video, whole image).
+
+        Parameters
+        ----------
+        d : dict or None
+            ``{"frame": int, "rect": [x, y, width, height] or null}``; missing keys take their defaults.
+        n_frames : int, optional
+            The video's frame count; ``frame`` must lie in ``[0, n_frames)``.
+        source : str
+            The file named in error messages.
+
+        Raises
+        ------
+        ProjectFileError
+            ``frame`` is not a whole number (or outside the video), or ``rect`` is not
+            null nor four finite numbers with a positive width and height.
+        """
+        if d is None:
+            d = {}
+        if not isinstance(d, dict):
+            raise ProjectFileError(f"{source}: view must be an object, got {describe_value(d)}")
+        frame = d.get("frame", 0)
+        if not is_whole_number(frame):
+            raise ProjectFileError(f"{source}: view.frame must be a whole number, got {describe_value(frame)}")
+        frame = int(frame)
+        if frame < 0 or (n_frames is not None and frame >= n_frames):
+            span = f"is outside 0-{n_frames - 1}" if n_frames is not None else "must be 0 or more"
+            raise ProjectFileError(f"{source}: view.frame {describe_value(frame)} {span}")
         rect = d.get("rect")
         if rect is not None:
-            rect = tuple(float(v) for v in rect)
-            if len(rect) != 4 or not all(np.isfinite(rect)) or rect[2] <= 0 or rect[3] <= 0:
-                rect = None
-        return cls(int(d.get("frame", 0)), rect)
+            ok = (isinstance(rect, list) and len(rect) == 4 and all(is_real_number(v) for v in rect))
+            if ok:
+                try:
+                    rect = tuple(float(v) for v in rect)
+                except OverflowError:
+                    ok = False
+            if not ok or not all(math.isfinite(v) and abs(v) <= MAX_VIEW_COORD for v in rect) \
+                    or rect[2] <= 0 or rect[3] <= 0:
+                raise ProjectFileError(
+                    f"{source}: view.rect must be null or [x, y, width, height] (finite, width and height above 0, "
+                    f"at most {MAX_VIEW_COORD:g} pixels), got {describe_items(d.get('rect'))}")
+        return cls(frame, rect)
 
 
 @dataclass(frozen=True)
@@ -254,7 +328,11 @@ def landmarks_path_for(path: str | os.PathLike) -> Path:
 
 
 def recovery_paths(path: str | os.PathLike) -> tuple[Path, Path]:
-    """``(document, arrays)`` of the hidden recovery copy of project file ``path``."""
+    """``(document, arrays)`` of the hidden recovery copy of project file ``path``.
+
+    ``arrays`` is where copies written by earlier versions kept their arrays; a copy now
+    names its own arrays file in the document (see :func:`write_recovery`).
+    """
     path = Path(path)
     stem = path.stem.lstrip(".")
     return (path.with_name(f".{stem}.recovery{PROJECT_SUFFIX}"), path.with_name(f".{stem}.recovery.npz"))
@@ -331,22 +409,25 @@ def save_project(path: str | os.PathLike, project: Project) -> None:
 # --------------------------------------------------------------------------- read
 
 def _read_document(path: Path) -> dict:
-    if not path.exists():
-        raise ProjectFileError(f"project file not found: {path}")
-    if path.is_dir():
-        raise ProjectFileError(f"{path} is a folder, not a hierface project file ({PROJECT_SUFFIX})")
+    """The project document of ``path``, migrated to :data:`PROJECT_FORMAT_VERSION`.
+
+    Raises
+    ------
+    ProjectFileError
+        Missing, not a regular file, over :data:`~hierface_core.store.MAX_JSON_BYTES`, not UTF-8 JSON
+        (nesting too deep, a number too long), not a hierface project, or of a newer format version.
+    """
+    data = read_bytes_bounded(path, MAX_JSON_BYTES, ProjectFileError, "project file")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ProjectFileError(f"{path} is not a readable project file ({exc}); "
-                               "open its recovery copy or a backup") from None
-    except OSError as exc:
-        raise ProjectFileError(f"cannot read {path}: {exc}") from None
+        doc = parse_json_bounded(data, path, ProjectFileError, "project file")
+    except ProjectFileError as exc:
+        raise ProjectFileError(f"{exc}; open its recovery copy or a backup") from None
     if not isinstance(doc, dict) or doc.get("format") != PROJECT_FORMAT:
         raise ProjectFileError(f"{path} is not a hierface project (its format is not {PROJECT_FORMAT!r})")
     version = doc.get("format_version")
-    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-        raise ProjectFileError(f"{path} has no valid format_version")
+    if not is_whole_number(version) or version < 1:
+        raise ProjectFileError(f"{path} has no valid format_version (a whole number from 1), "
+                               f"got {describe_value(version)}")
     if version > PROJECT_FORMAT_VERSION:
         raise ProjectFileError(
             f"{path} was written by a newer hierface (project format {version}; this one reads up to "
@@ -358,44 +439,178 @@ def _read_document(path: Path) -> dict:
     return doc
 
 
-def _project_from(doc: dict, path: Path, landmarks: LandmarkSequence | None, fixed: np.ndarray | None,
-                  video: Path | None) -> Project:
-    base = path.parent
+#: Characters a path stored in a project may not hold (NUL, newlines, other control characters).
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def _path_field(doc: dict, key: str, path: Path, *, required: bool = False) -> str | None:
+    """The path string ``doc[key]`` (None when null and not required); ProjectFileError if it is not one."""
+    value = doc.get(key)
+    if value is None and not required:
+        return None
+    if not isinstance(value, str) or not value or len(value) > 4096 or _CONTROL.search(value):
+        raise ProjectFileError(f"{path}: {key} must be a path (a string without control characters)"
+                               f"{'' if required else ' or null'}, got {describe_value(value)}")
+    return value
+
+
+def _whole_in(value, lo: int, hi: int, what: str, path: Path) -> int:
+    if not is_whole_number(value) or not lo <= value <= hi:
+        raise ProjectFileError(f"{path}: {what} must be a whole number from {lo} to {hi}, got {describe_value(value)}")
+    return int(value)
+
+
+def _as_float(value) -> float:
+    """``float(value)`` of a real number, infinite when it is too large for a float."""
     try:
-        video = Path(os.path.abspath(video)) if video is not None else _resolve(str(doc["video"]), base)
-        n_frames = int(doc["n_frames"])
-        size = tuple(int(v) for v in doc["image_size"])
-        fps = float(doc["fps"])
-        hierarchy = Hierarchy.from_dict(doc["hierarchy"]) if doc.get("hierarchy") else DEFAULT_HIERARCHY
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ProjectFileError(f"{path} is incomplete or damaged ({type(exc).__name__}: {exc})") from None
-    if not video.exists():
+        return float(value)
+    except OverflowError:
+        return math.inf
+
+
+def _hierarchy_from(raw, path: Path) -> Hierarchy:
+    """The project's hierarchy from its document value (null: the default)."""
+    if raw is None:
+        return DEFAULT_HIERARCHY
+    if not isinstance(raw, list) or not raw or len(raw) > 64:
+        raise ProjectFileError(f"{path}: hierarchy must be a list of nodes (1 to 64), got {describe_value(raw)}")
+    for i, node in enumerate(raw):
+        if not isinstance(node, dict):
+            raise ProjectFileError(f"{path}: hierarchy node {i} must be an object, got {describe_value(node)}")
+        name = node.get("name")
+        if not isinstance(name, str) or not name:
+            raise ProjectFileError(f"{path}: hierarchy node {i}: name must be a string, got {describe_value(name)}")
+        where = f"{path}: hierarchy node {i} ({name[:40]!r})"
+        groups = node.get("groups")
+        if not isinstance(groups, list) or not groups or not all(isinstance(g, str) for g in groups):
+            raise ProjectFileError(f"{where}: groups must be a list of group names, got {describe_value(groups)}")
+        parent = node.get("parent")
+        if parent is not None and not isinstance(parent, str):
+            raise ProjectFileError(f"{where}: parent must be a node name or null, got {describe_value(parent)}")
+        for key, lo_open in (("margin", False), ("texture_scale", True)):
+            if key in node:
+                v = node[key]
+                ok = (is_real_number(v) and math.isfinite(_as_float(v)) and (v > 0 if lo_open else v >= 0)
+                      and v <= 100)
+                if not ok:
+                    bound = "above 0" if lo_open else "0 or more"
+                    raise ProjectFileError(f"{where}: {key} must be a finite number {bound} (at most 100), "
+                                           f"got {describe_value(v)}")
+    try:
+        return Hierarchy.from_dict(raw)
+    except Exception as exc:   # noqa: BLE001 - any failure of the node checks is a damaged file
+        raise ProjectFileError(f"{path}: the hierarchy is not valid ({exc}); fix it or delete the "
+                               "\"hierarchy\" entry to use the default one") from None
+
+
+def _fixed_from(raw, n_frames: int, path: Path) -> np.ndarray:
+    """``(n_frames, 82)`` bool pinned points from the document's ``fixed`` mapping."""
+    fixed = np.zeros((n_frames, N_POINTS), bool)
+    if raw is None:
+        return fixed
+    if not isinstance(raw, dict):
+        raise ProjectFileError(f"{path}: fixed must be an object of frame number to point numbers, "
+                               f"got {describe_value(raw)}")
+    for key, idx in raw.items():
+        if not (key.isascii() and key.isdigit() and len(key) <= 9):
+            raise ProjectFileError(f"{path}: fixed: {key[:40]!r} is not a frame number")
+        k = int(key)
+        if k >= n_frames:
+            raise ProjectFileError(f"{path}: fixed: frame {k} is outside 0-{n_frames - 1}")
+        if not isinstance(idx, list):
+            raise ProjectFileError(f"{path}: fixed points of frame {k} must be a list of point numbers, "
+                                   f"got {describe_value(idx)}")
+        if not all(is_whole_number(j) and 0 <= j < N_POINTS for j in idx):
+            bad = next(j for j in idx if not (is_whole_number(j) and 0 <= j < N_POINTS))
+            raise ProjectFileError(f"{path}: fixed points of frame {k} must be point numbers 0-{N_POINTS - 1}, "
+                                   f"got {describe_value(bad)}")
+        fixed[k, np.asarray(idx, dtype=np.int64)] = True
+    return fixed
+
+
+def _json_depth(value, limit: int) -> int:
+    """Nesting depth of a JSON value, counted without recursion and up to ``limit + 1``."""
+    depth, level = 0, [value]
+    while level and depth <= limit:
+        nxt = []
+        for v in level:
+            if isinstance(v, dict):
+                nxt.extend(v.values())
+            elif isinstance(v, list):
+                nxt.extend(v)
+        if not nxt:
+            break
+        depth += 1
+        level = nxt
+    return depth
+
+
+def _settings_from(raw, path: Path) -> dict:
+    """The free-form GUI settings, with the known ones checked."""
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise ProjectFileError(f"{path}: settings must be an object, got {describe_value(raw)}")
+    if _json_depth(raw, MAX_SETTINGS_DEPTH) > MAX_SETTINGS_DEPTH:
+        raise ProjectFileError(f"{path}: settings are nested too deeply (more than {MAX_SETTINGS_DEPTH} levels)")
+    if "asm_next" in raw:
+        _whole_in(raw["asm_next"], 1, MAX_ASM_NEXT, "settings.asm_next", path)
+    return dict(raw)
+
+
+def _project_from(doc: dict, path: Path, landmarks: LandmarkSequence | None, fixed: np.ndarray | None,
+                  video: Path | None, landmarks_file: Path | None = None) -> Project:
+    """The project a (migrated) document describes, every field checked; see :func:`load_project`.
+
+    ``landmarks_file`` is where ``landmarks`` came from (named when its frame count is not the project's).
+    """
+    base = path.parent
+    stored_video = _path_field(doc, "video", path, required=True)
+    video = Path(os.path.abspath(video)) if video is not None else _resolve(stored_video, base)
+    n_frames = doc.get("n_frames")
+    if not is_whole_number(n_frames):
+        raise ProjectFileError(f"{path}: n_frames must be a whole number, got {describe_value(n_frames)}")
+    if not 1 <= n_frames <= MAX_FRAMES:
+        raise ProjectFileError(f"{path}: n_frames must be 1 to {MAX_FRAMES} (4 hours at 25 fps), "
+                               f"got {describe_value(n_frames)}")
+    n_frames = int(n_frames)
+    try:
+        size = check_image_size(doc.get("image_size"))
+        fps = check_fps(doc.get("fps"))
+    except LandmarkError as exc:
+        raise ProjectFileError(f"{path}: {exc}") from None
+    model = _path_field(doc, "model", path)
+    _path_field(doc, "landmarks", path)
+    hierarchy = _hierarchy_from(doc.get("hierarchy"), path)
+    settings = _settings_from(doc.get("settings"), path)
+    view = ViewState.from_dict(doc.get("view"), n_frames, str(path))
+    if fixed is None:
+        fixed = _fixed_from(doc.get("fixed"), n_frames, path)
+    if landmarks is not None and landmarks.n_frames != n_frames:
+        source = landmarks_file if landmarks_file is not None else "the landmarks"
+        raise LandmarkError(f"{source} has {landmarks.n_frames} frames but the project {path} has {n_frames}; "
+                            "it is not this project's landmark file (restore it from a backup)")
+    try:
+        mode = os.stat(video).st_mode
+    except (FileNotFoundError, NotADirectoryError):
         raise ProjectVideoMissing(
             f"the project's video {video} is missing; put it back there, or open the project and choose the "
-            "video's new location (the project file was not changed)", video)
+            "video's new location (the project file was not changed)", video) from None
+    except OSError as exc:
+        raise ProjectFileError(f"{path}: cannot read the project's video {video}: {exc.strerror or exc}") from None
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        raise ProjectFileError(f"{path}: the project's video {video} is not a video file or image folder "
+                               "(a device, pipe or socket)")
     info = probe_video(video)
     if info.n_frames != n_frames or tuple(info.size) != size:
         raise ProjectFileError(
-            f"{video} now has {info.n_frames} frames of {info.size[0]}x{info.size[1]}, but the project was made "
-            f"for {n_frames} frames of {size[0]}x{size[1]}; it is not the video this project annotates")
+            f"{video} now has {info.n_frames} frames of {info.size[0]}x{info.size[1]}, but the project {path} was "
+            f"made for {n_frames} frames of {size[0]}x{size[1]}; it is not the video this project annotates")
     if landmarks is None:
         landmarks = LandmarkSequence.empty(n_frames, image_size=size, fps=fps, video=video.name)
     landmarks.validate_for_video(n_frames, None)
-    if fixed is None:
-        fixed = np.zeros((n_frames, N_POINTS), bool)
-        for k, idx in (doc.get("fixed") or {}).items():
-            try:
-                fixed[int(k), np.asarray(idx, dtype=np.int64)] = True
-            except (ValueError, IndexError, TypeError):
-                raise ProjectFileError(f"{path}: fixed points of frame {k!r} are out of range") from None
-    fixed = fixed & landmarks.present[:, None]
-    model = doc.get("model")
-    settings = doc.get("settings") or {}
-    if not isinstance(settings, dict):
-        settings = {}
+    fixed = np.asarray(fixed, dtype=bool) & landmarks.present[:, None]
     seq = LandmarkSequence(landmarks.points, landmarks.states, size, fps, video.name, landmarks.provenance)
-    view = ViewState.from_dict(doc.get("view"))
-    view = replace(view, frame=min(max(view.frame, 0), n_frames - 1))
     return Project(video, seq, fixed, fps, size, hierarchy, _resolve(model, base) if model else None,
                    view, settings)
 
@@ -420,39 +635,229 @@ def load_project(path: str | os.PathLike, *, video: str | os.PathLike | None = N
     """
     path = Path(os.path.abspath(path))
     doc = _read_document(path)
-    ref = doc.get("landmarks")
+    side = _landmarks_ref(doc, path)
     landmarks = None
-    if ref:
-        side = _resolve(str(ref), path.parent)
-        if not side.exists():
-            raise ProjectFileError(f"the project's landmark file {side} is missing; restore it from a backup")
+    if side is not None:
+        try:
+            os.stat(side)
+        except (FileNotFoundError, NotADirectoryError):
+            raise ProjectFileError(f"the project's landmark file {side} is missing; restore it from a backup "
+                                   f"(or set \"landmarks\" to null in {path} to start again)") from None
+        except OSError as exc:
+            raise ProjectFileError(f"{path}: cannot read the project's landmark file {side}: "
+                                   f"{exc.strerror or exc}") from None
         landmarks = read_landmarks_json(side)
-    return _project_from(doc, path, landmarks, None, Path(video) if video is not None else None)
+    return _project_from(doc, path, landmarks, None, Path(video) if video is not None else None, side)
+
+
+def _landmarks_ref(doc: dict, path: Path) -> Path | None:
+    ref = _path_field(doc, "landmarks", path)
+    return None if ref is None else _resolve(ref, path.parent)
+
+
+def project_landmarks_path(path: str | os.PathLike) -> Path | None:
+    """The landmark file project file ``path`` names in its ``"landmarks"`` field (absolute).
+
+    This is the file :func:`load_project` (and so the GUI) reads; it need not be
+    ``NAME.landmarks.json`` (:func:`landmarks_path_for` is only where :func:`save_project`
+    writes). None when the project names no landmark file (none labelled yet).
+
+    Raises
+    ------
+    ProjectFileError
+        The project file is unreadable, or its ``"landmarks"`` is not a path.
+    """
+    path = Path(os.path.abspath(path))
+    return _landmarks_ref(_read_document(path), path)
 
 
 # --------------------------------------------------------------------------- recovery
+
+def _arrays_files(doc: Path) -> list[Path]:
+    """The arrays files recovery document ``doc`` may have: ``STEM.npz`` (older copies) and ``STEM.TOKEN.npz``."""
+    pattern = re.compile(re.escape(doc.stem) + r"\.[0-9a-f]{16}\.npz")
+    found = [doc.with_suffix(".npz")]
+    try:
+        found += [doc.with_name(e.name) for e in os.scandir(doc.parent) if pattern.fullmatch(e.name)]
+    except OSError:
+        pass
+    return [p for p in found if os.path.lexists(p)]
+
 
 def write_recovery(path: str | os.PathLike, project: Project, *, original: str | os.PathLike | None = None
                    ) -> None:
     """Write the recovery copy of ``project`` as ``path`` (from :func:`recovery_paths`).
 
+    The arrays go beside the document in a new file each time (``.NAME.recovery.TOKEN.npz``,
+    named in the document), written before the document; the previous arrays are deleted
+    only once the new document is in place. A process killed at any moment thus leaves a
+    document naming arrays of its own version: the last copy written whole.
+
     Parameters
     ----------
     path : path-like
-        The recovery document (``.NAME.recovery.hfproj``); its arrays go beside it
-        (same name, ``.npz``).
+        The recovery document (``.NAME.recovery.hfproj``).
     original : path-like, optional
         The project file this is a copy of (None for a project never saved).
     """
     path = Path(os.path.abspath(path))
-    arrays = path.with_suffix(".npz")
+    arrays = path.with_name(f"{path.stem}.{secrets.token_hex(8)}.npz")
     codes = np.array([_STATE_CODES[s] for s in project.landmarks.states], dtype=np.int8)
     with atomic_path(arrays) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, points=project.landmarks.points, states=codes, fixed=project.fixed)
     doc = _document(project, path, None)
     doc["recovery"] = {"arrays": arrays.name, "saved_at": time.time(),
                        "original": None if original is None else str(Path(os.path.abspath(original)))}
-    atomic_write_text(path, json.dumps(doc, indent=1))
+    try:
+        atomic_write_text(path, json.dumps(doc, indent=1))
+    except BaseException:
+        with contextlib.suppress(OSError):
+            arrays.unlink()
+        raise
+    for old in _arrays_files(path):
+        if old != arrays:
+            with contextlib.suppress(OSError):
+                old.unlink()
+
+
+#: The members of a recovery ``.npz``: name -> (dtype kinds accepted, dimensions after n_frames).
+_RECOVERY_MEMBERS = {
+    "points": ("f", (N_POINTS, 2)),
+    "states": ("iu", ()),
+    "fixed": ("b", (N_POINTS,)),
+}
+
+
+_KIND_NAMES = {"f": "floating-point numbers", "iu": "integers", "b": "booleans"}
+
+
+def _open_regular(path: Path, limit: int, what: str):
+    """``(file object, size)`` of a regular file of at most ``limit`` bytes, opened without blocking on a pipe."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    except FileNotFoundError:
+        raise ProjectFileError(f"{what} not found: {path}") from None
+    except OSError as exc:
+        raise ProjectFileError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise ProjectFileError(f"{path} is a folder; a {what} was expected")
+        if not stat.S_ISREG(st.st_mode):
+            raise ProjectFileError(f"{path} is not a regular file (a device, pipe or socket); a {what} was expected")
+        if st.st_size > limit:
+            raise ProjectFileError(f"{path} is {st.st_size / 1e6:.0f} MB; a {what} is at most {limit / 1e6:.0f} MB")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb"), st.st_size
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def _zip_entry_count(fh, size: int) -> int:
+    """Number of members the zip's end-of-central-directory record declares (-1: no record found)."""
+    tail = min(size, 22 + 65535)
+    fh.seek(size - tail)
+    data = fh.read(tail)
+    at = data.rfind(b"PK\x05\x06")
+    if at < 0 or len(data) - at < 22:
+        return -1
+    return int.from_bytes(data[at + 10:at + 12], "little")
+
+
+def _read_npy_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, kinds: str, dims: tuple, arrays: Path
+                     ) -> np.ndarray:
+    """One ``.npy`` member, its header checked against ``kinds``/``dims`` before its data is read."""
+    name = info.filename[:-4]
+    with zf.open(info) as fh:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")      # a damaged header's text may warn as it is parsed
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+                elif version == (2, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+                else:
+                    raise ValueError(f".npy format version {version} is not one numpy.savez writes")
+        except zipfile.BadZipFile:
+            raise
+        except Exception as exc:   # noqa: BLE001 - numpy's header parser raises many kinds (SyntaxError, TokenError...)
+            raise ValueError(f"{name}: the .npy header is damaged ({type(exc).__name__}: {exc})") from None
+        if dtype.hasobject or dtype.kind not in kinds or dtype.itemsize > 8 or dtype.fields is not None:
+            raise ValueError(f"{name} has dtype {dtype}, expected {_KIND_NAMES[kinds]}")
+        if len(shape) != 1 + len(dims) or tuple(shape[1:]) != dims:
+            raise ValueError(f"{name} has shape {shape}, expected (n_frames{''.join(f', {d}' for d in dims)})")
+        if shape[0] > MAX_FRAMES:
+            raise ValueError(f"{name} has {shape[0]} frames; at most {MAX_FRAMES}")
+        nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        if nbytes > info.file_size:
+            raise ValueError(f"{name} declares {nbytes} bytes of data but its member holds {info.file_size}")
+        data = fh.read(nbytes)
+        if len(data) != nbytes:
+            raise ValueError(f"{name} is truncated")
+        fh.read()   # the rest of the member, so that its CRC is checked
+    arr = np.frombuffer(data, dtype=dtype).reshape(shape, order="F" if fortran else "C")
+    return arr.copy()
+
+
+def _read_recovery_arrays(arrays: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``points (n, 82, 2) float64, state codes (n,) int64, fixed (n, 82) bool`` of a recovery ``.npz``.
+
+    Every member's declared size is checked against the file's before it is read: a
+    compressed member (``np.savez`` writes stored ones), or one declaring more bytes than
+    the file has, is refused, so a zip bomb is never inflated.
+
+    Raises
+    ------
+    ProjectFileError
+        Naming ``arrays``: missing, not a regular file, too large, not a zip, or members of the
+        wrong kind, dtype or shape.
+    """
+    fh, size = _open_regular(arrays, MAX_RECOVERY_BYTES, "recovery copy")
+    bad = f"the recovery copy {arrays} is damaged"
+    with fh:
+        try:
+            entries = _zip_entry_count(fh, size)
+            if entries < 0 or entries > 16:
+                raise ProjectFileError(f"{bad} (not a .npz archive of hierface's 3 arrays); it cannot be used")
+            fh.seek(0)
+            with zipfile.ZipFile(fh) as zf:
+                infos = {i.filename: i for i in zf.infolist()}
+                total = 0
+                for info in infos.values():
+                    if info.compress_type != zipfile.ZIP_STORED:
+                        raise ProjectFileError(f"{bad} (member {info.filename[:40]!r} is compressed; hierface writes "
+                                               "stored arrays); it cannot be used")
+                    total += info.file_size
+                    if info.file_size > size or total > size:
+                        raise ProjectFileError(f"{bad} (member {info.filename[:40]!r} declares {info.file_size} bytes, "
+                                               f"larger than the {size}-byte file); it cannot be used")
+                out = {}
+                for name, (kinds, dims) in _RECOVERY_MEMBERS.items():
+                    info = infos.get(f"{name}.npy")
+                    if info is None:
+                        raise ProjectFileError(f"{bad} (it has no {name} array); it cannot be used")
+                    out[name] = _read_npy_member(zf, info, kinds, dims, arrays)
+        except ProjectFileError:
+            raise
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile, KeyError,
+                OverflowError, SyntaxError, NotImplementedError) as exc:
+            raise ProjectFileError(f"{bad} ({str(exc)[:200]}); it cannot be used".replace("\n", " ")) from None
+    points, codes, fixed = out["points"], out["states"], out["fixed"]
+    if not (points.shape[0] == codes.shape[0] == fixed.shape[0]):
+        raise ProjectFileError(f"{bad} (points, states and fixed have {points.shape[0]}, {codes.shape[0]} and "
+                               f"{fixed.shape[0]} frames); it cannot be used")
+    if codes.size and (codes.min() < 0 or codes.max() >= len(STATES)):
+        raise ProjectFileError(f"{bad} (bad frame states: codes must be 0-{len(STATES) - 1}); it cannot be used")
+    points = points.astype(np.float64)
+    labelled = codes != _STATE_CODES["empty"]
+    broken = labelled & ~np.isfinite(points).all(axis=(1, 2))
+    if broken.any():
+        raise ProjectFileError(f"{bad} (frame {int(np.flatnonzero(broken)[0])} is labelled but has NaN or infinite "
+                               "points); it cannot be used")
+    return points, codes.astype(np.int64), fixed.astype(bool)
 
 
 def read_recovery(path: str | os.PathLike) -> tuple[Project, Path | None]:
@@ -460,29 +865,42 @@ def read_recovery(path: str | os.PathLike) -> tuple[Project, Path | None]:
 
     Raises
     ------
-    ProjectFileError, InputFileError, VideoError
+    ProjectFileError
+        The document or its arrays (``recovery.arrays``, a file name beside the document)
+        are unreadable or damaged; see :func:`_read_recovery_arrays`.
+    InputFileError, VideoError
+        The video is missing or undecodable.
     """
     path = Path(os.path.abspath(path))
     doc = _read_document(path)
-    rec = doc.get("recovery") or {}
-    arrays = path.with_name(str(rec.get("arrays", path.with_suffix(".npz").name)))
-    try:
-        with np.load(arrays, allow_pickle=False) as npz:
-            points, codes, fixed = npz["points"], npz["states"], npz["fixed"]
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise ProjectFileError(f"the recovery copy {arrays} is damaged ({exc}); it cannot be used") from None
-    if codes.shape != (points.shape[0],) or codes.min(initial=0) < 0 or codes.max(initial=0) >= len(STATES):
-        raise ProjectFileError(f"the recovery copy {arrays} is damaged (bad frame states)")
-    states = tuple(STATES[int(c)] for c in codes)
-    seq = LandmarkSequence(points, states)
+    rec = doc.get("recovery")
+    if rec is None:
+        rec = {}
+    if not isinstance(rec, dict):
+        raise ProjectFileError(f"{path}: recovery must be an object, got {describe_value(rec)}")
+    name = rec.get("arrays", path.with_suffix(".npz").name)
+    if not isinstance(name, str) or not name or name in (".", "..") or len(name) > 255 \
+            or any(c in name for c in "/\\\x00"):
+        raise ProjectFileError(f"{path}: recovery.arrays must be a file name beside the document, "
+                               f"got {describe_value(name)}")
     original = rec.get("original")
-    return _project_from(doc, path, seq, fixed.astype(bool), None), (Path(original) if original else None)
+    if original is not None and (not isinstance(original, str) or not original or _CONTROL.search(original)):
+        raise ProjectFileError(f"{path}: recovery.original must be a path (a string) or null, "
+                               f"got {describe_value(original)}")
+    arrays = path.with_name(name)
+    points, codes, fixed = _read_recovery_arrays(arrays)
+    n_frames = doc.get("n_frames")
+    if is_whole_number(n_frames) and points.shape[0] != n_frames:
+        raise ProjectFileError(f"the recovery copy {arrays} has {points.shape[0]} frames but its document {path.name} "
+                               f"has {n_frames}; it cannot be used")
+    seq = LandmarkSequence(points, tuple(STATES[int(c)] for c in codes))
+    return _project_from(doc, path, seq, fixed, None), (Path(original) if original else None)
 
 
 def find_recovery(path: str | os.PathLike) -> Path | None:
     """The recovery document of project file ``path`` if there is one newer than the project file."""
-    doc, arrays = recovery_paths(path)
-    if not (doc.exists() and arrays.exists()):
+    doc = recovery_paths(path)[0]
+    if not (doc.exists() and _arrays_files(doc)):
         return None
     path = Path(path)
     if path.exists() and path.stat().st_mtime_ns > doc.stat().st_mtime_ns:
@@ -493,11 +911,9 @@ def find_recovery(path: str | os.PathLike) -> Path | None:
 def remove_recovery(path: str | os.PathLike) -> None:
     """Delete a recovery document (``.NAME.recovery.hfproj``) and its arrays, if present."""
     path = Path(path)
-    for p in (path, path.with_suffix(".npz")):
-        try:
+    for p in [*_arrays_files(path), path]:
+        with contextlib.suppress(FileNotFoundError):
             p.unlink()
-        except FileNotFoundError:
-            pass
 
 
 # --------------------------------------------------------------------------- training
@@ -516,14 +932,17 @@ def training_input(path: str | os.PathLike, *, include_automatic: bool = True):
     Returns
     -------
     hierface_core.train.TrainingInput
-        The project's video and landmarks (the sidecar file when every labelled frame is used).
+        The project's video and landmarks: the landmark file the project names in its
+        ``"landmarks"`` field (:func:`project_landmarks_path`, the file the GUI shows) when
+        every labelled frame is used, else the project's landmarks without the automatic frames.
     """
     from .train import TrainingInput
 
     path = Path(os.path.abspath(path))
     project = load_project(path)
     if include_automatic:
-        return TrainingInput(project.video, landmarks_path_for(path))
+        side = project_landmarks_path(path)
+        return TrainingInput(project.video, side if side is not None else project.landmarks)
     seq = project.landmarks
     keep = {k: (None, "empty", None) for k, s in enumerate(seq.states) if s == "automatic"}
     return TrainingInput(project.video, project.with_frames(keep).landmarks)
@@ -649,7 +1068,7 @@ def read_shape_pts(path: str | os.PathLike) -> np.ndarray:
 
 # --------------------------------------------------------------------------- .pts per frame
 
-_FRAME_NUMBER = re.compile(r"(\d+)$")
+_FRAME_NUMBER = re.compile(r"([0-9]+)$")
 
 
 def write_pts_per_frame(folder: str | os.PathLike, landmarks: LandmarkSequence, *, stem: str = "frame") -> int:
@@ -675,16 +1094,21 @@ def read_pts_per_frame(folder: str | os.PathLike, n_frames: int) -> LandmarkSequ
     frames are empty; otherwise the files are taken one per frame in name order (as
     :func:`hierface_core.landmarks.read_pts_folder` does). Frames read are ``"confirmed"``.
 
+    Returns
+    -------
+    LandmarkSequence
+        ``points`` of shape ``(n_frames, 82, 2)``.
+
     Raises
     ------
     LandmarkError
-        No files, another number of points, numbers beyond the video, or a file count that
-        does not match the video.
+        No files, an unreadable file (see :func:`hierface_core.landmarks.read_pts`), another
+        number of points, numbers beyond the video, or a file count that does not match the video.
     """
     folder = Path(folder)
-    files = sorted(folder.glob("*.pts"))
-    if not files:
-        raise LandmarkError(f"no .pts files in {folder}")
+    if not is_whole_number(n_frames) or not 1 <= n_frames <= MAX_FRAMES:
+        raise LandmarkError(f"n_frames must be a whole number from 1 to {MAX_FRAMES}, got {describe_value(n_frames)}")
+    files = pts_files(folder)
     numbers = [_FRAME_NUMBER.search(f.stem) for f in files]
     if all(numbers):
         idx = [int(m.group(1)) for m in numbers]
@@ -698,9 +1122,9 @@ def read_pts_per_frame(folder: str | os.PathLike, n_frames: int) -> LandmarkSequ
                 arr = read_pts(f)
                 if arr.shape != (N_POINTS, 2):
                     raise LandmarkError(
-                        f"{f.name} has {len(arr)} points; the template has {N_POINTS} (for a 68-point iBUG "
+                        f"{f} has {len(arr)} points; the template has {N_POINTS} (for a 68-point iBUG "
                         "file use Import Shape onto This Frame, which converts it)")
-                pts[k] = arr
+                pts[k] = check_points_array(arr, str(f))
                 states[k] = "confirmed"
             return LandmarkSequence(pts, tuple(states), provenance=f".pts folder {folder.name}")
     seq = read_pts_folder(folder)

@@ -113,6 +113,27 @@ def test_a_project_file_from_a_newer_version(opened, seeded_project, tmp_path):
     _unchanged(opened, snap)
 
 
+@pytest.mark.parametrize("field, value", [
+    ("view", {"frame": "x"}),
+    ("view", {"frame": 0, "rect": [0, 0, "wide", 10]}),
+    ("settings", {"asm_next": "many"}),
+    ("hierarchy", [{"name": "face", "groups": "jaw"}]),
+    ("n_frames", "75"),
+    ("fixed", {"0": [-1]}),
+])
+def test_a_crafted_project_file_shows_the_error(opened, seeded_project, tmp_path, field, value):
+    """A project file with a value of the wrong type or range is refused with a message naming it (no crash)."""
+    doc = json.loads(seeded_project.read_text())
+    doc[field] = value
+    crafted = tmp_path / "crafted.hfproj"
+    crafted.write_text(json.dumps(doc))
+    snap = _snapshot(opened)
+    assert not opened.open_project(crafted)
+    assert str(crafted) in opened.last_error and field in opened.last_error and "\n" not in opened.last_error
+    assert opened.message_boxes and opened.message_boxes[-1].text() == opened.last_error
+    _unchanged(opened, snap)
+
+
 def test_a_failed_save_keeps_the_project_and_the_old_file(opened, seeded_project, monkeypatch):
     s = opened.session
     s.edit_points(0, s.project.landmarks.points[0] + 1.0, "nudge")
