@@ -23,15 +23,23 @@ Merging (NOTES.md 10-11):
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from .errors import TrainingError
+from .errors import ConfigError, TrainingError
 from .landmarks import GROUPS, group_indices
 from .shape.procrustes import RigidTransform
 from .warp import ReferenceFrame, raster_labels, triangle_affines
+
+
+#: Largest margin ring, as a fraction of an outline point's distance from the centroid.
+MAX_MARGIN = 2.0
+#: Largest texture scale (frame pixels per image pixel).
+MAX_TEXTURE_SCALE = 4.0
 
 
 @dataclass(frozen=True)
@@ -57,6 +65,20 @@ class NodeSpec:
     margin: float = 0.0
     texture_scale: float = 1.0
 
+    def __post_init__(self) -> None:
+        """Names, groups and sizes checked: a node read from a file can never ask for an unbounded frame."""
+        if not (isinstance(self.name, str) and 0 < len(self.name) <= 64 and self.name.isprintable()):
+            raise ConfigError(f"a hierarchy node's name must be 1-64 printable characters, got {self.name!r}")
+        if not (isinstance(self.groups, tuple) and self.groups and all(isinstance(g, str) for g in self.groups)):
+            raise ConfigError(f"node {self.name!r}: groups must be a non-empty list of group names")
+        if self.parent is not None and not isinstance(self.parent, str):
+            raise ConfigError(f"node {self.name!r}: parent must be a node name or null, got {self.parent!r}")
+        for what, value, low, high in (("margin", self.margin, 0.0, MAX_MARGIN),
+                                       ("texture_scale", self.texture_scale, 1e-3, MAX_TEXTURE_SCALE)):
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                    and low <= value <= high):
+                raise ConfigError(f"node {self.name!r}: {what} must be a number in {low:g}..{high:g}, got {value!r}")
+
     @property
     def points(self) -> np.ndarray:
         """Template indices of the node's landmarks, sorted."""
@@ -68,8 +90,10 @@ class NodeSpec:
 
     @classmethod
     def from_dict(cls, d: dict) -> "NodeSpec":
-        return cls(str(d["name"]), tuple(d["groups"]), d.get("parent"), float(d.get("margin", 0.0)),
-                   float(d.get("texture_scale", 1.0)))
+        if not isinstance(d, dict) or not isinstance(d.get("groups"), list):
+            raise ConfigError(f"a hierarchy node must be an object with a list of groups, got {d!r:.80}")
+        return cls(d.get("name"), tuple(d["groups"]), d.get("parent"), d.get("margin", 0.0),
+                   d.get("texture_scale", 1.0))
 
 
 @dataclass(frozen=True)
@@ -122,6 +146,8 @@ class Hierarchy:
 
     @classmethod
     def from_dict(cls, items: list[dict]) -> "Hierarchy":
+        if not isinstance(items, list) or not 1 <= len(items) <= 32:
+            raise ConfigError("a hierarchy must be a list of 1 to 32 nodes")
         return cls(tuple(NodeSpec.from_dict(d) for d in items))
 
 

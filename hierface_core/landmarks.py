@@ -39,6 +39,7 @@ from typing import Iterable
 
 import numpy as np
 
+from . import __version__
 from .errors import LandmarkError
 from .store import MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded
 
@@ -244,8 +245,8 @@ class LandmarkSequence:
         """
         if self.n_frames != n_frames:
             raise LandmarkError(
-                f"the landmark file has {self.n_frames} frames but the video has {n_frames}; "
-                "use the landmark file made for this video (or --frames to pick a range)"
+                f"the landmark file has {self.n_frames} frames but the video has {n_frames}: they do not belong "
+                "together (another video, a cut of it, or a damaged copy); use the landmark file made for this video"
             )
         if image_size is not None:
             w, h = image_size
@@ -539,6 +540,7 @@ def landmarks_to_json(seq: LandmarkSequence) -> str:
     doc = {
         "version": FORMAT_VERSION,
         "scheme": SCHEME_NAME,
+        "written_by": f"hierface {__version__}",
         "video": seq.video,
         "fps": seq.fps,
         "image_size": list(seq.image_size) if seq.image_size else None,

@@ -57,7 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import InputFileError, LandmarkError, ModelFileError
+from .errors import HierfaceError, InputFileError, LandmarkError, ModelFileError
 from .hierarchy import DEFAULT_HIERARCHY, Hierarchy
 from .landmarks import (
     MAX_FRAMES,
@@ -392,6 +392,35 @@ def _document(project: Project, path: Path, landmarks_ref: str | None) -> dict:
     }
 
 
+def _check_sidecar_replaceable(path: Path, side: Path) -> None:
+    """Refuse to save a project whose sidecar name holds a landmark file hierface did not write.
+
+    ``clip.hfproj`` saves its landmarks as ``clip.landmarks.json``; beside a video that
+    name may hold the user's reference landmarks. It is replaced only if hierface wrote it
+    (it carries ``"written_by"``) or the project file already there names it as its own.
+
+    Raises
+    ------
+    OutputError
+    """
+    from .errors import OutputError
+    from .store import is_hierface_file
+
+    if not (side.exists() or side.is_symlink()):
+        return
+    if side.is_file() and is_hierface_file(side):
+        return
+    if path.is_file():
+        try:
+            ref = _read_document(path).get("landmarks")
+        except HierfaceError:
+            ref = None
+        if isinstance(ref, str) and _resolve(ref, path.parent) == Path(os.path.normpath(side)):
+            return
+    raise OutputError(f"{side} exists and was not written by hierface (reference landmarks?); saving the project "
+                      f"as {path.name} would replace it. Choose another project name")
+
+
 def save_project(path: str | os.PathLike, project: Project) -> None:
     """Write ``project`` as ``path`` (``NAME.hfproj``) and its landmark sidecar, atomically.
 
@@ -399,6 +428,7 @@ def save_project(path: str | os.PathLike, project: Project) -> None:
     """
     path = Path(os.path.abspath(path))
     side = landmarks_path_for(path)
+    _check_sidecar_replaceable(path, side)
     seq = project.landmarks
     seq = LandmarkSequence(seq.points, seq.states, project.image_size, project.fps, project.video.name,
                            seq.provenance or "hierface project", dict(seq.extra))

@@ -380,7 +380,7 @@ def is_model_folder(path: str | os.PathLike) -> bool:
     return isinstance(doc, dict) and doc.get("format") == MODEL_FORMAT
 
 
-def _hierface_file(path: Path) -> bool:
+def is_hierface_file(path: Path) -> bool:
     """Whether the file at ``path`` carries hierface's mark in its first 4 MB (see :data:`WRITTEN_BY`)."""
     try:
         with open(path, "rb") as fh:
@@ -455,7 +455,7 @@ def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: dict[str
             raise OutputError(f"{name} {out} is a folder; give a file name for the output")
         if not out.is_file():
             raise OutputError(f"{name} {out} is not a regular file (a device or pipe); give another output name")
-        if not _hierface_file(out):
+        if not is_hierface_file(out):
             raise OutputError(
                 f"{name} {out} exists and was not written by hierface; hierface replaces only files it wrote. "
                 "Move it away or choose another name")

@@ -441,3 +441,51 @@ def test_demo_writes_only_into_a_new_empty_or_earlier_demo_folder(tmp_path, caps
     check_demo_folder(tmp_path / "empty")
     (users / DEMO_MARK).write_text("x")
     check_demo_folder(users)
+
+
+def test_saving_a_project_never_replaces_reference_landmarks_beside_the_video(sample_speaker, tmp_path):
+    from hierface_core.landmarks import read_landmarks
+    from hierface_core.project import load_project, new_project, save_project
+
+    video = tmp_path / "clip.mp4"
+    video.write_bytes(Path(sample_speaker.video_path).read_bytes())
+    reference = tmp_path / "clip.landmarks.json"      # someone else's file, as the shared data has them
+    doc = json.loads(Path(sample_speaker.landmarks_path).read_text())
+    doc.pop("written_by", None)
+    reference.write_text(json.dumps(doc))
+    before = reference.read_bytes()
+    project = new_project(video).with_landmarks(read_landmarks(sample_speaker.landmarks_path))
+    with pytest.raises(OutputError, match="not written by hierface"):
+        save_project(tmp_path / "clip.hfproj", project)
+    assert reference.read_bytes() == before and not (tmp_path / "clip.hfproj").exists()
+    save_project(tmp_path / "mine.hfproj", project)   # another name: saved, and saved again over itself
+    save_project(tmp_path / "mine.hfproj", project)
+    assert load_project(tmp_path / "mine.hfproj").n_frames == project.n_frames
+
+
+def test_a_project_written_before_the_mark_is_still_saved_over(sample_speaker, tmp_path):
+    from hierface_core.landmarks import read_landmarks
+    from hierface_core.project import new_project, save_project
+
+    project = new_project(sample_speaker.video_path).with_landmarks(read_landmarks(sample_speaker.landmarks_path))
+    path = tmp_path / "old.hfproj"
+    save_project(path, project)
+    side = tmp_path / "old.landmarks.json"
+    doc = json.loads(side.read_text())
+    del doc["written_by"]                    # as an earlier hierface wrote it
+    side.write_text(json.dumps(doc))
+    save_project(path, project)              # the project file names it as its own sidecar
+    assert "written_by" in json.loads(side.read_text())
+
+
+@pytest.mark.parametrize("node,needle", [({"margin": 38963179.0}, "margin"), ({"texture_scale": 0}, "texture_scale"),
+                                         ({"name": ""}, "name"), ({"groups": "jaw"}, "groups")])
+def test_hierarchy_nodes_are_bounded(trained_sample, tmp_path, node, needle):
+    model = _copy_model(trained_sample, tmp_path / "m")
+    m = json.loads((model / "manifest.json").read_text())
+    m["hierarchy"][1].update(node)
+    (model / "manifest.json").write_text(json.dumps(m))
+    t = time.perf_counter()
+    with pytest.raises(ModelFileError, match=needle):
+        HierfaceModel.load(model)
+    assert time.perf_counter() - t < 5
