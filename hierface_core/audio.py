@@ -46,7 +46,7 @@ import numpy as np
 
 from . import ffmpeg as _ffmpeg
 from .errors import AudioError, InputWarning
-from .store import atomic_path
+from .store import atomic_path, regular_file_stat
 
 #: Sample rates accepted from files, in Hz (inclusive).
 MIN_RATE = 8000
@@ -159,19 +159,9 @@ def _check_rate(path: Path, rate: int) -> None:
 
 
 def _existing_file(path: str | os.PathLike) -> Path:
-    """``path`` as a Path, or AudioError if it is missing, a folder, or not a regular file."""
+    """``path`` as a Path, or AudioError if it is missing, a folder, or not a regular file (a FIFO, a device)."""
     path = Path(path)
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        raise AudioError(f"audio file not found: {path}. Check the path and name") from None
-    except OSError as exc:
-        raise AudioError(f"cannot read {path}: {exc.strerror or exc}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise AudioError(f"{path} is a folder; give an audio or video file")
-    if not stat.S_ISREG(st.st_mode):
-        # A FIFO would block the decoder until a writer appears; /dev/zero never ends.
-        raise AudioError(f"{path} is not a regular file (a device, pipe or socket); give an audio or video file")
+    regular_file_stat(path, AudioError, "audio or video file")
     return path
 
 

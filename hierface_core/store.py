@@ -48,6 +48,26 @@ MAX_JSON_BYTES = 512 * 1024 * 1024
 MAX_MANIFEST_BYTES = 64 * 1024 * 1024
 
 
+def regular_file_stat(path: str | os.PathLike, error: type[HierfaceError] = HierfaceError,
+                      what: str = "file") -> os.stat_result:
+    """``os.stat`` of ``path``, or ``error`` if it is missing, a folder, or not a regular file.
+
+    ``stat`` never blocks, so a FIFO (which would block an ``open`` until a writer appears)
+    or a device such as ``/dev/zero`` (which never ends) is refused before anything reads it.
+    """
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise error(f"{what} not found: {path}") from None
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"{path} is a folder; a {what} was expected")
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{path} is not a regular file (a device, pipe or socket); a {what} was expected")
+    return st
+
+
 def read_bytes_bounded(path: str | os.PathLike, limit: int, error: type[HierfaceError] = HierfaceError,
                        what: str = "file") -> bytes:
     """The bytes of a regular file of at most ``limit`` bytes, or ``error`` naming the file.
@@ -62,16 +82,7 @@ def read_bytes_bounded(path: str | os.PathLike, limit: int, error: type[Hierface
         Missing, not a regular file, larger than ``limit``, or unreadable.
     """
     path = Path(path)
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise error(f"{what} not found: {path}") from None
-    except OSError as exc:
-        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise error(f"{path} is a folder; a {what} was expected")
-    if not stat.S_ISREG(st.st_mode):
-        raise error(f"{path} is not a regular file (a device, pipe or socket); a {what} was expected")
+    st = regular_file_stat(path, error, what)
     if st.st_size > limit:
         raise error(f"{path} is {st.st_size / 1e6:.0f} MB; a {what} is at most {limit / 1e6:.0f} MB")
     try:

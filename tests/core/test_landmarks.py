@@ -5,6 +5,7 @@ import signal
 
 import numpy as np
 import pytest
+from _timeouts import no_hang
 
 from hierface_core.errors import LandmarkError
 from hierface_core.landmarks import (GROUPS, N_POINTS, LandmarkSequence, all_edges, group_indices,
@@ -74,20 +75,6 @@ def test_pts_files(shared_data, tmp_path):
 # ----------------------------------------------------------------------- bounded, strict reading
 
 
-@contextlib.contextmanager
-def _no_hang(seconds: float = 10.0):
-    """Fail (instead of hanging the suite) when the block takes longer than ``seconds``."""
-    def expired(signum, frame):
-        pytest.fail(f"reading took more than {seconds} s: the reader blocks", pytrace=False)
-    old = signal.signal(signal.SIGALRM, expired)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
-
-
 def _one_line_error(exc_info, path) -> str:
     msg = str(exc_info.value)
     assert "\n" not in msg and str(path) in msg, msg
@@ -135,7 +122,7 @@ def test_landmark_json_reading_is_bounded(tmp_path, kind):
         path.write_bytes(b'{"version": 1, "frames": [], "video": "\xff\xfe"}')
     else:
         path = tmp_path / "absent.json"
-    with _no_hang(), pytest.raises(LandmarkError) as info:
+    with no_hang(), pytest.raises(LandmarkError) as info:
         read_landmarks_json(path)
     _one_line_error(info, path)
 
@@ -306,7 +293,7 @@ def test_pts_reading_is_bounded_and_strict(tmp_path, kind):
                 "not_a_number": good.replace("3 4", "3 x")}[kind]
         path.write_text(text)
     for reader in (read_pts, read_shape_pts):
-        with _no_hang(), pytest.raises(LandmarkError) as info:
+        with no_hang(), pytest.raises(LandmarkError) as info:
             reader(path)
         _one_line_error(info, path)
 
@@ -325,5 +312,5 @@ def test_pts_folders_refuse_non_finite_files(tmp_path):
             read()
     (d / "clip_000001.pts").unlink()
     _fifo(d, "clip_000001.pts")
-    with _no_hang(), pytest.raises(LandmarkError, match="not a regular file"):
+    with no_hang(), pytest.raises(LandmarkError, match="not a regular file"):
         read_pts_per_frame(d, 2)

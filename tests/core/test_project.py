@@ -11,6 +11,7 @@ import time
 import cv2
 import numpy as np
 import pytest
+from _timeouts import no_hang
 
 from hierface_core.errors import (
     HierfaceError,
@@ -396,20 +397,6 @@ def test_pts_per_frame_without_numbers_needs_one_file_per_frame(tmp_path):
 # ----------------------------------------------------------------------- bounded, strict project files
 
 
-@contextlib.contextmanager
-def _no_hang(seconds: float = 10.0):
-    """Fail (instead of hanging the suite) when the block takes longer than ``seconds``."""
-    def expired(signum, frame):
-        pytest.fail(f"reading took more than {seconds} s: the reader blocks", pytrace=False)
-    old = signal.signal(signal.SIGALRM, expired)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
-
-
 def _names_the_file(exc, path) -> str:
     msg = str(exc)
     assert "\n" not in msg and str(path) in msg, msg
@@ -442,7 +429,7 @@ def test_project_file_reading_is_bounded(tmp_path, kind):
         path.write_text('{"format": "hierface-project", "format_version": 1, "view": ' + "[" * 5000 + "]" * 5000 + "}")
     else:
         path.write_bytes(b'{"format": "hierface-project", "format_version": 1, "video": "\xff"}')
-    with _no_hang(), pytest.raises(ProjectFileError) as info:
+    with no_hang(), pytest.raises(ProjectFileError) as info:
         load_project(path)
     _names_the_file(info.value, path)
 
@@ -533,7 +520,7 @@ def test_a_project_whose_video_is_a_pipe_is_refused_at_once(saved, tmp_path):
     doc = json.loads(saved.read_text())
     doc["video"] = "clip.mp4"
     saved.write_text(json.dumps(doc))
-    with _no_hang(), pytest.raises(ProjectFileError, match="not a video file or image folder"):
+    with no_hang(), pytest.raises(ProjectFileError, match="not a video file or image folder"):
         load_project(saved)
 
 
@@ -547,7 +534,7 @@ def test_a_bad_sidecar_is_an_error_naming_the_sidecar(saved):
     _names_the_file(info.value, side)
     side.unlink()
     os.mkfifo(side)
-    with _no_hang(), pytest.raises(LandmarkError, match="not a regular file"):
+    with no_hang(), pytest.raises(LandmarkError, match="not a regular file"):
         load_project(saved)
 
 
@@ -652,7 +639,7 @@ def test_recovery_arrays_are_bounded_before_loading(frames_dir, tmp_path):
     # arrays that are a pipe or a device
     npz.unlink()
     os.mkfifo(npz)
-    with _no_hang(), pytest.raises(ProjectFileError, match="not a regular file"):
+    with no_hang(), pytest.raises(ProjectFileError, match="not a regular file"):
         read_recovery(doc)
 
 

@@ -33,6 +33,7 @@ import signal
 from types import SimpleNamespace
 
 import pytest
+from _timeouts import no_hang
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
@@ -45,18 +46,8 @@ settings.load_profile(os.environ.get("HIERFACE_FUZZ_PROFILE", "default"))
 EXAMPLE_TIMEOUT_S = 10.0
 
 
-@contextlib.contextmanager
 def _timeout(seconds: float = EXAMPLE_TIMEOUT_S):
-    def expired(signum, frame):
-        pytest.fail(f"one example ran for more than {seconds:g} s: the reader hangs or loops", pytrace=False)
-
-    old = signal.signal(signal.SIGALRM, expired)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+    return no_hang(seconds, "one example")
 
 
 @pytest.fixture(scope="session")

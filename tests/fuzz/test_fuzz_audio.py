@@ -9,7 +9,7 @@ libsndfile first), and reads the file with :func:`load_audio` and with :class:`A
 
 Allowed: an Audio of finite float32 samples in [-1, 1] at 8-96 kHz, at least 40 ms long, equal to the
 concatenated blocks; or the same HierfaceError from both. Warnings other than InputWarning fail. Each example
-runs under ``signal.alarm`` (20 s): a hang fails instead of stalling the run.
+runs under ``no_hang`` (20 s): a hang fails instead of stalling the run.
 
 Examples per test: the profile's count (200 in "default"; 200 without tests/fuzz/conftest.py) for each of the
 two tests. Most examples start ffmpeg twice (FLAC, MP3 and whatever libsndfile refuses); both tests together
@@ -24,13 +24,13 @@ for a damaged FLAC (different on every read) and NaN in some reads of a damaged 
 
 from __future__ import annotations
 
-import signal
 import subprocess
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _timeouts import no_hang
 import soundfile as sf
 from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
@@ -132,14 +132,6 @@ def mutated(draw, names):
     return f"{name} -> {suffix}: " + "; ".join(ops), bytes(data), suffix
 
 
-class _Timeout(BaseException):
-    """A BaseException, so that no reader's ``except Exception`` can swallow it."""
-
-
-def _alarm(_sig, _frame):
-    raise _Timeout(f"a reader ran for more than {TIMEOUT_S} s")
-
-
 def _outcome(read):
     """``("ok", value)`` or ``("error", type, message)`` for a HierfaceError; anything else propagates."""
     try:
@@ -160,16 +152,10 @@ def _stream(path):
 
 
 def _check(path: Path) -> None:
-    old = signal.signal(signal.SIGALRM, _alarm)
-    signal.alarm(TIMEOUT_S)
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            loaded = _outcome(lambda: load_audio(path))
-            streamed = _outcome(lambda: _stream(path))
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
+    with no_hang(TIMEOUT_S, "reading one damaged audio file"), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        loaded = _outcome(lambda: load_audio(path))
+        streamed = _outcome(lambda: _stream(path))
     others = [w for w in caught if not issubclass(w.category, (InputWarning, ResourceWarning))]
     assert not others, [f"{w.category.__name__}: {w.message}" for w in others]
     for w in caught:

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import json
 import shutil
-import signal
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _timeouts import no_hang
 from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
@@ -50,22 +50,12 @@ def model_arrays(small_model):
     return manifest, arrays
 
 
-class _Timeout(Exception):
-    pass
-
-
-def _alarm(_sig, _frame):
-    raise _Timeout("a reader ran for more than %d s" % TIMEOUT_S)
-
-
 def _exercise(model_dir: Path) -> None:
     """Load, read the manifest alone, and if the model loads: synthesize and render 3 frames."""
     from hierface_core.render import FrameRenderer
     from hierface_core.synthesis import synthesize
 
-    old = signal.signal(signal.SIGALRM, _alarm)
-    signal.alarm(TIMEOUT_S)
-    try:
+    with no_hang(TIMEOUT_S, "loading and rendering one damaged model"):
         try:
             HierfaceModel.read_info(model_dir)
         except HierfaceError:
@@ -77,9 +67,6 @@ def _exercise(model_dir: Path) -> None:
         feats = np.random.default_rng(0).normal(size=(3, model.mfcc.n_mfcc))
         result = synthesize(model, feats)
         FrameRenderer(model, output_size=(64, 64)).render(result.params)
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
 
 
 def _fresh_copy(src: Path, tmp: Path) -> Path:
