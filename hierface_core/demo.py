@@ -22,7 +22,7 @@ from .landmarks import read_landmarks
 from .model import HierfaceModel
 from .progress import ConsoleProgress, run
 from .sample import SYNTHETIC_NOTICE
-from .store import atomic_write_text
+from .store import atomic_write_text, is_model_folder
 from .sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
 from .synthesis import merged_shapes, speech_features, synthesize
 from .train import TrainConfig, TrainingInput, train
@@ -30,6 +30,8 @@ from .train import TrainConfig, TrainingInput, train
 
 #: The mark a demo leaves in its folder: only such a folder (or an empty one) is written into again.
 DEMO_MARK = ".hierface-demo"
+#: What a demo writes into its folder.
+DEMO_NAMES = frozenset({DEMO_MARK, "training", "model", "test", "demo.mp4", "demo.landmarks.json"})
 
 
 def check_demo_folder(out_dir: Path) -> None:
@@ -43,7 +45,11 @@ def check_demo_folder(out_dir: Path) -> None:
         return
     if not out_dir.is_dir():
         raise OutputError(f"{out_dir} exists and is not a folder; give the demo another folder (-o DIR)")
-    if (out_dir / DEMO_MARK).is_file() or not any(True for _ in out_dir.iterdir()):
+    names = {p.name for p in out_dir.iterdir()}
+    if (out_dir / DEMO_MARK).is_file() or not names:
+        return
+    # A demo folder written before the mark existed: only the demo's own names, its model a hierface model.
+    if names <= DEMO_NAMES and (not (out_dir / "model").exists() or is_model_folder(out_dir / "model")):
         return
     raise OutputError(f"{out_dir} holds files that are not an earlier demo's; the demo writes only into a new, "
                       "empty or earlier demo folder. Give it another folder (-o DIR)")

@@ -489,3 +489,16 @@ def test_hierarchy_nodes_are_bounded(trained_sample, tmp_path, node, needle):
     with pytest.raises(ModelFileError, match=needle):
         HierfaceModel.load(model)
     assert time.perf_counter() - t < 5
+
+
+def test_a_demo_folder_from_before_the_mark_is_reused(trained_sample, tmp_path):
+    from hierface_core.demo import check_demo_folder
+
+    old = tmp_path / "demo-output"
+    (old / "training").mkdir(parents=True)
+    (old / "demo.mp4").write_bytes(b"x")
+    _copy_model(trained_sample, old / "model")
+    check_demo_folder(old)
+    (old / "thesis.tex").write_text("mine")
+    with pytest.raises(OutputError):
+        check_demo_folder(old)
