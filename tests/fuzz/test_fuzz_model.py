@@ -45,6 +45,12 @@ def small_model(sample_speaker, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    """One folder for every example's copy (each example replaces the last: disk use stays one model)."""
+    return tmp_path_factory.mktemp("fuzz-model-work")
+
+
+@pytest.fixture(scope="module")
 def model_arrays(small_model):
     manifest, arrays = load_model_files(small_model)
     return manifest, arrays
@@ -96,8 +102,8 @@ _VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12), st.s
 
 @SETTINGS
 @given(data=st.data())
-def test_mutated_manifest_values(small_model, tmp_path_factory, data):
-    model = _fresh_copy(small_model, tmp_path_factory.mktemp("mm"))
+def test_mutated_manifest_values(small_model, work, data):
+    model = _fresh_copy(small_model, work)
     doc = json.loads((model / "manifest.json").read_text())
     paths = [p for p in _paths(doc) if p and p[0] != "arrays"] + [("arrays",)]
     path = data.draw(st.sampled_from(paths))
@@ -112,8 +118,8 @@ def test_mutated_manifest_values(small_model, tmp_path_factory, data):
 @SETTINGS
 @given(where=st.floats(0, 1), kind=st.sampled_from(["truncate", "flip", "insert"]),
        file=st.sampled_from(["manifest.json", "arrays.npz"]), byte=st.integers(0, 255))
-def test_damaged_bytes(small_model, tmp_path_factory, where, kind, file, byte):
-    model = _fresh_copy(small_model, tmp_path_factory.mktemp("mb"))
+def test_damaged_bytes(small_model, work, where, kind, file, byte):
+    model = _fresh_copy(small_model, work)
     path = model / file
     data = bytearray(path.read_bytes())
     i = int(where * (len(data) - 1))
@@ -154,9 +160,9 @@ def _replacement(data, x: np.ndarray) -> np.ndarray:
 
 @SETTINGS
 @given(data=st.data())
-def test_replaced_arrays_with_a_matching_manifest(small_model, model_arrays, tmp_path_factory, data):
+def test_replaced_arrays_with_a_matching_manifest(small_model, model_arrays, work, data):
     manifest, arrays = model_arrays
-    model = _fresh_copy(small_model, tmp_path_factory.mktemp("ma"))
+    model = _fresh_copy(small_model, work)
     name = data.draw(st.sampled_from(sorted(arrays)))
     new = _replacement(data, arrays[name])
     note(f"{name}: {arrays[name].dtype} {arrays[name].shape} -> {new.dtype} {new.shape}")
