@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 from numpy.testing import assert_allclose
 
@@ -18,33 +20,46 @@ def _linear_data(n=400, seed=0):
 
 
 def test_cluster_model_on_exactly_linear_data_predicts_exactly():
+    """On data where appearance is an exact linear function of speech in each cluster, both projections
+    have a known answer: least squares recovers ``c`` exactly; the paper's ``d = R_s^T (s - s_i)`` (eq 11)
+    recovers the deviation from the cluster mean scaled by exactly ``|r_s|^2``, the squared length of the
+    eigenvector's speech part (exact only when ``|r_s| = 1``, i.e. when appearance does not vary)."""
     c, s, lab = _linear_data()
-    w_c = 1.0
+    w_c = 2.0
     model = build_cluster_model(c, s, lab, 2, w_c=w_c, speech_precision=np.linalg.pinv(np.cov(s, rowvar=False)),
                                 config=ClusterConfig(max_cluster_modes=1, cluster_variance_kept=0.99))
-    for projection in ("paper", "lstsq"):
-        m = model.with_options(projection=projection)
-        pred, chosen = m.predict(s)
-        np.testing.assert_array_equal(chosen, lab)
-        if projection == "lstsq":
-            assert_allclose(pred, c, atol=1e-9)
-    # The paper's projection R_s^T is exact only for orthonormal speech rows; least squares is exact.
-    pred_lstsq, _ = model.with_options(projection="lstsq").predict(s)
+    pred_lstsq, chosen = model.with_options(projection="lstsq").predict(s)
+    np.testing.assert_array_equal(chosen, lab)
     assert_allclose(pred_lstsq, c, atol=1e-9)
+    # M = [W_c c; s] moves along (2 w_c, -w_c, 0, 0, 1, 0, 0) t: |r_s|^2 = 1 / (5 w_c^2 + 1).
+    shrink = 1.0 / (5 * w_c**2 + 1)
+    pred_paper, chosen = model.with_options(projection="paper").predict(s)
+    np.testing.assert_array_equal(chosen, lab)
+    for i in (0, 1):
+        rows = lab == i
+        centre = model.means[i, :4] / w_c
+        assert_allclose(pred_paper[rows] - centre, shrink * (c[rows] - centre), atol=1e-9)
 
 
 def test_paper_projection_exact_when_speech_rows_orthonormal():
-    # With W_c chosen so that the eigenvector's speech and appearance parts are equal in size,
-    # R_s^T recovers d up to the factor |R_s|^2; exactness needs |R_s| = 1, i.e. all variance in speech.
+    """``d = R_s^T (s - s_i)`` inverts ``s = s_i + R_s d`` exactly when R_s has orthonormal columns: on a
+    cluster whose basis is ``[A; I]`` (speech rows the unit axes, appearance the linear map A), the paper's
+    projection gives ``c - c_i = A (s - s_i)`` exactly."""
     rng = np.random.default_rng(3)
-    t = rng.uniform(-1, 1, size=200)
-    s = np.stack([t, np.zeros(200)], 1)
-    c = np.stack([1e-9 * t], 1)  # appearance nearly constant: the eigenvector is (almost) pure speech
-    lab = np.zeros(200, int)
+    n = 400
+    t1, t2, u = rng.normal(size=n), 0.5 * rng.normal(size=n), 0.1 * rng.normal(size=n)
+    s = np.stack([t1, t2], 1)
+    c = np.stack([3 * t1 - t2, u], 1)   # the means come from real data; the basis is set by hand below
+    lab = np.zeros(n, int)
     model = build_cluster_model(c, s, lab, 1, w_c=1.0, speech_precision=np.eye(2),
-                                config=ClusterConfig(max_cluster_modes=1))
-    pred, _ = model.predict(s)
-    assert_allclose(pred, c, atol=1e-8)
+                                config=ClusterConfig(max_cluster_modes=3, cluster_variance_kept=1.0,
+                                                     c_clamp_std=1e9, d_clamp_std=1e9))
+    A = np.array([[3.0, -1.0], [0.0, 0.0]])          # c - c_i = A (s - s_i), the speech-driven part
+    R = np.vstack([A, np.eye(2)])                     # columns: [A e_j; e_j], speech rows orthonormal
+    hand = dataclasses.replace(model, components=R[None], eigenvalues=np.ones((1, 2)), n_modes=np.array([2]))
+    pred, _ = hand.with_options(projection="paper").predict(s)
+    centre = hand.means[0, :2]
+    assert_allclose(pred - centre, (s - hand.means[0, 2:]) @ A.T, atol=1e-9)
 
 
 def test_soft_choice_matches_hard_when_clusters_are_far_apart():
@@ -57,14 +72,30 @@ def test_soft_choice_matches_hard_when_clusters_are_far_apart():
 
 
 def test_clamps_limit_d_and_c():
+    """Far-off speech: the +-3 s.d. clamp on d (eq 11's mode weights) alone, then the one on c alone,
+    each binding exactly where it should."""
     c, s, lab = _linear_data()
-    model = build_cluster_model(c, s, lab, 2, w_c=1.0, speech_precision=np.eye(3),
-                                config=ClusterConfig(max_cluster_modes=1))
     far = np.array([[100.0, 0, 0]])
-    pred, k = model.with_options(projection="lstsq").predict(far)
+    # d's clamp alone (c's out of reach): the prediction sits exactly 3 s.d. of the mode out along r_c.
+    m = build_cluster_model(c, s, lab, 2, w_c=1.0, speech_precision=np.eye(3),
+                            config=ClusterConfig(max_cluster_modes=1, c_clamp_std=1e9)).with_options(projection="lstsq")
+    pred, k = m.predict(far)
     i = int(k[0])
-    centre = model.means[i, :4]
-    assert np.all(np.abs(pred[0] - centre) <= 3 * model.c_std[i] + 1e-9)
+    r, lam = m.components[i, :, 0], m.eigenvalues[i, 0]
+    d_free = (far[0, 0] - m.means[i, 4]) / r[4]
+    assert abs(d_free) > 3 * np.sqrt(lam)               # the clamp is exercised
+    expected = m.means[i, :4] + np.sign(d_free) * 3 * np.sqrt(lam) * r[:4]
+    assert_allclose(pred[0], expected, atol=1e-9)
+    # c's clamp alone (d's out of reach): components that vary end exactly at 3 s.d. of the cluster.
+    m = build_cluster_model(c, s, lab, 2, w_c=1.0, speech_precision=np.eye(3),
+                            config=ClusterConfig(max_cluster_modes=1, d_clamp_std=1e9)).with_options(projection="lstsq")
+    pred, k = m.predict(far)
+    i = int(k[0])
+    centre, spread = m.means[i, :4], 3 * m.c_std[i]
+    varying = m.c_std[i] > 1e-12
+    assert varying.sum() == 2
+    assert_allclose(np.abs(pred[0] - centre)[varying], spread[varying], atol=1e-9)
+    assert_allclose(pred[0][~varying], centre[~varying], atol=1e-9)
 
 
 def test_selection_table_and_k_grid():

@@ -45,10 +45,31 @@ def test_reference_frame_sample_and_scatter_roundtrip():
     ref = frame.to_image(np.arange(frame.n_pixels, dtype=np.float32))
     tex = frame.sample(ref, frame.shape)
     assert_allclose(tex, np.arange(frame.n_pixels), atol=1e-3)
-    # An affine move of the image landmarks is undone by sampling.
-    g = frame.sample(img[..., 0], shape)
-    assert g.shape == (frame.n_pixels,)
     assert frame.mask.sum() == frame.n_pixels
+
+
+def test_an_affine_move_of_image_and_landmarks_is_undone_by_sampling():
+    """Move the image and its landmarks by one affine map (rotation, scale, shear, shift): the shape-free
+    texture is the same as before, up to bilinear interpolation of a smooth image."""
+    import cv2
+
+    shape = _grid_shape()
+    tri = triangulate(shape)
+    frame = ReferenceFrame.build(shape, tri)
+    yy, xx = np.mgrid[0:140, 0:130].astype(np.float32)
+    img = (128 + 60 * np.sin(xx / 9.0) * np.cos(yy / 13.0) + 0.4 * xx).astype(np.float32)
+    a = np.deg2rad(12)
+    M = np.array([[1.1 * np.cos(a), -np.sin(a) + 0.1, 14.0], [np.sin(a), 0.95 * np.cos(a), -6.0]])
+    moved = cv2.warpAffine(img, M, (180, 180), flags=cv2.INTER_CUBIC)
+    shape_moved = shape @ M[:, :2].T + M[:, 2]
+    before = frame.sample(img, shape)
+    after = frame.sample(moved, shape_moved)
+    assert before.shape == after.shape == (frame.n_pixels,)
+    err = np.abs(after - before)
+    assert np.median(err) < 0.5 and err.max() < 4, (np.median(err), err.max())
+    # ... and a different move of the landmarks alone is not undone (the test can tell)
+    wrong = frame.sample(moved, shape + M[:, 2])
+    assert np.median(np.abs(wrong - before)) > 5
 
 
 def test_triangulation_is_ccw_and_covers_hull():
