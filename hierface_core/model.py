@@ -175,11 +175,13 @@ class HierfaceModel:
             hierarchy = Hierarchy.from_dict(manifest["hierarchy"])
         except HierfaceError as exc:
             raise ModelFileError(f"{where}: its hierarchy is invalid ({exc}); retrain the model") from None
-        except (KeyError, ValueError, TypeError, AttributeError) as exc:
+        except (KeyError, ValueError, TypeError, AttributeError, OverflowError) as exc:
             raise ModelFileError(f"{where}: its hierarchy is damaged ({type(exc).__name__}: {exc})") from None
         try:
             mfcc = MfccConfig.from_dict(manifest["mfcc"])
-        except (KeyError, ValueError, TypeError, AttributeError) as exc:
+        except HierfaceError as exc:
+            raise ModelFileError(f"{where}: {exc}") from None
+        except (KeyError, ValueError, TypeError, AttributeError, OverflowError) as exc:
             raise ModelFileError(f"{where}: its speech settings are damaged ({exc})") from None
         image_size, fps, smoothing = _checked_settings(manifest, where)
         norm = manifest.get("speaker_normalisation", "none")
@@ -200,7 +202,7 @@ class HierfaceModel:
                                 a["chroma_frame.pixel_triangle"], a["chroma_frame.barycentric"],
                                 a["chroma_frame.pad_pixels"], a["chroma_frame.pad_sources"])
             speech_pca = PCAModel.from_arrays(a, "speech_pca")
-        except (KeyError, ValueError, TypeError, IndexError) as exc:
+        except (KeyError, ValueError, TypeError, IndexError, OverflowError) as exc:
             raise ModelFileError(f"{path} is incomplete or inconsistent ({type(exc).__name__}: {exc}); "
                                  "retrain the model") from None
         check.whole(nodes, hierarchy, cf, speech_pca, image_size)

@@ -73,6 +73,17 @@ _BLOCK_FRAMES = 2048
 # ----------------------------------------------------------------------------- configuration
 
 
+#: Longest FFT an MFCC configuration may ask for (a model file is read from disk).
+MAX_FFT = 1 << 16
+
+
+def _whole(value) -> bool:
+    """A whole number (int, or a float with no fraction), never a bool, NaN or infinity."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        return False
+    return math.isfinite(value) and int(value) == value
+
+
 @dataclass(frozen=True)
 class MfccConfig:
     """Every parameter of the speech features; stored in model manifests.
@@ -129,15 +140,27 @@ class MfccConfig:
         object.__setattr__(self, "lifter", float(self.lifter))
         object.__setattr__(self, "energy_floor", float(self.energy_floor))
         object.__setattr__(self, "resample_attenuation_db", float(self.resample_attenuation_db))
-        for name in ("n_mfcc", "analysis_rate", "n_filters"):
+        for name in ("fps", "window_s", "pre_emphasis", "lifter", "energy_floor", "resample_attenuation_db") + \
+                tuple(f"band[{i}]" for i in range(2)):
+            value = band[int(name[5])] if name.startswith("band") else getattr(self, name)
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        # Upper bounds too: a model file is read from disk, and these sizes set the cost of every frame.
+        for name, low, high in (("n_mfcc", 1, 64), ("analysis_rate", 4000, 96000), ("n_filters", 2, 256)):
             value = getattr(self, name)
-            if int(value) != value:
-                raise ValueError(f"{name} must be a whole number, got {value!r}")
+            if not (_whole(value) and low <= value <= high):
+                raise ValueError(f"{name} must be a whole number in {low}..{high}, got {value!r}")
             object.__setattr__(self, name, int(value))
         if self.n_fft is not None:
-            if int(self.n_fft) != self.n_fft:
-                raise ValueError(f"n_fft must be a whole number or None, got {self.n_fft!r}")
+            if not (_whole(self.n_fft) and 1 <= self.n_fft <= MAX_FFT):
+                raise ValueError(f"n_fft must be a whole number in 1..{MAX_FFT} or None, got {self.n_fft!r}")
             object.__setattr__(self, "n_fft", int(self.n_fft))
+        if not 0 < self.window_s <= 1.0:
+            raise ValueError(f"window_s must be in (0, 1] seconds, got {self.window_s}")
+        if not 0 < self.fps <= 1000:
+            raise ValueError(f"fps must be in (0, 1000], got {self.fps}")
+        if not (self.lifter <= 1000 and self.resample_attenuation_db <= 200):
+            raise ValueError("lifter must be at most 1000 and resample_attenuation_db at most 200 dB")
         lo, hi = band
         if not self.fps > 0:
             raise ValueError(f"fps must be positive, got {self.fps}")

@@ -502,3 +502,18 @@ def test_a_demo_folder_from_before_the_mark_is_reused(trained_sample, tmp_path):
     (old / "thesis.tex").write_text("mine")
     with pytest.raises(OutputError):
         check_demo_folder(old)
+
+
+@pytest.mark.parametrize("key,value", [("n_fft", "inf"), ("n_fft", 10**9), ("analysis_rate", 10**9),
+                                       ("n_filters", 10**7), ("window_s", 1e6), ("n_mfcc", True)])
+def test_speech_settings_in_a_model_are_bounded(trained_sample, tmp_path, key, value):
+    """Found by the model fuzz test (bench profile): n_fft = inf raised OverflowError; huge sizes would
+    make every synthesized frame cost gigabytes."""
+    model = _copy_model(trained_sample, tmp_path / "m")
+    text = (model / "manifest.json").read_text()
+    m = json.loads(text)
+    m["mfcc"][key] = float("inf") if value == "inf" else value
+    (model / "manifest.json").write_text(json.dumps(m, allow_nan=True))
+    with pytest.raises(ModelFileError, match="speech") as exc:
+        HierfaceModel.load(model)
+    assert str(model / "manifest.json") in str(exc.value)
