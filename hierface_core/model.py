@@ -290,9 +290,22 @@ class _ArrayCheck:
         if x.size and (int(x.min()) < 0 or int(x.max()) >= bound):
             self.fail(f"array {name} holds indices outside 0..{bound - 1}")
 
-    def scalar(self, name: str) -> float:
-        x = self.get(name, 0, "fiu")
-        return float(x)
+    def scalar(self, name: str, *, positive: bool = False) -> float:
+        x = float(self.get(name, 0, "fiu"))
+        if positive and not x > 0:
+            self.fail(f"{name} must be above 0, got {x}")
+        return x
+
+    def unit_columns(self, name: str, x: np.ndarray, n: int | None = None) -> None:
+        """A basis's columns (the first ``n``) have unit length, as every PCA writes them."""
+        cols = x if n is None else x[:, :n]
+        if cols.size and not np.allclose(np.sqrt(np.einsum("ij,ij->j", cols, cols)), 1.0, atol=1e-3):
+            self.fail(f"array {name} is not an orthonormal basis (a column's length is not 1)")
+
+    def nonnegative(self, name: str) -> None:
+        x = self.a[name]
+        if x.size and float(np.min(x)) < 0:
+            self.fail(f"array {name} holds negative values (variances and spreads are never negative)")
 
     def pca(self, p: str, n_features: int | None = None) -> int:
         mean = self.get(f"{p}.mean", 1)
@@ -301,8 +314,10 @@ class _ArrayCheck:
             self.shape(f"{p}.mean", mean, (n_features,))
         self.shape(f"{p}.components", comp, (mean.shape[0], comp.shape[1]))
         self.shape(f"{p}.variances", self.get(f"{p}.variances", 1), (comp.shape[1],))
+        self.nonnegative(f"{p}.variances")
         if comp.shape[1] < 1:
             self.fail(f"{p} has no modes")
+        self.unit_columns(f"{p}.components", comp)
         self.scalar(f"{p}.total_variance")
         return int(comp.shape[1])
 
@@ -345,7 +360,7 @@ class _ArrayCheck:
         n_b = self.pca(f"{p}.app.shape", 2 * n_pts)
         n_t = self.pca(f"{p}.app.texture", n_pix)
         n_c = self.pca(f"{p}.app.combined", n_b + n_t)
-        self.scalar(f"{p}.app.shape_weight")
+        self.scalar(f"{p}.app.shape_weight", positive=True)
         c = f"{p}.clusters"
         centres = self.get(f"{c}.centres", 2)
         k = centres.shape[0]
@@ -358,10 +373,14 @@ class _ArrayCheck:
         comp = self.get(f"{c}.components", 3)
         self.shape(f"{c}.components", comp, (k, n_c + n_s, comp.shape[2]))
         self.shape(f"{c}.eigenvalues", self.get(f"{c}.eigenvalues", 2), (k, comp.shape[2]))
+        self.nonnegative(f"{c}.eigenvalues")
         n_modes = self.get(f"{c}.n_modes", 1, "iu")
         self.shape(f"{c}.n_modes", n_modes, (k,))
         self.index(f"{c}.n_modes", n_modes, comp.shape[2] + 1)
+        for i in range(k):
+            self.unit_columns(f"{c}.components", comp[i], int(n_modes[i]))
         self.shape(f"{c}.c_std", self.get(f"{c}.c_std", 2), (k, n_c))
+        self.nonnegative(f"{c}.c_std")
         self.shape(f"{c}.speech_precision", self.get(f"{c}.speech_precision", 2), (n_s, n_s))
         self.shape(f"{c}.sizes", self.get(f"{c}.sizes", 1, "iu"), (k,))
         for name, allowed in (("projection", PROJECTIONS), ("choice", CHOICES)):
@@ -369,7 +388,7 @@ class _ArrayCheck:
             if x is None or x.ndim != 0 or x.dtype.kind != "U" or str(x) not in allowed:
                 self.fail(f"array {c}.{name} must be one of {allowed}")
         for name in ("w_c", "d_clamp_std", "c_clamp_std"):
-            self.scalar(f"{c}.{name}")
+            self.scalar(f"{c}.{name}", positive=True)
         params = self.get(f"{p}.train_params", 2)
         if params.shape[0] < 1:
             self.fail(f"array {p}.train_params holds no training frame")

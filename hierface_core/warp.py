@@ -78,7 +78,11 @@ def raster_labels(points_cv: np.ndarray, triangles: np.ndarray, x0: int, y0: int
                    w: int, h: int) -> np.ndarray:
     """``(h, w)`` int32 image of triangle index + 1 (0 outside), for OpenCV-centred points."""
     labels = np.zeros((h, w), dtype=np.int32)
-    fixed = np.round((points_cv - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
+    # Far-off or non-finite points (a damaged model) are held a few image sizes out, inside int32's range
+    # once shifted; any point of a sane shape is untouched.
+    reach = 4.0 * max(w, h) + 16.0
+    rel = np.clip(np.nan_to_num(np.asarray(points_cv, dtype=np.float64) - [x0, y0], nan=0.0), -reach, reach)
+    fixed = np.round(rel * (1 << _SHIFT)).astype(np.int32)
     for t, tri in enumerate(triangles):
         cv2.fillConvexPoly(labels, fixed[tri], t + 1, lineType=cv2.LINE_8, shift=_SHIFT)
     return labels
