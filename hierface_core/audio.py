@@ -33,7 +33,6 @@ import functools
 import math
 import os
 import re
-import stat
 import struct
 import subprocess
 import tempfile

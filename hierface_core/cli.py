@@ -29,7 +29,7 @@ import warnings
 from pathlib import Path
 
 from . import __version__
-from .errors import Cancelled, ConfigError, HierfaceError, InputFileError, InputWarning
+from .errors import Cancelled, HierfaceError, InputFileError, InputWarning
 
 EPILOG = "Every number the paper gives is a default; see `hierface COMMAND --help` for each parameter."
 
@@ -416,7 +416,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--frames", type=_range, metavar="START:END",
                    help="train on frames START to END-1 of the video (default: all)")
     t.add_argument("--partial", action="store_true",
-                   help=f"train even if fewer than half of the frames in the range have landmarks "
+                   help="train even if fewer than half of the frames in the range have landmarks "
                    "(by default that is refused: the file and the video disagree, or the annotation is unfinished)")
     t.add_argument("--confirmed-only", action="store_true",
                    help="with a project: train on confirmed frames only (default: every labelled frame)")

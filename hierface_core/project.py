@@ -48,7 +48,6 @@ import re
 import secrets
 import stat
 import time
-import warnings
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -78,7 +77,8 @@ from .landmarks import (
     write_landmarks_json,
     write_pts,
 )
-from .store import MAX_JSON_BYTES, atomic_path, atomic_write_text, parse_json_bounded, read_bytes_bounded
+from .store import (MAX_JSON_BYTES, atomic_path, atomic_write_text, check_stored_members, parse_json_bounded,
+                    read_bytes_bounded, read_npy_header)
 from .video import probe_video
 
 __all__ = [
@@ -801,20 +801,7 @@ def _read_npy_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, kinds: str, dim
     """One ``.npy`` member, its header checked against ``kinds``/``dims`` before its data is read."""
     name = info.filename[:-4]
     with zf.open(info) as fh:
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")      # a damaged header's text may warn as it is parsed
-                version = np.lib.format.read_magic(fh)
-                if version == (1, 0):
-                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
-                elif version == (2, 0):
-                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
-                else:
-                    raise ValueError(f".npy format version {version} is not one numpy.savez writes")
-        except zipfile.BadZipFile:
-            raise
-        except Exception as exc:   # noqa: BLE001 - numpy's header parser raises many kinds (SyntaxError, TokenError...)
-            raise ValueError(f"{name}: the .npy header is damaged ({type(exc).__name__}: {exc})") from None
+        shape, fortran, dtype = read_npy_header(fh, name)
         if dtype.hasobject or dtype.kind not in kinds or dtype.itemsize > 8 or dtype.fields is not None:
             raise ValueError(f"{name} has dtype {dtype}, expected {_KIND_NAMES[kinds]}")
         if len(shape) != 1 + len(dims) or tuple(shape[1:]) != dims:
@@ -854,16 +841,10 @@ def _read_recovery_arrays(arrays: Path) -> tuple[np.ndarray, np.ndarray, np.ndar
                 raise ProjectFileError(f"{bad} (not a .npz archive of hierface's 3 arrays); it cannot be used")
             fh.seek(0)
             with zipfile.ZipFile(fh) as zf:
-                infos = {i.filename: i for i in zf.infolist()}
-                total = 0
-                for info in infos.values():
-                    if info.compress_type != zipfile.ZIP_STORED:
-                        raise ProjectFileError(f"{bad} (member {info.filename[:40]!r} is compressed; hierface writes "
-                                               "stored arrays); it cannot be used")
-                    total += info.file_size
-                    if info.file_size > size or total > size:
-                        raise ProjectFileError(f"{bad} (member {info.filename[:40]!r} declares {info.file_size} bytes, "
-                                               f"larger than the {size}-byte file); it cannot be used")
+                try:
+                    infos = check_stored_members(zf, size)
+                except ValueError as exc:
+                    raise ProjectFileError(f"{bad} ({exc}); it cannot be used") from None
                 out = {}
                 for name, (kinds, dims) in _RECOVERY_MEMBERS.items():
                     info = infos.get(f"{name}.npy")

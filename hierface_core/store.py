@@ -26,6 +26,7 @@ import stat
 import sys
 import tempfile
 import time
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Callable, Iterator
@@ -589,46 +590,88 @@ def read_manifest(path: str | os.PathLike) -> dict:
     return manifest
 
 
-def _npz_headers(npz_path: Path) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
-    """Dtype and shape of every member of an ``.npz``, read from the headers alone.
+def check_stored_members(zf: zipfile.ZipFile, file_size: int) -> dict[str, zipfile.ZipInfo]:
+    """The members of an ``.npz`` by name, each checked before any is read.
 
-    Every member must be stored uncompressed (as :func:`numpy.savez` writes them), be an
-    ``.npy`` array of a plain numeric or boolean dtype, and its header's shape must account
-    for exactly its size: a tampered file can then never make the reader allocate more
-    than the file's own size.
+    Every member must be stored uncompressed (as :func:`numpy.savez` writes them) and the
+    members' declared sizes must add up to no more than the file's own: a tampered archive
+    (a zip bomb) can then never make a reader inflate or allocate more than the file holds.
+
+    Raises
+    ------
+    ValueError
+        Naming the first bad member (the caller adds the file and its error type).
     """
-    where = f"{npz_path}"
+    infos = zf.infolist()
+    if len(infos) > 100_000:
+        raise ValueError(f"it holds {len(infos)} members; not a hierface archive")
+    total = 0
+    for info in infos:
+        if info.compress_type != zipfile.ZIP_STORED:
+            raise ValueError(f"member {info.filename[:40]!r} is compressed; hierface writes stored arrays, "
+                             "so this file was altered")
+        total += info.file_size
+        if info.file_size != info.compress_size or info.file_size > file_size or total > file_size:
+            raise ValueError(f"member {info.filename[:40]!r} declares {info.file_size} bytes, larger than the "
+                             f"{file_size}-byte file")
+    return {info.filename: info for info in infos}
+
+
+def read_npy_header(fh, name: str) -> tuple[tuple[int, ...], bool, np.dtype]:
+    """``(shape, fortran_order, dtype)`` of the ``.npy`` stream ``fh``, which is left at the data's start.
+
+    Raises
+    ------
+    ValueError
+        A damaged header: numpy's parser raises many kinds (SyntaxError, TokenError, ...), all
+        reported as one.
+    """
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # a damaged header's text may warn as it is parsed
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+            elif version in ((2, 0), (3, 0)):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+            else:
+                raise ValueError(f".npy format version {version} is not one numpy.savez writes")
+    except zipfile.BadZipFile:
+        raise
+    except Exception as exc:   # noqa: BLE001 - see the docstring
+        raise ValueError(f"{name}: the .npy header is damaged ({type(exc).__name__}: {exc})") from None
+    if any(int(n) < 0 for n in shape):
+        raise ValueError(f"{name} has a negative dimension")
+    return tuple(int(n) for n in shape), bool(fortran), dtype
+
+
+def _npz_headers(npz_path: Path) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """Dtype and shape of every member of a model's ``.npz``, read from the headers alone.
+
+    The members are checked by :func:`check_stored_members`; each must be an ``.npy`` array of
+    numbers or text whose header's shape accounts for exactly its size.
+
+    Raises
+    ------
+    ValueError
+        Naming the first bad member.
+    """
     out: dict[str, tuple[np.dtype, tuple[int, ...]]] = {}
     with zipfile.ZipFile(npz_path) as zf:
-        infos = zf.infolist()
-        if len(infos) > 100_000:
-            raise ModelFileError(f"{where} holds {len(infos)} arrays; it is not a hierface model file")
-        file_size = npz_path.stat().st_size
-        for info in infos:
-            if info.compress_type != zipfile.ZIP_STORED or info.file_size != info.compress_size \
-                    or info.file_size > file_size:
-                raise ModelFileError(f"{where}: member {info.filename} is compressed or larger than the file; "
-                                     "hierface writes models uncompressed, so this one was altered")
-            if not info.filename.endswith(".npy"):
-                raise ModelFileError(f"{where}: member {info.filename} is not an array")
+        for fname, info in check_stored_members(zf, npz_path.stat().st_size).items():
+            if not fname.endswith(".npy"):
+                raise ValueError(f"member {fname} is not an array")
+            name = fname[:-4]
             with zf.open(info) as fh:
-                version = np.lib.format.read_magic(fh)
-                if version == (1, 0):
-                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
-                elif version in ((2, 0), (3, 0)):
-                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
-                else:
-                    raise ValueError(f"npy version {version}")
+                shape, _, dtype = read_npy_header(fh, name)
                 header_len = fh.tell()
             if dtype.hasobject or dtype.kind not in "biufcU":
-                raise ModelFileError(f"{where}: array {info.filename} has dtype {dtype}; models hold numbers and text only")
-            if any(int(n) < 0 for n in shape):
-                raise ModelFileError(f"{where}: array {info.filename} has a negative dimension")
+                raise ValueError(f"array {name} has dtype {dtype}; models hold numbers and text only")
             nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
             if header_len + nbytes != info.file_size:
-                raise ModelFileError(f"{where}: array {info.filename} declares {nbytes} bytes but holds "
-                                     f"{info.file_size - header_len}; the file is damaged")
-            out[info.filename[:-4]] = (dtype, tuple(int(n) for n in shape))
+                raise ValueError(f"array {name} declares {nbytes} bytes but holds {info.file_size - header_len}; "
+                                 "the file is damaged")
+            out[name] = (dtype, shape)
     return out
 
 
