@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError, TrainingError
+from .landmarks import is_real_number, is_whole_number
 from .progress import Progress, Work, run
 
 PROJECTIONS = ("paper", "lstsq")
@@ -32,21 +33,16 @@ PROJECTIONS = ("paper", "lstsq")
 MAX_K = 1000
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-
-
 def check_int(what: str, value, low: int, high: int, unit: str = "") -> None:
     """ConfigError unless ``value`` is a whole number in ``low..high``."""
-    if not (isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-            and low <= value <= high):
+    if not (is_whole_number(value) and low <= value <= high):
         unit = f" {unit}" if unit else ""
         raise ConfigError(f"{what} must be a whole number in {low}..{high}{unit}, got {value!r}")
 
 
 def check_fraction(what: str, value) -> None:
     """ConfigError unless ``value`` is a number in (0, 1]."""
-    if not (_is_number(value) and 0 < value <= 1):
+    if not (is_real_number(value) and 0 < value <= 1):
         raise ConfigError(f"{what} must be a fraction in (0, 1] (e.g. 0.98), got {value!r}")
 CHOICES = ("hard", "soft")
 
@@ -87,7 +83,7 @@ class ClusterConfig:
             raise ConfigError(f"cluster choice (--choice) must be one of {', '.join(CHOICES)}, got {self.choice!r}")
         for name in ("d_clamp_std", "c_clamp_std"):
             v = getattr(self, name)
-            if not (_is_number(v) and math.isfinite(v) and v > 0):
+            if not (is_real_number(v) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a positive number of standard deviations, got {v!r}")
         check_int("held-out block", self.holdout_block, 1, 10_000, "frames")
         check_int("held-out spacing", self.holdout_every, 2, 1000)

@@ -19,6 +19,7 @@ from .appearance import AppearanceModel
 from .clusters import CHOICES, PROJECTIONS, ClusterModel
 from .errors import HierfaceError, ModelFileError
 from .hierarchy import ChildPlacement, Hierarchy, NodeSpec
+from .landmarks import is_real_number, is_whole_number
 from .pca import PCAModel
 from .speech import MfccConfig
 from .store import folder_size, load_model_files, read_manifest, save_model_files
@@ -240,24 +241,17 @@ def _checked_settings(manifest: dict, where: Path) -> tuple[tuple[int, int], flo
     from .synthesis import MAX_SMOOTHING
 
     size = manifest.get("image_size")
-    if not (isinstance(size, list) and len(size) == 2 and all(_is_int(v) and 0 < v <= MAX_IMAGE_SIDE for v in size)):
+    if not (isinstance(size, list) and len(size) == 2
+            and all(is_whole_number(v) and 0 < v <= MAX_IMAGE_SIDE for v in size)):
         raise ModelFileError(f"{where}: image_size must be two whole numbers of pixels, got {size!r}")
     fps = manifest.get("fps")
-    if not (_is_number(fps) and np.isfinite(fps) and 0 < fps <= 1000):
+    if not (is_real_number(fps) and np.isfinite(fps) and 0 < fps <= 1000):
         raise ModelFileError(f"{where}: fps must be a number of frames per second, got {fps!r}")
     smoothing = manifest.get("smoothing")
-    if not (_is_int(smoothing) and 1 <= smoothing <= MAX_SMOOTHING):
+    if not (is_whole_number(smoothing) and 1 <= smoothing <= MAX_SMOOTHING):
         raise ModelFileError(f"{where}: smoothing must be a whole number of frames in 1..{MAX_SMOOTHING}, "
                              f"got {smoothing!r}")
     return (int(size[0]), int(size[1])), float(fps), int(smoothing)
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 class _ArrayCheck:
