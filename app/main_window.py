@@ -28,12 +28,12 @@ from PySide6.QtWidgets import (
 
 from hierface_core import __version__
 from hierface_core.errors import HierfaceError
-from hierface_core.landmarks import (
+from hierface_core.files.landmarks import (
     LandmarkSequence,
     read_landmarks_json,
     write_landmarks_json,
 )
-from hierface_core.project import (
+from hierface_core.files.project import (
     PROJECT_SUFFIX,
     ProjectVideoMissing,
     find_recovery,
@@ -46,7 +46,7 @@ from hierface_core.project import (
     save_project,
     write_pts_per_frame,
 )
-from hierface_core.video import IMAGE_EXTENSIONS
+from hierface_core.files.video import IMAGE_EXTENSIONS
 
 from . import APP_NAME, ORGANISATION
 from .actions import TextFieldKeys, build_actions

@@ -38,8 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     from PySide6.QtWidgets import QApplication
     from threadpoolctl import threadpool_limits
 
-    from hierface_core.landmarks import GROUPS, read_landmarks_json
-    from hierface_core.project import new_project, save_project
+    from hierface_core.files.landmarks import GROUPS, read_landmarks_json
+    from hierface_core.files.project import new_project, save_project
     from hierface_core.sample import make_sample_speaker
 
     from .main_window import MainWindow

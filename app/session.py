@@ -3,7 +3,7 @@
 Widgets never change the project themselves: they call the editing methods here,
 which push one :class:`~app.commands.EditFramesCommand` per user action on the
 :class:`QUndoStack`; the commands call :meth:`Session.apply_frames`, which swaps in a
-new immutable :class:`~hierface_core.project.Project` and emits ``frames_changed``.
+new immutable :class:`~hierface_core.files.project.Project` and emits ``frames_changed``.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoStack
 
-from hierface_core.landmarks import GROUPS, N_POINTS, LandmarkSequence
-from hierface_core.project import Project, ViewState
+from hierface_core.files.landmarks import GROUPS, N_POINTS, LandmarkSequence
+from hierface_core.files.project import Project, ViewState
 
 from .commands import EditFramesCommand
 

@@ -16,7 +16,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from hierface_core.errors import HierfaceError
-from hierface_core.video import iter_frames
+from hierface_core.files.video import iter_frames
 
 
 class FrameLoader(QObject):

@@ -31,7 +31,7 @@ from threadpoolctl import threadpool_limits
 
 
 def _seed_file(path: Path, ref, seeds: list[int]) -> None:
-    from hierface_core.landmarks import LandmarkSequence, write_landmarks_json
+    from hierface_core.files.landmarks import LandmarkSequence, write_landmarks_json
 
     pts = np.full_like(ref.points, np.nan)
     pts[seeds] = ref.points[seeds]
@@ -56,7 +56,7 @@ def optical_flow(video: Path, P: np.ndarray, seeds: list[int]) -> np.ndarray:
     """Pyramidal Lucas-Kanade flow of each point, frame to frame, from the preceding seed (the first seed backwards)."""
     import cv2
 
-    from hierface_core.video import iter_frames
+    from hierface_core.files.video import iter_frames
 
     grey = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in iter_frames(video)]
     n = len(grey)
@@ -84,7 +84,7 @@ def optical_flow(video: Path, P: np.ndarray, seeds: list[int]) -> np.ndarray:
 
 
 def score(Q: np.ndarray, P: np.ndarray, frames: np.ndarray) -> dict:
-    from hierface_core.metrics import point_error_report, r_open
+    from hierface_core.evaluation.metrics import point_error_report, r_open
 
     rep = point_error_report(Q[frames], P[frames])
     return {"overall": rep["overall"], "lips": rep["lips"], "r_open": r_open(Q[frames], P[frames])}
@@ -92,7 +92,7 @@ def score(Q: np.ndarray, P: np.ndarray, frames: np.ndarray) -> dict:
 
 def run_task(name: str, video: Path, ref_path: Path, seeds: list[int], args) -> dict:
     from hierface_core import cli
-    from hierface_core.landmarks import read_landmarks_json
+    from hierface_core.files.landmarks import read_landmarks_json
 
     ref = read_landmarks_json(ref_path)
     P = ref.points

@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 DATA = ROOT.parent / "shared" / "data"
 
-from hierface_core.audio import Audio, write_wav  # noqa: E402
+from hierface_core.files.audio import Audio, write_wav  # noqa: E402
 
 
 def run(argv, timeout=60):
@@ -134,7 +134,7 @@ def main() -> int:
         case(f"train a project whose landmarks are {what}", ["train", proj, "-o", tmp / "m3"])
 
     # -- arrays of a model
-    from hierface_core.store import load_model_files
+    from hierface_core.files.store import load_model_files
 
     for label, name, fn in (("wrong shape (manifest updated)", "node.face.train_scale", lambda x: x[:-1]),
                             ("out-of-range index", "node.mouth.app.frame.triangles",
@@ -174,7 +174,7 @@ def main() -> int:
     sf.write(str(nan), x, 16000, subtype="FLOAT")
     case("synth on a float WAV holding inf", ["synth", model, nan, "-o", tmp / "n.mp4"])
     if (DATA / "cnn2" / "cnn2_train.mp4").exists():
-        from hierface_core.ffmpeg import ffmpeg_exe
+        from hierface_core.files.ffmpeg import ffmpeg_exe
 
         mkv = tmp / "cnn2.mkv"
         subprocess.run([ffmpeg_exe(), "-v", "error", "-i", str(DATA / "cnn2" / "cnn2_train.mp4"), "-c", "copy",
@@ -233,8 +233,8 @@ def main() -> int:
     lm('version "1" (a string)', edit(lambda d: d.update(version="1")))
 
     # -- projects
-    from hierface_core.landmarks import read_landmarks, write_landmarks_json
-    from hierface_core.project import load_project, new_project, save_project
+    from hierface_core.files.landmarks import read_landmarks, write_landmarks_json
+    from hierface_core.files.project import load_project, new_project, save_project
 
     proj = tmp / "proj" / "sample.hfproj"
     proj.parent.mkdir()

@@ -6,7 +6,7 @@ and the cnn2 anchor's voice (44.1 kHz), each looped to 60 s. hierface resamples 
 (40 ms Hamming windows every 40 ms, 26 filters over 80-3800 Hz, c1..c12). One BLAS
 thread; the two are run alternately, 15 times each, and the medians compared.
 
-Then the cold start: a fresh Python process imports hierface_core.speech and computes
+Then the cold start: a fresh Python process imports hierface_core.speech.mfcc and computes
 the MFCCs of the cnn2 clip's 30 s of 44.1 kHz audio (samples handed over in a .npy, so
 decoding is not timed), against the same process that also imports scipy.signal, which
 the speech path needed before it had its own Kaiser design and polyphase resampler.
@@ -38,8 +38,8 @@ from threadpoolctl import threadpool_limits
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from hierface_core.audio import load_audio  # noqa: E402
-from hierface_core.speech import MfccConfig, _analysis_signal, mfcc  # noqa: E402
+from hierface_core.files.audio import load_audio  # noqa: E402
+from hierface_core.speech.mfcc import MfccConfig, _analysis_signal, mfcc  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data"
 SOURCES = {16000: "speech/codec2_speech_orig_16k.wav", 44100: "cnn2/cnn2_train.mp4"}
@@ -55,7 +55,7 @@ t0 = time.perf_counter()
 if sys.argv[2] == "1":
     import scipy.signal
 import numpy as np
-from hierface_core.speech import mfcc
+from hierface_core.speech.mfcc import mfcc
 t1 = time.perf_counter()
 x = np.load(sys.argv[1])
 t2 = time.perf_counter()

@@ -49,7 +49,7 @@ def main() -> None:
         import numpy as np
         import soundfile as sf
 
-        from hierface_core.audio import load_audio
+        from hierface_core.files.audio import load_audio
 
         a = load_audio(audio)
         long_wav = tmp / "long.wav"

@@ -22,9 +22,9 @@ def main() -> None:
     import cv2
     from skimage.transform import PiecewiseAffineTransform, warp
 
-    from hierface_core.landmarks import read_landmarks
-    from hierface_core.video import read_frame
-    from hierface_core.warp import triangulate, warp_image
+    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.video import read_frame
+    from hierface_core.appearance.warp import triangulate, warp_image
 
     seq = read_landmarks(data / "cnn2" / "cnn2_train.landmarks.json")
     image = read_frame(data / "cnn2" / "cnn2_train.mp4", 0)

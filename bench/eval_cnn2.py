@@ -18,8 +18,8 @@ from threadpoolctl import threadpool_limits
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hierface_core.evaluate import evaluate_folds  # noqa: E402
-from hierface_core.train import TrainConfig  # noqa: E402
+from hierface_core.evaluation.evaluate import evaluate_folds  # noqa: E402
+from hierface_core.speech_appearance.train import TrainConfig  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "cnn2"
 

@@ -24,10 +24,10 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     data = require_data()
-    from hierface_core.evaluate import evaluate_clips
-    from hierface_core.landmarks import read_landmarks
-    from hierface_core.model import HierfaceModel
-    from hierface_core.audio import load_audio
+    from hierface_core.evaluation.evaluate import evaluate_clips
+    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.speech_appearance.model import HierfaceModel
+    from hierface_core.files.audio import load_audio
 
     clips = sorted((p, p.with_suffix(".landmarks.json")) for p in (data / "speech").glob("*.mpg"))
     video, lm = data / "cnn2" / "cnn2_train.mp4", data / "cnn2" / "cnn2_train.landmarks.json"

@@ -14,7 +14,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hierface_core.video import iter_frames  # noqa: E402
+from hierface_core.files.video import iter_frames  # noqa: E402
 
 
 def main() -> None:

@@ -21,7 +21,7 @@ from _common import require_data, trained_model
 
 def boundary(model, shapes: np.ndarray) -> np.ndarray:
     """The mouth node's outer boundary polygon ``(T, m, 2)`` for root shapes ``(T, 82, 2)``."""
-    from hierface_core.hierarchy import with_ring
+    from hierface_core.appearance.hierarchy import with_ring
 
     node = model.nodes["mouth"]
     pts = shapes[:, node.spec.points]
@@ -36,14 +36,14 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=200)
     args = ap.parse_args()
     data = require_data()
-    from hierface_core import metrics
-    from hierface_core.audio import load_audio
-    from hierface_core.colour import bgr_to_luma
-    from hierface_core.landmarks import read_landmarks
-    from hierface_core.model import HierfaceModel
-    from hierface_core.render import FrameRenderer
-    from hierface_core.synthesis import speech_features, synthesize
-    from hierface_core.video import iter_frames
+    from hierface_core.evaluation import metrics
+    from hierface_core.files.audio import load_audio
+    from hierface_core.appearance.colour import bgr_to_luma
+    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.speech_appearance.model import HierfaceModel
+    from hierface_core.synthesis.render import FrameRenderer
+    from hierface_core.synthesis.predict import speech_features, synthesize
+    from hierface_core.files.video import iter_frames
 
     video, lm = data / "cnn2" / "cnn2_train.mp4", data / "cnn2" / "cnn2_train.landmarks.json"
     audio_path = args.audio or data / "speech" / "codec2_speech_orig_16k.wav"

@@ -28,8 +28,8 @@ import traceback
 import warnings
 from pathlib import Path
 
-from . import __version__
-from .errors import Cancelled, HierfaceError, InputFileError, InputWarning
+from hierface_core import __version__
+from hierface_core.errors import Cancelled, HierfaceError, InputFileError, InputWarning
 
 EPILOG = "Every number the paper gives is a default; see `hierface COMMAND --help` for each parameter."
 
@@ -109,7 +109,7 @@ def _thread_limits():
 
 
 def _progress():
-    from .progress import ConsoleProgress
+    from hierface_core.progress import ConsoleProgress
 
     return ConsoleProgress(sys.stderr)
 
@@ -124,8 +124,8 @@ def _default(cls, name: str):
 
 def _train_config(args) -> "TrainConfig":  # noqa: F821
     """The configuration objects with the options given on the command line (the rest their defaults)."""
-    from .clusters import ClusterConfig
-    from .train import TrainConfig
+    from hierface_core.speech_appearance.clusters import ClusterConfig
+    from hierface_core.speech_appearance.train import TrainConfig
 
     cl = {k: v for k, v in (("k_min", args.k_min), ("k_max", args.k_max), ("k_step", args.k_step),
                             ("n_starts", args.starts), ("projection", args.projection),
@@ -136,9 +136,9 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
 
 
 def cmd_train(args) -> int:
-    from .progress import run
-    from .store import check_outputs, new_temp_dir
-    from .train import TrainingInput, train
+    from hierface_core.progress import run
+    from hierface_core.files.store import check_outputs, new_temp_dir
+    from hierface_core.speech_appearance.train import TrainingInput, train
 
     video = Path(args.video)
     if not video.exists():
@@ -146,7 +146,7 @@ def cmd_train(args) -> int:
     config = _train_config(args)                      # every option checked before any work
     inputs = {"video": video, "landmarks": args.landmarks}
     if video.suffix == ".hfproj":  # a project: its video, landmarks and hierarchy
-        from .project import project_landmarks_path, train_config, training_input
+        from hierface_core.files.project import project_landmarks_path, train_config, training_input
 
         if args.landmarks is not None:
             raise InputFileError("a project holds its own landmarks; drop --landmarks")
@@ -190,7 +190,7 @@ def _write_background_video(model, video: Path, out: Path, n_max: int) -> Path |
     """The first ``n_max`` training frames, for ``--background loop``."""
     if n_max <= 0:
         return None
-    from .video import VideoWriter, iter_frames
+    from hierface_core.files.video import VideoWriter, iter_frames
 
     frames = set(int(f) for f in model.train_frames[:n_max])
     last = max(frames)
@@ -204,10 +204,10 @@ def _write_background_video(model, video: Path, out: Path, n_max: int) -> Path |
 # -- synth ---------------------------------------------------------------------------------
 
 def cmd_synth(args) -> int:
-    from .animate import SilenceWarning, SynthOptions, render_video
-    from .model import HierfaceModel
-    from .progress import run
-    from .store import check_outputs
+    from hierface_core.synthesis.animate import SilenceWarning, SynthOptions, render_video
+    from hierface_core.speech_appearance.model import HierfaceModel
+    from hierface_core.progress import run
+    from hierface_core.files.store import check_outputs
 
     opts = {k: v for k, v in (("size", args.size), ("frames", args.frames), ("background", args.background),
                               ("smoothing", args.smoothing), ("projection", args.projection),
@@ -241,7 +241,7 @@ def cmd_synth(args) -> int:
 
 def _print_warnings(caught) -> None:
     """Each warning a user should see, as one line (duplicates once)."""
-    from .animate import SilenceWarning
+    from hierface_core.synthesis.animate import SilenceWarning
 
     seen = set()
     for w in caught:
@@ -295,7 +295,7 @@ def _frames_text(fr: _Info, inp: _Info) -> str:
 
 
 def cmd_info(args) -> int:
-    from .model import HierfaceModel
+    from hierface_core.speech_appearance.model import HierfaceModel
 
     manifest = HierfaceModel.read_info(args.model)   # the manifest alone: no array is read
     size = HierfaceModel.size_on_disk(args.model)
@@ -340,10 +340,10 @@ def cmd_info(args) -> int:
 # -- annotate ------------------------------------------------------------------------------
 
 def cmd_annotate(args) -> int:
-    from .annotate import AnnotateConfig, bootstrap
-    from .landmarks import read_landmarks_json, write_landmarks_json
-    from .progress import run
-    from .store import check_outputs
+    from hierface_core.annotation.annotate import AnnotateConfig, bootstrap
+    from hierface_core.files.landmarks import read_landmarks_json, write_landmarks_json
+    from hierface_core.progress import run
+    from hierface_core.files.store import check_outputs
 
     video = Path(args.video)
     if not video.exists():
@@ -382,7 +382,7 @@ def _rounds(text: str) -> int:
 # -- demo ----------------------------------------------------------------------------------
 
 def cmd_demo(args) -> int:
-    from .demo import run_demo
+    from hierface_core.sample.demo import run_demo
 
     return run_demo(Path(args.output))
 
@@ -390,10 +390,10 @@ def cmd_demo(args) -> int:
 # -- parser --------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
-    from .clusters import CHOICES, PROJECTIONS, ClusterConfig
-    from .animate import MAX_OUTPUT_SIDE, X264_PRESETS
-    from .synthesis import MAX_SMOOTHING
-    from .train import TrainConfig
+    from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterConfig
+    from hierface_core.synthesis.animate import MAX_OUTPUT_SIDE, X264_PRESETS
+    from hierface_core.synthesis.predict import MAX_SMOOTHING
+    from hierface_core.speech_appearance.train import TrainConfig
 
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,

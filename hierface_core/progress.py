@@ -11,7 +11,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Generator, TypeVar
 
-from .errors import Cancelled
+from hierface_core.errors import Cancelled
 
 T = TypeVar("T")
 

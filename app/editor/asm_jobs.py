@@ -1,7 +1,7 @@
 """Running the ASM from the editor: fit this frame, or label the next N frames.
 
 The work runs on a :class:`~app.workers.WorkerPool` thread through the core's
-:mod:`hierface_core.annotate` (``LandmarkTracker``, ``label_frames``). The tracker is
+:mod:`hierface_core.annotation.annotate` (``LandmarkTracker``, ``label_frames``). The tracker is
 built from the confirmed frames and reused while they do not change. The next N
 frames are labelled in small chunks so that each chunk's frames appear in the
 timeline as soon as they are done, and a cancel keeps what was finished; the whole
@@ -18,9 +18,9 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from hierface_core.errors import TrainingError
-from hierface_core.landmarks import LandmarkSequence
+from hierface_core.files.landmarks import LandmarkSequence
 from hierface_core.progress import Progress
-from hierface_core.video import iter_frames, read_frame
+from hierface_core.files.video import iter_frames, read_frame
 
 from ..session import FrameData, Session
 from ..workers import Partial, Worker, WorkerPool
@@ -65,7 +65,7 @@ def tracker_key(seq: LandmarkSequence) -> str:
 
 
 def _build_tracker(video: Path, seq: LandmarkSequence, config):
-    from hierface_core.annotate import LandmarkTracker
+    from hierface_core.annotation.annotate import LandmarkTracker
 
     conf = [k for k, s in enumerate(seq.states) if s == "confirmed"]
     if not conf:
@@ -100,7 +100,7 @@ def fit_frame_job(video: Path, seq: LandmarkSequence, frame: int, init: np.ndarr
 def label_next_job(video: Path, seq: LandmarkSequence, frames: list[int], fixed: dict[int, np.ndarray],
                    tracker, key: str, config=None):
     """Generator: label ``frames`` in chunks with ``annotate.label_frames``; partial results per chunk."""
-    from hierface_core.annotate import label_frames
+    from hierface_core.annotation.annotate import label_frames
 
     if tracker is None:
         tracker = yield from _build_tracker(video, seq, config)

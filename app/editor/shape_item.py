@@ -26,7 +26,7 @@ import pyqtgraph as pg
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QPainter, QPainterPath, QPen, QPolygonF
 
-from hierface_core.landmarks import GROUP_COLOURS, GROUPS, N_POINTS, point_group
+from hierface_core.files.landmarks import GROUP_COLOURS, GROUPS, N_POINTS, point_group
 
 FIXED_COLOUR = QColor(226, 35, 35)
 SELECT_COLOUR = QColor(255, 255, 255)

@@ -17,7 +17,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from hierface_core.landmarks import GROUP_COLOURS, GROUPS
+from hierface_core.files.landmarks import GROUP_COLOURS, GROUPS
 
 from .timeline import STATE_COLOURS
 

@@ -21,8 +21,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from hierface_core.landmarks import N_POINTS, point_group
-from hierface_core.project import ViewState
+from hierface_core.files.landmarks import N_POINTS, point_group
+from hierface_core.files.project import ViewState
 from hierface_core.sample.face import neutral_shape
 
 from ..session import Session

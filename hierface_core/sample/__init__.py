@@ -14,7 +14,7 @@ SYNTHETIC_NOTICE = (
     "not a recording of a person. Its landmarks are exact by construction."
 )
 
-from .speaker import (  # noqa: E402
+from hierface_core.sample.speaker import (  # noqa: E402
     TEST_SENTENCE,
     TRAINING_SENTENCES,
     SampleSpeaker,

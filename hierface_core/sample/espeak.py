@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import AudioError
+from hierface_core.errors import AudioError
 
 __all__ = ["RATE", "synthesize", "strip_stress"]
 

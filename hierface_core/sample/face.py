@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..landmarks import GROUPS, N_POINTS
+from hierface_core.files.landmarks import GROUPS, N_POINTS
 
 __all__ = [
     "CAPTION",

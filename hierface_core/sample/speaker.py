@@ -32,12 +32,12 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
-from ..errors import AudioError
-from ..landmarks import LandmarkSequence, write_landmarks_json
-from ..store import atomic_path
-from ..video import VideoWriter
-from . import face as _face
-from .espeak import synthesize
+from hierface_core.errors import AudioError
+from hierface_core.files.landmarks import LandmarkSequence, write_landmarks_json
+from hierface_core.files.store import atomic_path
+from hierface_core.files.video import VideoWriter
+from hierface_core.sample import face as _face
+from hierface_core.sample.espeak import synthesize
 
 __all__ = [
     "COARTICULATION_S",

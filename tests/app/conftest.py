@@ -22,8 +22,8 @@ if _ROOT not in sys.path[:1]:
 from PySide6.QtCore import QSettings
 from PySide6.QtWidgets import QApplication
 
-from hierface_core.landmarks import read_landmarks_json
-from hierface_core.project import new_project, save_project
+from hierface_core.files.landmarks import read_landmarks_json
+from hierface_core.files.project import new_project, save_project
 
 
 @pytest.fixture

@@ -1,6 +1,6 @@
 """The bootstrapping loop through the GUI: ASM on the next frames, review, confirm, save, reopen.
 
-The ASM is the real :mod:`hierface_core.annotate`, run on the worker pool.
+The ASM is the real :mod:`hierface_core.annotation.annotate`, run on the worker pool.
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ from PySide6.QtCore import QElapsedTimer, QTimer
 from PySide6.QtWidgets import QApplication
 from qt_helpers import mouse_drag, wait_frame, wait_idle
 
-from hierface_core.landmarks import GROUPS
+from hierface_core.files.landmarks import GROUPS
 
-pytest.importorskip("hierface_core.annotate")
+pytest.importorskip("hierface_core.annotation.annotate")
 
 
 def test_label_next_frames_review_confirm_save_and_reopen(make_window, seeded_project, sample_truth, qtbot,

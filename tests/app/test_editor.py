@@ -9,7 +9,7 @@ from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 from qt_helpers import image_pos, mouse_click, mouse_drag, wait_frame, widget_pos
 
-from hierface_core.landmarks import GROUPS, N_POINTS
+from hierface_core.files.landmarks import GROUPS, N_POINTS
 
 
 @pytest.fixture

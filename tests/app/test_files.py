@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from qt_helpers import wait_frame
 
-from hierface_core.landmarks import N_POINTS, read_landmarks_json, write_pts
-from hierface_core.project import (
+from hierface_core.files.landmarks import N_POINTS, read_landmarks_json, write_pts
+from hierface_core.files.project import (
     PROJECT_FORMAT_VERSION,
     find_recovery,
     landmarks_path_for,
@@ -248,7 +248,7 @@ def test_an_untitled_project_is_recovered_at_start(make_window, sample_speaker, 
 def test_a_moved_video_is_located_and_the_project_opens(make_window, sample_speaker, sample_truth, tmp_path, qtbot):
     import shutil
 
-    from hierface_core.project import new_project, save_project
+    from hierface_core.files.project import new_project, save_project
 
     clip = tmp_path / "old" / "clip.mp4"
     clip.parent.mkdir()

@@ -9,21 +9,21 @@ import pytest
 from numpy.testing import assert_allclose
 
 from hierface_core import cli
-from hierface_core.annotate import (
+from hierface_core.annotation.annotate import (
     AnnotateConfig,
     LandmarkTracker,
     bootstrap,
     label_frames,
 )
 from hierface_core.errors import LandmarkError, TrainingError
-from hierface_core.landmarks import (
+from hierface_core.files.landmarks import (
     LandmarkSequence,
     read_landmarks_json,
     write_landmarks_json,
 )
-from hierface_core.metrics import point_error_report, r_open
+from hierface_core.evaluation.metrics import point_error_report, r_open
 from hierface_core.progress import Progress, run
-from hierface_core.video import VideoWriter, iter_frames
+from hierface_core.files.video import VideoWriter, iter_frames
 
 FIRST, N = 100, 40  # frames 100-139 of the sample speaker: speech, a blink, head motion
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hierface_core.landmarks import GROUPS, read_landmarks_json
-from hierface_core.shape.asm import (
+from hierface_core.files.landmarks import GROUPS, read_landmarks_json
+from hierface_core.annotation.asm import (
     ActiveShapeModel,
     AppearanceFitter,
     ShapeProjector,
@@ -15,12 +15,12 @@ from hierface_core.shape.asm import (
     grey_pyramid,
     template_neighbours,
 )
-from hierface_core.shape.pdm import (
+from hierface_core.appearance.pdm import (
     PointDistributionModel,
     SimilarityTransform,
     align_shapes_similarity,
 )
-from hierface_core.video import iter_frames
+from hierface_core.files.video import iter_frames
 
 
 def _base(n=20, seed=0):

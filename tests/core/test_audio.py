@@ -1,4 +1,4 @@
-"""Tests of hierface_core.audio: decoding, mixing down, typed errors, resampling, WAV output."""
+"""Tests of hierface_core.files.audio: decoding, mixing down, typed errors, resampling, WAV output."""
 
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ import soundfile as sf
 from numpy.testing import assert_allclose
 
 from _shared import shared_file
-from hierface_core import audio as A
-from hierface_core.audio import (Audio, default_resample_fir, kaiser_lowpass, kaiser_order, load_audio,
+from hierface_core.files import audio as A
+from hierface_core.files.audio import (Audio, default_resample_fir, kaiser_lowpass, kaiser_order, load_audio,
                                  polyphase_resample, resample, resample_ratio, write_wav)
 from hierface_core.errors import AudioError, InputFileError, InputWarning
 
@@ -291,7 +291,7 @@ def test_resample_same_rate_copies():
 
 
 def test_resample_with_given_fir():
-    from hierface_core.speech import analysis_fir
+    from hierface_core.speech.mfcc import analysis_fir
 
     x = tone(1000, 0.5, 44100)
     y = resample(x, 44100, 16000, fir=analysis_fir(44100))
@@ -408,7 +408,7 @@ REAL_SPEECH = {8000: ("speech/codec2_hts1a.wav", 8000, 1), 44100: ("cnn2/cnn2_tr
 def test_resample_matches_resample_poly_on_real_speech(shared_data, rate):
     from scipy.signal import resample_poly
 
-    from hierface_core.speech import analysis_fir
+    from hierface_core.speech.mfcc import analysis_fir
 
     rel, file_rate, factor = REAL_SPEECH[rate]
     a = load_audio(shared_file(shared_data, rel))
@@ -496,7 +496,7 @@ def test_ffmpeg_error_flood_does_not_hang_the_stream(tmp_path, name):
     path = bogus_adpcm(tmp_path / name)
     code = f"""
 import time
-from hierface_core.audio import AudioStream, load_audio
+from hierface_core.files.audio import AudioStream, load_audio
 from hierface_core.errors import AudioError
 for reader in ("stream", "load"):
     t = time.time()
@@ -572,7 +572,7 @@ def test_ffmpeg_wav_header_chunk_sizes_never_allocate_them(tmp_path):
     code = f"""
 import os, resource
 os.environ["IMAGEIO_FFMPEG_EXE"] = {str(exe)!r}
-from hierface_core.audio import AudioStream
+from hierface_core.files.audio import AudioStream
 from hierface_core.errors import AudioError
 vm = int([l for l in open("/proc/self/status") if l.startswith("VmSize")][0].split()[1]) * 1024
 resource.setrlimit(resource.RLIMIT_AS, (vm + (1 << 30), resource.RLIM_INFINITY))
@@ -729,7 +729,7 @@ def test_a_fifo_is_refused_not_waited_on(tmp_path):
     fifo = tmp_path / "pipe.wav"
     os.mkfifo(fifo)
     proc = run_python(f"""
-from hierface_core.audio import load_audio
+from hierface_core.files.audio import load_audio
 from hierface_core.errors import AudioError
 try:
     load_audio({str(fifo)!r})

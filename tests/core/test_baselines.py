@@ -1,4 +1,4 @@
-"""Tests of hierface_core.baselines: small exact cases, then a sanity check on the shared clip."""
+"""Tests of hierface_core.evaluation.baselines: small exact cases, then a sanity check on the shared clip."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hierface_core import baselines as B
-from hierface_core import metrics as M
+from hierface_core.evaluation import baselines as B
+from hierface_core.evaluation import metrics as M
 from hierface_core.errors import TrainingError
-from hierface_core.landmarks import N_POINTS, read_landmarks_json
+from hierface_core.files.landmarks import N_POINTS, read_landmarks_json
 
 
 def random_shapes(n: int, seed: int = 0) -> np.ndarray:

@@ -9,12 +9,13 @@ import subprocess
 import numpy as np
 import pytest
 
-from hierface_core import cli, metrics
-from hierface_core.audio import Audio, write_wav
-from hierface_core.landmarks import read_landmarks
-from hierface_core.model import HierfaceModel
-from hierface_core.store import TMP_PREFIX
-from hierface_core.video import ffmpeg_exe, iter_frames, probe_video
+from hierface_core import cli
+from hierface_core.evaluation import metrics
+from hierface_core.files.audio import Audio, write_wav
+from hierface_core.files.landmarks import read_landmarks
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.files.store import TMP_PREFIX
+from hierface_core.files.video import ffmpeg_exe, iter_frames, probe_video
 
 
 def _run(capsys, *argv):
@@ -194,7 +195,7 @@ def test_corrupt_model(trained_sample, sample_test_clip, tmp_path, capsys, damag
 
 
 def test_interrupt_leaves_no_partial_output(trained_sample, sample_test_clip, tmp_path, capsys, monkeypatch):
-    from hierface_core import render
+    from hierface_core.synthesis import render
 
     out = tmp_path / "o.mp4"
     code, _, _ = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", out, "--frames", "0:10")
@@ -235,7 +236,7 @@ def test_output_frames_show_the_face(trained_sample, sample_test_clip, tmp_path,
 
 
 def test_train_a_project_file(sample_speaker, tmp_path, capsys):
-    from hierface_core.project import new_project, save_project
+    from hierface_core.files.project import new_project, save_project
 
     project = new_project(sample_speaker.video_path).with_landmarks(read_landmarks(sample_speaker.landmarks_path))
     save_project(tmp_path / "talk.hfproj", project)

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from hierface_core import metrics
-from hierface_core.audio import load_audio
-from hierface_core.landmarks import read_landmarks
-from hierface_core.model import HierfaceModel
-from hierface_core.synthesis import StreamingSynthesizer, merged_shapes, speech_features, synthesize
+from hierface_core.evaluation import metrics
+from hierface_core.files.audio import load_audio
+from hierface_core.files.landmarks import read_landmarks
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.synthesis.predict import StreamingSynthesizer, merged_shapes, speech_features, synthesize
 
 
 @pytest.fixture(scope="module")

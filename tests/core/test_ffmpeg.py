@@ -1,4 +1,4 @@
-"""hierface_core.ffmpeg: one place that finds ffmpeg, starts it tied to its parent, and summarises its output."""
+"""hierface_core.files.ffmpeg: one place that finds ffmpeg, starts it tied to its parent, and summarises its output."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from hierface_core import audio, ffmpeg, video
+from hierface_core.files import audio, ffmpeg, video
 from hierface_core.errors import AudioError, HierfaceError, VideoError
 
 LINUX = sys.platform.startswith("linux")
@@ -181,7 +181,7 @@ def _kill_child_and_time_grandchild(code: str, cwd: Path) -> float:
 
 @pytest.mark.skipif(not LINUX, reason="PR_SET_PDEATHSIG is Linux's")
 def test_popen_child_dies_with_its_parent(tmp_path):
-    code = ("import sys, time\nfrom hierface_core import ffmpeg\n"
+    code = ("import sys, time\nfrom hierface_core.files import ffmpeg\n"
             "p = ffmpeg.popen([sys.executable, '-c', 'import time; time.sleep(60)'])\n"
             "print(p.pid, flush=True)\ntime.sleep(60)\n")
     assert _kill_child_and_time_grandchild(code, tmp_path) < 1.0
@@ -194,7 +194,7 @@ def test_video_writers_ffmpeg_dies_with_a_killed_hierface(tmp_path):
     code = f"""
 import numpy as np
 import time
-from hierface_core.video import VideoWriter
+from hierface_core.files.video import VideoWriter
 rng = np.random.default_rng(0)
 frames = [rng.integers(0, 256, (360, 640, 3), dtype=np.uint8) for _ in range(4)]
 vw = VideoWriter({str(tmp_path / 'out.mp4')!r}, fps=25, size=(640, 360), preset="veryslow").__enter__()

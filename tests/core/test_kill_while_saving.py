@@ -26,19 +26,19 @@ KILLS = int(os.environ.get("HIERFACE_KILLS", "12"))
 
 CHILD = {
     "model": """
-        from hierface_core.store import save_model_files
+        from hierface_core.files.store import save_model_files
         def save(v):
             save_model_files(target, {"v": v}, {"a": np.full(400_000, float(v)), "b": np.full((300, 300), v)})
     """,
     "project": """
-        from hierface_core.project import new_project, save_project
+        from hierface_core.files.project import new_project, save_project
         project = new_project(video)
         def save(v):
             p = project.with_frames({0: (np.full((82, 2), float(v)), "confirmed", None)}).with_settings(v=v)
             save_project(target, p)
     """,
     "recovery": """
-        from hierface_core.project import new_project, write_recovery
+        from hierface_core.files.project import new_project, write_recovery
         project = new_project(video)
         def save(v):
             p = project.with_frames({0: (np.full((82, 2), float(v)), "confirmed", None)}).with_settings(v=v)
@@ -66,18 +66,18 @@ while True:
 def _load(kind: str, target: Path) -> tuple[int, int]:
     """``(version of the document, version of the data)`` of what is on disk."""
     if kind == "model":
-        from hierface_core.store import load_model_files
+        from hierface_core.files.store import load_model_files
 
         manifest, arrays = load_model_files(target)
         va, vb = int(arrays["a"][0]), int(arrays["b"][0, 0])
         assert (arrays["a"] == va).all() and (arrays["b"] == vb).all() and va == vb, "a half-written array"
         return int(manifest["v"]), va
     if kind == "project":
-        from hierface_core.project import load_project
+        from hierface_core.files.project import load_project
 
         p = load_project(target)
         return int(p.settings["v"]), int(p.landmarks.points[0, 0, 0])
-    from hierface_core.project import read_recovery
+    from hierface_core.files.project import read_recovery
 
     p, _ = read_recovery(target)
     return int(p.settings["v"]), int(p.landmarks.points[0, 0, 0])

@@ -1,4 +1,4 @@
-"""Tests of hierface_core.metrics: small exact cases of every METRICS.md figure."""
+"""Tests of hierface_core.evaluation.metrics: small exact cases of every METRICS.md figure."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hierface_core import metrics as M
-from hierface_core.landmarks import EYE_LEFT, EYE_RIGHT, LIP_POINTS, N_POINTS
+from hierface_core.evaluation import metrics as M
+from hierface_core.files.landmarks import EYE_LEFT, EYE_RIGHT, LIP_POINTS, N_POINTS
 
 
 def base_shape(iod: float = 60.0) -> np.ndarray:

@@ -1,7 +1,8 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
-from hierface_core.shape import PointDistributionModel, RigidTransform, align_shapes
+from hierface_core.appearance.pdm import PointDistributionModel
+from hierface_core.appearance.procrustes import RigidTransform, align_shapes
 
 
 def _base(n=12, seed=0):

@@ -20,15 +20,15 @@ from hierface_core.errors import (
     ModelFileError,
     VideoError,
 )
-from hierface_core.hierarchy import DEFAULT_HIERARCHY, Hierarchy, NodeSpec
-from hierface_core.landmarks import (
+from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, NodeSpec
+from hierface_core.files.landmarks import (
     GROUPS,
     N_POINTS,
     LandmarkSequence,
     read_landmarks_json,
     write_pts,
 )
-from hierface_core.project import (
+from hierface_core.files.project import (
     IBUG68_TO_82,
     PROJECT_FORMAT_VERSION,
     ProjectFileError,
@@ -121,7 +121,7 @@ def test_saving_is_atomic_and_keeps_the_old_file_on_failure(frames_dir, tmp_path
     path = tmp_path / "a.hfproj"
     save_project(path, new_project(frames_dir))
     before = path.read_bytes()
-    import hierface_core.project as mod
+    import hierface_core.files.project as mod
 
     def boom(*a, **k):
         raise OSError("disk full")
@@ -237,7 +237,7 @@ def _named_arrays(doc):
 
 def test_a_recovery_copy_killed_before_its_document_keeps_the_last_whole_copy(frames_dir, tmp_path, monkeypatch):
     """Each copy writes new arrays, then the document naming them; the old arrays go only after that."""
-    import hierface_core.project as mod
+    import hierface_core.files.project as mod
 
     doc = tmp_path / ".a.recovery.hfproj"
     p = new_project(frames_dir)

@@ -20,8 +20,8 @@ import pytest
 
 from hierface_core import cli
 from hierface_core.errors import ModelFileError, OutputError
-from hierface_core.model import HierfaceModel
-from hierface_core.store import (TMP_PREFIX, check_outputs, clear_stale_temporaries, is_model_folder,
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.files.store import (TMP_PREFIX, check_outputs, clear_stale_temporaries, is_model_folder,
                                  load_model_files, recover_swapped_folder, save_model_files)
 
 REPO = Path(__file__).resolve().parents[2]
@@ -281,7 +281,7 @@ def test_damaged_model_arrays_are_model_file_errors(trained_sample, tmp_path, ca
 
 
 def test_landmarks_covering_part_of_the_video_are_refused_unless_asked(sample_speaker, tmp_path, capsys):
-    from hierface_core.landmarks import LandmarkSequence, read_landmarks, write_landmarks_json
+    from hierface_core.files.landmarks import LandmarkSequence, read_landmarks, write_landmarks_json
 
     seq = read_landmarks(sample_speaker.landmarks_path)
     pts = seq.points.copy()
@@ -428,7 +428,7 @@ def _alive(pid: int) -> bool:
 
 
 def test_demo_writes_only_into_a_new_empty_or_earlier_demo_folder(tmp_path, capsys):
-    from hierface_core.demo import DEMO_MARK, check_demo_folder
+    from hierface_core.sample.demo import DEMO_MARK, check_demo_folder
 
     users = tmp_path / "work"
     users.mkdir()
@@ -444,8 +444,8 @@ def test_demo_writes_only_into_a_new_empty_or_earlier_demo_folder(tmp_path, caps
 
 
 def test_saving_a_project_never_replaces_reference_landmarks_beside_the_video(sample_speaker, tmp_path):
-    from hierface_core.landmarks import read_landmarks
-    from hierface_core.project import load_project, new_project, save_project
+    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.project import load_project, new_project, save_project
 
     video = tmp_path / "clip.mp4"
     video.write_bytes(Path(sample_speaker.video_path).read_bytes())
@@ -464,8 +464,8 @@ def test_saving_a_project_never_replaces_reference_landmarks_beside_the_video(sa
 
 
 def test_a_project_written_before_the_mark_is_still_saved_over(sample_speaker, tmp_path):
-    from hierface_core.landmarks import read_landmarks
-    from hierface_core.project import new_project, save_project
+    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.project import new_project, save_project
 
     project = new_project(sample_speaker.video_path).with_landmarks(read_landmarks(sample_speaker.landmarks_path))
     path = tmp_path / "old.hfproj"
@@ -492,7 +492,7 @@ def test_hierarchy_nodes_are_bounded(trained_sample, tmp_path, node, needle):
 
 
 def test_a_demo_folder_from_before_the_mark_is_reused(trained_sample, tmp_path):
-    from hierface_core.demo import check_demo_folder
+    from hierface_core.sample.demo import check_demo_folder
 
     old = tmp_path / "demo-output"
     (old / "training").mkdir(parents=True)

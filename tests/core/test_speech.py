@@ -1,4 +1,4 @@
-"""Tests of hierface_core.speech: MFCC framing and values, agreement with python_speech_features,
+"""Tests of hierface_core.speech.mfcc: MFCC framing and values, agreement with python_speech_features,
 rate independence, streaming, CMVN and the speech PCA."""
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ from numpy.testing import assert_allclose
 from scipy import signal
 
 from _shared import shared_file
-from hierface_core import speech as S
-from hierface_core.audio import Audio, load_audio
+from hierface_core.speech import mfcc as S
+from hierface_core.files.audio import Audio, load_audio
 from hierface_core.errors import AudioError, ModelFileError
-from hierface_core.pca import PCAModel
-from hierface_core.speech import (MfccConfig, MfccStream, cmvn, fit_speech_pca, frame_log_energy,
+from hierface_core.appearance.pca import PCAModel
+from hierface_core.speech.mfcc import (MfccConfig, MfccStream, cmvn, fit_speech_pca, frame_log_energy,
                                   log_mel_energies, mel_band_centres, mfcc)
 
 psf = pytest.importorskip("python_speech_features", reason="python_speech_features is a test dependency")
@@ -383,10 +383,10 @@ def test_overlapping_irregular_and_gapped_windows(cfg, rate):
 _NO_SCIPY_SIGNAL = """
 import sys
 import numpy as np
-import hierface_core.speech, hierface_core.audio
+import hierface_core.speech.mfcc, hierface_core.files.audio
 assert "scipy.signal" not in sys.modules, "importing the speech path loaded scipy.signal"
-from hierface_core.audio import resample
-from hierface_core.speech import MfccStream, mfcc
+from hierface_core.files.audio import resample
+from hierface_core.speech.mfcc import MfccStream, mfcc
 t = np.arange(44100 * 2) / 44100
 x = (0.3 * np.sin(2 * np.pi * 440 * t) * (1 + np.sin(2 * np.pi * 3 * t))).astype(np.float32)
 assert mfcc(x, 44100).shape == (50, 12)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hierface_core.errors import ModelFileError
-from hierface_core.store import (MODEL_FORMAT_VERSION, TMP_PREFIX, atomic_path, atomic_write_text,
+from hierface_core.files.store import (MODEL_FORMAT_VERSION, TMP_PREFIX, atomic_path, atomic_write_text,
                                  load_model_files, save_model_files)
 
 

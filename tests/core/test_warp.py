@@ -1,7 +1,7 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
-from hierface_core.warp import ReferenceFrame, triangulate, warp_image, warp_to_shape
+from hierface_core.appearance.warp import ReferenceFrame, triangulate, warp_image, warp_to_shape
 
 
 def _grid_shape():

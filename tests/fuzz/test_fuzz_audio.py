@@ -35,7 +35,7 @@ import soundfile as sf
 from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
-from hierface_core.audio import MAX_RATE, MIN_DURATION_S, MIN_RATE, AudioStream, ffmpeg_exe, load_audio
+from hierface_core.files.audio import MAX_RATE, MIN_DURATION_S, MIN_RATE, AudioStream, ffmpeg_exe, load_audio
 from hierface_core.errors import HierfaceError, InputWarning
 
 TIMEOUT_S = 20

@@ -18,7 +18,7 @@ from hypothesis import event, given, note
 from hypothesis import strategies as st
 
 from hierface_core.errors import HierfaceError
-from hierface_core.landmarks import (
+from hierface_core.files.landmarks import (
     MAX_FRAMES,
     N_POINTS,
     STATES,
@@ -29,7 +29,7 @@ from hierface_core.landmarks import (
     read_pts,
     read_pts_folder,
 )
-from hierface_core.project import read_pts_per_frame, read_shape_pts
+from hierface_core.files.project import read_pts_per_frame, read_shape_pts
 
 
 def _seed_sequence() -> LandmarkSequence:
@@ -49,7 +49,7 @@ def seed_doc() -> dict:
 
 @pytest.fixture(scope="module")
 def seed_json(tmp_path_factory) -> bytes:
-    from hierface_core.landmarks import write_landmarks_json
+    from hierface_core.files.landmarks import write_landmarks_json
 
     path = tmp_path_factory.mktemp("fuzz-landmark-seed") / "seed.landmarks.json"
     write_landmarks_json(path, _seed_sequence())

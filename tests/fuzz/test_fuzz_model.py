@@ -28,8 +28,8 @@ from hypothesis import strategies as st
 
 from hierface_core import cli
 from hierface_core.errors import HierfaceError
-from hierface_core.model import HierfaceModel
-from hierface_core.store import load_model_files
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.files.store import load_model_files
 
 SETTINGS = settings(deadline=None, suppress_health_check=list(HealthCheck))
 TIMEOUT_S = 20
@@ -58,8 +58,8 @@ def model_arrays(small_model):
 
 def _exercise(model_dir: Path) -> None:
     """Load, read the manifest alone, and if the model loads: synthesize and render 3 frames."""
-    from hierface_core.render import FrameRenderer
-    from hierface_core.synthesis import synthesize
+    from hierface_core.synthesis.render import FrameRenderer
+    from hierface_core.synthesis.predict import synthesize
 
     with no_hang(TIMEOUT_S, "loading and rendering one damaged model"):
         try:

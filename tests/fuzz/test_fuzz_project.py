@@ -12,7 +12,7 @@ written with ``write_recovery``. The damage:
   or with a member missing.
 
 ``load_project`` / ``read_recovery`` must return a project that keeps the promises of
-:class:`~hierface_core.project.Project` or raise a HierfaceError with a one-line message;
+:class:`~hierface_core.files.project.Project` or raise a HierfaceError with a one-line message;
 anything else, or an example that runs longer than 10 s, fails.
 """
 
@@ -30,9 +30,9 @@ from hypothesis import event, given, note
 from hypothesis import strategies as st
 
 from hierface_core.errors import HierfaceError
-from hierface_core.hierarchy import Hierarchy
-from hierface_core.landmarks import N_POINTS, STATES
-from hierface_core.project import (
+from hierface_core.appearance.hierarchy import Hierarchy
+from hierface_core.files.landmarks import N_POINTS, STATES
+from hierface_core.files.project import (
     Project,
     ViewState,
     load_project,

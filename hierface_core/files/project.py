@@ -3,7 +3,7 @@
 A project is two files side by side (see ``docs/project-file.md``)::
 
     NAME.hfproj            JSON: {"format": "hierface-project", "format_version": 1, "video": ..., ...}
-    NAME.landmarks.json    the landmark JSON of :mod:`hierface_core.landmarks` (version 1)
+    NAME.landmarks.json    the landmark JSON of :mod:`hierface_core.files.landmarks` (version 1)
 
 The landmarks live in a sidecar in the ordinary landmark format so that every
 hierface command (and any other tool) reads them as they are, e.g.
@@ -11,7 +11,7 @@ hierface command (and any other tool) reads them as they are, e.g.
 file are relative to the project file's folder (POSIX separators), so a project
 folder can be moved or copied whole.
 
-Both files are written atomically (:mod:`hierface_core.store`), the sidecar first:
+Both files are written atomically (:mod:`hierface_core.files.store`), the sidecar first:
 a crash between the two leaves the previous project file next to landmarks that are
 newer, never a project pointing at a half-written file.
 
@@ -25,9 +25,9 @@ Format versions: :data:`MIGRATIONS` ``[v]`` upgrades a version-``v`` document to
 refused with :class:`ProjectFileError`.
 
 Reading is bounded and strict: a project document is read through
-:func:`~hierface_core.store.read_bytes_bounded` (devices, pipes and folders refused
+:func:`~hierface_core.files.store.read_bytes_bounded` (devices, pipes and folders refused
 without being opened) and every field is checked for its type and range
-(``n_frames`` 1 to :data:`~hierface_core.landmarks.MAX_FRAMES`, ``fps`` a finite number
+(``n_frames`` 1 to :data:`~hierface_core.files.landmarks.MAX_FRAMES`, ``fps`` a finite number
 above 0, paths strings without control characters, ``view.frame`` a frame of the video, ...). A
 recovery copy's ``.npz`` is checked member by member (stored, not compressed; declared
 sizes within the file's size; ``.npy`` headers of the expected shape and dtype) before
@@ -55,10 +55,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .errors import HierfaceError, InputFileError, LandmarkError, ModelFileError
-from .hierarchy import DEFAULT_HIERARCHY, Hierarchy
-from .landmarks import (
+from hierface_core import __version__
+from hierface_core.errors import HierfaceError, InputFileError, LandmarkError, ModelFileError
+from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy
+from hierface_core.files.landmarks import (
     MAX_FRAMES,
     N_POINTS,
     STATES,
@@ -77,9 +77,9 @@ from .landmarks import (
     write_landmarks_json,
     write_pts,
 )
-from .store import (MAX_JSON_BYTES, atomic_path, atomic_write_text, check_stored_members, parse_json_bounded,
+from hierface_core.files.store import (MAX_JSON_BYTES, atomic_path, atomic_write_text, check_stored_members, parse_json_bounded,
                     read_bytes_bounded, read_npy_header)
-from .video import probe_video
+from hierface_core.files.video import probe_video
 
 __all__ = [
     "IBUG68_TO_82",
@@ -403,8 +403,8 @@ def _check_sidecar_replaceable(path: Path, side: Path) -> None:
     ------
     OutputError
     """
-    from .errors import OutputError
-    from .store import is_hierface_file
+    from hierface_core.errors import OutputError
+    from hierface_core.files.store import is_hierface_file
 
     if not (side.exists() or side.is_symlink()):
         return
@@ -444,7 +444,7 @@ def _read_document(path: Path) -> dict:
     Raises
     ------
     ProjectFileError
-        Missing, not a regular file, over :data:`~hierface_core.store.MAX_JSON_BYTES`, not UTF-8 JSON
+        Missing, not a regular file, over :data:`~hierface_core.files.store.MAX_JSON_BYTES`, not UTF-8 JSON
         (nesting too deep, a number too long), not a hierface project, or of a newer format version.
     """
     data = read_bytes_bounded(path, MAX_JSON_BYTES, ProjectFileError, "project file")
@@ -942,12 +942,12 @@ def training_input(path: str | os.PathLike, *, include_automatic: bool = True):
 
     Returns
     -------
-    hierface_core.train.TrainingInput
+    hierface_core.speech_appearance.train.TrainingInput
         The project's video and landmarks: the landmark file the project names in its
         ``"landmarks"`` field (:func:`project_landmarks_path`, the file the GUI shows) when
         every labelled frame is used, else the project's landmarks without the automatic frames.
     """
-    from .train import TrainingInput
+    from hierface_core.speech_appearance.train import TrainingInput
 
     path = Path(os.path.abspath(path))
     project = load_project(path)
@@ -960,8 +960,8 @@ def training_input(path: str | os.PathLike, *, include_automatic: bool = True):
 
 
 def train_config(path: str | os.PathLike, base=None):
-    """``base`` (a :class:`~hierface_core.train.TrainConfig`, default the defaults) with the project's hierarchy."""
-    from .train import TrainConfig, replace_config
+    """``base`` (a :class:`~hierface_core.speech_appearance.train.TrainConfig`, default the defaults) with the project's hierarchy."""
+    from hierface_core.speech_appearance.train import TrainConfig, replace_config
 
     project = load_project(path)
     return replace_config(base if base is not None else TrainConfig(), hierarchy=project.hierarchy)
@@ -1103,7 +1103,7 @@ def read_pts_per_frame(folder: str | os.PathLike, n_frames: int) -> LandmarkSequ
 
     Files whose names end in a number (``anything_000012.pts``) go to that frame, the other
     frames are empty; otherwise the files are taken one per frame in name order (as
-    :func:`hierface_core.landmarks.read_pts_folder` does). Frames read are ``"confirmed"``.
+    :func:`hierface_core.files.landmarks.read_pts_folder` does). Frames read are ``"confirmed"``.
 
     Returns
     -------
@@ -1113,7 +1113,7 @@ def read_pts_per_frame(folder: str | os.PathLike, n_frames: int) -> LandmarkSequ
     Raises
     ------
     LandmarkError
-        No files, an unreadable file (see :func:`hierface_core.landmarks.read_pts`), another
+        No files, an unreadable file (see :func:`hierface_core.files.landmarks.read_pts`), another
         number of points, numbers beyond the video, or a file count that does not match the video.
     """
     folder = Path(folder)

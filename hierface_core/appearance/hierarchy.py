@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from .errors import ConfigError, TrainingError
-from .landmarks import GROUPS, group_indices
-from .shape.procrustes import RigidTransform
-from .warp import ReferenceFrame, raster_labels, triangle_affines
+from hierface_core.errors import ConfigError, TrainingError
+from hierface_core.files.landmarks import GROUPS, group_indices
+from hierface_core.appearance.procrustes import RigidTransform
+from hierface_core.appearance.warp import ReferenceFrame, raster_labels, triangle_affines
 
 
 #: Largest margin ring, as a fraction of an outline point's distance from the centroid.

@@ -2,7 +2,7 @@
 
 One definition for every test, benchmark and report. ``P`` is the reference sequence
 and ``Q`` the sequence being scored, both ``(n_frames, 82, 2)`` float64 pixel shapes in
-the template order of :mod:`hierface_core.landmarks`; a frame without landmarks is
+the template order of :mod:`hierface_core.files.landmarks`; a frame without landmarks is
 all-NaN and is left out of every per-frame average (frames are paired by index).
 
 Conventions chosen here (METRICS.md leaves them open):
@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg
 from scipy import ndimage
 
-from .landmarks import EYE_LEFT, EYE_RIGHT, LIP_POINTS, N_POINTS, mouth_opening
+from hierface_core.files.landmarks import EYE_LEFT, EYE_RIGHT, LIP_POINTS, N_POINTS, mouth_opening
 
 __all__ = [
     "iod",

@@ -14,18 +14,18 @@ from pathlib import Path
 
 import numpy as np
 
-from . import metrics
-from .animate import render_video
-from .audio import load_audio
-from .errors import OutputError
-from .landmarks import read_landmarks
-from .model import HierfaceModel
-from .progress import ConsoleProgress, run
-from .sample import SYNTHETIC_NOTICE
-from .store import atomic_write_text, is_model_folder
-from .sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
-from .synthesis import merged_shapes, speech_features, synthesize
-from .train import TrainConfig, TrainingInput, train
+from hierface_core.evaluation import metrics
+from hierface_core.synthesis.animate import render_video
+from hierface_core.files.audio import load_audio
+from hierface_core.errors import OutputError
+from hierface_core.files.landmarks import read_landmarks
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.progress import ConsoleProgress, run
+from hierface_core.sample import SYNTHETIC_NOTICE
+from hierface_core.files.store import atomic_write_text, is_model_folder
+from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
+from hierface_core.synthesis.predict import merged_shapes, speech_features, synthesize
+from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train
 
 
 #: The mark a demo leaves in its folder: only such a folder (or an empty one) is written into again.

@@ -6,9 +6,9 @@ the training set, the model is rebuilt, and so on. Here:
 
 * :class:`LandmarkTracker` holds the models built from some frames and their shapes:
   a similarity-aligned point distribution model, grey-level profile models for an
-  Active Shape Model search (:class:`~hierface_core.shape.asm.ActiveShapeModel`), and
+  Active Shape Model search (:class:`~hierface_core.annotation.asm.ActiveShapeModel`), and
   the project's appearance model fitted AAM-style
-  (:class:`~hierface_core.shape.asm.AppearanceFitter`) over the whole face and then
+  (:class:`~hierface_core.annotation.asm.AppearanceFitter`) over the whole face and then
   over the lips alone, where profile search is weakest. A fit starts from a given
   shape. From a placed template (no neighbouring frame) the Active Shape Model's
   multi-resolution profile search runs first, for its wider capture range; with the
@@ -40,17 +40,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .errors import LandmarkError, TrainingError
-from .landmarks import N_POINTS, LandmarkSequence
-from .progress import Progress, Work
-from .shape.asm import (
+from hierface_core.errors import LandmarkError, TrainingError
+from hierface_core.files.landmarks import N_POINTS, LandmarkSequence
+from hierface_core.progress import Progress, Work
+from hierface_core.annotation.asm import (
     ActiveShapeModel,
     AppearanceFitter,
     default_mouth_points,
     grey_pyramid,
 )
-from .shape.pdm import PointDistributionModel, SimilarityTransform
-from .video import iter_frames, probe_video
+from hierface_core.appearance.pdm import PointDistributionModel, SimilarityTransform
+from hierface_core.files.video import iter_frames, probe_video
 
 __all__ = ["AnnotateConfig", "FitResult", "LandmarkTracker", "bootstrap", "label_frames"]
 

@@ -111,7 +111,7 @@ def align_shapes(shapes: np.ndarray, *, n_iter: int = 20, tol: float = 1e-8, tra
     shapes : ndarray, shape (n_shapes, n_points, 2)
     transform : class with ``from_estimate(src, dst)``, call and ``.inverse.to_array()``
         The pose family: :class:`RigidTransform` (default, the paper's) or
-        :class:`~hierface_core.shape.pdm.SimilarityTransform`.
+        :class:`~hierface_core.appearance.pdm.SimilarityTransform`.
     keep_size : bool
         Rescale the mean to the first shape's centroid size every iteration (needed when
         the transform can scale, or the mean would shrink).
@@ -126,7 +126,7 @@ def align_shapes(shapes: np.ndarray, *, n_iter: int = 20, tol: float = 1e-8, tra
     mean = shapes[0] - shapes[0].mean(0)
     size = float(np.sqrt((mean**2).sum(1).mean()))
     if keep_size and size <= 0:
-        from ..errors import TrainingError
+        from hierface_core.errors import TrainingError
 
         raise TrainingError("cannot align shapes whose points all coincide")
     for _ in range(n_iter):

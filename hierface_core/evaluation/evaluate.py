@@ -16,16 +16,16 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import metrics
-from .audio import load_audio
-from .baselines import MeanShapeBaseline, NearestFrameBaseline, RidgeBaseline, loudness_opening
-from .landmarks import LandmarkSequence, read_landmarks
-from .model import HierfaceModel
-from .progress import run
-from .speech import frame_log_energy
-from .synthesis import merged_shapes, speech_features, synthesize
-from .train import TrainConfig, TrainingInput, train
-from .video import probe_video
+from hierface_core.evaluation import metrics
+from hierface_core.files.audio import load_audio
+from hierface_core.evaluation.baselines import MeanShapeBaseline, NearestFrameBaseline, RidgeBaseline, loudness_opening
+from hierface_core.files.landmarks import LandmarkSequence, read_landmarks
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.progress import run
+from hierface_core.speech.mfcc import frame_log_energy
+from hierface_core.synthesis.predict import merged_shapes, speech_features, synthesize
+from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train
+from hierface_core.files.video import probe_video
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ def evaluate_folds(video: Path, landmarks: Path, *, n_folds: int = 5, seeds: Seq
 
 def _model_features(model: HierfaceModel, feats: np.ndarray) -> np.ndarray:
     if model.speaker_normalisation == "cmvn":
-        from .speech import cmvn
+        from hierface_core.speech.mfcc import cmvn
 
         return cmvn(feats)
     return feats

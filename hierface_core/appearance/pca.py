@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import TrainingError
+from hierface_core.errors import TrainingError
 
 
 @dataclass(frozen=True)

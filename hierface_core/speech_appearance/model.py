@@ -4,7 +4,7 @@ A :class:`HierfaceModel` holds, for every hierarchy node, its appearance model, 
 clustered speech-appearance model and its placement in its parent; and, for the whole
 face, the speech PCA, the MFCC settings, the per-training-frame colour (I, Q at half
 resolution) and photometric scale and offset, and the background. It is saved as a
-folder (manifest.json + arrays.npz, see :mod:`hierface_core.store`).
+folder (manifest.json + arrays.npz, see :mod:`hierface_core.files.store`).
 """
 
 from __future__ import annotations
@@ -15,15 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .appearance import AppearanceModel
-from .clusters import CHOICES, PROJECTIONS, ClusterModel
-from .errors import HierfaceError, ModelFileError
-from .hierarchy import ChildPlacement, Hierarchy, NodeSpec
-from .landmarks import is_real_number, is_whole_number
-from .pca import PCAModel
-from .speech import MfccConfig
-from .store import folder_size, load_model_files, read_manifest, save_model_files
-from .warp import ReferenceFrame
+from hierface_core.appearance.combined import AppearanceModel
+from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
+from hierface_core.errors import HierfaceError, ModelFileError
+from hierface_core.appearance.hierarchy import ChildPlacement, Hierarchy, NodeSpec
+from hierface_core.files.landmarks import is_real_number, is_whole_number
+from hierface_core.appearance.pca import PCAModel
+from hierface_core.speech.mfcc import MfccConfig
+from hierface_core.files.store import folder_size, load_model_files, read_manifest, save_model_files
+from hierface_core.appearance.warp import ReferenceFrame
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,7 +238,7 @@ MAX_IMAGE_SIDE = 16384
 
 def _checked_settings(manifest: dict, where: Path) -> tuple[tuple[int, int], float, int]:
     """``(image_size, fps, smoothing)`` of a manifest, each type- and range-checked."""
-    from .synthesis import MAX_SMOOTHING
+    from hierface_core.synthesis.predict import MAX_SMOOTHING
 
     size = manifest.get("image_size")
     if not (isinstance(size, list) and len(size) == 2

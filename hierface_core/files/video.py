@@ -14,7 +14,7 @@ A video that decodes to fewer frames than its container promises (a damaged or
 truncated file) is accepted with an :class:`~hierface_core.errors.InputWarning` from
 :func:`probe_video`; a frame inside a requested range that fails to decode is a
 :class:`~hierface_core.errors.VideoError` from :func:`iter_frames`. ffmpeg runs through
-:mod:`hierface_core.ffmpeg` (it dies with hierface; its output goes to an error's
+:mod:`hierface_core.files.ffmpeg` (it dies with hierface; its output goes to an error's
 ``details``).
 """
 
@@ -38,9 +38,9 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from . import ffmpeg as _ffmpeg
-from .errors import ConfigError, InputFileError, InputWarning, VideoError
-from .store import WRITTEN_BY, atomic_path, new_temp_file
+from hierface_core.files import ffmpeg as _ffmpeg
+from hierface_core.errors import ConfigError, InputFileError, InputWarning, VideoError
+from hierface_core.files.store import WRITTEN_BY, atomic_path, new_temp_file
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -98,7 +98,7 @@ class VideoInfo:
 
 
 def ffmpeg_exe() -> str:
-    """Path of the bundled ffmpeg (:func:`hierface_core.ffmpeg.ffmpeg_exe`).
+    """Path of the bundled ffmpeg (:func:`hierface_core.files.ffmpeg.ffmpeg_exe`).
 
     Raises
     ------

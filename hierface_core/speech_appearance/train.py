@@ -1,4 +1,4 @@
-"""Training: from a landmarked video to a :class:`~hierface_core.model.HierfaceModel`.
+"""Training: from a landmarked video to a :class:`~hierface_core.speech_appearance.model.HierfaceModel`.
 
 A sequence of named stages, each yielding :class:`~hierface_core.progress.Progress`:
 
@@ -27,22 +27,22 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .appearance import AppearanceModel, normalise_textures
-from .audio import load_audio
-from .clusters import ClusterConfig, check_fraction, check_int, iter_fit_clustered_model
-from .errors import ConfigError, LandmarkError, TrainingError, VideoError
-from .hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
-from .landmarks import LandmarkSequence, read_landmarks
-from .model import HierfaceModel, NodeModel
-from .pca import fit_pca
-from .progress import Progress, Work
-from .shape.procrustes import align_shapes
-from .speech import MfccConfig, cmvn
-from .store import file_sha256
-from .video import iter_frames, probe_video
-from .warp import ReferenceFrame, triangulate
-from .colour import bgr_to_yiq
+from hierface_core import __version__
+from hierface_core.appearance.combined import AppearanceModel, normalise_textures
+from hierface_core.files.audio import load_audio
+from hierface_core.speech_appearance.clusters import ClusterConfig, check_fraction, check_int, iter_fit_clustered_model
+from hierface_core.errors import ConfigError, LandmarkError, TrainingError, VideoError
+from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
+from hierface_core.files.landmarks import LandmarkSequence, read_landmarks
+from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
+from hierface_core.appearance.pca import fit_pca
+from hierface_core.progress import Progress, Work
+from hierface_core.appearance.procrustes import align_shapes
+from hierface_core.speech.mfcc import MfccConfig, cmvn
+from hierface_core.files.store import file_sha256
+from hierface_core.files.video import iter_frames, probe_video
+from hierface_core.appearance.warp import ReferenceFrame, triangulate
+from hierface_core.appearance.colour import bgr_to_yiq
 
 MIN_FRAMES_WARNING = 400
 #: Below this share of landmarked frames in the range, training is refused unless asked for (``--partial``).
@@ -66,7 +66,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
-        from .synthesis import MAX_SMOOTHING
+        from hierface_core.synthesis.predict import MAX_SMOOTHING
 
         if not isinstance(self.hierarchy, Hierarchy):
             raise ConfigError(f"hierarchy must be a Hierarchy, got {type(self.hierarchy).__name__}")

@@ -11,8 +11,8 @@ model and both able to hold some points where a person put them:
   projects the moved points onto the shape model; coarse levels first.
 * :class:`AppearanceFitter` (Matthews & Baker 2004, "project-out" compositional
   fitting): the project's own appearance model
-  (:class:`~hierface_core.appearance.AppearanceModel`, texture PCA of shape-free
-  luminance sampled with :class:`~hierface_core.warp.ReferenceFrame`) is fitted by
+  (:class:`~hierface_core.appearance.combined.AppearanceModel`, texture PCA of shape-free
+  luminance sampled with :class:`~hierface_core.appearance.warp.ReferenceFrame`) is fitted by
   Gauss-Newton steps on the texture error left after projecting out the texture modes,
   either with the Jacobian of the frame's own warped texture (forward compositional,
   the default: exact Gauss-Newton) or with one precomputed on the mean texture (inverse
@@ -36,12 +36,12 @@ import cv2
 import numpy as np
 from scipy import sparse
 
-from ..appearance import AppearanceModel, normalise_textures
-from ..errors import TrainingError
-from ..hierarchy import outline_indices
-from ..landmarks import GROUPS
-from ..warp import ReferenceFrame, triangulate
-from .pdm import PointDistributionModel, SimilarityTransform
+from hierface_core.appearance.combined import AppearanceModel, normalise_textures
+from hierface_core.errors import TrainingError
+from hierface_core.appearance.hierarchy import outline_indices
+from hierface_core.files.landmarks import GROUPS
+from hierface_core.appearance.warp import ReferenceFrame, triangulate
+from hierface_core.appearance.pdm import PointDistributionModel, SimilarityTransform
 
 __all__ = [
     "FIXED_WEIGHT",
@@ -528,7 +528,7 @@ class AppearanceFitter:
         The project's appearance model at the finest resolution (None when built from
         one frame: the texture is then that frame's and has no modes).
     margin : float
-        Margin ring (see :func:`hierface_core.hierarchy.with_ring`) around the points.
+        Margin ring (see :func:`hierface_core.appearance.hierarchy.with_ring`) around the points.
     mesh_matrix : ndarray, shape (n_mesh, n_points)
         Mesh vertices (points, then ring) as a linear map of the points.
     levels : tuple of _FitterLevel

@@ -1,6 +1,6 @@
 """Output frames: hierarchy merge, colour, warp to the synthesized shape, composite.
 
-For a batch of frames' node parameters (from :mod:`hierface_core.synthesis`):
+For a batch of frames' node parameters (from :mod:`hierface_core.synthesis.predict`):
 
 1. every node's shape (eq 1) and texture parameters (eq 2);
 2. children merge into parents, deepest first (section 5): the shape by offsets from the
@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .colour import NearestSource, yiq_planes_to_bgr
-from .hierarchy import with_ring
-from .model import HierfaceModel
-from .shape.procrustes import RigidTransform
-from .warp import ReferenceFrame, warp_to_shape
+from hierface_core.appearance.colour import NearestSource, yiq_planes_to_bgr
+from hierface_core.appearance.hierarchy import with_ring
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.appearance.procrustes import RigidTransform
+from hierface_core.appearance.warp import ReferenceFrame, warp_to_shape
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ class FrameRenderer:
     feather : float
         Width in training-video pixels of the blend at the face region's edge.
     hysteresis : float
-        Of the colour source choice (see :class:`~hierface_core.colour.NearestSource`).
+        Of the colour source choice (see :class:`~hierface_core.appearance.colour.NearestSource`).
     photometric_alpha : float
         Weight of the new frame in the exponential smoothing of the photometric scale and
         offset taken from the colour source (1: none); keeps brightness from flickering when

@@ -23,7 +23,7 @@ import subprocess
 import sys
 from typing import IO, Sequence
 
-from .errors import HierfaceError
+from hierface_core.errors import HierfaceError
 
 __all__ = ["DEFAULT_TIMEOUT_S", "MAX_LOG_BYTES", "ffmpeg_exe", "popen", "read_log", "run", "summarise"]
 

@@ -3,7 +3,7 @@
 WAV and Ogg files are read with soundfile (libsndfile). Anything else (flac, mp3,
 m4a, and the audio track of video files: mp4, mpg, mkv, avi, ...), and any file
 libsndfile refuses or fails on part-way, is decoded by the static ffmpeg that
-imageio-ffmpeg bundles (started through :mod:`hierface_core.ffmpeg`, so it dies with
+imageio-ffmpeg bundles (started through :mod:`hierface_core.files.ffmpeg`, so it dies with
 hierface), run as a subprocess that writes a 32-bit float WAV at the stream's own
 sample rate and channel count to a pipe (its header gives the rate, so no separate
 probe is needed; everything read from it is bounded). ffmpeg's error output goes
@@ -43,9 +43,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import ffmpeg as _ffmpeg
-from .errors import AudioError, InputWarning
-from .store import atomic_path, regular_file_stat
+from hierface_core.files import ffmpeg as _ffmpeg
+from hierface_core.errors import AudioError, InputWarning
+from hierface_core.files.store import atomic_path, regular_file_stat
 
 #: Sample rates accepted from files, in Hz (inclusive).
 MIN_RATE = 8000
@@ -140,7 +140,7 @@ def load_audio(path: str | os.PathLike) -> Audio:
 
 
 def ffmpeg_exe() -> str:
-    """Path of the bundled ffmpeg (:func:`hierface_core.ffmpeg.ffmpeg_exe`).
+    """Path of the bundled ffmpeg (:func:`hierface_core.files.ffmpeg.ffmpeg_exe`).
 
     Raises
     ------

@@ -17,7 +17,7 @@ Landmark JSON (version 1)::
 ``"points": null`` marks a frame without a face; ``"state"`` is ``"confirmed"``
 (placed or checked by a person, the default) or ``"automatic"`` (placed by a model).
 
-Reading is strict and bounded: a file is at most :data:`~hierface_core.store.MAX_JSON_BYTES`,
+Reading is strict and bounded: a file is at most :data:`~hierface_core.files.store.MAX_JSON_BYTES`,
 devices and pipes are refused without being opened, ``version`` and ``n_frames`` are
 whole numbers (``n_frames`` at most :data:`MAX_FRAMES`), every entry of ``frames`` is an
 object (or, in older files, a bare list of points) whose ``"frame"`` is a whole number in
@@ -39,9 +39,9 @@ from typing import Iterable
 
 import numpy as np
 
-from . import __version__
-from .errors import LandmarkError
-from .store import MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded
+from hierface_core import __version__
+from hierface_core.errors import LandmarkError
+from hierface_core.files.store import MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded
 
 N_POINTS = 82
 SCHEME_NAME = "landmarks82.json"
@@ -501,8 +501,8 @@ def sequence_from_document(doc, *, max_frames: int = MAX_FRAMES) -> LandmarkSequ
 def read_landmarks_json(path: str | os.PathLike) -> LandmarkSequence:
     """Read a landmark JSON file (version 1).
 
-    The file is read through :func:`~hierface_core.store.read_bytes_bounded` (at most
-    :data:`~hierface_core.store.MAX_JSON_BYTES`; devices, pipes and folders are refused
+    The file is read through :func:`~hierface_core.files.store.read_bytes_bounded` (at most
+    :data:`~hierface_core.files.store.MAX_JSON_BYTES`; devices, pipes and folders are refused
     without being opened) and checked by :func:`sequence_from_document`.
 
     Returns

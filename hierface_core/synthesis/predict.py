@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .audio import Audio
-from .model import HierfaceModel
-from .speech import cmvn
+from hierface_core.files.audio import Audio
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.speech.mfcc import cmvn
 
 
 #: Widest smoothing window, in frames (4 s at 25 frames/s): the window costs its width squared.
@@ -169,7 +169,7 @@ def merged_shapes(model: HierfaceModel, params: dict, *, pose: np.ndarray | None
     In the root's aligned frame, or posed into the image with ``pose`` (rotation, tx, ty;
     default the background frame's pose). Cheap: no textures are built.
     """
-    from .shape.procrustes import RigidTransform
+    from hierface_core.appearance.procrustes import RigidTransform
 
     shapes = {name: node.appearance.shape(np.atleast_2d(params[name])) for name, node in model.nodes.items()}
     for spec in model.hierarchy.leaves_up():

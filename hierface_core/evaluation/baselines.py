@@ -1,7 +1,7 @@
 """The baselines of METRICS.md, always computed in the same run as the model they judge.
 
 Inputs are per-frame speech features, normally the 12 MFCCs c1-c12 of
-:func:`hierface_core.speech.mfcc` as an ``(n_frames, 12)`` array; this module takes
+:func:`hierface_core.speech.mfcc.mfcc` as an ``(n_frames, 12)`` array; this module takes
 the arrays and never computes features itself. Shapes are ``(n_frames, 82, 2)``
 float64 pixel coordinates; training frames whose shape is missing (NaN) are left out.
 
@@ -22,8 +22,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import TrainingError
-from .landmarks import N_POINTS
+from hierface_core.errors import TrainingError
+from hierface_core.files.landmarks import N_POINTS
 
 __all__ = [
     "MeanShapeBaseline",
@@ -80,7 +80,7 @@ def segments_from_index(frame_index) -> np.ndarray:
     Parameters
     ----------
     frame_index : array_like of int, shape (n,)
-        E.g. the ``train_idx`` of :func:`hierface_core.metrics.blocked_folds`.
+        E.g. the ``train_idx`` of :func:`hierface_core.evaluation.metrics.blocked_folds`.
 
     Returns
     -------
@@ -316,12 +316,12 @@ def loudness_opening(log_energy) -> np.ndarray:
     Parameters
     ----------
     log_energy : array_like, shape (n,)
-        E.g. :func:`hierface_core.speech.frame_log_energy`.
+        E.g. :func:`hierface_core.speech.mfcc.frame_log_energy`.
 
     Returns
     -------
     ndarray, shape (n,)
         A float64 copy; correlate it with the reference opening using
-        :func:`hierface_core.metrics.lagged_correlation`.
+        :func:`hierface_core.evaluation.metrics.lagged_correlation`.
     """
     return np.array(log_energy, dtype=np.float64).ravel()

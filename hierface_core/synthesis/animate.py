@@ -16,15 +16,15 @@ from typing import Iterator
 
 import numpy as np
 
-from .audio import Audio
-from .errors import AudioError, ConfigError, ModelFileError
-from .landmarks import LandmarkSequence, write_landmarks_json
-from .model import HierfaceModel
-from .progress import Progress, Work
-from .render import FrameRenderer
-from .store import atomic_write_text
-from .synthesis import SynthesisResult, synthesize
-from .video import X264_PRESETS, VideoWriter, iter_frames
+from hierface_core.files.audio import Audio
+from hierface_core.errors import AudioError, ConfigError, ModelFileError
+from hierface_core.files.landmarks import LandmarkSequence, write_landmarks_json
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.progress import Progress, Work
+from hierface_core.synthesis.render import FrameRenderer
+from hierface_core.files.store import atomic_write_text
+from hierface_core.synthesis.predict import SynthesisResult, synthesize
+from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
 
 BATCH = 25
 #: Largest output side in pixels.
@@ -64,8 +64,8 @@ class SynthOptions:
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
-        from .clusters import CHOICES, PROJECTIONS, check_int
-        from .synthesis import MAX_SMOOTHING
+        from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, check_int
+        from hierface_core.synthesis.predict import MAX_SMOOTHING
 
         if self.size is not None:
             check_int("output size (--size)", self.size, 16, MAX_OUTPUT_SIDE, "pixels")
@@ -98,8 +98,8 @@ def output_size(model: HierfaceModel, size: int | None) -> tuple[int, int]:
 
 def closed_mouth_params(model: HierfaceModel) -> dict:
     """Node parameters of the training frame with the most closed inner lips."""
-    from .synthesis import merged_shapes
-    from .landmarks import mouth_opening
+    from hierface_core.synthesis.predict import merged_shapes
+    from hierface_core.files.landmarks import mouth_opening
 
     params = {name: node.train_params for name, node in model.nodes.items()}
     shapes = merged_shapes(model, params)
@@ -116,7 +116,7 @@ def synthesize_audio(model: HierfaceModel, audio: Audio, options: SynthOptions =
 
 def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float]:
     """MFCCs ``(T, n_mfcc)`` and RMS of a file's audio, decoded block by block (bounded memory)."""
-    from .audio import AudioStream
+    from hierface_core.files.audio import AudioStream
 
     feats, sq = [], 0.0
     with AudioStream(path) as stream:
@@ -134,7 +134,7 @@ def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
                         options: SynthOptions = SynthOptions()) -> SynthesisResult:
     """Node parameters from raw MFCCs ``(T, n_mfcc)`` (normalised as the model was trained)."""
     if model.speaker_normalisation == "cmvn":
-        from .speech import cmvn
+        from hierface_core.speech.mfcc import cmvn
 
         feats = cmvn(feats)
     feats = np.asarray(feats, dtype=np.float64)

@@ -33,7 +33,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from .errors import HierfaceError, ModelFileError, OutputError
+from hierface_core.errors import HierfaceError, ModelFileError, OutputError
 
 TMP_PREFIX = ".hierface-tmp-"  # then the writer's pid: see _temp_prefix
 MODEL_FORMAT = "hierface-model"

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigError, TrainingError
-from .landmarks import is_real_number, is_whole_number
-from .progress import Progress, Work, run
+from hierface_core.errors import ConfigError, TrainingError
+from hierface_core.files.landmarks import is_real_number, is_whole_number
+from hierface_core.progress import Progress, Work, run
 
 PROJECTIONS = ("paper", "lstsq")
 #: Largest k of the grid.

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .pca import PCAModel, fit_pca
-from .warp import ReferenceFrame
+from hierface_core.appearance.pca import PCAModel, fit_pca
+from hierface_core.appearance.warp import ReferenceFrame
 
 
 def normalise_textures(g: np.ndarray, eps: float = 1e-6, *, overwrite: bool = False

@@ -1,0 +1,1 @@
+"""Annotation: the bootstrapped Active Shape Model that places landmarks on a video."""

@@ -1,0 +1,1 @@
+"""Evaluation: the quality figures and baselines of METRICS.md, and the evaluation runs."""

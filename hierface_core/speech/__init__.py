@@ -1,0 +1,3 @@
+"""Speech (paper section 4): resampling, 12 mel-cepstral coefficients per video frame,
+speaker normalisation and the speech PCA.
+"""
