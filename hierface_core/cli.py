@@ -392,8 +392,9 @@ def cmd_demo(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterConfig
     from hierface_core.synthesis.animate import MAX_OUTPUT_SIDE, X264_PRESETS
-    from hierface_core.synthesis.predict import MAX_SMOOTHING
+    from hierface_core.speech_appearance.model import MAX_SMOOTHING
     from hierface_core.speech_appearance.train import TrainConfig
+    from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
 
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
@@ -439,7 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
                    f"(default {_default(cc, 'choice')})")
     t.add_argument("--smoothing", type=int, help=f"temporal smoothing window in frames, 1..{MAX_SMOOTHING} "
                    f"(1: none; default {_default(tc, 'smoothing')})")
-    t.add_argument("--normalisation", choices=["none", "cmvn"],
+    t.add_argument("--normalisation", choices=SPEAKER_NORMALISATIONS,
                    help="speaker normalisation of the speech features: none, or cmvn = per-utterance cepstral "
                    f"mean and variance normalisation (default {_default(tc, 'speaker_normalisation')})")
     t.add_argument("--background-frames", type=_bounded_int(0, MAX_BACKGROUND_FRAMES, "frames"), default=250,

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from hierface_core.errors import TrainingError
+from hierface_core.speech.normalisation import cmvn as _cmvn
 from hierface_core.files.landmarks import N_POINTS
 
 __all__ = [
@@ -138,9 +139,7 @@ def cmvn(features, segments=None) -> np.ndarray:
     f = _features(features)
     out = np.empty_like(f)
     for sl in _runs(_segments(segments, f.shape[0])):
-        block = f[sl]
-        sd = block.std(0)
-        out[sl] = (block - block.mean(0)) / np.where(sd > 0, sd, 1.0)
+        out[sl] = _cmvn(f[sl])
     return out
 
 

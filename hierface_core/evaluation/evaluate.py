@@ -23,7 +23,9 @@ from hierface_core.files.landmarks import LandmarkSequence, read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.progress import run
 from hierface_core.speech.mfcc import frame_log_energy
-from hierface_core.synthesis.predict import merged_shapes, speech_features, synthesize
+from hierface_core.speech.normalisation import normalise
+from hierface_core.synthesis.parent_approximation import merged_shapes
+from hierface_core.synthesis.predict import speech_features, synthesize
 from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train
 from hierface_core.files.video import probe_video
 
@@ -111,11 +113,7 @@ def evaluate_folds(video: Path, landmarks: Path, *, n_folds: int = 5, seeds: Seq
 
 
 def _model_features(model: HierfaceModel, feats: np.ndarray) -> np.ndarray:
-    if model.speaker_normalisation == "cmvn":
-        from hierface_core.speech.mfcc import cmvn
-
-        return cmvn(feats)
-    return feats
+    return normalise(feats, model.speaker_normalisation)
 
 
 def _segments(idx: np.ndarray) -> np.ndarray:

@@ -24,7 +24,8 @@ from hierface_core.progress import ConsoleProgress, run
 from hierface_core.sample import SYNTHETIC_NOTICE
 from hierface_core.files.store import atomic_write_text, is_model_folder
 from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
-from hierface_core.synthesis.predict import merged_shapes, speech_features, synthesize
+from hierface_core.synthesis.parent_approximation import merged_shapes
+from hierface_core.synthesis.predict import speech_features, synthesize
 from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train
 
 

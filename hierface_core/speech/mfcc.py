@@ -547,31 +547,6 @@ def frame_log_energy(samples: np.ndarray, rate: int, *, fps: float = 25.0, windo
     return 0.5 * np.log(np.maximum(mean_square, floor))
 
 
-def cmvn(features: np.ndarray, *, eps: float = 1e-8) -> np.ndarray:
-    """Per-utterance cepstral mean and variance normalisation (speaker normalisation).
-
-    Parameters
-    ----------
-    features : ndarray, shape (n_frames, n_features)
-
-    Returns
-    -------
-    ndarray, shape (n_frames, n_features), same float dtype
-        Each column with zero mean and unit standard deviation over the utterance; a
-        constant column becomes zeros.
-    """
-    f = np.asarray(features)
-    if f.ndim != 2:
-        raise ValueError(f"features must be (n_frames, n_features), got shape {f.shape}")
-    dtype = f.dtype if np.issubdtype(f.dtype, np.floating) else np.float64
-    if f.shape[0] == 0:
-        return f.astype(dtype, copy=True)
-    f64 = f.astype(np.float64)
-    mean = f64.mean(axis=0)
-    std = f64.std(axis=0)
-    return ((f64 - mean) / np.maximum(std, eps)).astype(dtype)
-
-
 def fit_speech_pca(features: np.ndarray, *, variance_kept: float = 0.98,
                    max_components: int | None = None) -> PCAModel:
     """Speech PCA of eqs 4-5: ``a = mean + P_a s`` and ``s = P_a^T (a - mean)``.

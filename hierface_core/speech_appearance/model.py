@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core.appearance.combined import AppearanceModel
+from hierface_core.speech.normalisation import check_speaker_normalisation
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
 from hierface_core.errors import HierfaceError, ModelFileError
 from hierface_core.appearance.hierarchy import ChildPlacement, Hierarchy, NodeSpec
@@ -24,6 +25,10 @@ from hierface_core.appearance.pca import PCAModel
 from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.files.store import folder_size, load_model_files, read_manifest, save_model_files
 from hierface_core.appearance.warp import ReferenceFrame
+
+
+#: Widest smoothing window, in frames (4 s at 25 frames/s): the window costs its width squared.
+MAX_SMOOTHING = 101
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,8 +191,7 @@ class HierfaceModel:
             raise ModelFileError(f"{where}: its speech settings are damaged ({exc})") from None
         image_size, fps, smoothing = _checked_settings(manifest, where)
         norm = manifest.get("speaker_normalisation", "none")
-        if norm not in ("none", "cmvn"):
-            raise ModelFileError(f"{where}: unknown speaker_normalisation {norm!r}")
+        check_speaker_normalisation(norm, ModelFileError, f"{where}: speaker_normalisation")
         info = manifest.get("info", {})
         if not isinstance(info, dict):
             raise ModelFileError(f"{where}: its 'info' record is damaged (not an object)")
@@ -238,7 +242,6 @@ MAX_IMAGE_SIDE = 16384
 
 def _checked_settings(manifest: dict, where: Path) -> tuple[tuple[int, int], float, int]:
     """``(image_size, fps, smoothing)`` of a manifest, each type- and range-checked."""
-    from hierface_core.synthesis.predict import MAX_SMOOTHING
 
     size = manifest.get("image_size")
     if not (isinstance(size, list) and len(size) == 2

@@ -38,7 +38,8 @@ from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
 from hierface_core.appearance.pca import fit_pca
 from hierface_core.progress import Progress, Work
 from hierface_core.appearance.procrustes import align_shapes
-from hierface_core.speech.mfcc import MfccConfig, cmvn
+from hierface_core.speech.mfcc import MfccConfig
+from hierface_core.speech.normalisation import check_speaker_normalisation, normalise
 from hierface_core.files.store import file_sha256
 from hierface_core.files.video import iter_frames, probe_video
 from hierface_core.appearance.warp import ReferenceFrame, triangulate
@@ -66,7 +67,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
-        from hierface_core.synthesis.predict import MAX_SMOOTHING
+        from hierface_core.speech_appearance.model import MAX_SMOOTHING
 
         if not isinstance(self.hierarchy, Hierarchy):
             raise ConfigError(f"hierarchy must be a Hierarchy, got {type(self.hierarchy).__name__}")
@@ -75,8 +76,7 @@ class TrainConfig:
         check_fraction("variance kept (--variance)", self.variance_kept)
         check_fraction("speech variance kept", self.speech_variance_kept)
         check_fraction("chroma scale", self.chroma_scale)
-        if self.speaker_normalisation not in ("none", "cmvn"):
-            raise ConfigError(f"speaker normalisation must be 'none' or 'cmvn', got {self.speaker_normalisation!r}")
+        check_speaker_normalisation(self.speaker_normalisation, ConfigError)
         check_int("smoothing (--smoothing)", self.smoothing, 1, MAX_SMOOTHING, "frames")
         check_int("seed (--seed)", self.seed, 0, 2**32 - 1)
         if not (isinstance(self.fps, (int, float)) and not isinstance(self.fps, bool) and math.isfinite(self.fps)
@@ -172,8 +172,7 @@ def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
         raise LandmarkError(f"only {len(idx)} frames of {inp.video} in {start}:{end} have landmarks; "
                             "at least 10 are needed (the paper used about 700)")
     feats = feats_all[idx]
-    if config.speaker_normalisation == "cmvn":
-        feats = cmvn(feats)
+    feats = normalise(feats, config.speaker_normalisation)
     yield Progress("read", 3, 3, f"{len(idx)} frames, {n_skipped} without landmarks skipped")
     return Corpus(idx, seq.points[idx], feats.astype(np.float64), info.size, info.fps, n_skipped, Path(inp.video))
 

@@ -24,6 +24,7 @@ from hierface_core.progress import Progress, Work
 from hierface_core.synthesis.render import FrameRenderer
 from hierface_core.files.store import atomic_write_text
 from hierface_core.synthesis.predict import SynthesisResult, synthesize
+from hierface_core.speech.normalisation import normalise
 from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
 
 BATCH = 25
@@ -65,7 +66,7 @@ class SynthOptions:
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
         from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, check_int
-        from hierface_core.synthesis.predict import MAX_SMOOTHING
+        from hierface_core.speech_appearance.model import MAX_SMOOTHING
 
         if self.size is not None:
             check_int("output size (--size)", self.size, 16, MAX_OUTPUT_SIDE, "pixels")
@@ -98,7 +99,7 @@ def output_size(model: HierfaceModel, size: int | None) -> tuple[int, int]:
 
 def closed_mouth_params(model: HierfaceModel) -> dict:
     """Node parameters of the training frame with the most closed inner lips."""
-    from hierface_core.synthesis.predict import merged_shapes
+    from hierface_core.synthesis.parent_approximation import merged_shapes
     from hierface_core.files.landmarks import mouth_opening
 
     params = {name: node.train_params for name, node in model.nodes.items()}
@@ -133,11 +134,7 @@ def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float
 def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
                         options: SynthOptions = SynthOptions()) -> SynthesisResult:
     """Node parameters from raw MFCCs ``(T, n_mfcc)`` (normalised as the model was trained)."""
-    if model.speaker_normalisation == "cmvn":
-        from hierface_core.speech.mfcc import cmvn
-
-        feats = cmvn(feats)
-    feats = np.asarray(feats, dtype=np.float64)
+    feats = normalise(feats, model.speaker_normalisation)
     if rms < SILENCE_RMS:
         warnings.warn("the input audio is silent: the video shows a still face with the mouth closed",
                       SilenceWarning, stacklevel=2)

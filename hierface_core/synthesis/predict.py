@@ -19,11 +19,7 @@ import numpy as np
 
 from hierface_core.files.audio import Audio
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech.mfcc import cmvn
-
-
-#: Widest smoothing window, in frames (4 s at 25 frames/s): the window costs its width squared.
-MAX_SMOOTHING = 101
+from hierface_core.speech.normalisation import RunningCmvn, normalise
 
 
 def smoothing_weights(width: int) -> np.ndarray:
@@ -77,10 +73,7 @@ class SynthesisResult:
 
 def speech_features(model: HierfaceModel, audio: Audio, n_frames: int | None = None) -> np.ndarray:
     """MFCCs ``(T, n_mfcc)`` of ``audio`` as the model was trained on them."""
-    feats = model.mfcc.features(audio, n_frames=n_frames)
-    if model.speaker_normalisation == "cmvn":
-        feats = cmvn(feats)
-    return np.asarray(feats, dtype=np.float64)
+    return normalise(model.mfcc.features(audio, n_frames=n_frames), model.speaker_normalisation)
 
 
 def synthesize(model: HierfaceModel, features: np.ndarray, *, smoothing: int | None = None,
@@ -123,34 +116,16 @@ class StreamingSynthesizer:
         self.history = {name: deque(maxlen=len(self.weights)) for name in model.nodes}
         self.clusters = {name: n.clusters.with_options(projection=projection, choice=choice)
                          for name, n in model.nodes.items()}
-        self._n = 0
-        self._mean = None
-        self._m2 = None
+        self._normalise = RunningCmvn(model.speaker_normalisation)
 
     def reset(self) -> None:
         for h in self.history.values():
             h.clear()
-        self._n, self._mean, self._m2 = 0, None, None
-
-    def _normalise(self, a: np.ndarray) -> np.ndarray:
-        if self.model.speaker_normalisation != "cmvn":
-            return a
-        self._n += 1
-        if self._mean is None:
-            self._mean = a.copy()
-            self._m2 = np.zeros_like(a)
-        else:
-            delta = a - self._mean
-            self._mean += delta / self._n
-            self._m2 += delta * (a - self._mean)
-        if self._n < 2:
-            return a - self._mean
-        std = np.sqrt(self._m2 / (self._n - 1))
-        return (a - self._mean) / np.maximum(std, 1e-6)
+        self._normalise.reset()
 
     def push(self, feature: np.ndarray) -> FrameParams:
         """Parameters of the frame whose MFCC vector is ``feature`` (n_mfcc,)."""
-        a = self._normalise(np.asarray(feature, dtype=np.float64).ravel())
+        a = self._normalise(feature)
         s = self.model.speech_pca.project(a)[None]
         params, clusters = {}, {}
         for name in self.model.nodes:
@@ -161,21 +136,3 @@ class StreamingSynthesizer:
             params[name] = (np.stack(list(h)) * (w / w.sum())[:, None]).sum(0)
             clusters[name] = int(k[0])
         return FrameParams(params, clusters)
-
-
-def merged_shapes(model: HierfaceModel, params: dict, *, pose: np.ndarray | None = None) -> np.ndarray:
-    """The root's landmarks ``(T, n_root_points, 2)`` after the hierarchy's shape merge.
-
-    In the root's aligned frame, or posed into the image with ``pose`` (rotation, tx, ty;
-    default the background frame's pose). Cheap: no textures are built.
-    """
-    from hierface_core.appearance.procrustes import RigidTransform
-
-    shapes = {name: node.appearance.shape(np.atleast_2d(params[name])) for name, node in model.nodes.items()}
-    for spec in model.hierarchy.leaves_up():
-        child, parent = model.nodes[spec.name], model.nodes[spec.parent]
-        shapes[spec.parent] = child.placement.merge_shape(
-            shapes[spec.parent], shapes[spec.name], parent.appearance.mean_shape, child.appearance.mean_shape)
-    root = shapes[model.hierarchy.root.name]
-    p = model.background_pose if pose is None else pose
-    return RigidTransform.from_array(p)(root)

@@ -4,10 +4,8 @@ For a batch of frames' node parameters (from :mod:`hierface_core.synthesis.predi
 
 1. every node's shape (eq 1) and texture parameters (eq 2);
 2. children merge into parents, deepest first (section 5): the shape by offsets from the
-   child's mean, the texture by parent-approximation. All of it is linear, so it is done
-   in texture-parameter space: the child's texture resampled onto the parent's mean
-   shape is a fixed linear map (precomputed as ``S P_child``), the pasted difference is
-   projected through the parent's texture PCA, ``b_parent += P_parent[paste]^T delta``;
+   child's mean, the texture by parent-approximation, both in
+   :mod:`hierface_core.synthesis.parent_approximation`;
 3. the root texture is denormalised with the photometric scale and offset of the
    training frame whose root appearance parameter is nearest (with hysteresis), which
    also gives I and Q (NOTES.md 12);
@@ -27,6 +25,7 @@ from hierface_core.appearance.hierarchy import with_ring
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import ReferenceFrame, warp_to_shape
+from hierface_core.synthesis.parent_approximation import ParentApproximation, sample_frame_columns
 
 
 @dataclass(frozen=True)
@@ -45,33 +44,6 @@ class RenderedFrames:
     frames: np.ndarray
     shapes: np.ndarray
     colour_source: np.ndarray
-
-
-def _sample_frame_columns(frame: ReferenceFrame, vectors: np.ndarray, coords: np.ndarray,
-                          blur_sigma: float = 0.0) -> np.ndarray:
-    """Resample texture vectors ``(n_pixels, m)`` of ``frame`` at ``coords`` (n, 2) -> ``(n, m)``.
-
-    ``blur_sigma`` (pixels of ``frame``) low-passes each image first, for downsampling.
-    """
-    out = np.empty((len(coords), vectors.shape[1]), dtype=np.float32)
-    mx = coords[:, 0].astype(np.float32).reshape(1, -1)
-    my = coords[:, 1].astype(np.float32).reshape(1, -1)
-    cols = 1024
-    n = len(coords)
-    rows = -(-n // cols)
-    pad = rows * cols - n
-    mx = np.pad(mx.ravel(), (0, pad)).reshape(rows, cols)
-    my = np.pad(my.ravel(), (0, pad)).reshape(rows, cols)
-    for j0 in range(0, vectors.shape[1], 4):  # remap takes up to 4 channels at once
-        chunk = vectors[:, j0:j0 + 4].astype(np.float32)
-        img = frame.to_image(chunk)
-        if blur_sigma > 0:
-            img = cv2.GaussianBlur(img, (0, 0), blur_sigma)
-        if img.ndim == 2:
-            img = img[..., None]
-        res = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        out[:, j0:j0 + chunk.shape[1]] = res.reshape(rows * cols, -1)[:n]
-    return out
 
 
 class FrameRenderer:
@@ -109,21 +81,7 @@ class FrameRenderer:
         self.feather = max(1.0, feather * float(self.scale.mean()))
         root = model.root
         self.root = root
-        self._texture_basis = {}
-        for name, node in model.nodes.items():
-            tp = node.appearance.texture_pca
-            self._texture_basis[name] = (tp.mean.astype(np.float32), tp.components.astype(np.float32))
-        # Parent-approximation operators per child.
-        self._paste = {}
-        for spec in model.hierarchy.leaves_up():
-            child = model.nodes[spec.name]
-            pl = child.placement
-            mean_c, P_c = self._texture_basis[spec.name]
-            S_mean = _sample_frame_columns(child.appearance.frame, mean_c[:, None], pl.paste_source)[:, 0]
-            S_P = _sample_frame_columns(child.appearance.frame, P_c, pl.paste_source)
-            mean_p, P_p = self._texture_basis[spec.parent]
-            self._paste[spec.name] = (pl.paste_pixels, S_mean, S_P, mean_p[pl.paste_pixels],
-                                      np.ascontiguousarray(P_p[pl.paste_pixels]))
+        self._merge = ParentApproximation(model, approximate=parent_approximation)
         self._sources = {name: NearestSource(node.train_params, hysteresis) for name, node in model.nodes.items()}
         # Chroma frame -> root frame (both hold the root mean shape, at different scales).
         # The render frame: the root's shape-free frame at the output's scale (fewer pixels to
@@ -131,17 +89,17 @@ class FrameRenderer:
         rf = root.appearance.frame
         self.parent_approximation = bool(parent_approximation)
         s_out = float(min(self.scale.min(), 1.0)) if parent_approximation else 1.0
-        rname = model.hierarchy.root.name
+        tp = root.appearance.texture_pca
+        mean_r, P_r = tp.mean.astype(np.float32), tp.components.astype(np.float32)
         if s_out < 0.9:
             self.render_frame = ReferenceFrame.build(rf.shape, rf.triangles, scale=s_out)
             coords = self.render_frame.source_coordinates(rf.shape)
-            mean_r, P_r = self._texture_basis[rname]
             sigma = 0.5 * (1.0 / s_out - 1.0)
-            self._render_basis = (_sample_frame_columns(rf, mean_r[:, None], coords, sigma)[:, 0],
-                                  _sample_frame_columns(rf, P_r, coords, sigma))
+            self._render_basis = (sample_frame_columns(rf, mean_r[:, None], coords, sigma)[:, 0],
+                                  sample_frame_columns(rf, P_r, coords, sigma))
         else:
             self.render_frame = rf
-            self._render_basis = self._texture_basis[rname]
+            self._render_basis = (mean_r, P_r)
         cf, rf = model.chroma_frame, self.render_frame
         A = np.c_[rf.shape - 0.5, np.ones(len(rf.shape))]
         sol, *_ = np.linalg.lstsq(A, cf.shape - 0.5, rcond=None)  # (3, 2): root px -> chroma px
@@ -218,29 +176,14 @@ class FrameRenderer:
             scale[name], offset[name] = self._photometric(name, node.train_scale[src], node.train_offset[src])
             if name == model.hierarchy.root.name:
                 root_source = src
-        pastes = []
-        for spec in model.hierarchy.leaves_up():
-            child, parent = model.nodes[spec.name], model.nodes[spec.parent]
-            shapes[spec.parent] = child.placement.merge_shape(
-                shapes[spec.parent], shapes[spec.name], parent.appearance.mean_shape, child.appearance.mean_shape)
-            pixels, S_mean, S_P, mean_pp, P_pp = self._paste[spec.name]
-            if not self.parent_approximation:
-                child_grey = (S_mean + tex_b[spec.name] @ S_P.T) * scale[spec.name][:, None] \
-                    + offset[spec.name][:, None]
-                pastes.append((pixels, child_grey))
-                continue
-            child_grey = (S_mean + tex_b[spec.name] @ S_P.T) * scale[spec.name][:, None] + offset[spec.name][:, None]
-            parent_grey = (mean_pp + tex_b[spec.parent] @ P_pp.T) * scale[spec.parent][:, None] \
-                + offset[spec.parent][:, None]
-            delta = (child_grey - parent_grey) / scale[spec.parent][:, None]
-            tex_b[spec.parent] = tex_b[spec.parent] + delta @ P_pp
+        merged = self._merge.merge(shapes, tex_b, scale, offset)
         rname = model.hierarchy.root.name
         mean_r, P_r = self._render_basis
-        g = mean_r + tex_b[rname] @ P_r.T
+        g = mean_r + merged.texture_params @ P_r.T
         grey = g * scale[rname][:, None] + offset[rname][:, None]
-        for pixels, child_grey in pastes:  # only without parent-approximation
+        for pixels, child_grey in merged.pastes:  # only without parent-approximation
             grey[:, pixels] = child_grey
-        return shapes[rname], grey, root_source, tex_b[rname]
+        return merged.shape, grey, root_source, merged.texture_params
 
     def render(self, params: dict) -> RenderedFrames:
         """Render a batch: ``params`` maps node name to ``(T, n_c)``."""

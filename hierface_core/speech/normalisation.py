@@ -1,0 +1,96 @@
+"""Speaker normalisation of speech features: the one place its choice is applied.
+
+A model records how its speech features were normalised (``speaker_normalisation``):
+
+- ``"none"``: the MFCCs as they are (the paper);
+- ``"cmvn"``: per-utterance cepstral mean and variance normalisation, each coefficient
+  to mean 0 and s.d. 1 over the utterance, which removes a constant offset between
+  speakers or recording channels (the paper's section 7 names new speakers' offset
+  speech as a weakness). Live, the mean and variance are running estimates
+  (:class:`RunningCmvn`).
+
+Training, ``hierface synth``, the evaluation and the streaming synthesizer all call
+:func:`normalise` / :class:`RunningCmvn`, so the choice is made in one place.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: The speaker normalisations a model can record.
+SPEAKER_NORMALISATIONS = ("none", "cmvn")
+
+
+def check_speaker_normalisation(method, error: type[Exception], where: str = "speaker normalisation") -> str:
+    """``method`` if it is one of :data:`SPEAKER_NORMALISATIONS`, else ``error`` naming ``where``."""
+    if not isinstance(method, str) or method not in SPEAKER_NORMALISATIONS:
+        raise error(f"{where} must be one of {', '.join(repr(m) for m in SPEAKER_NORMALISATIONS)}, got {method!r}")
+    return method
+
+
+def cmvn(features: np.ndarray, *, eps: float = 1e-8) -> np.ndarray:
+    """Per-utterance cepstral mean and variance normalisation.
+
+    Parameters
+    ----------
+    features : ndarray, shape (n_frames, n_features)
+
+    Returns
+    -------
+    ndarray, shape (n_frames, n_features), same float dtype
+        Each column with zero mean and unit standard deviation over the utterance; a
+        constant column becomes zeros.
+    """
+    f = np.asarray(features)
+    if f.ndim != 2:
+        raise ValueError(f"features must be (n_frames, n_features), got shape {f.shape}")
+    dtype = f.dtype if np.issubdtype(f.dtype, np.floating) else np.float64
+    if f.shape[0] == 0:
+        return f.astype(dtype, copy=True)
+    f64 = f.astype(np.float64)
+    mean = f64.mean(axis=0)
+    std = f64.std(axis=0)
+    return ((f64 - mean) / np.maximum(std, eps)).astype(dtype)
+
+
+def normalise(features: np.ndarray, method: str) -> np.ndarray:
+    """Features ``(n_frames, n_features)`` normalised by ``method`` (float64; one utterance)."""
+    check_speaker_normalisation(method, ValueError)
+    f = np.asarray(features, dtype=np.float64)
+    return cmvn(f) if method == "cmvn" else f
+
+
+class RunningCmvn:
+    """Causal cepstral mean and variance normalisation, one frame at a time (Welford).
+
+    Frame ``t`` is normalised by the mean and s.d. of frames ``0..t``; the first frame is
+    only centred (it becomes zeros). With ``method="none"`` frames pass unchanged.
+    """
+
+    def __init__(self, method: str = "cmvn", *, min_std: float = 1e-6):
+        self.method = check_speaker_normalisation(method, ValueError)
+        self.min_std = float(min_std)
+        self.reset()
+
+    def reset(self) -> None:
+        self._n = 0
+        self._mean: np.ndarray | None = None
+        self._m2: np.ndarray | None = None
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        """The normalised frame ``(n_features,)`` float64."""
+        a = np.asarray(frame, dtype=np.float64).ravel()
+        if self.method == "none":
+            return a
+        self._n += 1
+        if self._mean is None:
+            self._mean = a.copy()
+            self._m2 = np.zeros_like(a)
+        else:
+            delta = a - self._mean
+            self._mean += delta / self._n
+            self._m2 += delta * (a - self._mean)
+        if self._n < 2:
+            return a - self._mean
+        std = np.sqrt(self._m2 / (self._n - 1))
+        return (a - self._mean) / np.maximum(std, self.min_std)

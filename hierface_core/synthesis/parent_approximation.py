@@ -1,0 +1,174 @@
+"""Merging the hierarchy into its root (paper section 5): shapes and textures, in one walk.
+
+Each child node is synthesized on its own; before rendering, children merge into their
+parents, deepest first (:meth:`~hierface_core.appearance.hierarchy.Hierarchy.leaves_up`):
+
+- **shape**: the child's points replace the parent's by their offsets from the child's
+  mean, placed in the parent's frame
+  (:meth:`~hierface_core.appearance.hierarchy.ChildPlacement.merge_shape`);
+- **texture, by parent-approximation**: the child's luminance, resampled onto the
+  parent's mean shape, is pasted over the parent's, and the parent's texture is projected
+  back through the parent's texture PCA so that the paste and its surroundings come from
+  one model (no seam). All of it is linear, so it is done in texture-parameter space: the
+  child's texture resampled onto the parent's frame is the fixed map ``S P_child``
+  (precomputed), the pasted difference ``delta`` (grey levels over the parent's
+  photometric scale) moves the parent's parameters by ``P_parent[paste]^T delta``.
+
+Without parent-approximation (``approximate=False``) the child's grey levels are pasted
+over the root's as they are: section 5's "obvious approach", kept to measure the seam
+it leaves.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hierface_core.appearance.warp import ReferenceFrame
+
+
+def sample_frame_columns(frame: ReferenceFrame, vectors: np.ndarray, coords: np.ndarray,
+                         blur_sigma: float = 0.0) -> np.ndarray:
+    """Resample texture vectors ``(n_pixels, m)`` of ``frame`` at ``coords`` ``(n, 2)`` -> ``(n, m)`` float32.
+
+    Bilinear, edges replicated. ``blur_sigma`` (pixels of ``frame``) low-passes each image
+    first, for downsampling.
+    """
+    out = np.empty((len(coords), vectors.shape[1]), dtype=np.float32)
+    cols = 1024
+    n = len(coords)
+    rows = -(-n // cols)
+    pad = rows * cols - n
+    mx = np.pad(coords[:, 0].astype(np.float32), (0, pad)).reshape(rows, cols)
+    my = np.pad(coords[:, 1].astype(np.float32), (0, pad)).reshape(rows, cols)
+    for j0 in range(0, vectors.shape[1], 4):  # remap takes up to 4 channels at once
+        chunk = vectors[:, j0:j0 + 4].astype(np.float32)
+        img = frame.to_image(chunk)
+        if blur_sigma > 0:
+            img = cv2.GaussianBlur(img, (0, 0), blur_sigma)
+        if img.ndim == 2:
+            img = img[..., None]
+        res = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out[:, j0:j0 + chunk.shape[1]] = res.reshape(rows * cols, -1)[:n]
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Paste:
+    """One child's paste into its parent, in texture-parameter space.
+
+    pixels : (n_paste,) parent-frame pixels the child covers
+    child_mean, child_map : (n_paste,), (n_paste, n_g_child): the child's normalised
+        texture resampled there, ``child_mean + b_child @ child_map.T``
+    parent_mean, parent_basis : (n_paste,), (n_paste, n_g_parent): the parent's there
+    """
+
+    pixels: np.ndarray
+    child_mean: np.ndarray
+    child_map: np.ndarray
+    parent_mean: np.ndarray
+    parent_basis: np.ndarray
+
+
+@dataclass(frozen=True)
+class MergedNodes:
+    """The root after the merge, for a batch of ``T`` frames.
+
+    Attributes
+    ----------
+    shape : (T, n_root_points, 2) aligned root shapes
+    texture_params : (T, n_g_root) float32 root texture parameters (None when only shapes merged)
+    pastes : list of (pixels (n_paste,), grey (T, n_paste)) child grey levels to paste over the
+        denormalised root texture: empty with parent-approximation, which folds them into
+        ``texture_params``
+    """
+
+    shape: np.ndarray
+    texture_params: np.ndarray | None
+    pastes: list
+
+
+class ParentApproximation:
+    """Merges every child node into the root, leaves first (the one merge walk of hierface).
+
+    Parameters
+    ----------
+    model : HierfaceModel
+    textures : bool
+        Also build the texture pastes (costs one resampling of every child's texture basis);
+        False merges shapes only (cheap).
+    approximate : bool
+        Parent-approximation (True, section 5) or the plain paste (False).
+    """
+
+    def __init__(self, model, *, textures: bool = True, approximate: bool = True):
+        self.model = model
+        self.approximate = bool(approximate)
+        self._pastes: dict[str, _Paste] = {}
+        if not textures:
+            return
+        for spec in model.hierarchy.leaves_up():
+            child, parent = model.nodes[spec.name], model.nodes[spec.parent]
+            placement = child.placement
+            tc, tp = child.appearance.texture_pca, parent.appearance.texture_pca
+            src = placement.paste_source
+            child_mean = sample_frame_columns(child.appearance.frame, tc.mean.astype(np.float32)[:, None], src)[:, 0]
+            child_map = sample_frame_columns(child.appearance.frame, tc.components.astype(np.float32), src)
+            px = placement.paste_pixels
+            self._pastes[spec.name] = _Paste(px, child_mean, child_map, tp.mean.astype(np.float32)[px],
+                                             np.ascontiguousarray(tp.components.astype(np.float32)[px]))
+
+    def shapes(self, shapes: dict) -> np.ndarray:
+        """The root's aligned shapes ``(T, n_root_points, 2)`` from every node's ``(T, n_points, 2)``."""
+        return self.merge(shapes).shape
+
+    def merge(self, shapes: dict, texture_params: dict | None = None, scale: dict | None = None,
+              offset: dict | None = None) -> MergedNodes:
+        """Merge a batch.
+
+        Parameters
+        ----------
+        shapes : node -> (T, n_points, 2) aligned shapes (eq 1)
+        texture_params : node -> (T, n_g) float32 texture parameters (eq 2), optional
+        scale, offset : node -> (T,) photometric scale and offset of each frame (needed with
+            ``texture_params``)
+        """
+        model = self.model
+        shapes = dict(shapes)
+        tex = dict(texture_params) if texture_params is not None else None
+        pastes = []
+        for spec in model.hierarchy.leaves_up():
+            child, parent = model.nodes[spec.name], model.nodes[spec.parent]
+            shapes[spec.parent] = child.placement.merge_shape(
+                shapes[spec.parent], shapes[spec.name], parent.appearance.mean_shape, child.appearance.mean_shape)
+            if tex is None:
+                continue
+            p = self._pastes[spec.name]
+            child_grey = (p.child_mean + tex[spec.name] @ p.child_map.T) * scale[spec.name][:, None] \
+                + offset[spec.name][:, None]
+            if not self.approximate:
+                pastes.append((p.pixels, child_grey))
+                continue
+            parent_grey = (p.parent_mean + tex[spec.parent] @ p.parent_basis.T) * scale[spec.parent][:, None] \
+                + offset[spec.parent][:, None]
+            delta = (child_grey - parent_grey) / scale[spec.parent][:, None]
+            tex[spec.parent] = tex[spec.parent] + delta @ p.parent_basis
+        root = model.hierarchy.root.name
+        return MergedNodes(shapes[root], None if tex is None else tex[root], pastes)
+
+
+def merged_shapes(model, params: dict, *, pose: np.ndarray | None = None) -> np.ndarray:
+    """The root's landmarks ``(T, n_root_points, 2)`` after the hierarchy's shape merge.
+
+    ``params`` maps node name to appearance parameters ``(T, n_c)``. In the root's aligned
+    frame posed into the image with ``pose`` (rotation, tx, ty; default the background
+    frame's pose). Cheap: no textures are built.
+    """
+    from hierface_core.appearance.procrustes import RigidTransform
+
+    shapes = {name: node.appearance.shape(np.atleast_2d(params[name])) for name, node in model.nodes.items()}
+    root = ParentApproximation(model, textures=False).shapes(shapes)
+    p = model.background_pose if pose is None else pose
+    return RigidTransform.from_array(p)(root)
