@@ -19,10 +19,11 @@ from hierface_core.speech import mfcc as S
 from hierface_core.files.audio import Audio, load_audio
 from hierface_core.errors import AudioError, ModelFileError
 from hierface_core.appearance.pca import PCAModel
-from hierface_core.speech.mfcc import (MfccConfig, MfccStream, cmvn, fit_speech_pca, frame_log_energy,
+from hierface_core.speech.normalisation import cmvn
+from hierface_core.speech.mfcc import (MfccConfig, MfccStream, fit_speech_pca, frame_log_energy,
                                   log_mel_energies, mel_band_centres, mfcc)
 
-psf = pytest.importorskip("python_speech_features", reason="python_speech_features is a test dependency")
+import python_speech_features as psf  # noqa: E402  (a test dependency: tests/conftest.py fails the session without it)
 
 #: (file, expected rate) of the real speech used for agreement and streaming tests.
 SPEECH = {
