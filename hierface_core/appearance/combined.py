@@ -146,21 +146,11 @@ class AppearanceModel:
                             tp.variances, tp.total_variance).to_arrays(f"{prefix}.texture"))
         out.update(self.combined_pca.to_arrays(f"{prefix}.combined"))
         out[f"{prefix}.shape_weight"] = np.array(self.shape_weight)
-        f = self.frame
-        out.update({
-            f"{prefix}.frame.shape": f.shape, f"{prefix}.frame.triangles": f.triangles,
-            f"{prefix}.frame.size": np.array(f.size), f"{prefix}.frame.pixels": f.pixels,
-            f"{prefix}.frame.pixel_triangle": f.pixel_triangle, f"{prefix}.frame.barycentric": f.barycentric,
-            f"{prefix}.frame.pad_pixels": f.pad_pixels, f"{prefix}.frame.pad_sources": f.pad_sources,
-        })
+        out.update(self.frame.to_arrays(f"{prefix}.frame"))
         return out
 
     @classmethod
     def from_arrays(cls, a: dict, prefix: str) -> "AppearanceModel":
-        frame = ReferenceFrame(
-            a[f"{prefix}.frame.shape"], a[f"{prefix}.frame.triangles"],
-            tuple(int(v) for v in a[f"{prefix}.frame.size"]), a[f"{prefix}.frame.pixels"],
-            a[f"{prefix}.frame.pixel_triangle"], a[f"{prefix}.frame.barycentric"],
-            a[f"{prefix}.frame.pad_pixels"], a[f"{prefix}.frame.pad_sources"])
+        frame = ReferenceFrame.from_arrays(a, f"{prefix}.frame")
         return cls(PCAModel.from_arrays(a, f"{prefix}.shape"), PCAModel.from_arrays(a, f"{prefix}.texture"),
                    float(a[f"{prefix}.shape_weight"]), PCAModel.from_arrays(a, f"{prefix}.combined"), frame)

@@ -117,6 +117,22 @@ class ReferenceFrame:
     pad_pixels: np.ndarray
     pad_sources: np.ndarray
 
+    #: The arrays a frame is stored as (``PREFIX.NAME`` in a model's ``arrays.npz``).
+    ARRAY_NAMES = ("shape", "triangles", "size", "pixels", "pixel_triangle", "barycentric", "pad_pixels",
+                   "pad_sources")
+
+    def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
+        """The frame as named arrays ``{prefix}.{name}`` (:attr:`ARRAY_NAMES`) for an ``.npz``."""
+        return {f"{prefix}.{name}": (np.array(self.size) if name == "size" else getattr(self, name))
+                for name in self.ARRAY_NAMES}
+
+    @classmethod
+    def from_arrays(cls, arrays, prefix: str) -> "ReferenceFrame":
+        """The frame stored by :meth:`to_arrays` (KeyError when an array is missing)."""
+        a = {name: arrays[f"{prefix}.{name}"] for name in cls.ARRAY_NAMES}
+        a["size"] = tuple(int(v) for v in a["size"])
+        return cls(**a)
+
     @property
     def n_pixels(self) -> int:
         return int(self.pixels.shape[0])

@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg
 from scipy import ndimage
 
-from hierface_core.files.landmarks import EYE_LEFT, EYE_RIGHT, LIP_POINTS, N_POINTS, mouth_opening
+from hierface_core.files.landmarks import LIP_POINTS, N_POINTS, interocular_distance, mouth_opening
 
 __all__ = [
     "iod",
@@ -85,9 +85,7 @@ def iod(P) -> np.ndarray:
         Distance between the centroids of points 37-44 (eye_left) and 45-52
         (eye_right); ``nan`` for frames without landmarks.
     """
-    p = _shapes(P, "P")
-    d = p[:, EYE_LEFT].mean(1) - p[:, EYE_RIGHT].mean(1)
-    return np.sqrt((d**2).sum(-1))
+    return interocular_distance(_shapes(P, "P"))
 
 
 def opening(shapes) -> np.ndarray:

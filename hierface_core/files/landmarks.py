@@ -148,9 +148,11 @@ def point_group(index: int) -> str:
     raise IndexError(index)
 
 
-def interocular_distance(shape: np.ndarray) -> float:
-    """Distance between the eye centroids of a ``(82, 2)`` shape (METRICS.md IOD)."""
-    return float(np.linalg.norm(shape[EYE_LEFT].mean(0) - shape[EYE_RIGHT].mean(0)))
+def interocular_distance(shapes: np.ndarray) -> np.ndarray:
+    """Distance between the eye centroids (METRICS.md IOD) of ``(..., 82, 2)`` shapes, shape ``(...)``."""
+    shapes = np.asarray(shapes, dtype=np.float64)
+    d = shapes[..., EYE_LEFT, :].mean(-2) - shapes[..., EYE_RIGHT, :].mean(-2)
+    return np.sqrt((d**2).sum(-1))
 
 
 def mouth_opening(shapes: np.ndarray) -> np.ndarray:

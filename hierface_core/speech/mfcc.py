@@ -8,15 +8,15 @@ How a frame's features are made (every number is a field of :class:`MfccConfig`)
 --------------------------------------------------------------------------------
 1. The signal, at whatever rate it was recorded, is resampled to one fixed
    ``analysis_rate`` (16 kHz) by polyphase filtering
-   (:func:`hierface_core.files.audio.polyphase_resample`, the numbers of
+   (:func:`hierface_core.speech.resample.polyphase_resample`, the numbers of
    ``scipy.signal.resample_poly`` without importing scipy.signal), so an 8 kHz
    telephone recording and a 44.1 kHz one are analysed the same way by the same
    model. The low-pass FIR is designed for the analysis band only (:func:`analysis_fir`):
    flat to ``band[1]`` (3800 Hz), and attenuated by ``resample_attenuation_db`` wherever
    an alias or image could fall inside the band. This is up to 3x shorter than
    resample_poly's general-purpose filter, which matters at 44.1 kHz. The filter is
-   designed with numpy alone (:func:`hierface_core.files.audio.kaiser_order` and
-   :func:`~hierface_core.files.audio.kaiser_lowpass`, scipy's ``kaiserord`` and ``firwin``).
+   designed with numpy alone (:func:`hierface_core.speech.resample.kaiser_order` and
+   :func:`~hierface_core.speech.resample.kaiser_lowpass`, scipy's ``kaiserord`` and ``firwin``).
 2. Pre-emphasis ``y[n] = x[n] - 0.97 x[n-1]`` (``x[-1] = 0``) at the analysis rate,
    so its spectral tilt is the same whatever the input rate.
 3. Frame ``k`` (0-based) of a video at ``fps`` is centred on ``(k + 0.5) / fps`` s; its
@@ -62,7 +62,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hierface_core.files.audio import Audio, kaiser_lowpass, kaiser_order, polyphase_resample, resample, resample_ratio
+from hierface_core.files.audio import Audio
+from hierface_core.speech.resample import analysis_fir, polyphase_resample, resample, resample_ratio
 from hierface_core.errors import AudioError, ModelFileError
 from hierface_core.appearance.pca import PCAModel, fit_pca
 
@@ -312,43 +313,6 @@ def _plan(cfg: MfccConfig) -> _Plan:
     for a in (plan.window, plan.filters, plan.dct):
         a.setflags(write=False)
     return plan
-
-
-@functools.lru_cache(maxsize=32)
-def analysis_fir(rate_in: int, analysis_rate: int = 16000, band_high: float = 3800.0,
-                 attenuation_db: float = 60.0) -> np.ndarray:
-    """Low-pass FIR for resampling ``rate_in`` to ``analysis_rate`` for analysis up to ``band_high``.
-
-    Designed (Kaiser window) at ``rate_in * up`` Hz, with ``(up, down)`` from
-    :func:`hierface_core.files.audio.resample_ratio`: pass band up to ``band_high``; stop
-    band from ``max(r - band_high, (r + band_high) / 2)`` with ``r`` the lower of the
-    two rates. Above ``r - band_high`` no alias (decimation) or image (interpolation)
-    can land below ``band_high``; what lies between may land above the band, where no
-    mel filter looks. 60 dB at 44.1 kHz to 16 kHz is 3,047 taps against resample_poly's
-    default 8,821.
-
-    Returns
-    -------
-    ndarray, shape (n_taps,), float32, read-only
-        Odd length, unit DC gain (:func:`~hierface_core.files.audio.polyphase_resample` scales it
-        by ``up``). The taps of ``scipy.signal.firwin(numtaps, cutoff, window=("kaiser",
-        beta), fs=rate_in * up)`` with ``kaiserord``'s length (made odd) and beta.
-    """
-    up, down = resample_ratio(rate_in, analysis_rate)
-    rate_out = rate_in * up / down
-    fs_up = rate_in * up
-    low_rate = min(rate_in, rate_out)
-    if not band_high < low_rate / 2:
-        raise ValueError(f"band top {band_high} Hz is not below half of {low_rate} Hz")
-    f_stop = max(low_rate - band_high, 0.5 * (low_rate + band_high))
-    numtaps, beta = kaiser_order(attenuation_db, (f_stop - band_high) / (0.5 * fs_up))
-    numtaps |= 1
-    h = kaiser_lowpass(numtaps, 0.5 * (band_high + f_stop), beta, fs_up).astype(np.float32)
-    h.setflags(write=False)
-    return h
-
-
-# ----------------------------------------------------------------------------- shared steps
 
 
 def _mono(samples) -> np.ndarray:

@@ -142,12 +142,8 @@ class HierfaceModel:
         for node in self.nodes.values():
             arrays |= node.to_arrays()
         arrays |= self.speech_pca.to_arrays("speech_pca")
-        cf = self.chroma_frame
-        arrays |= {"chroma_frame.shape": cf.shape, "chroma_frame.triangles": cf.triangles,
-                   "chroma_frame.size": np.array(cf.size), "chroma_frame.pixels": cf.pixels,
-                   "chroma_frame.pixel_triangle": cf.pixel_triangle, "chroma_frame.barycentric": cf.barycentric,
-                   "chroma_frame.pad_pixels": cf.pad_pixels, "chroma_frame.pad_sources": cf.pad_sources,
-                   "chroma": self.chroma, "background": self.background, "background_pose": self.background_pose,
+        arrays |= self.chroma_frame.to_arrays("chroma_frame")
+        arrays |= {"chroma": self.chroma, "background": self.background, "background_pose": self.background_pose,
                    "train_poses": self.train_poses, "train_frames": self.train_frames}
         manifest = {
             "hierarchy": self.hierarchy.to_dict(),
@@ -202,10 +198,7 @@ class HierfaceModel:
         check.pca("speech_pca")
         try:
             nodes = {spec.name: NodeModel.from_arrays(spec, a) for spec in hierarchy.nodes}
-            cf = ReferenceFrame(a["chroma_frame.shape"], a["chroma_frame.triangles"],
-                                tuple(int(v) for v in a["chroma_frame.size"]), a["chroma_frame.pixels"],
-                                a["chroma_frame.pixel_triangle"], a["chroma_frame.barycentric"],
-                                a["chroma_frame.pad_pixels"], a["chroma_frame.pad_sources"])
+            cf = ReferenceFrame.from_arrays(a, "chroma_frame")
             speech_pca = PCAModel.from_arrays(a, "speech_pca")
         except (KeyError, ValueError, TypeError, IndexError, OverflowError) as exc:
             raise ModelFileError(f"{path} is incomplete or inconsistent ({type(exc).__name__}: {exc}); "

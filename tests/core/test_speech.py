@@ -384,9 +384,9 @@ def test_overlapping_irregular_and_gapped_windows(cfg, rate):
 _NO_SCIPY_SIGNAL = """
 import sys
 import numpy as np
-import hierface_core.speech.mfcc, hierface_core.files.audio
+import hierface_core.speech.mfcc, hierface_core.speech.resample, hierface_core.files.audio
 assert "scipy.signal" not in sys.modules, "importing the speech path loaded scipy.signal"
-from hierface_core.files.audio import resample
+from hierface_core.speech.resample import resample
 from hierface_core.speech.mfcc import MfccStream, mfcc
 t = np.arange(44100 * 2) / 44100
 x = (0.3 * np.sin(2 * np.pi * 440 * t) * (1 + np.sin(2 * np.pi * 3 * t))).astype(np.float32)
