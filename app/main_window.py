@@ -39,13 +39,11 @@ from hierface_core.files.project import (
     find_recovery,
     load_project,
     new_project,
-    read_pts_per_frame,
     read_recovery,
-    read_shape_pts,
     remove_recovery,
     save_project,
-    write_pts_per_frame,
 )
+from hierface_core.files.pts import read_pts_per_frame, read_shape_pts, write_pts_per_frame
 from hierface_core.files.video import IMAGE_EXTENSIONS
 
 from . import APP_NAME, ORGANISATION

@@ -54,8 +54,6 @@ MAX_FRAMES = 360_000
 #: Largest image width or height, in pixels, a landmark file or project may declare.
 MAX_IMAGE_SIDE = 65_536
 
-#: Largest ``.pts`` file read (an 82-point file is about 2 kB).
-MAX_PTS_BYTES = 1024 * 1024
 
 #: (name, start, count, closed) for each group, in template order.
 GROUP_TABLE: tuple[tuple[str, int, int, bool], ...] = (
@@ -559,108 +557,6 @@ def write_landmarks_json(path: str | os.PathLike, seq: LandmarkSequence) -> None
     atomic_write_text(path, landmarks_to_json(seq))
 
 
-def read_pts(path: str | os.PathLike) -> np.ndarray:
-    """Read one ``.pts`` file (``version: 1``, ``n_points: N``, ``{ x y ... }``).
-
-    Returns
-    -------
-    ndarray, shape (n, 2)
-        Finite float64 x, y pairs in the file's order.
-
-    Raises
-    ------
-    LandmarkError
-        One line naming the file: missing, not a regular file (devices and pipes are refused
-        without being opened), larger than :data:`MAX_PTS_BYTES`, not UTF-8, no ``{ }`` body,
-        an ``n_points`` that is not a whole number or not the count of points, an odd number
-        of coordinates, or a coordinate that is not a finite number.
-    """
-    path = Path(path)
-    data = read_bytes_bounded(path, MAX_PTS_BYTES, LandmarkError, ".pts file")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise LandmarkError(f"{path} is not a .pts file: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    open_at, close_at = text.find("{"), text.find("}")
-    if open_at < 0 or close_at < open_at:
-        raise LandmarkError(f"{path} is not a .pts file: it has no {{ ... }} block of coordinates")
-    n = None
-    for line in text[:open_at].splitlines():
-        key, sep, value = line.partition(":")
-        if key.strip().lower() == "n_points":
-            value = value.strip()
-            if not sep or not value.isascii() or not value.isdigit() or len(value) > 9:
-                raise LandmarkError(f"{path} is not a .pts file: n_points must be a whole number, got "
-                                    f"{describe_value(value)}")
-            n = int(value)
-    values = text[open_at + 1: close_at].split()
-    if len(values) % 2:
-        raise LandmarkError(f"{path} holds an odd number of coordinates ({len(values)}); each point is 'x y'")
-    coords = []
-    for v in values:
-        try:
-            c = float(v)
-        except ValueError:
-            raise LandmarkError(f"{path}: coordinate {v[:40]!r} is not a number") from None
-        if not math.isfinite(c):
-            raise LandmarkError(f"{path}: coordinate {v[:40]!r} is not a finite number")
-        coords.append(c)
-    arr = np.array(coords, dtype=np.float64).reshape(-1, 2)
-    if n is not None and arr.shape[0] != n:
-        raise LandmarkError(f"{path} says n_points: {n} but holds {arr.shape[0]} points")
-    return arr
-
-
-def pts_text(points: np.ndarray) -> str:
-    lines = ["version: 1", f"n_points:  {len(points)}", "{"]
-    lines += [f"{x:.3f} {y:.3f}" for x, y in points]
-    lines.append("}")
-    return "\n".join(lines) + "\n"
-
-
-def write_pts(path: str | os.PathLike, points: np.ndarray) -> None:
-    atomic_write_text(path, pts_text(np.asarray(points)))
-
-
-def read_pts_folder(folder: str | os.PathLike) -> LandmarkSequence:
-    """Read a folder of 82-point ``.pts`` files, one per frame, in name order.
-
-    Returns
-    -------
-    LandmarkSequence
-        ``points`` of shape ``(n_files, 82, 2)``, every frame ``"confirmed"``.
-
-    Raises
-    ------
-    LandmarkError
-        No ``.pts`` files, an unreadable file, or a file of another number of points (named).
-    """
-    folder = Path(folder)
-    files = pts_files(folder)
-    pts = np.stack([check_points_array(read_pts(f), str(f)) for f in files])
-    return LandmarkSequence(pts, ("confirmed",) * len(files), provenance=f".pts folder {folder.name}")
-
-
-def pts_files(folder: str | os.PathLike) -> list[Path]:
-    """The ``*.pts`` files of ``folder`` in name order (at most :data:`MAX_FRAMES`).
-
-    Raises
-    ------
-    LandmarkError
-        ``folder`` is not a readable folder, holds no ``.pts`` files, or more than :data:`MAX_FRAMES`.
-    """
-    folder = Path(folder)
-    try:
-        files = sorted(folder.glob("*.pts"))
-    except OSError as exc:
-        raise LandmarkError(f"cannot read the folder {folder}: {exc.strerror or exc}") from None
-    if not files:
-        raise LandmarkError(f"no .pts files in {folder}")
-    if len(files) > MAX_FRAMES:
-        raise LandmarkError(f"{folder} has {len(files)} .pts files; hierface reads at most {MAX_FRAMES} frames")
-    return files
-
-
 def read_landmarks(path: str | os.PathLike) -> LandmarkSequence:
     """Read landmarks from a JSON file or a folder of ``.pts`` files.
 
@@ -671,5 +567,7 @@ def read_landmarks(path: str | os.PathLike) -> LandmarkSequence:
     """
     path = Path(path)
     if path.is_dir():
+        from hierface_core.files.pts import read_pts_folder
+
         return read_pts_folder(path)
     return read_landmarks_json(path)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from qt_helpers import wait_frame
 
-from hierface_core.files.landmarks import N_POINTS, read_landmarks_json, write_pts
+from hierface_core.files.landmarks import N_POINTS, read_landmarks_json
+from hierface_core.files.pts import write_pts
 from hierface_core.files.project import (
     PROJECT_FORMAT_VERSION,
     find_recovery,

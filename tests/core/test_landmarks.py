@@ -8,10 +8,9 @@ import pytest
 from _timeouts import no_hang
 
 from hierface_core.errors import LandmarkError
-from hierface_core.files.landmarks import (GROUPS, N_POINTS, LandmarkSequence, all_edges, group_indices,
-                                     interocular_distance, landmarks_to_json, read_landmarks, read_landmarks_json,
-                                     read_pts, read_pts_folder, write_landmarks_json, write_pts)
-from hierface_core.files.project import read_pts_per_frame, read_shape_pts
+from hierface_core.files.landmarks import GROUPS, N_POINTS, LandmarkSequence, all_edges, group_indices, interocular_distance, landmarks_to_json, read_landmarks, read_landmarks_json, write_landmarks_json
+from hierface_core.files.pts import read_pts, read_pts_folder, write_pts
+from hierface_core.files.pts import read_pts_per_frame, read_shape_pts
 
 
 def test_template_matches_the_scheme():
