@@ -95,7 +95,7 @@ class AppearanceModel:
         shape_pca = fit_pca(x, variance_kept=variance_kept, max_components=max_modes)
         texture_pca = fit_pca(textures, variance_kept=variance_kept, max_components=max_modes,
                               dtype=np.float32, overwrite=overwrite)
-        r = float(np.sqrt(texture_pca.variances.sum() / max(shape_pca.variances.sum(), 1e-12)))
+        r = float(np.sqrt(texture_pca.total_variance / max(shape_pca.total_variance, 1e-12)))
         bs = shape_pca.project(x)
         # With ``overwrite`` the textures were centred in place: project them without the mean.
         bg = (textures @ texture_pca.components.astype(np.float32) if overwrite

@@ -127,7 +127,10 @@ def fit_pca(data: np.ndarray, *, variance_kept: float = 0.98, max_components: in
         raise TrainingError("PCA data has no variance: every sample is the same")
     cum = np.cumsum(variances) / total
     k = int(np.searchsorted(cum, variance_kept - 1e-12) + 1)
-    upper = min(int((evals > evals[0] * 1e-12).sum()), n - 1)
+    # Modes below rounding level are not modes: in float32 (the texture PCA) an exactly
+    # rank-deficient corpus leaves eigenvalues of about eps * min(n, f) of the largest.
+    rank_tol = max(1e-12, float(np.finfo(dtype).eps) * min(n, f))
+    upper = min(int((evals > evals[0] * rank_tol).sum()), n - 1)
     if max_components is not None:
         upper = min(upper, max_components)
     k = max(min(k, upper), min(min_components, upper))
