@@ -18,11 +18,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     os.environ.setdefault("LANG", "C.UTF-8")
 
+    from PySide6.QtGui import QIcon
     from PySide6.QtWidgets import QApplication
     from threadpoolctl import threadpool_limits
 
     from . import APP_NAME, ORGANISATION
     from .main_window import MainWindow
+    from .resources import icon_path
     from .theme import apply_theme
 
     # Leave a core to the GUI thread while the ASM works (2-core machines).
@@ -31,6 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     app.setApplicationName(APP_NAME)
     app.setOrganizationName(ORGANISATION)
     apply_theme(app)
+    app.setWindowIcon(QIcon(str(icon_path())))
     win = MainWindow()
     win.show()
     if args.path:

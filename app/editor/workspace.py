@@ -23,8 +23,8 @@ from PySide6.QtWidgets import (
 
 from hierface_core.files.landmarks import N_POINTS, point_group
 from hierface_core.files.project import ViewState
-from hierface_core.sample.face import neutral_shape
 
+from ..resources import template
 from ..session import Session
 from ..video_frames import FrameLoader
 from ..workers import WorkerPool
@@ -40,7 +40,7 @@ TEMPLATE_HEIGHT = 0.55
 
 def template_points(view_rect: tuple[float, float, float, float]) -> np.ndarray:
     """The 82-point template, upright, centred in ``view_rect`` (x, y, w, h), ``(82, 2)``."""
-    base = neutral_shape((256, 256))
+    base = template()
     lo, hi = base.min(0), base.max(0)
     x, y, w, h = view_rect
     s = TEMPLATE_HEIGHT * min(w, h) / (hi[1] - lo[1])
