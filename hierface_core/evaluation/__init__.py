@@ -1,1 +1,3 @@
-"""Evaluation: the quality figures and baselines of METRICS.md, and the evaluation runs."""
+"""Evaluation (paper section 6 and ../shared/METRICS.md): the quality figures, the baselines they
+are compared with, and the evaluation runs.
+"""

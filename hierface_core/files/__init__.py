@@ -1,1 +1,4 @@
-"""Inputs and files: the corpus (video, audio, landmarks), projects and the safe-write store."""
+"""Inputs and files (paper section 3, data acquisition): the corpus of one speaker (video at 25
+frames/s, its audio, 82 landmarks per frame), .pts and landmark JSON, projects, and the
+safe-write store every output goes through.
+"""

@@ -1,3 +1,3 @@
-"""Synthesis and rendering (paper section 6): cluster choice and appearance prediction per
-frame (eqs 8-11), smoothing, parent-approximation, colour and the output video.
+"""Synthesis and rendering (paper sections 4.4 and 5): cluster choice and appearance estimate per
+frame (eqs 8-11), smoothing, parent-approximation of the child nodes, colour added back, the video.
 """
