@@ -10,6 +10,7 @@ until the new data has been read and checked.
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import os
 from pathlib import Path
 
@@ -37,6 +38,7 @@ from hierface_core.files.project import (
     PROJECT_SUFFIX,
     ProjectVideoMissing,
     find_recovery,
+    landmarks_path_for,
     load_project,
     new_project,
     read_recovery,
@@ -62,6 +64,47 @@ PROJECT_FILTER = f"hierface projects (*{PROJECT_SUFFIX});;All files (*)"
 def default_recovery_dir() -> Path:
     base = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation)
     return Path(base or Path.home() / ".hierface") / "recovery"
+
+
+def writable_folder(folder: Path) -> bool:
+    """Whether new files can be made in ``folder`` (not on a read-only mount, not without write permission)."""
+    return folder.is_dir() and os.access(folder, os.W_OK | os.X_OK)
+
+
+def documents_dir() -> Path:
+    """The user's Documents folder (their home folder when there is none)."""
+    loc = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.DocumentsLocation)
+    return Path(loc) if loc else Path.home()
+
+
+def proposed_save_path(project_path: Path | None, video: Path, *, is_writable=writable_folder,
+                       fallbacks: tuple[Path, ...] | None = None) -> Path:
+    """Where Save As proposes to save: the project file's or the video's folder when it is writable, else the
+    first writable of ``fallbacks`` (the user's Documents, then home); shared or mounted videos are often
+    read-only. With no writable folder at all, the first candidate (the dialog lets the user choose)."""
+    name = project_path.name if project_path is not None else video.stem + PROJECT_SUFFIX
+    folders = [project_path.parent] if project_path is not None else []
+    folders.append(video.parent)
+    folders += list((documents_dir(), Path.home()) if fallbacks is None else fallbacks)
+    for folder in folders:
+        if is_writable(folder):
+            return folder / name
+    return folders[0] / name
+
+
+def permission_problem(exc: BaseException | None) -> str | None:
+    """``"permission denied"`` or ``"read-only file system"`` when ``exc``, or the error it was raised
+    from (the core turns an OSError into an OutputError), is one; else None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, PermissionError) or (isinstance(exc, OSError) and exc.errno in (errno.EACCES,
+                                                                                             errno.EPERM)):
+            return "permission denied"
+        if isinstance(exc, OSError) and exc.errno == errno.EROFS:
+            return "read-only file system"
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 class MainWindow(QMainWindow):
@@ -282,6 +325,14 @@ class MainWindow(QMainWindow):
         box.exec()
         return "recover" if box.clickedButton() is rec else "discard" if box.clickedButton() is dis else "cancel"
 
+    def ask_load_landmarks(self, video: Path, landmarks: Path) -> bool:
+        """Whether to load the landmark file found beside a video just opened."""
+        r = QMessageBox.question(
+            self, APP_NAME, f"{landmarks.name} sits beside {video.name}: it may hold landmarks of this video. "
+            "Load them?", QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+            QMessageBox.StandardButton.Yes)
+        return r == QMessageBox.StandardButton.Yes
+
     def locate_video(self, missing: Path) -> Path | None:
         """Ask where a project's moved video is now (None: the user gave up)."""
         box = QMessageBox(QMessageBox.Icon.Question, APP_NAME,
@@ -319,6 +370,10 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(
             f"{project.video.name}: {project.n_frames} frames of {project.image_size[0]}x{project.image_size[1]}. "
             "Place the template (T) on a first frame", 10000)
+        side = landmarks_path_for(project.video)       # sample.mp4 -> sample.landmarks.json (hierface demo)
+        if side.is_file() and self.ask_load_landmarks(project.video, side) and self.import_json(side):
+            n = sum(st != "empty" for st in self.session.states)
+            self.statusBar().showMessage(f"loaded {side.name}: {n} labelled frames (Ctrl+Z unloads them)", 10000)
         return True
 
     def open_project(self, path: str | os.PathLike) -> bool:
@@ -403,13 +458,21 @@ class MainWindow(QMainWindow):
         try:
             save_project(path, s.project)
         except (HierfaceError, OSError) as exc:
-            self.show_error(exc, "Cannot save the project")
+            self.show_error(self._plain_write_error(exc, path), "Cannot save the project")
             return False
         self.autosaver.discard()
         s.mark_saved(path)
         self._add_recent(path)
         self.statusBar().showMessage(f"saved {path}", 5000)
         return True
+
+    @staticmethod
+    def _plain_write_error(exc: Exception, path: Path) -> Exception:
+        """A write refused for lack of permission, said plainly (with what to do); other errors as they are."""
+        problem = permission_problem(exc)
+        if problem is None:
+            return exc
+        return HierfaceError(f"cannot write {path}: {problem}; choose a folder you can write to")
 
     # ------------------------------------------------------------------ import / export
     def import_json(self, path: str | os.PathLike) -> bool:
@@ -453,7 +516,7 @@ class MainWindow(QMainWindow):
         try:
             write_landmarks_json(path, self._export_seq())
         except (HierfaceError, OSError) as exc:
-            self.show_error(exc, "Cannot export the landmarks")
+            self.show_error(self._plain_write_error(exc, Path(path)), "Cannot export the landmarks")
             return False
         self.statusBar().showMessage(f"exported {path}", 5000)
         return True
@@ -462,7 +525,7 @@ class MainWindow(QMainWindow):
         try:
             n = write_pts_per_frame(folder, self._export_seq(), stem=self.session.project.video.stem)
         except (HierfaceError, OSError) as exc:
-            self.show_error(exc, "Cannot export the landmarks")
+            self.show_error(self._plain_write_error(exc, Path(folder)), "Cannot export the landmarks")
             return False
         self.statusBar().showMessage(f"wrote {n} .pts files to {folder}", 5000)
         return True
@@ -497,7 +560,7 @@ class MainWindow(QMainWindow):
         s = self.session
         if s.project is None:
             return False
-        suggested = s.path or s.project.video.with_name(s.project.video.stem + PROJECT_SUFFIX)
+        suggested = proposed_save_path(s.path, s.project.video, is_writable=writable_folder)  # (tests replace it)
         path, _ = QFileDialog.getSaveFileName(self, "Save project as", str(suggested), PROJECT_FILTER)
         return bool(path) and self.save_as(path)
 

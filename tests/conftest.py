@@ -1,7 +1,8 @@
-"""Shared fixtures: the shared data folder, thread limits, offscreen Qt."""
+"""Shared fixtures: the shared data folder, thread limits, offscreen Qt; the test dependencies' check."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -12,6 +13,37 @@ os.environ.setdefault("LANG", "C.UTF-8")
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"
+
+
+#: The test dependencies (pyproject's ``[project.optional-dependencies] dev``) the tests import:
+#: module -> package to install. A missing one fails the session: it is never a silent skip.
+DEV_DEPENDENCIES = {"pytestqt": "pytest-qt", "python_speech_features": "python_speech_features",
+                    "hypothesis": "hypothesis", "skimage": "scikit-image"}
+INSTALL_HINT = ("./hf test installs them (or: .venv/bin/python -m pip install -c constraints.txt -e '.[dev]', "
+                "pyproject's [project.optional-dependencies] dev)")
+
+
+def missing_dev_dependencies(config: pytest.Config) -> list[str]:
+    """The test dependencies that cannot be imported (or, for pytest-qt, whose plugin is not loaded)."""
+    missing = []
+    for module, package in DEV_DEPENDENCIES.items():
+        try:
+            found = importlib.util.find_spec(module) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            missing.append(package)
+    qt_plugin = any(getattr(p, "__name__", "") == "pytestqt.plugin" for p in config.pluginmanager.get_plugins())
+    if "pytest-qt" not in missing and not qt_plugin:
+        missing.append("pytest-qt (installed, but its plugin is not loaded: -p no:pytest-qt, or "
+                       "PYTEST_DISABLE_PLUGIN_AUTOLOAD?)")
+    return missing
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    missing = missing_dev_dependencies(config)
+    if missing:
+        raise pytest.UsageError(f"missing test dependencies: {', '.join(missing)}. {INSTALL_HINT}")
 
 
 def shared_data_path() -> Path:

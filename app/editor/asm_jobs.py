@@ -17,6 +17,9 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
+# Imported here, on the GUI thread at start-up: imported lazily on a worker it held the GIL for about
+# 0.3 s and stalled the GUI (bench/gui_heartbeat.py: 286 ms on the first run).
+from hierface_core.annotation import annotate
 from hierface_core.errors import TrainingError
 from hierface_core.files.landmarks import LandmarkSequence
 from hierface_core.progress import Progress
@@ -65,8 +68,6 @@ def tracker_key(seq: LandmarkSequence) -> str:
 
 
 def _build_tracker(video: Path, seq: LandmarkSequence, config):
-    from hierface_core.annotation.annotate import LandmarkTracker
-
     conf = [k for k, s in enumerate(seq.states) if s == "confirmed"]
     if not conf:
         raise TrainingError("the ASM learns from confirmed frames: place the template on a frame, "
@@ -76,7 +77,7 @@ def _build_tracker(video: Path, seq: LandmarkSequence, config):
         images.append(img)
         yield Progress("reading confirmed frames", n, len(conf), f"frame {k}")
     yield Progress("building the ASM", 0, 1, f"from {len(conf)} confirmed frames")
-    tracker = LandmarkTracker.build(images, seq.points[conf], **({} if config is None else {"config": config}))
+    tracker = annotate.LandmarkTracker.build(images, seq.points[conf], **({} if config is None else {"config": config}))
     yield Progress("building the ASM", 1, 1, f"from {len(conf)} confirmed frames")
     return tracker
 
@@ -100,8 +101,6 @@ def fit_frame_job(video: Path, seq: LandmarkSequence, frame: int, init: np.ndarr
 def label_next_job(video: Path, seq: LandmarkSequence, frames: list[int], fixed: dict[int, np.ndarray],
                    tracker, key: str, config=None):
     """Generator: label ``frames`` in chunks with ``annotate.label_frames``; partial results per chunk."""
-    from hierface_core.annotation.annotate import label_frames
-
     if tracker is None:
         tracker = yield from _build_tracker(video, seq, config)
         yield Partial(("tracker", key, tracker))
@@ -110,7 +109,7 @@ def label_next_job(video: Path, seq: LandmarkSequence, frames: list[int], fixed:
     kwargs = {} if config is None else {"config": config}
     for part in chunks(frames):
         fx = {k: fixed[k] for k in part if k in fixed}
-        work = label_frames(video, seq, part, fixed=fx or None, tracker=tracker, **kwargs)
+        work = annotate.label_frames(video, seq, part, fixed=fx or None, tracker=tracker, **kwargs)
         try:
             while True:
                 try:

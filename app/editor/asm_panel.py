@@ -15,6 +15,8 @@ from PySide6.QtWidgets import (
 
 from hierface_core.progress import Progress
 
+from .side_panel import sync_button
+
 DEFAULT_NEXT = 25
 
 
@@ -30,17 +32,20 @@ class AsmPanel(QGroupBox):
 
     def __init__(self, actions: dict, parent=None):
         super().__init__("Active shape model", parent)
+        self._actions = actions
+        self._running = False
         v = QVBoxLayout(self)
         self.fit_button = QPushButton("Fit this frame")
-        self.fit_button.setToolTip(actions["asm_frame"].toolTip())
         self.fit_button.clicked.connect(actions["asm_frame"].trigger)
         self.fit_button.setFocusPolicy(Qt.FocusPolicy.NoFocus)
         v.addWidget(self.fit_button)
         row = QHBoxLayout()
         self.next_button = QPushButton("Label next")
-        self.next_button.setToolTip(actions["asm_next"].toolTip())
         self.next_button.clicked.connect(actions["asm_next"].trigger)
         self.next_button.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        self._tips = {"asm_frame": actions["asm_frame"].toolTip(), "asm_next": actions["asm_next"].toolTip()}
+        for name in self._tips:
+            actions[name].changed.connect(self._sync_buttons)
         self.next_count = QSpinBox()
         self.next_count.setRange(1, 100000)
         self.next_count.setValue(DEFAULT_NEXT)
@@ -69,12 +74,18 @@ class AsmPanel(QGroupBox):
         self.status.setWordWrap(True)
         self.status.setStyleSheet("color: palette(mid);")
         v.addWidget(self.status)
+        self._sync_buttons()
+
+    def _sync_buttons(self) -> None:
+        """The buttons follow their actions (off without a project) and are off while the ASM runs."""
+        for name, button in (("asm_frame", self.fit_button), ("asm_next", self.next_button)):
+            sync_button(button, self._actions[name], self._tips[name], also=not self._running)
 
     def set_running(self, running: bool) -> None:
+        self._running = running
         self.progress.setVisible(running)
         self.cancel_button.setVisible(running)
-        self.fit_button.setEnabled(not running)
-        self.next_button.setEnabled(not running)
+        self._sync_buttons()
         if running:
             self.progress.setRange(0, 0)     # busy until the first report
             self.status.setText("starting…")

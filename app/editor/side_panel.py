@@ -26,6 +26,14 @@ _GROUP_TITLES = {
     "eye_right": "Eye (right)", "nose": "Nose", "lip_outer": "Outer lip", "lip_inner": "Inner lip",
 }
 STATE_TITLES = {"empty": "EMPTY", "automatic": "TO REVIEW", "confirmed": "CONFIRMED"}
+#: Tooltip of the side panel's buttons while there is nothing to work on.
+NO_PROJECT_TIP = "Open a video first (File > New Project from Video…, Ctrl+N) or a project (File > Open Project…)"
+
+
+def sync_button(button: QPushButton, action, tip: str, *, also: bool = True) -> None:
+    """Enable ``button`` with its ``action`` (and ``also``); while the action is off, say why in the tooltip."""
+    button.setEnabled(action.isEnabled() and also)
+    button.setToolTip(tip if action.isEnabled() else NO_PROJECT_TIP)
 
 
 def state_pill_style(state: str) -> str:
@@ -84,13 +92,14 @@ class SidePanel(QWidget):
         self.counts_label.setWordWrap(True)
         self.counts_label.setStyleSheet("color: palette(mid);")
         g.addWidget(self.counts_label, 1, 0, 1, 2)
+        # buttons of editor actions: enabled with their action (so not without a project), see _sync_buttons
+        self._actions = actions
+        self.action_buttons: dict[str, tuple[QPushButton, str]] = {}
         row = QHBoxLayout()
         for name in ("place_template", "copy_previous", "confirm"):
             b = QPushButton({"place_template": "Template", "copy_previous": "Copy prev.",
                              "confirm": "Confirm"}[name])
-            b.setToolTip(actions[name].toolTip())
-            b.setFocusPolicy(Qt.FocusPolicy.NoFocus)
-            b.clicked.connect(actions[name].trigger)
+            self._action_button(b, name)
             row.addWidget(b)
         g.addLayout(row, 2, 0, 1, 2)
         lay.addWidget(box)
@@ -117,9 +126,7 @@ class SidePanel(QWidget):
         row = QHBoxLayout()
         for name, text in (("select_all", "All"), ("select_none", "None"), ("toggle_fixed", "Fix / unfix")):
             b = QPushButton(text)
-            b.setToolTip(actions[name].toolTip())
-            b.setFocusPolicy(Qt.FocusPolicy.NoFocus)
-            b.clicked.connect(actions[name].trigger)
+            self._action_button(b, name)
             row.addWidget(b)
         v.addLayout(row)
         lay.addWidget(box)
@@ -139,6 +146,22 @@ class SidePanel(QWidget):
         self.display_box = box
 
         self._lay = lay
+
+    def _action_button(self, button: QPushButton, name: str) -> None:
+        action = self._actions[name]
+        button.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        button.clicked.connect(action.trigger)
+        self.action_buttons[name] = (button, action.toolTip())
+        action.changed.connect(self._sync_buttons)
+        sync_button(button, action, action.toolTip())
+
+    def _sync_buttons(self) -> None:
+        for name, (button, tip) in self.action_buttons.items():
+            sync_button(button, self._actions[name], tip)
+
+    def button(self, name: str) -> QPushButton:
+        """The panel's button of action ``name``."""
+        return self.action_buttons[name][0]
 
     def add_section(self, widget: QWidget) -> None:
         self._lay.addWidget(widget)

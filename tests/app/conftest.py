@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("pytestqt")
+# pytest-qt (the qtbot fixture) is a test dependency: tests/conftest.py fails the whole session with the
+# install command when it is missing, before this file is even imported. Never a skip.
 
 # The repository root first: an editable install made before app/__init__.py existed maps
 # ``app`` as a namespace package (re-running ``pip install -e .`` fixes that too).
@@ -42,6 +43,7 @@ def make_window(qtbot, tmp_path):
         # another answer replaces these
         win.confirm_discard = lambda: True
         win.ask_recovery = lambda project, recovery: "recover"
+        win.ask_load_landmarks = lambda video, landmarks: False   # sample.landmarks.json sits beside sample.mp4
         win.resize(1280, 820)
         win.show()
         qtbot.waitExposed(win)

@@ -5,17 +5,16 @@ The ASM is the real :mod:`hierface_core.annotation.annotate`, run on the worker 
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
-import pytest
-from PySide6.QtCore import QElapsedTimer, QTimer
+from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QApplication
 from qt_helpers import mouse_drag, wait_frame, wait_idle
 
+from hierface_core.annotation import annotate
 from hierface_core.files.landmarks import GROUPS
-
-pytest.importorskip("hierface_core.annotation.annotate")
 
 
 def test_label_next_frames_review_confirm_save_and_reopen(make_window, seeded_project, sample_truth, qtbot,
@@ -99,45 +98,74 @@ def test_fit_this_frame_keeps_fixed_points(window, seeded_project, sample_truth,
     np.testing.assert_array_equal(window.editor.canvas.shape._fixed[pinned], [True, True])
 
 
-def test_the_gui_stays_responsive_while_the_asm_runs(window, seeded_project, qtbot):
-    """A QTimer heartbeat on the GUI thread never waits more than 100 ms during a long ASM run."""
+#: How long the test holds the ASM blocked at most. Were the ASM on the GUI thread, the GUI could not tick and
+#: release it: the hold times out and the test fails, after this long.
+HOLD_TIMEOUT_S = 15.0
+#: Timer ticks the GUI thread must process while the ASM is held blocked.
+TICKS_WHILE_HELD = 10
+
+
+def test_the_gui_stays_responsive_while_the_asm_runs(window, seeded_project, qtbot, monkeypatch):
+    """The ASM runs on a pool thread, never on the GUI thread, and the GUI thread keeps handling events
+    while the ASM is held blocked (how long the GUI waits, in ms, is bench/gui_heartbeat.py's figure)."""
     s = window.session
     window.open_project(seeded_project)
     wait_frame(qtbot, window, 0)
-    window.editor.asm_panel.next_count.setValue(120)
-    gaps: list[float] = []
-    clock = QElapsedTimer()
-    last = [0]
-    reports = []
-    window.editor.asm.progress.connect(lambda p: reports.append(p))
+    gui_thread = threading.get_ident()
+    entered, release, timed_out = threading.Event(), threading.Event(), threading.Event()
+    threads: dict[str, set[int]] = {"build": set(), "label_frames": set()}
+    real_build, real_label = annotate.LandmarkTracker.build, annotate.label_frames
 
-    def beat():
-        now = clock.elapsed()
-        gaps.append(now - last[0])
-        last[0] = now
+    def build(cls, *args, **kwargs):
+        threads["build"].add(threading.get_ident())
+        return real_build(*args, **kwargs)
+
+    def label_frames(*args, **kwargs):
+        """The core entry point the editor's job calls per chunk; the first call waits for the GUI's ticks."""
+        threads["label_frames"].add(threading.get_ident())
+        if not entered.is_set():
+            entered.set()
+            if not release.wait(HOLD_TIMEOUT_S):
+                timed_out.set()
+                raise AssertionError(f"the GUI thread did not tick {TICKS_WHILE_HELD} times in {HOLD_TIMEOUT_S} s "
+                                     "while the ASM was held")
+        return real_label(*args, **kwargs)
+
+    monkeypatch.setattr(annotate.LandmarkTracker, "build", classmethod(build))
+    monkeypatch.setattr(annotate, "label_frames", label_frames)
+    ticks = []
+
+    def tick():
+        if entered.is_set() and not release.is_set():
+            ticks.append(threading.get_ident())
+            if len(ticks) >= TICKS_WHILE_HELD:
+                release.set()
     timer = QTimer()
     timer.setInterval(10)
-    timer.timeout.connect(beat)
-    clock.start()
+    timer.timeout.connect(tick)
     timer.start()
+    reports = []
+    window.editor.asm.progress.connect(lambda p: reports.append(p))
+    window.editor.asm_panel.next_count.setValue(12)
     t0 = time.perf_counter()
     window.actions["asm_next"].trigger()
-    last[0] = clock.elapsed()
-    gaps.clear()
-    # navigate while it runs: the GUI answers
-    window.actions["last_frame"].trigger()
+    busy_at_once = s.busy                                 # trigger() returned at once, the job running
+    window.actions["last_frame"].trigger()                # navigation answers while it runs
     window.actions["first_frame"].trigger()
-    while s.busy:
-        qtbot.wait(5)
-        assert time.perf_counter() - t0 < 300
-    ran = time.perf_counter() - t0
-    timer.stop()
-    print(f"heartbeat: {len(gaps)} beats in {ran:.2f} s, longest wait {max(gaps)} ms")
-    assert ran > 0.5, "the run was too short to measure anything"
-    assert len(gaps) > 20
-    assert max(gaps) <= 100, f"the GUI thread waited {max(gaps)} ms (run of {ran:.1f} s, {len(gaps)} beats)"
+    try:
+        qtbot.waitUntil(lambda: release.is_set() or timed_out.is_set(), timeout=int(2000 * HOLD_TIMEOUT_S))
+        wait_idle(qtbot, window)
+    finally:
+        timer.stop()
+        release.set()
+    assert not timed_out.is_set(), (f"the ASM blocked the GUI thread: no {TICKS_WHILE_HELD} timer ticks in "
+                                    f"{time.perf_counter() - t0:.1f} s while it was held")
+    assert busy_at_once
+    assert ticks == [gui_thread] * TICKS_WHILE_HELD          # ticks handled on the GUI thread while it waited
+    assert threads["build"] and threads["label_frames"]       # the patched core functions were the ones run
+    assert gui_thread not in threads["build"] | threads["label_frames"], threads
     assert reports and reports[-1].done == reports[-1].total
-    assert s.states[1:121].count("automatic") == 120 - 2     # frames 30 and 60 are confirmed
+    assert s.states[1:13].count("automatic") == 12 and window.last_error is None
 
 
 def test_cancel_keeps_the_finished_frames_as_one_step(window, seeded_project, qtbot):

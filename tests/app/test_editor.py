@@ -278,3 +278,32 @@ def test_wheel_zooms_and_right_drag_pans(editor, qtbot):
     x2, y2, _, _ = c.view_rect()
     np.testing.assert_allclose((x2 - x1, y2 - y1), -(b - a), atol=1.0)   # the image follows the mouse
     assert editor.session.undo_stack.count() == n and not editor.session.selection.any()
+
+
+def test_side_panel_buttons_are_off_until_a_video_is_open(window, sample_speaker, qtbot):
+    """A fresh window's Template, Confirm and Fit buttons are disabled and say why; a video enables them."""
+    from app.editor.side_panel import NO_PROJECT_TIP
+
+    ed = window.editor
+    buttons = {"Template": ed.side.button("place_template"), "Copy prev.": ed.side.button("copy_previous"),
+               "Confirm": ed.side.button("confirm"), "All": ed.side.button("select_all"),
+               "Fit this frame": ed.asm_panel.fit_button, "Label next": ed.asm_panel.next_button}
+    assert [b.text() for b in buttons.values()] == list(buttons)
+    for text, b in buttons.items():
+        assert b.isVisible() and not b.isEnabled(), text
+        assert b.toolTip() == NO_PROJECT_TIP and "Open a video first" in b.toolTip(), text
+    assert window.open_path(sample_speaker.video_path)
+    wait_frame(qtbot, window, 0)
+    for text, b in buttons.items():
+        assert b.isEnabled() and "Open a video first" not in b.toolTip() and b.toolTip(), text
+    s = window.session
+    qtbot.mouseClick(buttons["Template"], Qt.MouseButton.LeftButton)
+    assert s.states[0] == "automatic"
+    qtbot.mouseClick(buttons["Confirm"], Qt.MouseButton.LeftButton)
+    assert s.states[0] == "confirmed"
+    # while the ASM runs the ASM buttons are off (not for lack of a project), then on again
+    qtbot.mouseClick(buttons["Fit this frame"], Qt.MouseButton.LeftButton)
+    assert s.busy and not buttons["Fit this frame"].isEnabled() and not buttons["Label next"].isEnabled()
+    assert buttons["Template"].isEnabled()
+    qtbot.waitUntil(lambda: not s.busy and buttons["Fit this frame"].isEnabled(), timeout=60000)
+    assert buttons["Label next"].isEnabled() and window.last_error is None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import cv2
@@ -284,6 +285,7 @@ def test_python_m_app_opens_a_video(sample_speaker, tmp_path, monkeypatch, qtbot
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
     monkeypatch.setattr(QApplication, "exec", lambda self=None: 0)
+    monkeypatch.setattr(MainWindow, "ask_load_landmarks", lambda self, video, landmarks: False)   # no modal
     before = set(QApplication.topLevelWidgets())
     assert entry.main([str(sample_speaker.video_path)]) == 0
     wins = [w for w in QApplication.topLevelWidgets() if isinstance(w, MainWindow) and w not in before]
@@ -295,3 +297,157 @@ def test_python_m_app_opens_a_video(sample_speaker, tmp_path, monkeypatch, qtbot
     out = subprocess.run([sys.executable, "-m", "app", "--help"], capture_output=True, text=True, timeout=60,
                          cwd=str(repo), check=False)
     assert out.returncode == 0 and "PROJECT" in out.stdout.upper()
+
+
+@pytest.mark.parametrize("answer", ["yes", "no"])
+def test_landmarks_beside_the_video_are_offered(window, sample_speaker, sample_truth, qtbot, monkeypatch, answer):
+    """sample.mp4 with sample.landmarks.json beside it (as `hierface demo` writes them): the question is asked;
+    yes loads them as one undo step, no leaves an empty project."""
+    from PySide6.QtWidgets import QMessageBox
+
+    del window.ask_load_landmarks                    # the window's real question; QMessageBox answers here
+    asked = []
+    reply = QMessageBox.StandardButton.Yes if answer == "yes" else QMessageBox.StandardButton.No
+
+    def question(parent, title, text, buttons, default):
+        asked.append((parent, text, buttons))
+        return reply
+    monkeypatch.setattr(QMessageBox, "question", staticmethod(question))
+    assert window.open_path(sample_speaker.video_path)
+    wait_frame(qtbot, window, 0)
+    assert len(asked) == 1
+    parent, text, buttons = asked[0]
+    assert parent is window and "sample.landmarks.json" in text and "sample.mp4" in text
+    assert buttons == QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No
+    s, tl = window.session, window.editor.timeline
+    if answer == "yes":
+        assert s.states == sample_truth.states and "empty" not in s.states
+        assert [tl.state_at(k) for k in (0, 40, s.n_frames - 1)] == [sample_truth.states[k] for k in (0, 40,
+                                                                                                     s.n_frames - 1)]
+        np.testing.assert_allclose(window.editor.canvas.shape.points, sample_truth.points[0], atol=1e-3)
+        assert window.editor.side.state_pill.text() != "EMPTY"
+        assert s.undo_stack.count() == 1 and "sample.landmarks.json" in s.undo_stack.undoText()
+        window.actions["undo"].trigger()                  # one step unloads them
+    else:
+        assert s.undo_stack.count() == 0 and not s.modified
+    assert s.states == ("empty",) * s.n_frames and tl.state_at(0) == "empty"
+    assert window.editor.canvas.shape.points is None and window.last_error is None
+
+
+def test_landmarks_of_another_video_beside_it_are_refused(window, sample_speaker, tmp_path, qtbot):
+    import shutil
+
+    clip = tmp_path / "clip.mp4"
+    shutil.copy(sample_speaker.video_path, clip)
+    doc = json.loads(sample_speaker.landmarks_path.read_text())
+    doc["frames"], doc["n_frames"] = doc["frames"][:10], 10
+    (tmp_path / "clip.landmarks.json").write_text(json.dumps(doc))
+    asked = []
+    window.ask_load_landmarks = lambda video, landmarks: asked.append((video, landmarks)) or True
+    assert window.open_path(clip)
+    wait_frame(qtbot, window, 0)
+    assert asked == [(clip, tmp_path / "clip.landmarks.json")]
+    assert "10 frames" in window.last_error                      # said in a dialog
+    assert set(window.session.states) == {"empty"} and window.session.undo_stack.count() == 0
+
+
+def _by_mode_bits(folder: Path) -> bool:
+    """Writable by its mode bits (the tests run as root, for whom chmod 0o555 does not stop writes)."""
+    return folder.is_dir() and bool(folder.stat().st_mode & 0o200)
+
+
+def test_save_as_proposes_a_writable_folder(tmp_path, monkeypatch):
+    from app.main_window import proposed_save_path, writable_folder
+
+    shared, docs, home = tmp_path / "shared", tmp_path / "Documents", tmp_path / "home"
+    for d in (shared, docs, home):
+        d.mkdir()
+    video = shared / "clip.mp4"
+    video.touch()
+    fallbacks = (docs, home)
+    assert proposed_save_path(None, video, is_writable=_by_mode_bits, fallbacks=fallbacks) == shared / "clip.hfproj"
+    shared.chmod(0o555)
+    try:
+        assert proposed_save_path(None, video, is_writable=_by_mode_bits, fallbacks=fallbacks) == docs / "clip.hfproj"
+        no_docs = lambda f: _by_mode_bits(f) and f != docs          # noqa: E731
+        assert proposed_save_path(None, video, is_writable=no_docs, fallbacks=fallbacks) == home / "clip.hfproj"
+        # a project saved in the read-only folder keeps its name, in a writable folder
+        assert proposed_save_path(shared / "work.hfproj", video, is_writable=_by_mode_bits,
+                                  fallbacks=fallbacks) == docs / "work.hfproj"
+        # nothing writable: the video's folder (the dialog lets the user choose)
+        assert proposed_save_path(None, video, is_writable=lambda f: False, fallbacks=fallbacks) == \
+            shared / "clip.hfproj"
+    finally:
+        shared.chmod(0o755)
+    # the real check asks os.access for write and search permission on an existing folder
+    calls = []
+    monkeypatch.setattr("app.main_window.os.access", lambda p, mode: calls.append((Path(p), mode)) or False)
+    assert not writable_folder(shared) and calls == [(shared, os.W_OK | os.X_OK)]
+    monkeypatch.setattr("app.main_window.os.access", lambda p, mode: True)
+    assert writable_folder(shared) and not writable_folder(tmp_path / "not-there")
+
+
+def test_save_as_from_a_read_only_video_folder(window, sample_speaker, tmp_path, qtbot, monkeypatch):
+    """Through File > Save As: the dialog proposes the Documents folder, and the project is saved there."""
+    import shutil
+
+    from PySide6.QtWidgets import QFileDialog
+
+    import app.main_window as mw
+
+    shared, docs = tmp_path / "shared", tmp_path / "Documents"
+    shared.mkdir()
+    docs.mkdir()
+    shutil.copy(sample_speaker.video_path, shared / "clip.mp4")
+    shared.chmod(0o555)
+    monkeypatch.setattr(mw, "writable_folder", _by_mode_bits)
+    monkeypatch.setattr(mw, "documents_dir", lambda: docs)
+    proposed = []
+
+    def dialog(parent, caption, start, filters):
+        proposed.append(start)
+        return start, filters                # the user accepts the proposal
+    monkeypatch.setattr(QFileDialog, "getSaveFileName", staticmethod(dialog))
+    try:
+        assert window.open_path(shared / "clip.mp4")
+        wait_frame(qtbot, window, 0)
+        window.actions["place_template"].trigger()
+        window.actions["save_as"].trigger()
+    finally:
+        shared.chmod(0o755)
+    assert proposed == [str(docs / "clip.hfproj")]
+    s = window.session
+    assert s.path == docs / "clip.hfproj" and not s.modified and window.last_error is None
+    assert load_project(docs / "clip.hfproj").video == shared / "clip.mp4"
+    assert sorted(p.name for p in shared.iterdir()) == ["clip.mp4"]
+
+
+@pytest.mark.parametrize("how", ["PermissionError", "through the core", "read-only mount"])
+def test_a_save_without_permission_says_so_plainly(opened, tmp_path, monkeypatch, how):
+    import errno
+
+    import app.main_window as mw
+    from hierface_core.files import store
+
+    s = opened.session
+    s.edit_points(0, s.project.landmarks.points[0] + 1.0, "nudge")
+    before = s.path
+    target = tmp_path / "locked" / "work.hfproj"
+    if how == "PermissionError":
+        def denied(path, project):
+            raise PermissionError(errno.EACCES, "Permission denied", str(path))
+        monkeypatch.setattr(mw, "save_project", denied)
+    elif how == "through the core":      # what a folder without write permission does to the core's atomic write
+        def mkstemp(*a, dir=None, **k):
+            raise PermissionError(errno.EACCES, "Permission denied", str(dir))
+        monkeypatch.setattr(store.tempfile, "mkstemp", mkstemp)
+    else:
+        def read_only(path, project):
+            raise OSError(errno.EROFS, "Read-only file system", str(path))
+        monkeypatch.setattr(mw, "save_project", read_only)
+    assert not opened.save_as(target)
+    why = "read-only file system" if how == "read-only mount" else "permission denied"
+    assert opened.last_error == f"cannot write {target}: {why}; choose a folder you can write to"
+    box = opened.message_boxes[-1]
+    assert box.text() == opened.last_error and not box.detailedText() and "Errno" not in box.text()
+    assert s.modified and s.path == before and not target.exists()

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from _shared import shared_file
 from hierface_core.evaluation import baselines as B
 from hierface_core.evaluation import metrics as M
 from hierface_core.errors import TrainingError
@@ -182,12 +181,7 @@ def test_shape_mismatch_is_reported():
 
 @pytest.fixture(scope="module")
 def cnn2_shapes(shared_data):
-    path = shared_data / "cnn2" / "cnn2_train.landmarks.json"
-    if not path.exists():
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI=true but {path} is missing")
-        pytest.skip(f"{path} not found; skipping the shared-clip sanity check")
-    return read_landmarks_json(path).points
+    return read_landmarks_json(shared_file(shared_data, "cnn2/cnn2_train.landmarks.json")).points
 
 
 def test_shared_clip_reference_against_itself(cnn2_shapes):

@@ -34,8 +34,12 @@ from types import SimpleNamespace
 
 import pytest
 from _timeouts import no_hang
-from hypothesis import HealthCheck, settings
-from hypothesis import strategies as st
+try:
+    from hypothesis import HealthCheck, settings
+    from hypothesis import strategies as st
+except ImportError:  # a test dependency: a failure with the fix, never a skip (tests/conftest.py checks the rest)
+    raise pytest.UsageError("missing test dependency: hypothesis. ./hf test installs it (or: .venv/bin/python -m "
+                            "pip install -c constraints.txt -e '.[dev]')") from None
 
 settings.register_profile("default", max_examples=200, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow], database=None, print_blob=True)
