@@ -91,6 +91,26 @@ class TrainConfig:
             "smoothing": self.smoothing, "chroma_scale": self.chroma_scale, "seed": self.seed, "fps": self.fps,
         }
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        """The configuration :meth:`to_dict` wrote (a model's ``info["config"]``); ConfigError when damaged."""
+        if not isinstance(d, dict):
+            raise ConfigError(f"a training configuration is a JSON object, got {type(d).__name__}")
+        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ConfigError(f"unknown training settings: {', '.join(sorted(unknown))}")
+        parts = {}
+        try:
+            if "hierarchy" in d:
+                parts["hierarchy"] = Hierarchy.from_dict(d["hierarchy"])
+            if "clusters" in d:
+                parts["clusters"] = ClusterConfig.from_dict(d["clusters"])
+            if "mfcc" in d:
+                parts["mfcc"] = MfccConfig.from_dict(d["mfcc"])
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ConfigError(f"damaged training configuration ({type(exc).__name__}: {exc})") from None
+        return cls(**{**d, **parts})
+
 
 @dataclass(frozen=True)
 class TrainingInput:

@@ -15,8 +15,8 @@ parents, deepest first (:meth:`~hierface_core.appearance.hierarchy.Hierarchy.lea
   photometric scale) moves the parent's parameters by ``P_parent[paste]^T delta``.
 
 Without parent-approximation (``approximate=False``) the child's grey levels are pasted
-over the root's as they are: section 5's "obvious approach", kept to measure the seam
-it leaves.
+over its parent's as they are, and the parent, with its children in it, over its own
+parent, up to the root: section 5's "obvious approach", kept to measure the seam it leaves.
 """
 
 from __future__ import annotations
@@ -136,9 +136,11 @@ class ParentApproximation:
             ``texture_params``)
         """
         model = self.model
+        root = model.hierarchy.root.name
         shapes = dict(shapes)
         tex = dict(texture_params) if texture_params is not None else None
         pastes = []
+        pasted: dict[str, np.ndarray] = {}  # plain paste: a node's grey levels with its children pasted in
         for spec in model.hierarchy.leaves_up():
             child, parent = model.nodes[spec.name], model.nodes[spec.parent]
             shapes[spec.parent] = child.placement.merge_shape(
@@ -146,17 +148,33 @@ class ParentApproximation:
             if tex is None:
                 continue
             p = self._pastes[spec.name]
-            child_grey = (p.child_mean + tex[spec.name] @ p.child_map.T) * scale[spec.name][:, None] \
-                + offset[spec.name][:, None]
+            if spec.name in pasted:  # its own children were pasted into it: resample that image
+                child_grey = sample_frame_columns(child.appearance.frame, pasted.pop(spec.name).T,
+                                                  child.placement.paste_source).T
+            else:
+                child_grey = (p.child_mean + tex[spec.name] @ p.child_map.T) * scale[spec.name][:, None] \
+                    + offset[spec.name][:, None]
             if not self.approximate:
-                pastes.append((p.pixels, child_grey))
+                if spec.parent == root:
+                    pastes.append((p.pixels, child_grey))
+                else:  # paste into the parent's own frame; the parent carries it up
+                    grey = pasted.get(spec.parent)
+                    if grey is None:
+                        grey = self._grey(spec.parent, tex, scale, offset)
+                    grey[:, p.pixels] = child_grey
+                    pasted[spec.parent] = grey
                 continue
             parent_grey = (p.parent_mean + tex[spec.parent] @ p.parent_basis.T) * scale[spec.parent][:, None] \
                 + offset[spec.parent][:, None]
             delta = (child_grey - parent_grey) / scale[spec.parent][:, None]
             tex[spec.parent] = tex[spec.parent] + delta @ p.parent_basis
-        root = model.hierarchy.root.name
         return MergedNodes(shapes[root], None if tex is None else tex[root], pastes)
+
+    def _grey(self, name: str, tex: dict, scale: dict, offset: dict) -> np.ndarray:
+        """Node ``name``'s denormalised grey levels in its own frame, ``(T, n_pixels)`` float32."""
+        tp = self.model.nodes[name].appearance.texture_pca
+        g = tp.mean.astype(np.float32) + tex[name] @ tp.components.astype(np.float32).T
+        return (g * scale[name][:, None] + offset[name][:, None]).astype(np.float32)
 
 
 def merged_shapes(model, params: dict, *, pose: np.ndarray | None = None) -> np.ndarray:

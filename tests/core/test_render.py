@@ -1,0 +1,183 @@
+"""Known-answer tests of :mod:`hierface_core.synthesis.render` (FrameRenderer, RenderedFrames).
+
+On the model trained on the embedded synthetic sample speaker (``trained_sample``, exact landmarks).
+Expected values are written from the model's own arrays and the definitions (the root mean shape
+posed by a rigid transform typed out here, scaled to the output; the still background; eq 2 and
+the photometric scale and offset), not from the renderer's results.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+from scipy.spatial import ConvexHull
+
+from hierface_core.files.landmarks import read_landmarks
+from hierface_core.files.video import iter_frames
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.synthesis.parent_approximation import sample_frame_columns
+from hierface_core.synthesis.render import FrameRenderer, RenderedFrames
+
+
+@pytest.fixture(scope="module")
+def model(trained_sample):
+    return HierfaceModel.load(trained_sample)
+
+
+def _posed(points: np.ndarray, pose) -> np.ndarray:
+    """``R(theta) p + t`` for a pose (theta, tx, ty), typed out."""
+    theta, tx, ty = pose
+    c, s = np.cos(theta), np.sin(theta)
+    return points @ np.array([[c, -s], [s, c]]).T + [tx, ty]
+
+
+def _zeros(model, T: int) -> dict:
+    return {name: np.zeros((T, node.appearance.n_params)) for name, node in model.nodes.items()}
+
+
+def _mesh(model) -> np.ndarray:
+    """The root's mean mesh: its landmarks and the margin ring (outline points pushed out from the centroid)."""
+    root = model.root
+    shape = root.appearance.mean_shape
+    ring = shape[root.outline]
+    return np.r_[shape, ring + root.spec.margin * (ring - shape.mean(0))]
+
+
+def _outside(points: np.ndarray, size, grow: int = 1) -> np.ndarray:
+    """``(H, W)`` bool: pixels outside the convex hull of ``points`` grown by ``grow`` pixels."""
+    w, h = size
+    mask = np.zeros((h, w), np.uint8)
+    hull = points[ConvexHull(points).vertices]
+    cv2.fillConvexPoly(mask, np.round(hull - 0.5).astype(np.int32), 1)
+    mask = cv2.dilate(mask, np.ones((3, 3), np.uint8), iterations=grow)
+    return mask == 0
+
+
+def test_mean_parameters_give_the_root_mean_shape_in_the_background_pose(model):
+    W, H = model.image_size
+    out = FrameRenderer(model).render(_zeros(model, 2))
+    assert isinstance(out, RenderedFrames)
+    assert out.frames.shape == (2, H, W, 3) and out.frames.dtype == np.uint8
+    assert out.shapes.shape == (2, 82, 2)
+    expected = _posed(model.root.appearance.mean_shape, model.background_pose)
+    for t in range(2):
+        assert_allclose(out.shapes[t], expected, atol=1e-6)
+    assert_array_equal(out.frames[0], out.frames[1])
+
+
+def test_pixels_outside_the_face_mesh_are_the_background_exactly(model):
+    """The feathered alpha is 0 outside the mesh: the background there is untouched, to the last bit."""
+    out = FrameRenderer(model).render(_zeros(model, 1))
+    outside = _outside(_posed(_mesh(model), model.background_pose), model.image_size)
+    assert outside.sum() > 0.5 * outside.size
+    assert_array_equal(out.frames[0][outside], model.background[outside])
+    # ... and the face is painted inside it (the mean face is not the background frame to the bit).
+    assert (out.frames[0] != model.background).any(-1)[~outside].sum() > 100
+
+
+@pytest.mark.parametrize("size", [(128, 128), (128, 64)])
+def test_the_output_size_scales_frames_and_landmarks(model, size):
+    W, H = model.image_size
+    ow, oh = size
+    full = FrameRenderer(model).render(_zeros(model, 1))
+    small = FrameRenderer(model, output_size=size).render(_zeros(model, 1))
+    assert small.frames.shape == (1, oh, ow, 3)
+    assert_allclose(small.shapes, full.shapes * [ow / W, oh / H], atol=1e-9)
+    if size == (128, 128):
+        # Half size: the still background is the 2x2 block mean of the training frame (INTER_AREA), outside
+        # the face.
+        blocks = model.background.astype(np.float64).reshape(oh, 2, ow, 2, 3).mean((1, 3))
+        outside = _outside(_posed(_mesh(model), model.background_pose) / 2, size)
+        assert np.abs(small.frames[0].astype(np.float64) - blocks)[outside].max() <= 1.0
+
+
+def test_the_colour_source_is_the_training_frame_whose_root_parameters_are_given(model):
+    """The root's parameters pick the colour source (NOTES.md 12), not the mouth's."""
+    frames, other = [10, 200, 500], [600, 30, 800]
+    params = {name: node.train_params[frames] for name, node in model.nodes.items()}
+    params["mouth"] = model.nodes["mouth"].train_params[other]
+    out = FrameRenderer(model).render(params)
+    assert_array_equal(out.colour_source, frames)
+
+
+def test_rendering_the_same_parameters_again_after_reset_gives_identical_frames(model):
+    params = {name: node.train_params[[10, 400, 700]] for name, node in model.nodes.items()}
+    r = FrameRenderer(model)
+    first = r.render(params)
+    r.reset()
+    again = r.render(params)
+    assert_array_equal(first.frames, again.frames)
+    assert_array_equal(first.colour_source, again.colour_source)
+    assert_array_equal(first.shapes, again.shapes)
+
+
+def test_photometric_smoothing_is_exponential_across_batches_and_reset_clears_it(model):
+    r = FrameRenderer(model, photometric_alpha=0.5)
+    s, o = r._photometric("face", np.array([1.0, 3.0, 3.0]), np.array([10.0, 0.0, 0.0]))
+    assert_allclose(s, [1.0, 2.0, 2.5])
+    assert_allclose(o, [10.0, 5.0, 2.5])
+    s, o = r._photometric("face", np.array([3.0]), np.array([0.0]))   # carried over from the last batch
+    assert_allclose(s, [2.75])
+    assert_allclose(o, [1.25])
+    r.reset()
+    s, o = r._photometric("face", np.array([3.0]), np.array([0.0]))
+    assert_allclose(s, [3.0])
+    assert_allclose(o, [0.0])
+
+
+def test_a_moving_background_gives_each_frame_its_pose_and_pixels_then_the_still_one(model):
+    W, H = model.image_size
+    base = np.asarray(model.background_pose, float)
+    poses = [base + [0.05, 6.0, -4.0], base + [-0.08, -10.0, 3.0]]
+    backgrounds = [np.full((H, W, 3), 77, np.uint8), np.full((H, W, 3), (10, 200, 30), np.uint8)]
+    r = FrameRenderer(model, background_frames=list(zip(backgrounds, poses)))
+    out = r.render(_zeros(model, 3))
+    mean = model.root.appearance.mean_shape
+    for t in range(2):
+        assert_allclose(out.shapes[t], _posed(mean, poses[t]), atol=1e-6)
+        outside = _outside(_posed(_mesh(model), poses[t]), model.image_size)
+        assert_array_equal(out.frames[t][outside], backgrounds[t][outside])
+    # The moving background has run out: the still frame in its pose.
+    assert_allclose(out.shapes[2], _posed(mean, model.background_pose), atol=1e-6)
+    outside = _outside(_posed(_mesh(model), model.background_pose), model.image_size)
+    assert_array_equal(out.frames[2][outside], model.background[outside])
+
+
+def test_a_training_frame_rendered_in_its_own_pose_matches_that_frame(model, sample_speaker):
+    """Frame i's own parameters, over frame i in frame i's pose: its exact landmarks within a pixel (98 %
+    of the shape variance is kept) and its face within 3 grey levels on average."""
+    truth = read_landmarks(sample_speaker.landmarks_path).points
+    for i in (200, 500):
+        f = int(model.train_frames[i])
+        image = next(iter(iter_frames(sample_speaker.video_path, f, f + 1)))
+        r = FrameRenderer(model, background_frames=[(image, model.train_poses[i])])
+        out = r.render({name: node.train_params[i:i + 1] for name, node in model.nodes.items()})
+        assert np.abs(out.shapes[0] - truth[f]).max() < 1.0
+        inside = ~_outside(out.shapes[0], model.image_size, grow=0)
+        inside = cv2.erode(inside.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=3).astype(bool)
+        assert np.abs(out.frames[0].astype(np.float64) - image)[inside].mean() < 3.0
+
+
+def test_without_parent_approximation_the_root_texture_is_eq2_and_the_mouth_is_pasted(model):
+    """``merged`` with the plain paste: outside the mouth's paste the root's eq-2 texture in the colour
+    source's photometrics; inside it the mouth's own texture resampled onto the root frame, in the
+    mouth's source frame's photometrics (first frame of a batch: no smoothing yet)."""
+    i, j = 300, 650
+    params = {"face": model.nodes["face"].train_params[i:i + 1], "mouth": model.nodes["mouth"].train_params[j:j + 1]}
+    r = FrameRenderer(model, parent_approximation=False)
+    _, grey, source, root_b = r.merged(params)
+    face, mouth = model.nodes["face"], model.nodes["mouth"]
+    assert_array_equal(source, [i])
+    tp = face.appearance.texture_pca
+    b = face.appearance.texture_params(params["face"])
+    assert_allclose(root_b, b, atol=1e-4)                     # untouched by the plain paste
+    root_grey = (tp.mean + b @ tp.components.T) * face.train_scale[i] + face.train_offset[i]
+    paste = mouth.placement.paste_pixels
+    assert 0 < len(paste) < face.appearance.frame.n_pixels
+    rest = np.setdiff1d(np.arange(face.appearance.frame.n_pixels), paste)
+    assert_allclose(grey[0, rest], root_grey[0, rest], atol=1e-2)
+    mouth_tex = mouth.appearance.texture(params["mouth"])[0].astype(np.float32)
+    resampled = sample_frame_columns(mouth.appearance.frame, mouth_tex[:, None], mouth.placement.paste_source)[:, 0]
+    assert_allclose(grey[0, paste], resampled * mouth.train_scale[j] + mouth.train_offset[j], atol=1e-2)
