@@ -1,0 +1,177 @@
+"""Tests that can fail: break the implementation on purpose and check that the tests meant to catch it fail.
+
+Each mutant below replaces one exact snippet of a core module by a broken one (a sign, a factor, a swapped
+axis, a step left out) in a throw-away copy of the committed tree (``git archive HEAD``; ../shared is linked
+beside it), runs the tests named for it there, and counts a mutant as *caught* when at least one of them
+fails. A snippet that no longer occurs exactly once makes the mutant *stale*: the list must follow the code.
+The working tree is never touched.
+
+    .venv/bin/python bench/mutants.py [--only NAME_SUBSTRING] [--list]
+
+Exit status 0 when every mutant is caught and none is stale.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    module: str  # path inside the repository
+    old: str
+    new: str
+    tests: tuple[str, ...]  # pytest node ids (files or file::test)
+
+
+T_CLUSTERS = "tests/core/test_clusters.py"
+T_WARP = "tests/core/test_warp.py"
+T_APPEARANCE = "tests/core/test_appearance.py"
+T_PCA = "tests/core/test_pca.py"
+T_COLOUR = "tests/core/test_colour.py"
+T_HIERARCHY = "tests/core/test_hierarchy.py"
+T_RENDER = "tests/core/test_render.py"
+
+MUTANTS = (
+    # issue 7's four named tests: each is what its name says
+    Mutant("eq 11 d twice as large", "hierface_core/speech_appearance/clusters.py",
+           "d = ds @ Rs  # eq 11", "d = 2 * (ds @ Rs)  # eq 11",
+           (f"{T_CLUSTERS}::test_paper_projection_exact_when_speech_rows_orthonormal",)),
+    Mutant("eq 9 R_c off by 1%", "hierface_core/speech_appearance/clusters.py",
+           "wc = mean_c + d @ Rc.T", "wc = mean_c + d @ (1.01 * Rc).T",
+           (f"{T_CLUSTERS}::test_cluster_model_on_exactly_linear_data_predicts_exactly",
+            f"{T_CLUSTERS}::test_paper_projection_exact_when_speech_rows_orthonormal")),
+    Mutant("no clamp of d", "hierface_core/speech_appearance/clusters.py",
+           "d = np.clip(d, -lim, lim)", "d = d", (f"{T_CLUSTERS}::test_clamps_limit_d_and_c",)),
+    Mutant("no clamp of c", "hierface_core/speech_appearance/clusters.py",
+           "c_out[rows] = np.clip(c, centre_c - spread, centre_c + spread)", "c_out[rows] = c",
+           (f"{T_CLUSTERS}::test_clamps_limit_d_and_c",)),
+    Mutant("texture sampled with x and y swapped", "hierface_core/appearance/warp.py",
+           "out = cv2.remap(image, mx, my, cv2.INTER_LINEAR", "out = cv2.remap(image, my, mx, cv2.INTER_LINEAR",
+           (f"{T_WARP}::test_an_affine_move_of_image_and_landmarks_is_undone_by_sampling",)),
+    # the appearance model (eqs 1-3, W_s)
+    Mutant("W_s = 1 / r", "hierface_core/appearance/combined.py",
+           "r = float(np.sqrt(texture_pca.total_variance / max(shape_pca.total_variance, 1e-12)))",
+           "r = float(np.sqrt(shape_pca.total_variance / max(texture_pca.total_variance, 1e-12)))",
+           (T_APPEARANCE,)),
+    Mutant("W_s from the kept modes only", "hierface_core/appearance/combined.py",
+           "r = float(np.sqrt(texture_pca.total_variance / max(shape_pca.total_variance, 1e-12)))",
+           "r = float(np.sqrt(texture_pca.variances.sum() / max(shape_pca.variances.sum(), 1e-12)))",
+           (T_APPEARANCE,)),
+    Mutant("eq 1 without W_s^-1", "hierface_core/appearance/combined.py",
+           "return b[..., :ns] / self.shape_weight, b[..., ns:]", "return b[..., :ns], b[..., ns:]",
+           (T_APPEARANCE,)),
+    # PCA
+    Mutant("clamp at 2 s.d. whatever is asked", "hierface_core/appearance/pca.py",
+           "lim = n_std * self.std", "lim = 2.0 * self.std", (T_PCA,)),
+    Mutant("one mode too many", "hierface_core/appearance/pca.py",
+           "k = int(np.searchsorted(cum, variance_kept - 1e-12) + 1)",
+           "k = int(np.searchsorted(cum, variance_kept - 1e-12) + 2)", (T_PCA,)),
+    Mutant("float32 rank cut at float64 precision", "hierface_core/appearance/pca.py",
+           "rank_tol = max(1e-12, float(np.finfo(dtype).eps) * min(n, f))", "rank_tol = 1e-12", (T_PCA,)),
+    # colour
+    Mutant("luma weight of red 0.30", "hierface_core/appearance/colour.py",
+           "RGB_TO_YIQ = np.array([[0.299, 0.587, 0.114],", "RGB_TO_YIQ = np.array([[0.300, 0.587, 0.114],",
+           (T_COLOUR,)),
+    Mutant("RGB order instead of BGR", "hierface_core/appearance/colour.py",
+           "_BGR_TO_YIQ = RGB_TO_YIQ[:, ::-1].copy()", "_BGR_TO_YIQ = RGB_TO_YIQ.copy()", (T_COLOUR,)),
+    # the hierarchy and parent-approximation
+    Mutant("children merge root first", "hierface_core/appearance/hierarchy.py",
+           "return sorted(self.nodes[1:], key=lambda n: -depth[n.name])",
+           "return sorted(self.nodes[1:], key=lambda n: depth[n.name])", (T_HIERARCHY,)),
+    Mutant("parent-approximation skipped", "hierface_core/synthesis/parent_approximation.py",
+           "tex[spec.parent] = tex[spec.parent] + delta @ p.parent_basis", "tex[spec.parent] = tex[spec.parent]",
+           (T_HIERARCHY,)),
+    Mutant("delta not over the parent's scale", "hierface_core/synthesis/parent_approximation.py",
+           "delta = (child_grey - parent_grey) / scale[spec.parent][:, None]", "delta = child_grey - parent_grey",
+           (T_HIERARCHY,)),
+    Mutant("plain paste at the parent's pixel indices", "hierface_core/synthesis/parent_approximation.py",
+           "if spec.parent == root:", "if True:", (T_HIERARCHY,)),
+    # rendering
+    Mutant("renderer ignores the pose", "hierface_core/synthesis/render.py",
+           "dest = pose(mesh) * self.scale", "dest = mesh * self.scale", (T_RENDER,)),
+    Mutant("renderer ignores the output scale", "hierface_core/synthesis/render.py",
+           "dest = pose(mesh) * self.scale", "dest = pose(mesh)", (T_RENDER,)),
+)
+
+
+def _copy_tree(dest: Path) -> Path:
+    """The committed tree (HEAD) unpacked in ``dest/repo``, with ``dest/shared`` linked to ../shared."""
+    repo = dest / "repo"
+    repo.mkdir()
+    archive = subprocess.run(["git", "archive", "--format=tar", "HEAD"], cwd=ROOT, check=True,
+                             capture_output=True).stdout
+    tar_path = dest / "head.tar"
+    tar_path.write_bytes(archive)
+    with tarfile.open(tar_path) as tar:
+        tar.extractall(repo, filter="data")
+    tar_path.unlink()
+    shared = ROOT.parent / "shared"
+    if shared.exists():
+        (dest / "shared").symlink_to(shared)
+    return repo
+
+
+def _run_tests(repo: Path, tests: tuple[str, ...]) -> tuple[int, str]:
+    env = dict(os.environ, PYTHONPATH=str(repo), QT_QPA_PLATFORM="offscreen", OMP_NUM_THREADS="1",
+               OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *tests],
+                          cwd=repo, env=env, capture_output=True, text=True, timeout=900)
+    summary = next((line for line in reversed(proc.stdout.splitlines()) if " in " in line and (
+        "passed" in line or "failed" in line or "error" in line)), proc.stdout.strip()[-200:])
+    return proc.returncode, summary.strip("= ")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", help="run only the mutants whose name contains this")
+    ap.add_argument("--list", action="store_true", help="list the mutants and exit")
+    args = ap.parse_args(argv)
+    mutants = [m for m in MUTANTS if not args.only or args.only in m.name]
+    if args.list:
+        for m in mutants:
+            print(f"{m.name:45s} {m.module}  ->  {', '.join(m.tests)}")
+        return 0
+    caught = stale = 0
+    with tempfile.TemporaryDirectory(prefix="hierface-mutants-") as tmp:
+        repo = _copy_tree(Path(tmp))
+        code, summary = _run_tests(repo, tuple(sorted({t for m in mutants for t in m.tests})))
+        print(f"unmutated: {summary}")
+        if code != 0:
+            print("the tests fail without any mutant: fix them first")
+            return 1
+        print(f"{'mutant':45s} {'module':45s} {'result':8s} tests")
+        for m in mutants:
+            path = repo / m.module
+            text = path.read_text()
+            if text.count(m.old) != 1:
+                stale += 1
+                print(f"{m.name:45s} {m.module:45s} STALE    the snippet occurs {text.count(m.old)} times")
+                continue
+            path.write_text(text.replace(m.old, m.new))
+            t0 = time.perf_counter()
+            try:
+                code, summary = _run_tests(repo, m.tests)
+            finally:
+                path.write_text(text)
+            ok = code != 0
+            caught += ok
+            print(f"{m.name:45s} {m.module:45s} {'caught' if ok else 'MISSED':8s} {summary} "
+                  f"({time.perf_counter() - t0:.0f} s)")
+    print(f"{caught} of {len(mutants)} mutants caught, {stale} stale")
+    return 0 if caught == len(mutants) and not stale else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
