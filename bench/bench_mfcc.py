@@ -156,7 +156,7 @@ def main() -> int:
     print(f"target: hierface >= 2x faster than psf; worst ratio {worst:.2f}x "
           f"({'met' if worst >= 2 else 'NOT met'})")
     print("(prep) is hierface's resampling to 16 kHz + pre-emphasis alone; min corr is over c1..c12, psf at the "
-          "input rate (at 44.1 kHz psf's coarser 2048-point bins lower it; see tests/core/test_speech.py)")
+          "input rate (at 44.1 kHz psf's coarser 2048-point bins lower it; see tests/core/speech/test_speech.py)")
     cold_start()
     return 0
 

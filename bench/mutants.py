@@ -35,13 +35,13 @@ class Mutant:
     tests: tuple[str, ...]  # pytest node ids (files or file::test)
 
 
-T_CLUSTERS = "tests/core/test_clusters.py"
-T_WARP = "tests/core/test_warp.py"
-T_APPEARANCE = "tests/core/test_appearance.py"
-T_PCA = "tests/core/test_pca.py"
-T_COLOUR = "tests/core/test_colour.py"
-T_HIERARCHY = "tests/core/test_hierarchy.py"
-T_RENDER = "tests/core/test_render.py"
+T_CLUSTERS = "tests/core/speech_appearance/test_clusters.py"
+T_WARP = "tests/core/appearance/test_warp.py"
+T_APPEARANCE = "tests/core/appearance/test_appearance.py"
+T_PCA = "tests/core/appearance/test_pca.py"
+T_COLOUR = "tests/core/appearance/test_colour.py"
+T_HIERARCHY = "tests/core/appearance/test_hierarchy.py"
+T_RENDER = "tests/core/synthesis/test_render.py"
 
 MUTANTS = (
     # issue 7's four named tests: each is what its name says

@@ -47,7 +47,7 @@ beyond the first output still needed by the filter's half-length (so every outpu
 saw exactly the input the whole-signal one saw). Pre-emphasis carries one sample of
 state. The outputs are then identical up to float32 rounding in the batched FFT and
 filterbank product (measured: max absolute difference 1.5e-5 on MFCCs up to ~70, at 8,
-16, 44.1 and 48 kHz input with random chunk sizes; ``tests/core/test_speech.py``
+16, 44.1 and 48 kHz input with random chunk sizes; ``tests/core/speech/test_speech.py``
 asserts 1e-3). A frame is emitted as soon as the input reaches the end of its window
 plus the filter's reach (10 input samples at 44.1 kHz, 7 at 8 kHz); :meth:`MfccStream.flush`
 emits the rest, up to ``floor(duration * fps)`` frames, with zeros after the end.

@@ -402,7 +402,7 @@ print("ok")
 
 def test_speech_path_never_imports_scipy_signal():
     """scipy 1.17's ``import scipy.signal`` costs about 0.9 s here: the speech path must not need it."""
-    repo = Path(__file__).resolve().parents[2]
+    repo = Path(__file__).resolve().parents[3]
     env = dict(os.environ, PYTHONPATH=str(repo), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     proc = subprocess.run([sys.executable, "-c", _NO_SCIPY_SIGNAL], cwd=repo, env=env,
                           capture_output=True, text=True, timeout=120)
