@@ -271,7 +271,7 @@ def read_pts_per_frame(folder: str | os.PathLike, n_frames: int) -> LandmarkSequ
 
     Files whose names end in a number (``anything_000012.pts``) go to that frame, the other
     frames are empty; otherwise the files are taken one per frame in name order (as
-    :func:`hierface_core.files.landmarks.read_pts_folder` does). Frames read are ``"confirmed"``.
+    :func:`read_pts_folder` does). Frames read are ``"confirmed"``.
 
     Returns
     -------
@@ -281,7 +281,7 @@ def read_pts_per_frame(folder: str | os.PathLike, n_frames: int) -> LandmarkSequ
     Raises
     ------
     LandmarkError
-        No files, an unreadable file (see :func:`hierface_core.files.landmarks.read_pts`), another
+        No files, an unreadable file (see :func:`read_pts`), another
         number of points, numbers beyond the video, or a file count that does not match the video.
     """
     folder = Path(folder)

@@ -266,7 +266,7 @@ def analysis_fir(rate_in: int, analysis_rate: int = 16000, band_high: float = 38
     """Low-pass FIR for resampling ``rate_in`` to ``analysis_rate`` for analysis up to ``band_high``.
 
     Designed (Kaiser window) at ``rate_in * up`` Hz, with ``(up, down)`` from
-    :func:`hierface_core.files.audio.resample_ratio`: pass band up to ``band_high``; stop
+    :func:`resample_ratio`: pass band up to ``band_high``; stop
     band from ``max(r - band_high, (r + band_high) / 2)`` with ``r`` the lower of the
     two rates. Above ``r - band_high`` no alias (decimation) or image (interpolation)
     can land below ``band_high``; what lies between may land above the band, where no
@@ -276,7 +276,7 @@ def analysis_fir(rate_in: int, analysis_rate: int = 16000, band_high: float = 38
     Returns
     -------
     ndarray, shape (n_taps,), float32, read-only
-        Odd length, unit DC gain (:func:`~hierface_core.files.audio.polyphase_resample` scales it
+        Odd length, unit DC gain (:func:`polyphase_resample` scales it
         by ``up``). The taps of ``scipy.signal.firwin(numtaps, cutoff, window=("kaiser",
         beta), fs=rate_in * up)`` with ``kaiserord``'s length (made odd) and beta.
     """
