@@ -52,6 +52,7 @@ from . import APP_NAME, ORGANISATION
 from .actions import TextFieldKeys, build_actions
 from .autosave import Autosaver
 from .editor.workspace import EditorWorkspace
+from .training.workspace import TrainingWorkspace
 from .help_overlay import HelpOverlay
 from .session import Session
 from .workers import WorkerPool
@@ -136,6 +137,8 @@ class MainWindow(QMainWindow):
         self.editor = EditorWorkspace(self.session, self.actions, self.pool)
         self.workspaces: list[QWidget] = []
         self.add_workspace(self.editor, self.editor.title)
+        self.training = TrainingWorkspace(self.session, self.pool)
+        self.add_workspace(self.training, self.training.title)
         self.tabs.currentChanged.connect(self._tab_changed)
         self.help_overlay = HelpOverlay(self.tabs)
 
@@ -162,6 +165,13 @@ class MainWindow(QMainWindow):
         """Add a workspace tab (the editor now; training and playback when they exist)."""
         self.workspaces.append(widget)
         return self.tabs.addTab(widget, title)
+
+    def _show_frame_in_editor(self, frame: int) -> None:
+        """Switch to the editor at video frame ``frame`` (from a training view)."""
+        if self.session.project is None or not 0 <= frame < self.session.n_frames:
+            return
+        self.tabs.setCurrentWidget(self.editor)
+        self.session.set_current_frame(int(frame))
 
     def _tab_changed(self, index: int) -> None:
         on = self.tabs.widget(index) is self.editor and self.session.project is not None
@@ -251,6 +261,9 @@ class MainWindow(QMainWindow):
         s.frames_changed.connect(lambda _f: self._update_state_label())
         self.editor.status.connect(lambda m: self.statusBar().showMessage(m, 6000))
         self.editor.error.connect(lambda exc: self.show_error(exc, "The ASM stopped"))
+        self.training.status.connect(lambda m: self.statusBar().showMessage(m, 6000))
+        self.training.error.connect(lambda exc: self.show_error(exc, "Training"))
+        self.training.jump_to_frame.connect(self._show_frame_in_editor)
 
     def _update_title(self) -> None:
         s = self.session

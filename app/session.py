@@ -64,6 +64,8 @@ class Session(QObject):
         Long work (the ASM) started or ended; editing is locked while it runs.
     status_message(str)
         A short note for the status bar.
+    model_changed()
+        Another trained model is shown (:attr:`model`; None when the project has none yet).
     """
 
     project_changed = Signal()
@@ -74,6 +76,7 @@ class Session(QObject):
     path_changed = Signal(object)
     busy_changed = Signal(bool)
     status_message = Signal(str)
+    model_changed = Signal()
 
     def __init__(self, parent: QObject | None = None):
         super().__init__(parent)
@@ -85,6 +88,7 @@ class Session(QObject):
         self._selection = np.zeros(N_POINTS, bool)
         self._dirty = False
         self._busy = False
+        self._model = None
 
     def _clean_changed(self, _clean: bool) -> None:
         try:
@@ -123,6 +127,16 @@ class Session(QObject):
         return self._busy
 
     @property
+    def model(self):
+        """The trained model of the project (a :class:`~hierface_core.speech_appearance.model.HierfaceModel`), or None."""
+        return self._model
+
+    def set_model(self, model) -> None:
+        """Show another trained model (None: none); the Training workspace's views follow it."""
+        self._model = model
+        self.model_changed.emit()
+
+    @property
     def states(self) -> tuple[str, ...]:
         return () if self._project is None else self._project.landmarks.states
 
@@ -141,7 +155,9 @@ class Session(QObject):
         self._selection = np.zeros(N_POINTS, bool)
         self._frame = 0 if project is None else min(max(project.view.frame, 0), project.n_frames - 1)
         self.undo_stack.setClean()
+        self._model = None
         self.project_changed.emit()
+        self.model_changed.emit()
         self.path_changed.emit(self._path)
         self.current_frame_changed.emit(self._frame)
         self.selection_changed.emit()

@@ -108,6 +108,11 @@ class HierfaceModel:
         Width in frames of the temporal smoothing window (1: none).
     info : dict
         Provenance and training report (shown by ``hierface info``).
+    background_video : Path or None
+        The model's moving background (``--background loop``), when it has one.
+    train_speech : ndarray, shape (n_train, n_s) float32, or None
+        Speech parameters (eq 5) of every training frame (the paper's Fig 11); None in models
+        written before hierface stored them.
     """
 
     hierarchy: Hierarchy
@@ -126,6 +131,7 @@ class HierfaceModel:
     smoothing: int
     info: dict = field(default_factory=dict)
     background_video: Path | None = None
+    train_speech: np.ndarray | None = None
 
     @property
     def root(self) -> NodeModel:
@@ -145,6 +151,8 @@ class HierfaceModel:
         arrays |= self.chroma_frame.to_arrays("chroma_frame")
         arrays |= {"chroma": self.chroma, "background": self.background, "background_pose": self.background_pose,
                    "train_poses": self.train_poses, "train_frames": self.train_frames}
+        if self.train_speech is not None:
+            arrays["train_speech"] = np.asarray(self.train_speech, dtype=np.float32)
         manifest = {
             "hierarchy": self.hierarchy.to_dict(),
             "mfcc": self.mfcc.to_dict(),
@@ -207,7 +215,7 @@ class HierfaceModel:
         bg_video = Path(path) / "background.mp4" if manifest.get("has_background_video") else None
         return cls(hierarchy, nodes, speech_pca, mfcc, norm, cf, a["chroma"], a["background"],
                    a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
-                   bg_video if bg_video is not None and bg_video.exists() else None)
+                   bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"))
 
     @staticmethod
     def read_info(path: str | os.PathLike) -> dict:
@@ -418,5 +426,7 @@ class _ArrayCheck:
         self.shape("train_poses", self.get("train_poses", 2), (n_train, 3))
         frames = self.get("train_frames", 1, "iu")
         self.shape("train_frames", frames, (n_train,))
+        if "train_speech" in self.a:  # optional: models written before it was stored lack it
+            self.shape("train_speech", self.get("train_speech", 2), (n_train, speech_pca.n_components))
         if frames.size and int(frames.min()) < 0:
             self.fail("array train_frames holds negative frame numbers")

@@ -369,7 +369,8 @@ def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[Hierf
         speaker_normalisation=config.speaker_normalisation, chroma_frame=chroma_frame, chroma=chroma,
         background=background, background_pose=root.poses[background_index].copy(),
         train_poses=root.poses.copy(), train_frames=corpus.frame_indices.copy(),
-        image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info)
+        image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info,
+        train_speech=s.astype(np.float32))
     return model
 
 

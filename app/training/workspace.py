@@ -1,0 +1,50 @@
+"""The Training tab: the training form on the left, the views of the trained model on the right.
+
+The form (:mod:`app.training.train_panel`) trains the open project's model in a worker; the views
+(modes, clusters, speech, summary) follow :attr:`app.session.Session.model` through its
+``model_changed`` signal.
+"""
+
+from __future__ import annotations
+
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtWidgets import QHBoxLayout, QSplitter, QTabWidget, QWidget
+
+from ..session import Session
+from ..workers import WorkerPool
+
+
+class TrainingWorkspace(QWidget):
+    """The Training tab.
+
+    Signals
+    -------
+    error(object)
+        An exception to show the user (the main window shows a dialog).
+    status(str)
+        A status bar message.
+    jump_to_frame(int)
+        The user asked to see a training frame in the editor (video frame index).
+    """
+
+    title = "Training"
+    error = Signal(object)
+    status = Signal(str)
+    jump_to_frame = Signal(int)
+
+    def __init__(self, session: Session, pool: WorkerPool, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.session = session
+        self.pool = pool
+        self.splitter = QSplitter(Qt.Orientation.Horizontal)
+        self.views = QTabWidget()
+        self.views.setDocumentMode(True)
+        # -- the training form (train_panel.py) -------------------------------------------------
+        # -- the views (mode_view.py, cluster_view.py, speech_view.py, summary_view.py) ---------
+        self.splitter.addWidget(self.views)
+        lay = QHBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(self.splitter)
+
+    def add_view(self, widget: QWidget, title: str) -> None:
+        self.views.addTab(widget, title)
