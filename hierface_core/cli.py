@@ -252,88 +252,17 @@ def _print_warnings(caught) -> None:
 
 # -- info ----------------------------------------------------------------------------------
 
-class _Info:
-    """Read-only access to a manifest's ``info`` record that shows "?" for whatever an edit removed."""
-
-    def __init__(self, value):
-        self.value = value
-
-    def __getitem__(self, key) -> "_Info":
-        v = self.value
-        if isinstance(v, dict):
-            return _Info(v.get(key))
-        return _Info(None)
-
-    def num(self, fmt: str = "", scale: float = 1.0) -> str:
-        v = self.value
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            if fmt == "d":
-                return str(int(v)) if float(v).is_integer() else "?"
-            return format(v * scale, fmt)
-        return "?"
-
-    def items(self):
-        return [(k, _Info(v)) for k, v in self.value.items()] if isinstance(self.value, dict) else []
-
-    def list(self):
-        return [_Info(v) for v in self.value] if isinstance(self.value, list) else []
-
-    def __str__(self) -> str:
-        return "?" if self.value is None else str(self.value)
-
-
-def _frames_text(fr: _Info, inp: _Info) -> str:
-    used = fr["used"].num("d")
-    skipped = fr["skipped_without_landmarks"].num("d")
-    rng = inp["frames"].value
-    if isinstance(rng, list) and len(rng) == 2:
-        where = f"frames {rng[0]}:{rng[1]} of the video"
-    else:
-        where = "all frames of the video"
-    return (f"{used} used ({fr['first'].num('d')}..{fr['last'].num('d')}) from {where}, "
-            f"{skipped} skipped without landmarks")
-
-
 def cmd_info(args) -> int:
     from hierface_core.speech_appearance.model import HierfaceModel
+    from hierface_core.speech_appearance.summary import summary_lines
 
     manifest = HierfaceModel.read_info(args.model)   # the manifest alone: no array is read
     size = HierfaceModel.size_on_disk(args.model)
     if args.json:
         print(json.dumps({**manifest.get("info", {}), "size_bytes": size}, indent=1))
         return 0
-    info = _Info(manifest.get("info", {}))
-    inp, fr = info["inputs"], info["frames"]
-    w, h = manifest["image_size"]
-    print(f"hierface model {args.model}")
-    print(f"  created       {info['created']} by hierface {info['hierface_version']}, Python {info['python']}")
-    print(f"  video         {inp['video']}  sha256 {str(inp['video_sha256'])[:16]}...")
-    print(f"  landmarks     {inp['landmarks']}  sha256 {str(inp['landmarks_sha256'])[:16]}...")
-    print(f"  frames        {_frames_text(fr, inp)}")
-    print(f"  image         {w}x{h} at {manifest['fps']:g} frames/s")
-    print(f"  speech        {info['speech']['modes'].num('d')} PCA modes "
-          f"({info['speech']['variance_kept'].num('.1f', 100)}% variance) of {_Info(manifest.get('mfcc'))['n_mfcc'].num('d')} MFCCs; "
-          f"normalisation {manifest.get('speaker_normalisation', 'none')}")
-    print(f"  smoothing     {manifest['smoothing']} frames")
-    for name, n in info["nodes"].items():
-        print(f"  node {name:<8} {n['points'].num('d')} points, {n['pixels'].num('d')} pixels; modes: shape "
-              f"{n['shape_modes'].num('d')} ({n['shape_variance_kept'].num('.1f', 100)}%), texture "
-              f"{n['texture_modes'].num('d')} ({n['texture_variance_kept'].num('.1f', 100)}%), appearance "
-              f"{n['appearance_modes'].num('d')} ({n['appearance_variance_kept'].num('.1f', 100)}%)")
-        print(f"                k={n['k'].num('d')}, W_s r={n['shape_weight'].num('.3g')}, W_c={n['w_c'].num('.3g')}")
-        table: dict[str, list[str]] = {}
-        for r in n["k_selection"].list():
-            table.setdefault(r["k"].num("d"), []).append(r["error"].num(".3f"))
-        if table:
-            print("                k selection (held-out error per start): " + "; ".join(
-                f"k={k}: " + " ".join(errs) for k, errs in table.items()))
-    cfg = info["config"]
-    print(f"  parameters    variance kept {cfg['variance_kept']}, seed {cfg['seed']}, "
-          f"clusters {json.dumps(cfg['clusters'].value)}")
-    print("  packages      " + ", ".join(f"{k} {v}" for k, v in info["packages"].items()))
-    for w_ in info["warnings"].list():
-        print(f"  warning       {w_}")
-    print(f"  size on disk  {size / 1e6:.1f} MB")
+    for line in summary_lines(manifest, size, args.model):
+        print(line)
     return 0
 
 

@@ -245,12 +245,72 @@ class WarpResult:
     origin: tuple[int, int]
 
 
+@dataclass(frozen=True, eq=False)
+class WarpMaps:
+    """Where each output pixel of a piecewise-affine warp reads the source.
+
+    Attributes
+    ----------
+    mx, my : ndarray, shape (h, w) float32
+        Source x and y of each pixel of the destination mesh's bounding box (``cv2.remap`` maps).
+    mask : ndarray, shape (h, w) bool
+        Pixels covered by the destination mesh.
+    origin : (x0, y0)
+        Top-left pixel of the box in the output image.
+    """
+
+    mx: np.ndarray
+    my: np.ndarray
+    mask: np.ndarray
+    origin: tuple[int, int]
+
+    def apply(self, source: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> WarpResult:
+        """Warp ``source`` (H, W[, C]) with these maps."""
+        if self.mask.size == 0:
+            empty = np.zeros((0, 0) + source.shape[2:], source.dtype)
+            return WarpResult(empty, self.mask, self.origin)
+        patch = cv2.remap(source, self.mx, self.my, interpolation, borderMode=cv2.BORDER_REPLICATE)
+        return WarpResult(patch, self.mask, self.origin)
+
+
+def warp_maps(source_shape: np.ndarray, dest_shape: np.ndarray, triangles: np.ndarray,
+              output_size: tuple[int, int]) -> WarpMaps:
+    """The maps of the piecewise-affine warp from ``source_shape`` onto ``dest_shape`` (see :func:`warp_to_shape`).
+
+    Reuse them while the destination does not change (one ``cv2.remap`` per image then).
+    """
+    dst = np.asarray(dest_shape, dtype=np.float64) - 0.5
+    src = np.asarray(source_shape, dtype=np.float64) - 0.5
+    W, H = output_size
+    x0 = max(int(np.floor(dst[:, 0].min())), 0)
+    y0 = max(int(np.floor(dst[:, 1].min())), 0)
+    x1 = min(int(np.ceil(dst[:, 0].max())) + 1, W)
+    y1 = min(int(np.ceil(dst[:, 1].max())) + 1, H)
+    w, h = max(x1 - x0, 0), max(y1 - y0, 0)
+    if w == 0 or h == 0:
+        none = np.zeros((0, 0), np.float32)
+        return WarpMaps(none, none, np.zeros((0, 0), bool), (x0, y0))
+    labels = raster_labels(dst, triangles, x0, y0, w, h)
+    A = triangle_affines(src, dst, triangles).astype(np.float32)  # (m, 2, 3)
+    # Per-pixel affine coefficients via a lookup table of triangle index (0 = outside).
+    lut = np.zeros((len(triangles) + 1, 6), dtype=np.float32)
+    lut[1:] = A.reshape(-1, 6)
+    lut[0] = (0, 0, -10, 0, 0, -10)  # maps outside pixels off the source
+    coef = lut[labels]  # (h, w, 6)
+    xs = np.arange(x0, x0 + w, dtype=np.float32)[None, :]
+    ys = np.arange(y0, y0 + h, dtype=np.float32)[:, None]
+    mx = coef[..., 0] * xs + coef[..., 1] * ys + coef[..., 2]
+    my = coef[..., 3] * xs + coef[..., 4] * ys + coef[..., 5]
+    return WarpMaps(mx, my, labels > 0, (x0, y0))
+
+
 def warp_to_shape(source: np.ndarray, source_shape: np.ndarray, dest_shape: np.ndarray,
                   triangles: np.ndarray, output_size: tuple[int, int], *,
                   interpolation: int = cv2.INTER_LINEAR) -> WarpResult:
     """Piecewise-affine warp of ``source`` from ``source_shape`` onto ``dest_shape``.
 
-    The map is built afresh on every call (the destination changes every frame).
+    The map is built afresh on every call (the destination changes every frame); see
+    :func:`warp_maps` to keep it.
 
     Parameters
     ----------
@@ -265,30 +325,7 @@ def warp_to_shape(source: np.ndarray, source_shape: np.ndarray, dest_shape: np.n
     WarpResult
         Only the destination mesh's bounding box is computed and returned.
     """
-    dst = np.asarray(dest_shape, dtype=np.float64) - 0.5
-    src = np.asarray(source_shape, dtype=np.float64) - 0.5
-    W, H = output_size
-    x0 = max(int(np.floor(dst[:, 0].min())), 0)
-    y0 = max(int(np.floor(dst[:, 1].min())), 0)
-    x1 = min(int(np.ceil(dst[:, 0].max())) + 1, W)
-    y1 = min(int(np.ceil(dst[:, 1].max())) + 1, H)
-    w, h = max(x1 - x0, 0), max(y1 - y0, 0)
-    if w == 0 or h == 0:
-        empty = np.zeros((0, 0) + source.shape[2:], source.dtype)
-        return WarpResult(empty, np.zeros((0, 0), bool), (x0, y0))
-    labels = raster_labels(dst, triangles, x0, y0, w, h)
-    A = triangle_affines(src, dst, triangles).astype(np.float32)  # (m, 2, 3)
-    # Per-pixel affine coefficients via a lookup table of triangle index (0 = outside).
-    lut = np.zeros((len(triangles) + 1, 6), dtype=np.float32)
-    lut[1:] = A.reshape(-1, 6)
-    lut[0] = (0, 0, -10, 0, 0, -10)  # maps outside pixels off the source
-    coef = lut[labels]  # (h, w, 6)
-    xs = np.arange(x0, x0 + w, dtype=np.float32)[None, :]
-    ys = np.arange(y0, y0 + h, dtype=np.float32)[:, None]
-    mx = coef[..., 0] * xs + coef[..., 1] * ys + coef[..., 2]
-    my = coef[..., 3] * xs + coef[..., 4] * ys + coef[..., 5]
-    patch = cv2.remap(source, mx, my, interpolation, borderMode=cv2.BORDER_REPLICATE)
-    return WarpResult(patch, labels > 0, (x0, y0))
+    return warp_maps(source_shape, dest_shape, triangles, output_size).apply(source, interpolation)
 
 
 def warp_image(source: np.ndarray, source_shape: np.ndarray, dest_shape: np.ndarray,

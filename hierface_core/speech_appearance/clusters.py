@@ -159,6 +159,17 @@ class ClusterModel:
     def n_s(self) -> int:
         return int(self.means.shape[1] - self.centres.shape[1])
 
+    def labels(self, c: np.ndarray) -> np.ndarray:
+        """The cluster ``(T,)`` of appearance parameters ``c`` ``(T, n_c)``: the nearest centre (k-means' rule).
+
+        For the training frames' parameters this is the clustering they were trained with (the
+        paper's Fig 3 colours).
+        """
+        c = np.atleast_2d(np.asarray(c, dtype=np.float64))
+        d = ((c[:, None, :] - self.centres[None]) ** 2).sum(-1)
+        d[:, self.sizes == 0] = np.inf
+        return d.argmin(1)
+
     def speech_centres(self) -> np.ndarray:
         """``(k, n_s)`` speech part of each cluster mean."""
         return self.means[:, self.n_c:]

@@ -1,0 +1,121 @@
+"""What a model was built from and with, as text: ``hierface info`` and the Training tab's summary.
+
+Read from the manifest alone (no array is loaded). Whatever an edit removed from the record shows
+as "?" rather than failing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+
+class _Info:
+    """Read-only access to a manifest's ``info`` record that shows "?" for whatever an edit removed."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def __getitem__(self, key) -> "_Info":
+        v = self.value
+        if isinstance(v, dict):
+            return _Info(v.get(key))
+        return _Info(None)
+
+    def num(self, fmt: str = "", scale: float = 1.0) -> str:
+        v = self.value
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            if fmt == "d":
+                return str(int(v)) if float(v).is_integer() else "?"
+            return format(v * scale, fmt)
+        return "?"
+
+    def items(self):
+        return [(k, _Info(v)) for k, v in self.value.items()] if isinstance(self.value, dict) else []
+
+    def list(self):
+        return [_Info(v) for v in self.value] if isinstance(self.value, list) else []
+
+    def __str__(self) -> str:
+        return "?" if self.value is None else str(self.value)
+
+
+def _frames_text(fr: _Info, inp: _Info) -> str:
+    used = fr["used"].num("d")
+    skipped = fr["skipped_without_landmarks"].num("d")
+    rng = inp["frames"].value
+    if isinstance(rng, list) and len(rng) == 2:
+        where = f"frames {rng[0]}:{rng[1]} of the video"
+    else:
+        where = "all frames of the video"
+    return (f"{used} used ({fr['first'].num('d')}..{fr['last'].num('d')}) from {where}, "
+            f"{skipped} skipped without landmarks")
+
+
+def k_selection(node_info) -> tuple[list[int], list[list[float]]]:
+    """The k grid tried for a node and the held-out error of each start at each k (from ``info["nodes"][NAME]``)."""
+    table: dict[int, list[float]] = {}
+    rows = node_info.get("k_selection") if isinstance(node_info, dict) else None
+    for r in rows if isinstance(rows, list) else []:
+        if isinstance(r, dict) and isinstance(r.get("k"), int) and isinstance(r.get("error"), (int, float)):
+            table.setdefault(r["k"], []).append(float(r["error"]))
+    ks = sorted(table)
+    return ks, [table[k] for k in ks]
+
+
+def grid_edge_note(node_info) -> str | None:
+    """A warning when the chosen k is the smallest or largest k tried (the best k may lie beyond the grid)."""
+    if isinstance(node_info, _Info):
+        node_info = node_info.value
+    ks, _ = k_selection(node_info)
+    k = node_info.get("k") if isinstance(node_info, dict) else None
+    if len(ks) < 2 or k not in ks:
+        return None
+    if k == ks[0]:
+        return (f"k={k} is the smallest k tried: fewer clusters might predict better "
+                "(lower the grid's start, --k-min)")
+    if k == ks[-1]:
+        return (f"k={k} is the largest k tried: more clusters might predict better "
+                "(raise the grid's end, --k-max, or max_k_fraction)")
+    return None
+
+
+def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> list[str]:
+    """The lines ``hierface info MODEL`` prints for a model's ``manifest`` (``size_bytes`` on disk)."""
+    lines: list[str] = []
+    info = _Info(manifest.get("info", {}))
+    inp, fr = info["inputs"], info["frames"]
+    w, h = manifest["image_size"]
+    lines.append(f"hierface model {path}")
+    lines.append(f"  created       {info['created']} by hierface {info['hierface_version']}, Python {info['python']}")
+    lines.append(f"  video         {inp['video']}  sha256 {str(inp['video_sha256'])[:16]}...")
+    lines.append(f"  landmarks     {inp['landmarks']}  sha256 {str(inp['landmarks_sha256'])[:16]}...")
+    lines.append(f"  frames        {_frames_text(fr, inp)}")
+    lines.append(f"  image         {w}x{h} at {manifest['fps']:g} frames/s")
+    lines.append(f"  speech        {info['speech']['modes'].num('d')} PCA modes "
+                 f"({info['speech']['variance_kept'].num('.1f', 100)}% variance) of {_Info(manifest.get('mfcc'))['n_mfcc'].num('d')} MFCCs; "
+                 f"normalisation {manifest.get('speaker_normalisation', 'none')}")
+    lines.append(f"  smoothing     {manifest['smoothing']} frames")
+    for name, n in info["nodes"].items():
+        lines.append(f"  node {name:<8} {n['points'].num('d')} points, {n['pixels'].num('d')} pixels; modes: shape "
+              f"{n['shape_modes'].num('d')} ({n['shape_variance_kept'].num('.1f', 100)}%), texture "
+              f"{n['texture_modes'].num('d')} ({n['texture_variance_kept'].num('.1f', 100)}%), appearance "
+              f"{n['appearance_modes'].num('d')} ({n['appearance_variance_kept'].num('.1f', 100)}%)")
+        lines.append(f"                k={n['k'].num('d')}, W_s r={n['shape_weight'].num('.3g')}, W_c={n['w_c'].num('.3g')}")
+        table: dict[str, list[str]] = {}
+        for r in n["k_selection"].list():
+            table.setdefault(r["k"].num("d"), []).append(r["error"].num(".3f"))
+        if table:
+            lines.append("                k selection (held-out error per start): " + "; ".join(
+                f"k={k}: " + " ".join(errs) for k, errs in table.items()))
+        edge = grid_edge_note(n)
+        if edge:
+            lines.append(f"                note: {edge}")
+    cfg = info["config"]
+    lines.append(f"  parameters    variance kept {cfg['variance_kept']}, seed {cfg['seed']}, "
+                 f"clusters {json.dumps(cfg['clusters'].value)}")
+    lines.append("  packages      " + ", ".join(f"{k} {v}" for k, v in info["packages"].items()))
+    for w_ in info["warnings"].list():
+        lines.append(f"  warning       {w_}")
+    lines.append(f"  size on disk  {size_bytes / 1e6:.1f} MB")
+    return lines
