@@ -42,6 +42,7 @@ T_PCA = "tests/core/appearance/test_pca.py"
 T_COLOUR = "tests/core/appearance/test_colour.py"
 T_HIERARCHY = "tests/core/appearance/test_hierarchy.py"
 T_RENDER = "tests/core/synthesis/test_render.py"
+T_PREDICT = "tests/core/synthesis/test_predict.py"
 
 MUTANTS = (
     # issue 7's four named tests: each is what its name says
@@ -103,6 +104,15 @@ MUTANTS = (
            "dest = pose(mesh) * self.scale", "dest = mesh * self.scale", (T_RENDER,)),
     Mutant("renderer ignores the output scale", "hierface_core/synthesis/render.py",
            "dest = pose(mesh) * self.scale", "dest = pose(mesh)", (T_RENDER,)),
+    # the per-frame pipeline
+    Mutant("smoothing not renormalised at the edges", "hierface_core/synthesis/predict.py",
+           "return (w / w.sum()) @ frames", "return (w / self.weights.sum()) @ frames", (T_PREDICT,)),
+    Mutant("smoothing window reversed", "hierface_core/synthesis/predict.py",
+           "w = self.weights[lo - t + h: hi - t + h + 1]",
+           "w = self.weights[::-1][lo - t + h: hi - t + h + 1]", (T_PREDICT,)),
+    Mutant("no look-ahead wait", "hierface_core/synthesis/predict.py",
+           "return self._output() if self._seen - 1 - self._done >= self.lag else None",
+           "return self._output()", (T_PREDICT,)),
 )
 
 

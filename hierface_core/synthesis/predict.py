@@ -5,9 +5,10 @@ estimates the node's appearance parameter (eqs 9-11, clamped); a short window ov
 frames then smooths the parameters ("local smoothing of the constructed shape and
 texture vectors", NOTES.md 9: smoothing ``c`` is smoothing both, they are linear in it).
 
-:func:`synthesize` works on a whole utterance (centred window); :class:`StreamingSynthesizer`
-is the same computation one frame in, one frame out, with a causal window (the live
-microphone is built on it).
+One path does it all, :class:`FramePipeline`: features in, parameters out, frame by frame, with
+``lag`` frames of look-ahead for the smoothing window. :func:`synthesize` (``hierface synth``,
+playback) pushes a whole utterance with the centred window; :class:`StreamingSynthesizer` (the live
+microphone) pushes one frame at a time with a causal window and running speaker normalisation.
 """
 
 from __future__ import annotations
@@ -76,18 +77,140 @@ def speech_features(model: HierfaceModel, audio: Audio, n_frames: int | None = N
     return normalise(model.mfcc.features(audio, n_frames=n_frames), model.speaker_normalisation)
 
 
+class FrameSmoother:
+    """The binomial window of ``width`` frames over a stream of vectors, with ``lag`` frames of look-ahead.
+
+    Frame ``t`` is output once frame ``t + lag`` has arrived (or at :meth:`flush`), as the weighted
+    mean of frames ``t - h .. t + lag`` (``h = width // 2``) with the window's weights, renormalised
+    over the frames that exist. ``lag = h`` is the centred window of :func:`smooth` (a file: each frame
+    waits for the ``h`` after it); ``lag = 0`` is causal (live: no wait, the newer half of the window,
+    so a width of 5 weighs the current and two previous frames 6:4:1); anything between trades
+    latency for smoothness.
+    """
+
+    def __init__(self, width: int, lag: int | None = None):
+        self.weights = smoothing_weights(width)
+        self.half = len(self.weights) // 2
+        self.lag = self.half if lag is None else int(lag)
+        if not 0 <= self.lag <= self.half:
+            raise ValueError(f"lag must be 0..{self.half} frames for a window of {len(self.weights)}, got {lag}")
+        self._buf: deque = deque(maxlen=self.half + self.lag + 1)
+        self._seen = 0      # frames pushed
+        self._done = 0      # frames output
+
+    def reset(self) -> None:
+        self._buf.clear()
+        self._seen = self._done = 0
+
+    def _output(self) -> np.ndarray:
+        t, h = self._done, self.half
+        first = self._seen - len(self._buf)           # frame index of the oldest frame held
+        lo, hi = max(t - h, first, 0), min(t + self.lag, self._seen - 1)
+        w = self.weights[lo - t + h: hi - t + h + 1]
+        frames = np.stack([self._buf[j - first] for j in range(lo, hi + 1)])
+        self._done += 1
+        return (w / w.sum()) @ frames
+
+    def push(self, x: np.ndarray) -> np.ndarray | None:
+        """Add frame ``x`` ``(n,)``; returns the frame now complete ``(n,)``, or None while it waits."""
+        self._buf.append(np.asarray(x, dtype=np.float64))
+        self._seen += 1
+        return self._output() if self._seen - 1 - self._done >= self.lag else None
+
+    def flush(self) -> list[np.ndarray]:
+        """The frames still waiting for look-ahead, without it (the end of a file)."""
+        return [self._output() for _ in range(self._seen - self._done)]
+
+
+class FramePipeline:
+    """Speech features in, smoothed appearance parameters out, frame by frame.
+
+    The one path from speech to appearance: ``hierface synth`` and playback push a whole file's
+    features (centred smoothing, ``lag`` = half the window), the live microphone pushes each frame
+    as it is analysed (``lag`` 0 to 2). Per frame and node: the speech parameter (eq 5) picks a
+    cluster (eq 8), which estimates the appearance parameter (eqs 9-11, clamped); the estimates are
+    then smoothed over frames (:class:`FrameSmoother`).
+
+    Parameters
+    ----------
+    model : HierfaceModel
+    smoothing : int, optional
+        Window width in frames (default the model's).
+    lag : int, optional
+        Look-ahead in frames (default half the window: the centred window).
+    projection, choice : str, optional
+        Override the model's cluster options.
+    running_normalisation : bool
+        Normalise each frame with running statistics (live: the utterance is not known yet).
+        False: the caller passes features already normalised as the model was trained
+        (:func:`speech_features`).
+    """
+
+    def __init__(self, model: HierfaceModel, *, smoothing: int | None = None, lag: int | None = None,
+                 projection: str | None = None, choice: str | None = None, running_normalisation: bool = False):
+        self.model = model
+        width = model.smoothing if smoothing is None else smoothing
+        self.clusters = {name: n.clusters.with_options(projection=projection, choice=choice)
+                         for name, n in model.nodes.items()}
+        self.smoothers = {name: FrameSmoother(width, lag) for name in model.nodes}
+        self.lag = next(iter(self.smoothers.values())).lag
+        self._normalise = RunningCmvn(model.speaker_normalisation if running_normalisation else "none")
+        self._pending: deque = deque()   # (raw params per node, clusters per node, s) awaiting look-ahead
+
+    def reset(self) -> None:
+        for sm in self.smoothers.values():
+            sm.reset()
+        self._normalise.reset()
+        self._pending.clear()
+
+    def _collect(self, smoothed: dict) -> SynthesisResult:
+        n = len(next(iter(smoothed.values())))
+        done = [self._pending.popleft() for _ in range(n)]
+        names = list(self.model.nodes)
+        n_s = self.model.speech_pca.n_components
+        n_c = {k: self.model.nodes[k].appearance.n_params for k in names}
+        return SynthesisResult(
+            {k: np.array(smoothed[k]).reshape(n, n_c[k]) for k in names},
+            {k: np.array([d[0][k] for d in done]).reshape(n, n_c[k]) for k in names},
+            {k: np.array([d[1][k] for d in done], dtype=np.int64) for k in names},
+            np.array([d[2] for d in done]).reshape(n, n_s))
+
+    def push(self, features: np.ndarray) -> SynthesisResult:
+        """Push MFCC frames ``(B, n_mfcc)``; returns the frames now complete (maybe none)."""
+        f = np.atleast_2d(np.asarray(features, dtype=np.float64))
+        if self._normalise.method != "none":
+            f = np.stack([self._normalise(row) for row in f]) if len(f) else f
+        s = self.model.speech_pca.project(f)
+        out = {name: [] for name in self.model.nodes}
+        predicted = {name: self.clusters[name].predict(s) for name in self.model.nodes}
+        for t in range(len(s)):
+            self._pending.append(({k: predicted[k][0][t] for k in out}, {k: int(predicted[k][1][t]) for k in out},
+                                  s[t]))
+            for name in out:
+                y = self.smoothers[name].push(predicted[name][0][t])
+                if y is not None:
+                    out[name].append(y)
+        return self._collect(out)
+
+    def flush(self) -> SynthesisResult:
+        """The last frames, without look-ahead (the end of the speech)."""
+        return self._collect({name: sm.flush() for name, sm in self.smoothers.items()})
+
+
+def _concatenate(parts: list[SynthesisResult]) -> SynthesisResult:
+    names = parts[0].params.keys()
+    return SynthesisResult({k: np.concatenate([p.params[k] for p in parts]) for k in names},
+                           {k: np.concatenate([p.raw_params[k] for p in parts]) for k in names},
+                           {k: np.concatenate([p.clusters[k] for p in parts]) for k in names},
+                           np.concatenate([p.speech for p in parts]))
+
+
 def synthesize(model: HierfaceModel, features: np.ndarray, *, smoothing: int | None = None,
                projection: str | None = None, choice: str | None = None) -> SynthesisResult:
-    """Appearance parameters of every node from MFCC features ``(T, n_mfcc)``."""
-    s = model.speech_pca.project(np.asarray(features, dtype=np.float64))
-    width = model.smoothing if smoothing is None else smoothing
-    params, raw, clusters = {}, {}, {}
-    for name, node in model.nodes.items():
-        cm = node.clusters.with_options(projection=projection, choice=choice)
-        c, k = cm.predict(s)
-        raw[name], clusters[name] = c, k
-        params[name] = smooth(c, width)
-    return SynthesisResult(params, raw, clusters, s)
+    """Appearance parameters of every node from MFCC features ``(T, n_mfcc)`` (normalised as the model was
+    trained, :func:`speech_features`): the :class:`FramePipeline` with the centred window."""
+    pipe = FramePipeline(model, smoothing=smoothing, projection=projection, choice=choice)
+    return _concatenate([pipe.push(features), pipe.flush()])
 
 
 @dataclass(frozen=True)
@@ -99,40 +222,23 @@ class FrameParams:
 
 
 class StreamingSynthesizer:
-    """One frame of features in, one frame of parameters out (causal smoothing).
+    """One frame of features in, one frame of parameters out, at once: the :class:`FramePipeline` with
+    ``lag`` 0 (causal smoothing) and running speaker normalisation (the live microphone).
 
     The causal window is the newer half of the binomial window of the model's smoothing
     width (so a width of 5 weighs the current and two previous frames 6:4:1).
-    With ``speaker_normalisation="cmvn"`` the mean and variance are running estimates.
     """
 
     def __init__(self, model: HierfaceModel, *, smoothing: int | None = None, projection: str | None = None,
                  choice: str | None = None):
         self.model = model
-        width = model.smoothing if smoothing is None else smoothing
-        w = smoothing_weights(width)
-        half = w[len(w) // 2:][::-1]  # current frame first
-        self.weights = half / half.sum()
-        self.history = {name: deque(maxlen=len(self.weights)) for name in model.nodes}
-        self.clusters = {name: n.clusters.with_options(projection=projection, choice=choice)
-                         for name, n in model.nodes.items()}
-        self._normalise = RunningCmvn(model.speaker_normalisation)
+        self.pipeline = FramePipeline(model, smoothing=smoothing, lag=0, projection=projection, choice=choice,
+                                      running_normalisation=True)
 
     def reset(self) -> None:
-        for h in self.history.values():
-            h.clear()
-        self._normalise.reset()
+        self.pipeline.reset()
 
     def push(self, feature: np.ndarray) -> FrameParams:
         """Parameters of the frame whose MFCC vector is ``feature`` (n_mfcc,)."""
-        a = self._normalise(feature)
-        s = self.model.speech_pca.project(a)[None]
-        params, clusters = {}, {}
-        for name in self.model.nodes:
-            c, k = self.clusters[name].predict(s)
-            h = self.history[name]
-            h.appendleft(c[0])
-            w = self.weights[:len(h)]
-            params[name] = (np.stack(list(h)) * (w / w.sum())[:, None]).sum(0)
-            clusters[name] = int(k[0])
-        return FrameParams(params, clusters)
+        r = self.pipeline.push(np.asarray(feature, dtype=np.float64).reshape(1, -1))
+        return FrameParams({k: v[0] for k, v in r.params.items()}, {k: int(v[0]) for k, v in r.clusters.items()})
