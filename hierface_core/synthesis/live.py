@@ -1,0 +1,156 @@
+"""Live animation: audio blocks in, rendered frames out, one frame per 40 ms of audio.
+
+The path of a live microphone (and of any stream whose end is not known):
+
+    samples -> MfccStream (12 MFCCs per frame, equal to the whole-file analysis)
+            -> FramePipeline (cluster choice and estimate per frame, causal or short-lag
+               smoothing, running speaker normalisation)
+            -> FrameRenderer (parent-approximation, colour, warp, composite)
+
+It is the same computation as ``hierface synth`` (:func:`hierface_core.synthesis.predict.synthesize`
+is the :class:`~hierface_core.synthesis.predict.FramePipeline` with the centred window), with two
+differences a stream forces: the smoothing window sees at most ``lag`` frames ahead, and the
+speaker normalisation uses running statistics.
+
+Latency a frame carries, besides processing: its own 40 ms of audio, the analysis' look-ahead
+(the resampling filter needs samples after the window), and ``lag`` frames of smoothing look-ahead.
+:attr:`LiveAnimator.lookahead_s` reports the last two.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hierface_core.synthesis.predict import FramePipeline
+from hierface_core.synthesis.render import FrameRenderer
+
+
+@dataclass(frozen=True)
+class LiveFrame:
+    """One rendered frame of a stream.
+
+    Attributes
+    ----------
+    index : int
+        Frame number since the stream started (frame ``i`` shows audio ``i/fps .. (i+1)/fps`` s).
+    image : ndarray, shape (H, W, 3) uint8 BGR
+    shape : ndarray, shape (82, 2)
+        Synthesized landmarks in output pixels.
+    clusters : dict of str to int
+        Chosen cluster of each node.
+    samples_needed : int
+        Input samples that had to arrive before this frame could be made (its window, the
+        analysis' look-ahead and the smoothing lag).
+    processing_s : float
+        Wall time from the start of the push that completed this frame to the frame rendered.
+    """
+
+    index: int
+    image: np.ndarray
+    shape: np.ndarray
+    clusters: dict
+    samples_needed: int
+    processing_s: float
+
+
+class LiveAnimator:
+    """Turns a stream of audio samples into frames of the trained speaker as they can be made.
+
+    Parameters
+    ----------
+    model : HierfaceModel
+    rate : int
+        Sample rate of the pushed audio, Hz.
+    size : (width, height), optional
+        Output frame size (default the training video's).
+    lag : int
+        Frames of smoothing look-ahead (0: causal; at most half the smoothing window).
+    smoothing, projection, choice : optional
+        Override the model's synthesis options.
+    clock : callable
+        Seconds, monotonic (tests pass a fake one).
+    """
+
+    def __init__(self, model, rate: int, *, size: tuple[int, int] | None = None, lag: int = 0,
+                 smoothing: int | None = None, projection: str | None = None, choice: str | None = None,
+                 clock=time.perf_counter):
+        self.model = model
+        self.rate = int(rate)
+        self.mfcc = model.mfcc.stream(self.rate)
+        self.pipeline = FramePipeline(model, smoothing=smoothing, lag=lag, projection=projection, choice=choice,
+                                      running_normalisation=True)
+        self.renderer = FrameRenderer(model, output_size=size)
+        self.clock = clock
+        self._next = 0          # index of the next frame to output
+        self._analysed_upto: list[int] = []   # samples pushed when each analysed frame became ready
+
+    @property
+    def fps(self) -> float:
+        return float(self.model.mfcc.fps)
+
+    @property
+    def lag(self) -> int:
+        return self.pipeline.lag
+
+    @property
+    def output_size(self) -> tuple[int, int]:
+        return self.renderer.output_size
+
+    def reset(self) -> None:
+        """Start a new stream (time 0, fresh normalisation and smoothing)."""
+        self.mfcc.reset()
+        self.pipeline.reset()
+        self.renderer.reset()
+        self._next = 0
+        self._analysed_upto.clear()
+
+    def push(self, samples: np.ndarray) -> list[LiveFrame]:
+        """Add audio ``(n,)`` or ``(n, channels)`` at :attr:`rate`; returns the frames now complete."""
+        t0 = self.clock()
+        feats = self.mfcc.push(samples)
+        self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(feats))
+        return self._frames(self.pipeline.push(feats), t0)
+
+    def flush(self) -> list[LiveFrame]:
+        """End the stream: the frames still waiting for look-ahead."""
+        t0 = self.clock()
+        feats = self.mfcc.flush()
+        self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(feats))
+        parts = [self.pipeline.push(feats), self.pipeline.flush()]
+        return self._frames(parts[0], t0) + self._frames(parts[1], t0)
+
+    def _frames(self, result, t0: float) -> list[LiveFrame]:
+        n = result.n_frames
+        if n == 0:
+            return []
+        rendered = self.renderer.render(result.params)
+        now = self.clock()
+        out = []
+        for i in range(n):
+            index = self._next + i
+            # a frame needs the analysis of the frame ``lag`` after it (or the last analysed, at the end)
+            needed = self._analysed_upto[min(index + self.lag, len(self._analysed_upto) - 1)]
+            out.append(LiveFrame(index, rendered.frames[i], rendered.shapes[i],
+                                 {k: int(v[i]) for k, v in result.clusters.items()}, needed, now - t0))
+        self._next += n
+        return out
+
+    def lookahead_s(self) -> float:
+        """Audio after a frame's own 40 ms window that must arrive before the frame can be made (s).
+
+        The analysis' look-ahead (from the resampling filter, measured on this stream's rate) plus
+        ``lag`` frames of smoothing.
+        """
+        probe = self.model.mfcc.stream(self.rate)
+        frame = int(round(self.rate / self.fps))
+        pushed, block = 0, max(1, self.rate // 1000)
+        # push 1 ms blocks until the first frame comes out: the samples it needed past its window
+        while len(probe.push(np.zeros(block, np.float32))) == 0:
+            pushed += block
+            if pushed > 10 * self.rate:
+                break
+        analysis = max(0, pushed + block - frame) / self.rate
+        return analysis + self.lag / self.fps
