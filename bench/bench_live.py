@@ -1,0 +1,114 @@
+"""Live animation's processing cost: from an audio block to a rendered frame, on the shared clip's model.
+
+Pushes real speech (another speaker's: the GRID clips and codec2 recordings of ../shared/data/speech, never
+the training clip) through :class:`hierface_core.synthesis.live.LiveAnimator` in 20 ms blocks, as a microphone
+delivers them, and times each push that completes a frame. Sizes 256x256 and 512x512, measured side by side
+(the blocks alternate between the two animators). Also: frames out against the audio's length (none may be
+missing), and the resident memory growth over ``--minutes`` of streamed audio (the speech looped).
+
+Targets (issue 9): processing p99 <= 10 ms per frame at 512x512; memory growth <= 20 MB over 5 minutes.
+
+    .venv/bin/python bench/bench_live.py [--model MODEL] [--minutes 5] [--lag 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from _common import require_data, trained_model
+
+TARGET_P99_MS = 10.0
+TARGET_GROWTH_MB = 20.0
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _speech(data: Path, rate: int = 16000) -> np.ndarray:
+    from hierface_core.files.audio import load_audio
+    from hierface_core.speech.resample import resample
+
+    parts = []
+    for p in sorted((data / "speech").glob("*.mpg")) + sorted((data / "speech").glob("codec2_*.wav")):
+        a = load_audio(p)
+        parts.append(resample(a.samples, a.rate, rate) if a.rate != rate else a.samples)
+    return np.concatenate(parts).astype(np.float32)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", type=Path, help="a trained model (default: train one on the shared clip)")
+    ap.add_argument("--minutes", type=float, default=5.0, help="audio streamed for the memory figure")
+    ap.add_argument("--lag", type=int, default=0, help="frames of smoothing look-ahead")
+    args = ap.parse_args()
+    data = require_data()
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from hierface_core.speech_appearance.model import HierfaceModel
+    from hierface_core.synthesis.live import LiveAnimator
+
+    with tempfile.TemporaryDirectory() as tmp, threadpool_limits(1):
+        path = args.model or trained_model(Path(tmp), data)
+        model = HierfaceModel.load(path)
+        rate = 16000
+        speech = _speech(data, rate)
+        block = rate // 50                      # 20 ms, as a microphone callback delivers
+        sizes = {256: (256, 256), 512: (512, 512)}
+        live = {k: LiveAnimator(model, rate, size=s, lag=args.lag) for k, s in sizes.items()}
+        times = {k: [] for k in sizes}
+        n_frames = {k: 0 for k in sizes}
+        for i in range(0, len(speech), block):   # one pass over the speech, both sizes side by side
+            for k, anim in live.items():
+                t = time.perf_counter()
+                out = anim.push(speech[i:i + block])
+                dt = time.perf_counter() - t
+                if out:
+                    times[k].append(dt / len(out))
+                    n_frames[k] += len(out)
+        seconds = len(speech) / rate
+        print(f"model {path.name}: {model.image_size[0]}x{model.image_size[1]} training video, "
+              f"{seconds:.1f} s of other speakers' speech in 20 ms blocks, lag {args.lag}, BLAS 1 thread")
+        print(f"{'size':>8} {'frames':>7} {'expected':>8} {'median ms':>10} {'p99 ms':>8} {'max ms':>8}")
+        for k in sizes:
+            t = np.array(times[k]) * 1e3
+            print(f"{k:>5}x{k:<3} {n_frames[k]:>6} {int(seconds * model.fps):>8} {np.median(t):>10.2f} "
+                  f"{np.percentile(t, 99):>8.2f} {t.max():>8.2f}")
+        p99 = float(np.percentile(np.array(times[512]) * 1e3, 99))
+        ratio = np.median(times[512]) / np.median(times[256])
+        print(f"512 / 256 median ratio {ratio:.2f}; target p99 <= {TARGET_P99_MS:.0f} ms at 512x512: "
+              f"{'met' if p99 <= TARGET_P99_MS else 'MISSED'} ({p99:.2f} ms)")
+
+        # memory over a long stream (512x512): RSS after warm-up against RSS at the end
+        anim = LiveAnimator(model, rate, size=sizes[512], lag=args.lag)
+        total = int(args.minutes * 60 * rate)
+        pushed, rss0, t0 = 0, None, time.perf_counter()
+        while pushed < total:
+            for i in range(0, len(speech), block):
+                anim.push(speech[i:i + block])
+                pushed += block
+                if rss0 is None and pushed >= 20 * rate:
+                    rss0 = _rss_mb()
+                if pushed >= total:
+                    break
+        rss1 = _rss_mb()
+        growth = rss1 - rss0
+        print(f"memory: {args.minutes:g} min of audio streamed in {time.perf_counter() - t0:.0f} s, RSS "
+              f"{rss0:.0f} MB after 20 s -> {rss1:.0f} MB at the end: growth {growth:+.1f} MB "
+              f"(target <= {TARGET_GROWTH_MB:.0f} MB: {'met' if growth <= TARGET_GROWTH_MB else 'MISSED'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
