@@ -119,6 +119,15 @@ MOUSE: tuple[tuple[str, str], ...] = (
     ("Right or middle drag", "Pan"),
 )
 
+#: Keys of the Training tab's mode viewer, for the help overlay: (keys, what they do). They are the
+#: view's own (the sliders' arrow keys, a shortcut local to the view for R), not window-wide actions,
+#: so R there never competes with the editor's R.
+TRAINING_KEYS: tuple[tuple[str, str], ...] = (
+    ("Left / Right", "Move the focused mode slider"),
+    ("PgUp / PgDn", "Mode slider by 1 s.d."),
+    ("R", "Reset the mode sliders to the mean"),
+)
+
 SPECS = {a.name: a for a in ACTIONS}
 
 
@@ -150,7 +159,7 @@ def key_text(key: str) -> str:
 
 
 #: Order of the help overlay's sections (filled into columns in this order).
-HELP_ORDER = ("Go", "Edit", "File", "Annotate", "View", "Mouse", "Help")
+HELP_ORDER = ("Go", "Edit", "File", "Annotate", "View", "Mouse", "Training", "Help")
 
 
 def help_sections() -> list[tuple[str, list[tuple[str, str]]]]:
@@ -165,6 +174,7 @@ def help_sections() -> list[tuple[str, list[tuple[str, str]]]]:
         keys = [k for k in spec.keys if k != "Enter"]
         sections.setdefault(spec.section, []).append((" / ".join(key_text(k) for k in keys), spec.description))
     sections["Mouse"] = list(MOUSE)
+    sections["Training"] = list(TRAINING_KEYS)
     return [(s, rows) for s, rows in sections.items() if rows]
 
 

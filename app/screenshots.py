@@ -4,6 +4,12 @@ Uses only the embedded synthetic sample speaker (generated into a temporary fold
 five frames confirmed from its exact landmarks, the real ASM labelling the frames
 after them, a frame under review with its mouth selected and two points fixed.
 Writes ``editor.png`` and ``editor-help.png`` (default ``docs/``).
+
+``--training`` renders the Training tab's views instead, on a model trained (with ``hierface
+train``) on the same sample speaker, with a second synthetic recording (another eSpeak voice)
+in the speech view: ``training-modes.png``, ``training-clusters.png``, ``training-speech.png``,
+``training-summary.png``. ``--model``, ``--video`` and ``--audio`` show another model instead
+(to look at, e.g. one trained on ``../shared/data``; such pictures stay out of the repository).
 """
 
 from __future__ import annotations
@@ -29,10 +35,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m app.screenshots")
     parser.add_argument("out", nargs="?", default="docs", help="folder for editor.png and editor-help.png")
     parser.add_argument("--size", default="1440x900", help="window size, WxH")
+    parser.add_argument("--training", action="store_true", help="the Training tab's views instead of the editor")
+    parser.add_argument("--model", help="(--training) this model folder instead of one trained on the sample")
+    parser.add_argument("--video", help="(--training --model) the model's training video")
+    parser.add_argument("--audio", help="(--training) this second recording instead of a synthetic one")
     args = parser.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("LANG", "C.UTF-8")
     width, height = (int(v) for v in args.size.lower().split("x"))
+    if args.training:
+        return training_screenshots(Path(args.out), (width, height), model=args.model, video=args.video,
+                                    audio=args.audio)
 
     from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
@@ -107,6 +120,122 @@ def main(argv: list[str] | None = None) -> int:
         win.close()
         win.editor.shutdown()
     print(f"wrote {out / 'editor.png'} and {out / 'editor-help.png'}")
+    return 0
+
+
+def training_screenshots(out: Path, size: tuple[int, int], *, model: str | None = None, video: str | None = None,
+                         audio: str | None = None) -> int:
+    """The Training tab's four views, each in a window of ``size``, into ``out/training-*.png``."""
+    import contextlib
+
+    import soundfile as sf
+    from PySide6.QtCore import QSettings
+    from PySide6.QtWidgets import QApplication
+    from threadpoolctl import threadpool_limits
+
+    from hierface_core import cli
+    from hierface_core.files.landmarks import read_landmarks_json
+    from hierface_core.files.project import new_project, save_project
+    from hierface_core.sample import TEST_SENTENCE, make_sample_speaker
+    from hierface_core.sample.speaker import speak_phrases
+    from hierface_core.speech_appearance.model import HierfaceModel
+
+    from .main_window import MainWindow
+    from .theme import apply_theme
+
+    threadpool_limits(1)
+    out.mkdir(parents=True, exist_ok=True)
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    apply_theme(app)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        if model is None:
+            speaker = make_sample_speaker(tmp / "sample")
+            folder = tmp / "sample" / "sample.model"
+            with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
+                code = cli.main(["train", str(speaker.video_path), "--landmarks", str(speaker.landmarks_path),
+                                 "-o", str(folder)])
+            if code:
+                raise SystemExit("training the sample speaker's model failed")
+            video_path = speaker.video_path
+            truth = read_landmarks_json(speaker.landmarks_path)
+        else:
+            folder = Path(model)
+            if video is None:
+                raise SystemExit("--model needs --video (the model's training video)")
+            video_path, truth = Path(video), None
+        if audio is None:
+            # a second speaker: another eSpeak voice, faster, on a sentence the model never heard
+            samples, rate, _ = speak_phrases([TEST_SENTENCE, "she sells sea shells by the sea shore"],
+                                             voice="en-us", rate_wpm=185)
+            audio = tmp / "second-speaker.wav"
+            sf.write(str(audio), samples, rate, subtype="PCM_16")
+        project = new_project(video_path)
+        if truth is not None:
+            project = project.with_landmarks(truth)
+        if hasattr(project, "with_model"):
+            project = project.with_model(folder)
+        path = tmp / "talk.hfproj"
+        save_project(path, project)
+
+        settings = QSettings(str(tmp / "settings.ini"), QSettings.Format.IniFormat)
+        win = MainWindow(settings=settings, recovery_dir=tmp / "recovery")
+        win.confirm_discard = lambda: True
+        win.ask_load_landmarks = lambda *_: False
+        win.resize(*size)
+        win.show()
+        win.open_project(path)
+        s, ws = win.session, win.training
+        end = time.monotonic() + 60
+        while s.model is None and time.monotonic() < end:     # the project's model, loaded in a worker
+            _spin(app, 0.05)
+        if s.model is None:
+            s.set_model(HierfaceModel.load(folder))
+        if s.project.model is None:
+            ws.summary_view.set_model_path(folder)
+        win.tabs.setCurrentWidget(ws)
+        _spin(app, 0.3)
+        names = []
+
+        def shot(view, name: str) -> None:
+            ws.views.setCurrentWidget(view)
+            _spin(app, 0.5)
+            win.grab().save(str(out / f"training-{name}.png"))
+            names.append(f"training-{name}.png")
+
+        mv = ws.mode_view
+        mv.set_node(s.model.hierarchy.root.name)
+        mv.set_kind("appearance")
+        mv.set_sds([1.6, -0.8])
+        mv.pair_mode.setCurrentIndex(0)
+        mv.show_pair()
+        mv.sliders[0].setFocus()
+        win.statusBar().showMessage("Drag a slider (or focus it and use the arrow keys): the face follows; "
+                                    "R resets")
+        shot(mv, "modes")
+        cv = ws.cluster_view
+        node = cv.node
+        # a point away from the crowd: the training frame farthest from its cluster's centre
+        d = np.linalg.norm(node.train_params[:, :2] - node.clusters.centres[cv.labels, :2], axis=1)
+        cv.select(int(np.argmax(d)))
+        end = time.monotonic() + 30
+        while cv.shown_frame is None and time.monotonic() < end:
+            _spin(app, 0.05)
+        win.statusBar().showMessage("Click a point: its training frame, its cluster; Show in editor goes there")
+        shot(cv, "clusters")
+        sv = ws.speech_view
+        sv.load_audio(audio)
+        end = time.monotonic() + 120
+        while sv.loading and time.monotonic() < end:
+            _spin(app, 0.05)
+        shot(sv, "speech")
+        win.statusBar().showMessage("Everything hierface info prints; Copy puts it on the clipboard")
+        shot(ws.summary_view, "summary")
+        win.session.set_project(None)
+        win.close()
+        win.pool.shutdown(10000)
+        win.editor.shutdown()
+    print("wrote " + ", ".join(str(out / n) for n in names))
     return 0
 
 

@@ -137,8 +137,8 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
 
 def cmd_train(args) -> int:
     from hierface_core.progress import run
-    from hierface_core.files.store import check_outputs, new_temp_dir
-    from hierface_core.speech_appearance.train import TrainingInput, train
+    from hierface_core.files.store import check_outputs
+    from hierface_core.speech_appearance.train import TrainingInput, train_to_folder
 
     video = Path(args.video)
     if not video.exists():
@@ -165,40 +165,16 @@ def cmd_train(args) -> int:
     progress = _progress()
     t = time.perf_counter()
     with _thread_limits():
-        try:
-            model = run(train(inp, config), progress)
+        try:   # the same generator as the GUI's Train (app/training/model_files.py)
+            model = run(train_to_folder(inp, config, out, background_frames=args.background_frames), progress)
         finally:
             progress.close()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = new_temp_dir(out.resolve().parent)
-        try:
-            bg = _write_background_video(model, video, tmp / "background.mp4", args.background_frames)
-            model.save(out, background_video=bg)
-        finally:
-            import shutil
-
-            shutil.rmtree(tmp, ignore_errors=True)
     for w in model.info.get("warnings", []):
         print(f"warning: {w}", file=sys.stderr)
     print(f"trained on {model.n_train} frames in {time.perf_counter() - t:.1f} s: {out}")
     for name, node in model.info["nodes"].items():
         print(f"  {name}: {node['appearance_modes']} appearance modes, k={node['k']}")
     return 0
-
-
-def _write_background_video(model, video: Path, out: Path, n_max: int) -> Path | None:
-    """The first ``n_max`` training frames, for ``--background loop``."""
-    if n_max <= 0:
-        return None
-    from hierface_core.files.video import VideoWriter, iter_frames
-
-    frames = set(int(f) for f in model.train_frames[:n_max])
-    last = max(frames)
-    with VideoWriter(out, fps=model.fps, size=model.image_size, crf=23) as w:
-        for f, img in enumerate(iter_frames(video, 0, last + 1)):
-            if f in frames:
-                w.write(img)
-    return out
 
 
 # -- synth ---------------------------------------------------------------------------------
@@ -322,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
     from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterConfig
     from hierface_core.synthesis.animate import MAX_OUTPUT_SIDE, X264_PRESETS
     from hierface_core.speech_appearance.model import MAX_SMOOTHING
-    from hierface_core.speech_appearance.train import TrainConfig
+    from hierface_core.speech_appearance.train import BACKGROUND_FRAMES, TrainConfig
     from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
 
     common = argparse.ArgumentParser(add_help=False)
@@ -356,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
                    f"(default {_default(tc, 'variance_kept')})")
     t.add_argument("--k-min", type=int, help=f"smallest k tried (default {_default(cc, 'k_min')}; docs/adr/0006)")
     t.add_argument("--k-max", type=int, help=f"largest k tried (default {_default(cc, 'k_max')}, and never more "
-                   "than a tenth of the frames)")
+                   f"than {_default(cc, 'max_k_fraction'):.0%}% of the frames)")
     t.add_argument("--k-step", type=int, help=f"step of the k grid (default {_default(cc, 'k_step')})")
     t.add_argument("--starts", type=int, help=f"random k-means starts per k (default {_default(cc, 'n_starts')})")
     t.add_argument("--projection", choices=PROJECTIONS,
@@ -372,8 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--normalisation", choices=SPEAKER_NORMALISATIONS,
                    help="speaker normalisation of the speech features: none, or cmvn = per-utterance cepstral "
                    f"mean and variance normalisation (default {_default(tc, 'speaker_normalisation')})")
-    t.add_argument("--background-frames", type=_bounded_int(0, MAX_BACKGROUND_FRAMES, "frames"), default=250,
-                   help="training frames kept in the model for synth --background loop (default 250; 0: none)")
+    t.add_argument("--background-frames", type=_bounded_int(0, MAX_BACKGROUND_FRAMES, "frames"),
+                   default=BACKGROUND_FRAMES, help="training frames kept in the model for synth --background loop "
+                   f"(default {BACKGROUND_FRAMES}; 0: none)")
     t.set_defaults(func=cmd_train)
 
     s = sub.add_parser("synth", parents=[common], help="synthesize a video of the trained speaker from new audio",

@@ -40,7 +40,30 @@ class TrainingWorkspace(QWidget):
         self.views = QTabWidget()
         self.views.setDocumentMode(True)
         # -- the training form (train_panel.py) -------------------------------------------------
+        from .train_panel import TrainPanel
+
+        self.train_panel = TrainPanel(session, pool)
+        self.train_panel.error.connect(self.error)
+        self.train_panel.status.connect(self.status)
+        self.splitter.addWidget(self.train_panel)
         # -- the views (mode_view.py, cluster_view.py, speech_view.py, summary_view.py) ---------
+        from .cluster_view import ClusterView
+        from .mode_view import ModeView
+        from .speech_view import SpeechView
+        from .summary_view import SummaryView
+
+        self.mode_view, self.cluster_view = ModeView(), ClusterView()
+        self.speech_view, self.summary_view = SpeechView(), SummaryView()
+        for view, title in ((self.mode_view, "Modes"), (self.cluster_view, "Clusters"),
+                            (self.speech_view, "Speech"), (self.summary_view, "Summary")):
+            self.add_view(view, title)
+            view.error.connect(self.error)
+            view.status.connect(self.status)
+        for view in (self.mode_view, self.cluster_view, self.speech_view):
+            view.follow(session)
+        # the summary reads the folder of the model shown: the one it was trained into or loaded from
+        self.summary_view.follow(session, model_path=lambda: self.train_panel.model_path)
+        self.cluster_view.jump_to_frame.connect(self.jump_to_frame)
         self.splitter.addWidget(self.views)
         lay = QHBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)

@@ -2,8 +2,9 @@
 
 The paper shows a mode as the face at -2 and +2 standard deviations from the mean (Fig 4). A
 :class:`NodeInstance` draws any parameter vector of one of a node's three models into a square
-grey-level canvas, fast enough to follow a slider (the mean texture's frame is scattered once, a
-parameter change costs one texture reconstruction and one piecewise-affine warp):
+grey-level canvas, fast enough to follow a slider: a parameter change costs a texture summed over the
+few modes away from the mean (each mode's texture column is made once) and a piecewise-affine warp
+whose maps are kept while the shape does not change:
 
 - ``"shape"``: shape parameters ``b_s`` (the shape PCA), drawn with the mean texture;
 - ``"texture"``: texture parameters ``b_g`` (the texture PCA), drawn on the mean shape;
@@ -106,6 +107,10 @@ class NodeInstance:
         self._tex_basis = tp.components.astype(np.float32)
         self._maps_key: bytes | None = None
         self._maps = None
+        # per-mode texture columns (made on first use): a slider moves a few modes, so a texture is
+        # the base plus a few scaled columns instead of a (n_pixels, n_modes) product
+        self._columns: dict[tuple[str, int], np.ndarray] = {}
+        self._app_base: np.ndarray | None = None
 
     def _mesh(self, aligned: np.ndarray) -> np.ndarray:
         return with_ring(np.asarray(aligned, dtype=np.float64), self.node.outline, self.node.spec.margin)
@@ -125,9 +130,42 @@ class NodeInstance:
                              f"got {p.shape}")
         if kind == "shape":
             return app.shape_pca.reconstruct(p).reshape(-1, 2), self._tex_mean
+        return (app.mean_shape if kind == "texture" else app.shape(p)), self._texture(kind, p)
+
+    #: Most non-zero parameters summed column by column; beyond, one matrix product is cheaper.
+    SPARSE_MODES = 16
+
+    def _column(self, kind: str, j: int) -> np.ndarray:
+        """The texture change ``(n_pixels,)`` float32 per unit of parameter ``j`` of ``kind``."""
+        key = (kind, j)
+        col = self._columns.get(key)
+        if col is None:
+            if kind == "texture":
+                col = np.ascontiguousarray(self._tex_basis[:, j])
+            else:                       # eq 2: g = g_mean + P_g (Q_g c + b_mean_g)
+                q_g = self.node.appearance.combined_pca.components[self.node.appearance.n_shape_modes:, j]
+                col = self._tex_basis @ q_g.astype(np.float32)
+            self._columns[key] = col
+        return col
+
+    def _texture(self, kind: str, p: np.ndarray) -> np.ndarray:
+        """Normalised texture ``(n_pixels,)`` float32 of parameters ``p`` of the texture or combined model."""
         if kind == "texture":
-            return app.mean_shape, self._tex_mean + self._tex_basis @ p.astype(np.float32)
-        return app.shape(p), app.texture(p)
+            base = self._tex_mean
+        else:
+            if self._app_base is None:
+                app = self.node.appearance
+                mean_g = app.combined_pca.mean[app.n_shape_modes:].astype(np.float32)
+                self._app_base = self._tex_mean + self._tex_basis @ mean_g
+            base = self._app_base
+        nz = np.flatnonzero(p)
+        if len(nz) > self.SPARSE_MODES:
+            bg = p if kind == "texture" else self.node.appearance.texture_params(p)   # (with b's mean)
+            return self._tex_mean + self._tex_basis @ bg.astype(np.float32)
+        out = base.copy()
+        for j in nz:
+            out += np.float32(p[j]) * self._column(kind, int(j))
+        return out
 
     def render(self, kind: str, params: np.ndarray | None = None) -> np.ndarray:
         """The instance of ``params`` (None: the mean) of the ``kind`` model, ``(size, size)`` uint8."""

@@ -84,9 +84,12 @@ __all__ = [
     "find_recovery",
     "landmarks_path_for",
     "load_project",
+    "model_path_for",
     "new_project",
     "project_landmarks_path",
+    "project_model_path",
     "read_recovery",
+    "record_model",
     "recovery_paths",
     "remove_recovery",
     "save_project",
@@ -99,6 +102,8 @@ PROJECT_FORMAT = "hierface-project"
 PROJECT_FORMAT_VERSION = 1
 PROJECT_SUFFIX = ".hfproj"
 LANDMARKS_SUFFIX = ".landmarks.json"
+#: The model folder beside a project file: ``NAME.hfproj`` -> ``NAME.model/`` (:func:`model_path_for`).
+MODEL_SUFFIX = ".model"
 
 #: ``MIGRATIONS[v]`` upgrades a project document from version ``v`` to ``v + 1``.
 MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
@@ -304,6 +309,10 @@ class Project:
     def with_settings(self, **settings) -> Project:
         return replace(self, settings={**self.settings, **settings})
 
+    def with_model(self, model: str | os.PathLike | None) -> Project:
+        """A copy naming another trained model folder (None: none)."""
+        return replace(self, model=None if model is None else Path(os.path.abspath(model)))
+
 
 # --------------------------------------------------------------------------- paths
 
@@ -311,6 +320,12 @@ def landmarks_path_for(path: str | os.PathLike) -> Path:
     """The landmark sidecar of project file ``path`` (``NAME.hfproj`` -> ``NAME.landmarks.json``)."""
     path = Path(path)
     return path.with_name(path.stem + LANDMARKS_SUFFIX)
+
+
+def model_path_for(path: str | os.PathLike) -> Path:
+    """The model folder training writes for project file ``path`` (``NAME.hfproj`` -> ``NAME.model``)."""
+    path = Path(path)
+    return path.with_name(path.stem + MODEL_SUFFIX)
 
 
 def recovery_paths(path: str | os.PathLike) -> tuple[Path, Path]:
@@ -685,6 +700,39 @@ def project_landmarks_path(path: str | os.PathLike) -> Path | None:
     """
     path = Path(os.path.abspath(path))
     return _landmarks_ref(_read_document(path), path)
+
+
+def project_model_path(path: str | os.PathLike) -> Path | None:
+    """The model folder project file ``path`` names in its ``"model"`` field (absolute), or None.
+
+    Raises
+    ------
+    ProjectFileError
+        The project file is unreadable, or its ``"model"`` is not a path.
+    """
+    path = Path(os.path.abspath(path))
+    ref = _path_field(_read_document(path), "model", path)
+    return None if ref is None else _resolve(ref, path.parent)
+
+
+def record_model(path: str | os.PathLike, model: str | os.PathLike | None) -> None:
+    """Make project file ``path`` name ``model`` as its trained model, changing nothing else.
+
+    The document is read, its ``"model"`` field set (relative to the project file) and the
+    document written back atomically; the landmark sidecar is not touched, so changes not
+    yet saved stay unsaved. Training calls this once the model folder is in place.
+
+    Raises
+    ------
+    ProjectFileError
+        The project file is unreadable or damaged.
+    OutputError
+        It cannot be written.
+    """
+    path = Path(os.path.abspath(path))
+    doc = _read_document(path)
+    doc["model"] = None if model is None else _relative(Path(model), path.parent)
+    atomic_write_text(path, json.dumps(doc, indent=1))
 
 
 # --------------------------------------------------------------------------- recovery

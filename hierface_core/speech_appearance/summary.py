@@ -57,7 +57,8 @@ def k_selection(node_info) -> tuple[list[int], list[list[float]]]:
     table: dict[int, list[float]] = {}
     rows = node_info.get("k_selection") if isinstance(node_info, dict) else None
     for r in rows if isinstance(rows, list) else []:
-        if isinstance(r, dict) and isinstance(r.get("k"), int) and isinstance(r.get("error"), (int, float)):
+        if (isinstance(r, dict) and isinstance(r.get("k"), int) and not isinstance(r.get("k"), bool)
+                and isinstance(r.get("error"), (int, float)) and not isinstance(r.get("error"), bool)):
             table.setdefault(r["k"], []).append(float(r["error"]))
     ks = sorted(table)
     return ks, [table[k] for k in ks]

@@ -388,3 +388,74 @@ def _package_versions() -> dict:
 
 def replace_config(config: TrainConfig, **changes) -> TrainConfig:
     return dataclasses.replace(config, **changes)
+
+
+# -- training into a model folder: the one path of `hierface train` and the GUI's Train ---------------
+
+#: Training frames kept in a model for ``synth --background loop`` (``hierface train --background-frames``).
+BACKGROUND_FRAMES = 250
+
+
+def write_background_video(model: HierfaceModel, video: Path, out: Path, n_max: int) -> Path | None:
+    """The first ``n_max`` training frames of ``video`` as ``out`` (for ``--background loop``); None if n_max is 0."""
+    if n_max <= 0:
+        return None
+    from hierface_core.files.video import VideoWriter
+
+    frames = set(int(f) for f in model.train_frames[:n_max])
+    last = max(frames)
+    with VideoWriter(out, fps=model.fps, size=model.image_size, crf=23) as w:
+        for f, img in enumerate(iter_frames(video, 0, last + 1)):
+            if f in frames:
+                w.write(img)
+    return out
+
+
+def train_to_folder(inp: TrainingInput, config: TrainConfig, out: str | Path, *,
+                    background_frames: int = BACKGROUND_FRAMES) -> Work[HierfaceModel]:
+    """Train and write the model folder ``out``: what ``hierface train`` and the GUI's Train both run.
+
+    BLAS and OpenMP run one thread each (threadpoolctl, on the thread that drives this
+    generator), so the same inputs and seed give equal arrays wherever it runs. The folder
+    is written as a temporary folder beside ``out`` and swapped in whole
+    (:meth:`HierfaceModel.save`); only a folder hierface wrote as a model is replaced.
+    Nothing is yielded once the writing has started, so a caller that stops the work at a
+    yield (Ctrl-C, the GUI's Cancel) always leaves ``out`` as it was before.
+
+    Parameters
+    ----------
+    inp, config
+        As for :func:`train`.
+    out : path-like
+        The model folder to write (replaced only if it is a hierface model folder).
+    background_frames : int
+        Training frames kept as the model's background video (0: none).
+
+    Returns
+    -------
+    HierfaceModel
+        The model written (``return`` value of the generator).
+
+    Raises
+    ------
+    OutputError
+        ``out`` is something other than a hierface model folder, or cannot be written; it is left as it is.
+    """
+    import shutil
+
+    from threadpoolctl import threadpool_limits
+
+    from hierface_core.files.store import new_temp_dir
+
+    out = Path(out)
+    with threadpool_limits(1):
+        model = yield from train(inp, config)
+        yield Progress("saving", 0, 1, out.name)     # the last chance to stop: from here on nothing yields
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = new_temp_dir(out.resolve().parent)
+        try:
+            bg = write_background_video(model, Path(inp.video), tmp / "background.mp4", background_frames)
+            model.save(out, background_video=bg)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return model

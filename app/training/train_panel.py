@@ -1,0 +1,835 @@
+"""The training form: every setting the core takes, Train / Cancel, and the project's model.
+
+The form shows :class:`~hierface_core.speech_appearance.train.TrainConfig` and its
+:class:`~hierface_core.speech_appearance.clusters.ClusterConfig`: each widget starts at the
+value of a configuration object (``TrainConfig()`` with the project's hierarchy, or the
+settings the shown model was trained with), never at a number written here. What the form
+reads is passed to those objects, whose own checks refuse an invalid value; their message
+is shown under the form and Train waits until it is fixed.
+
+Train runs :func:`app.training.model_files.train_project_job` (the generator ``hierface
+train PROJECT.hfproj`` runs) on the worker pool, on the project as saved: so the project
+must have a file and no unsaved changes (Ctrl+S). The model goes to ``NAME.model/`` beside
+``NAME.hfproj``, swapped in whole at the end; Cancel or a failure leaves the previous folder
+and the model shown as they were. Opening a project loads the model its file names (or the
+``NAME.model`` beside it when it names none), in a worker, after the project is shown.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+from PySide6.QtCore import QRegularExpression, Qt, Signal
+from PySide6.QtGui import QRegularExpressionValidator
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDoubleSpinBox,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QLineEdit,
+    QProgressBar,
+    QPushButton,
+    QScrollArea,
+    QSpinBox,
+    QTreeWidget,
+    QTreeWidgetItem,
+    QVBoxLayout,
+    QWidget,
+)
+
+from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, NodeSpec
+from hierface_core.errors import ConfigError, HierfaceError, ModelFileError
+from hierface_core.files.landmarks import GROUPS
+from hierface_core.files.project import Project, model_path_for, project_model_path, record_model
+from hierface_core.files.store import is_model_folder
+from hierface_core.progress import Progress
+from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
+from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
+from hierface_core.speech_appearance.train import TrainConfig
+
+from ..session import Session
+from ..workers import Worker, WorkerPool
+from .model_files import TrainOptions, TrainResult, load_model_job, template_problem, train_project_job
+
+#: What the user reads for each of the core's stage names.
+STAGE_NAMES = {"read": "reading video", "align": "shape", "textures": "texture", "appearance": "appearance model",
+               "speech": "speech", "saving": "saving the model", "loading the model": "loading the model"}
+#: Share of a training's time each stage takes when no earlier training of the project tells (between the
+#: sample speaker's and the shared clip's); the clusters' share is split evenly between the nodes. Only the
+#: time estimate uses these.
+STAGE_WEIGHTS = {"read": 0.06, "align": 0.04, "textures": 0.45, "appearance": 0.2, "speech": 0.01,
+                 "clusters": 0.22, "saving": 0.02}
+
+#: The widgets' own bounds, wider than any setting's range: the configuration objects do the checking.
+_WIDE = 2**31 - 1
+
+
+def stage_text(p: Progress) -> str:
+    """The stage as the user reads it: ``"reading video"``, ``"clusters (face) k=10 start 2: ..."``."""
+    name = STAGE_NAMES.get(p.stage, p.stage)
+    return f"{name}: {p.message}" if p.message else name
+
+
+def stage_weights(model) -> dict[str, float]:
+    """:data:`STAGE_WEIGHTS`, with the stage times of ``model``'s own training where it records them.
+
+    A model records how long each stage took (``info["timings_s"]``); the next training of the
+    same project takes about as long in each, so its estimate is better than the defaults.
+    """
+    weights = dict(STAGE_WEIGHTS)
+    timings = model.info.get("timings_s") if model is not None else None
+    if isinstance(timings, dict) and all(isinstance(timings.get(k), (int, float)) for k in weights if k != "saving"):
+        total = sum(float(timings[k]) for k in weights if k != "saving")
+        if total > 0:
+            scale = 1 - STAGE_WEIGHTS["saving"]
+            weights.update({k: scale * float(timings[k]) / total for k in weights if k != "saving"})
+    return weights
+
+
+def overall_fraction(p: Progress, nodes: list[str], weights: dict[str, float] = STAGE_WEIGHTS) -> float:
+    """How much of a whole training is done at report ``p``, in [0, 1].
+
+    Parameters
+    ----------
+    p : Progress
+    nodes : list of str
+        The hierarchy's node names, in training order (the clusters stage runs once per node,
+        as ``"clusters (NAME)"``).
+    weights : dict
+        Share of the time of each stage (:data:`STAGE_WEIGHTS`, :func:`stage_weights`).
+    """
+    order = ["read", "align", "textures", "appearance", "speech"]
+    shares = [weights[s] for s in order]
+    names = list(order)
+    for n in nodes:
+        names.append(f"clusters ({n})")
+        shares.append(weights["clusters"] / max(1, len(nodes)))
+    names.append("saving")
+    shares.append(weights["saving"])
+    if p.stage not in names or sum(shares) <= 0:
+        return 0.0
+    i = names.index(p.stage)
+    done = sum(shares[:i]) + shares[i] * min(max(p.fraction, 0.0), 1.0)
+    return min(1.0, done / sum(shares))
+
+
+def time_text(elapsed: float, fraction: float) -> str:
+    """``"0:07 elapsed, about 0:12 left"`` (the remaining time once a little of the work is done)."""
+    def clock(s: float) -> str:
+        s = int(round(s))
+        return f"{s // 60}:{s % 60:02d}"
+    text = f"{clock(elapsed)} elapsed"
+    if 0.02 < fraction < 1 and elapsed > 1.0:
+        text += f", about {clock(elapsed * (1 - fraction) / fraction)} left"
+    return text
+
+
+def _field_default(cls, name: str):
+    f = cls.__dataclass_fields__[name]
+    return f.default if f.default is not dataclasses.MISSING else f.default_factory()
+
+
+# --------------------------------------------------------------------------- the hierarchy
+
+@dataclasses.dataclass(frozen=True)
+class _NewNode:
+    """A node row not yet valid (no groups ticked): the fields of a NodeSpec, unchecked."""
+
+    name: str
+    groups: tuple
+    parent: str | None
+    margin: float
+    texture_scale: float
+
+
+class HierarchyEditor(QTreeWidget):
+    """The hierarchy's nodes (root first), each with its parent, margin, texture scale and template groups.
+
+    A node is a top-level row (its name editable); its groups are checkable rows under it.
+
+    Signals
+    -------
+    changed()
+    """
+
+    changed = Signal()
+    COLUMNS = ("Node / groups", "Parent", "Margin", "Texture scale")
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.setColumnCount(len(self.COLUMNS))
+        self.setHeaderLabels(list(self.COLUMNS))
+        self.header().setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        self.header().setStretchLastSection(False)
+        self.setMinimumHeight(260)
+        self.setToolTip("Each node models the points of the template groups ticked under it; the root (first) "
+                        "models the whole face, each child a part of its parent (section 5 of the paper)")
+        self._filling = False
+        self.itemChanged.connect(self._item_changed)
+
+    # ---- rows
+    def nodes(self) -> list[QTreeWidgetItem]:
+        return [self.topLevelItem(i) for i in range(self.topLevelItemCount())]
+
+    def node_names(self) -> list[str]:
+        return [it.text(0) for it in self.nodes()]
+
+    def parent_box(self, node: QTreeWidgetItem) -> QComboBox | None:
+        w = self.itemWidget(node, 1)
+        return w if isinstance(w, QComboBox) else None
+
+    def spin(self, node: QTreeWidgetItem, column: int) -> QDoubleSpinBox:
+        return self.itemWidget(node, column)
+
+    def group_item(self, node: QTreeWidgetItem, group: str) -> QTreeWidgetItem:
+        for j in range(node.childCount()):
+            if node.child(j).data(0, Qt.ItemDataRole.UserRole) == group:
+                return node.child(j)
+        raise KeyError(group)
+
+    def _add_row(self, spec: NodeSpec) -> QTreeWidgetItem:
+        """A node's row (``spec`` has the fields of a NodeSpec; its groups may be empty) and its group rows."""
+        item = QTreeWidgetItem([spec.name])
+        item.setData(0, Qt.ItemDataRole.UserRole, spec.name)
+        item.setFlags(item.flags() | Qt.ItemFlag.ItemIsEditable)
+        self.addTopLevelItem(item)
+        for g, grp in GROUPS.items():
+            child = QTreeWidgetItem([f"{g} ({grp.count})"])
+            child.setToolTip(0, f"template group {g}: points {grp.start}-{grp.start + grp.count - 1}")
+            child.setData(0, Qt.ItemDataRole.UserRole, g)
+            child.setFlags((child.flags() | Qt.ItemFlag.ItemIsUserCheckable) & ~Qt.ItemFlag.ItemIsEditable)
+            child.setCheckState(0, Qt.CheckState.Checked if g in spec.groups else Qt.CheckState.Unchecked)
+            item.addChild(child)
+        for col, value, tip in ((2, spec.margin, "margin ring, as a share of each outline point's distance from "
+                                 "the node's centre (docs/adr/0003)"),
+                                (3, spec.texture_scale, "pixels of the node's shape-free texture per image pixel")):
+            box = QDoubleSpinBox()
+            box.setRange(0.0, 1000.0)
+            box.setDecimals(3)
+            box.setSingleStep(0.05)
+            box.setValue(value)
+            box.setToolTip(tip)
+            box.valueChanged.connect(self.changed)
+            self.setItemWidget(item, col, box)
+        item.setData(1, Qt.ItemDataRole.UserRole, spec.parent)
+        return item
+
+    def _refresh_parents(self) -> None:
+        """One parent box per child row listing the other nodes (the root has none)."""
+        names = self.node_names()
+        for i, item in enumerate(self.nodes()):
+            wanted = item.data(1, Qt.ItemDataRole.UserRole)
+            if i == 0:
+                self.removeItemWidget(item, 1)
+                item.setText(1, "(root)")
+                continue
+            box = self.parent_box(item)
+            if box is None:
+                box = QComboBox()
+                box.setToolTip("the node this one is a part of; it must come before it in the list")
+                box.currentTextChanged.connect(lambda text, it=item: self._parent_chosen(it, text))
+                self.setItemWidget(item, 1, box)
+                item.setText(1, "")
+            box.blockSignals(True)
+            box.clear()
+            box.addItems([n for j, n in enumerate(names) if j != i])
+            box.setCurrentIndex(box.findText(wanted) if wanted is not None else -1)
+            if box.currentIndex() < 0 and wanted is not None:   # a name the user has not typed yet
+                box.addItem(wanted)
+                box.setCurrentText(wanted)
+            box.blockSignals(False)
+
+    def _parent_chosen(self, item: QTreeWidgetItem, text: str) -> None:
+        self._filling = True
+        try:
+            item.setData(1, Qt.ItemDataRole.UserRole, text or None)
+        finally:
+            self._filling = False
+        self.changed.emit()
+
+    def _item_changed(self, item: QTreeWidgetItem, column: int) -> None:
+        if self._filling:
+            return
+        old = item.data(0, Qt.ItemDataRole.UserRole)
+        if item.parent() is None and column == 0 and old != item.text(0):   # renamed: its children follow it
+            new = item.text(0)
+            self._filling = True
+            try:
+                item.setData(0, Qt.ItemDataRole.UserRole, new)
+                for other in self.nodes():
+                    if other is not item and other.data(1, Qt.ItemDataRole.UserRole) == old:
+                        other.setData(1, Qt.ItemDataRole.UserRole, new)
+                self._refresh_parents()
+            finally:
+                self._filling = False
+        self.changed.emit()
+
+    # ---- values
+    def set_hierarchy(self, hierarchy: Hierarchy) -> None:
+        self._filling = True
+        try:
+            self.clear()
+            for spec in hierarchy.nodes:
+                self._add_row(spec)
+            self._refresh_parents()
+            self.expandAll()
+        finally:
+            self._filling = False
+        self.changed.emit()
+
+    def add_node(self) -> QTreeWidgetItem:
+        """A new child of the root with no groups yet (the user ticks them)."""
+        names = set(self.node_names())
+        n = 1
+        while f"node{n}" in names:
+            n += 1
+        root = self.node_names()[0] if names else None
+        spec = _NewNode(f"node{n}", (), root, _field_default(NodeSpec, "margin"),
+                        _field_default(NodeSpec, "texture_scale"))
+        self._filling = True
+        try:
+            item = self._add_row(spec)
+            self._refresh_parents()
+            item.setExpanded(True)
+        finally:
+            self._filling = False
+        self.setCurrentItem(item)
+        self.changed.emit()
+        return item
+
+    def remove_node(self, item: QTreeWidgetItem) -> bool:
+        """Remove a node that is not the root; its children move to its parent."""
+        index = self.indexOfTopLevelItem(item)
+        if index <= 0:
+            return False
+        name, parent = item.text(0), item.data(1, Qt.ItemDataRole.UserRole)
+        self.takeTopLevelItem(index)
+        for other in self.nodes():
+            if other.data(1, Qt.ItemDataRole.UserRole) == name:
+                other.setData(1, Qt.ItemDataRole.UserRole, parent)
+        self._refresh_parents()
+        self.changed.emit()
+        return True
+
+    def hierarchy(self) -> Hierarchy:
+        """The hierarchy shown, built (and so checked) by the core.
+
+        Raises
+        ------
+        HierfaceError
+            ConfigError or TrainingError of :class:`~hierface_core.appearance.hierarchy.Hierarchy`, or a
+            ConfigError when the root does not cover the whole template.
+        """
+        specs = []
+        for i, item in enumerate(self.nodes()):
+            groups = tuple(item.child(j).data(0, Qt.ItemDataRole.UserRole) for j in range(item.childCount())
+                           if item.child(j).checkState(0) == Qt.CheckState.Checked)
+            parent = None if i == 0 else item.data(1, Qt.ItemDataRole.UserRole)
+            specs.append(NodeSpec(item.text(0), groups, parent, self.spin(item, 2).value(),
+                                  self.spin(item, 3).value()))
+        hierarchy = Hierarchy(tuple(specs))
+        problem = template_problem(hierarchy.to_dict())
+        if problem is not None:
+            raise ConfigError(f"the hierarchy does not fit the landmark template: {problem}; tick every group "
+                              "under the root")
+        return hierarchy
+
+
+# --------------------------------------------------------------------------- the settings
+
+#: The scalar settings: (section, part of the configuration, field, label, kind, tooltip).
+#: ``kind`` is "fraction", "count", "number", "seed" or the tuple of choices the core accepts.
+FIELDS = (
+    ("Appearance", "", "variance_kept", "Variance kept", "fraction",
+     "share of the variance each shape, texture and appearance PCA keeps (eqs 1-3)"),
+    ("Appearance", "", "chroma_scale", "Colour resolution", "fraction",
+     "resolution of the colour (I, Q) kept from the training frames, as a share of the texture's"),
+    ("Speech", "", "speech_variance_kept", "Speech variance kept", "fraction",
+     "share of the variance of the 12 MFCCs the speech PCA keeps (eqs 4-5)"),
+    ("Speech", "", "speaker_normalisation", "Speaker normalisation", SPEAKER_NORMALISATIONS,
+     "none, or cmvn: per-utterance cepstral mean and variance normalisation"),
+    ("Clusters", "clusters", "k_min", "Smallest k", "count", "the k grid: smallest number of clusters tried"),
+    ("Clusters", "clusters", "k_max", "Largest k", "count", "the k grid: largest number of clusters tried"),
+    ("Clusters", "clusters", "k_step", "k step", "count", "the k grid's step"),
+    ("Clusters", "clusters", "max_k_fraction", "Largest k per frame", "fraction",
+     "k never exceeds this share of the training frames"),
+    ("Clusters", "clusters", "n_starts", "Restarts per k", "count",
+     "random k-means starts per k; the k and start of lowest held-out error are kept (docs/adr/0006)"),
+    ("Clusters", "clusters", "choice", "Cluster choice", CHOICES,
+     "hard: the nearest cluster by speech Mahalanobis distance (eq 8); soft: every cluster weighted by its "
+     "posterior"),
+    ("Clusters", "clusters", "projection", "Projection", PROJECTIONS,
+     "eq 11: paper = R_s^T, lstsq = the least-squares pseudo-inverse of R_s"),
+    ("Clusters", "clusters", "cluster_variance_kept", "Cluster variance kept", "fraction",
+     "share of the variance each cluster's joint PCA keeps (eq 7)"),
+    ("Clusters", "clusters", "max_cluster_modes", "Modes per cluster", "count",
+     "most modes of each cluster's joint PCA"),
+    ("Clusters", "clusters", "d_clamp_std", "Clamp d (s.d.)", "number",
+     "d is clamped to this many standard deviations of the cluster's eigenvalues"),
+    ("Clusters", "clusters", "c_clamp_std", "Clamp c (s.d.)", "number",
+     "c is clamped to this many standard deviations of the cluster's appearance spread"),
+    ("Clusters", "clusters", "holdout_block", "Held-out block", "count",
+     "frames per held-out block when choosing k"),
+    ("Clusters", "clusters", "holdout_every", "Held-out spacing", "count", "every n-th block is held out"),
+    ("Synthesis", "", "smoothing", "Smoothing", "count",
+     "temporal smoothing window in frames (1: none)"),
+    ("Training", "", "seed", "Seed", "seed", "random seed of the k-means starts"),
+)
+
+
+class TrainForm(QWidget):
+    """Every training setting (a :class:`TrainConfig`), its hierarchy included.
+
+    Signals
+    -------
+    changed()
+        Some value changed.
+    """
+
+    changed = Signal()
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(parent)
+        self._base = TrainConfig()
+        self.fields: dict[str, QWidget] = {}
+        v = QVBoxLayout(self)
+        v.setContentsMargins(0, 0, 0, 0)
+        box = QGroupBox("Hierarchy")
+        bv = QVBoxLayout(box)
+        self.hierarchy_editor = HierarchyEditor()
+        self.hierarchy_editor.changed.connect(self.changed)
+        bv.addWidget(self.hierarchy_editor)
+        row = QHBoxLayout()
+        self.add_node_button = QPushButton("Add node")
+        self.add_node_button.clicked.connect(self.hierarchy_editor.add_node)
+        self.remove_node_button = QPushButton("Remove node")
+        self.remove_node_button.clicked.connect(self._remove_current)
+        row.addWidget(self.add_node_button)
+        row.addWidget(self.remove_node_button)
+        row.addStretch(1)
+        bv.addLayout(row)
+        v.addWidget(box)
+        sections: dict[str, QFormLayout] = {}
+        for section, part, name, label, kind, tip in FIELDS:
+            if section not in sections:
+                group = QGroupBox(section)
+                sections[section] = QFormLayout(group)
+                v.addWidget(group)
+            w = self._make_widget(kind)
+            w.setToolTip(tip)
+            self.fields[f"{part}.{name}" if part else name] = w
+            sections[section].addRow(label, w)
+        self.confirmed_only = QCheckBox("Confirmed frames only")
+        self.confirmed_only.setToolTip("train on the frames you confirmed, not those the ASM labelled "
+                                       "(hierface train --confirmed-only)")
+        self.partial = QCheckBox("Allow an unfinished annotation")
+        self.partial.setToolTip("train even if fewer than half of the frames have landmarks (--partial)")
+        for cb in (self.confirmed_only, self.partial):
+            cb.toggled.connect(self.changed)
+            sections["Training"].addRow(cb)
+        v.addStretch(1)
+        self.set_config(self._base)
+
+    def _make_widget(self, kind) -> QWidget:
+        if isinstance(kind, tuple):
+            w = QComboBox()
+            w.addItems(list(kind))
+            w.currentTextChanged.connect(self.changed)
+        elif kind == "count":
+            w = QSpinBox()
+            w.setRange(0, _WIDE)
+            w.valueChanged.connect(self.changed)
+        elif kind in ("fraction", "number"):
+            w = QDoubleSpinBox()
+            w.setDecimals(4)
+            w.setRange(0.0, 1.0 if kind == "fraction" else 1000.0)
+            w.setSingleStep(0.01 if kind == "fraction" else 0.5)
+            w.valueChanged.connect(self.changed)
+        else:   # the seed: 0..2**32-1 is beyond a QSpinBox
+            w = QLineEdit()
+            w.setValidator(QRegularExpressionValidator(QRegularExpression(r"\d{0,10}")))
+            w.textChanged.connect(self.changed)
+        return w
+
+    def _remove_current(self) -> None:
+        item = self.hierarchy_editor.currentItem()
+        while item is not None and item.parent() is not None:
+            item = item.parent()
+        if item is not None:
+            self.hierarchy_editor.remove_node(item)
+
+    # ---- values
+    def set_config(self, config: TrainConfig, options: TrainOptions = TrainOptions()) -> None:
+        """Show ``config`` (its mfcc and fps, which the form does not show, are kept as they are)."""
+        self._base = config
+        for key, w in self.fields.items():
+            part, _, name = key.rpartition(".")
+            value = getattr(config.clusters if part == "clusters" else config, name)
+            w.blockSignals(True)
+            if isinstance(w, QComboBox):
+                w.setCurrentText(str(value))
+            elif isinstance(w, QLineEdit):
+                w.setText(str(value))
+            else:
+                w.setValue(int(value) if isinstance(w, QSpinBox) else float(value))
+            w.blockSignals(False)
+        for cb, value in ((self.confirmed_only, options.confirmed_only), (self.partial, options.partial)):
+            cb.blockSignals(True)
+            cb.setChecked(value)
+            cb.blockSignals(False)
+        self.hierarchy_editor.set_hierarchy(config.hierarchy)    # emits changed
+
+    def _value(self, w: QWidget):
+        if isinstance(w, QComboBox):
+            return w.currentText()
+        if isinstance(w, QLineEdit):
+            text = w.text()
+            return int(text) if text.isdigit() else text
+        return w.value()
+
+    def config(self) -> TrainConfig:
+        """The settings shown, as the core's configuration objects (which check every value).
+
+        Raises
+        ------
+        HierfaceError
+            The core's ConfigError (or the hierarchy's TrainingError) naming the bad value.
+        """
+        top, clusters = {}, {}
+        for key, w in self.fields.items():
+            part, _, name = key.rpartition(".")
+            (clusters if part == "clusters" else top)[name] = self._value(w)
+        cluster_config = dataclasses.replace(self._base.clusters, **clusters)
+        return dataclasses.replace(self._base, hierarchy=self.hierarchy_editor.hierarchy(),
+                                   clusters=cluster_config, **top)
+
+    def options(self) -> TrainOptions:
+        return TrainOptions(confirmed_only=self.confirmed_only.isChecked(), partial=self.partial.isChecked())
+
+
+# --------------------------------------------------------------------------- the panel
+
+class TrainPanel(QWidget):
+    """The training form with Train, Cancel and Reset, the run's progress, and the project's model.
+
+    Parameters
+    ----------
+    session : Session
+        Its ``model`` is what this panel trains or loads.
+    pool : WorkerPool
+
+    Signals
+    -------
+    error(object)
+        An exception to show the user.
+    status(str)
+        A status bar message.
+    progress(object)
+        Each :class:`~hierface_core.progress.Progress` of a running training.
+    """
+
+    error = Signal(object)
+    status = Signal(str)
+    progress = Signal(object)
+
+    def __init__(self, session: Session, pool: WorkerPool, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.session = session
+        self.pool = pool
+        self._model_path: Path | None = None      # the model folder the open project names
+        self._generation = 0                      # counts projects: results for an earlier one are not shown
+        self._train_worker: Worker | None = None
+        self._load_worker: Worker | None = None
+        self._started = 0.0
+        self._nodes: list[str] = []
+        self._weights = STAGE_WEIGHTS
+        self.last_progress: Progress | None = None
+
+        self.form = TrainForm()
+        scroll = QScrollArea()
+        scroll.setWidgetResizable(True)
+        scroll.setWidget(self.form)
+        self.error_label = QLabel("")
+        self.error_label.setWordWrap(True)
+        self.error_label.setStyleSheet("color: #d55e00;")
+        self.error_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.reset_button = QPushButton("Reset to Defaults")
+        self.reset_button.setToolTip("every setting back to the core's defaults, the hierarchy to the project's")
+        self.train_button = QPushButton("Train")
+        self.train_button.setDefault(True)
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.setToolTip("stop training; the model folder and the model shown stay as they were")
+        self.stage_label = QLabel("")
+        self.progress_bar = QProgressBar()
+        self.progress_bar.setRange(0, 1000)
+        self.progress_bar.setTextVisible(False)
+        self.time_label = QLabel("")
+        self.model_label = QLabel("")
+        self.model_label.setWordWrap(True)
+
+        v = QVBoxLayout(self)
+        v.addWidget(scroll, 1)
+        v.addWidget(self.error_label)
+        buttons = QHBoxLayout()
+        buttons.addWidget(self.reset_button)
+        buttons.addStretch(1)
+        buttons.addWidget(self.cancel_button)
+        buttons.addWidget(self.train_button)
+        v.addLayout(buttons)
+        v.addWidget(self.stage_label)
+        v.addWidget(self.progress_bar)
+        v.addWidget(self.time_label)
+        v.addWidget(self.model_label)
+        self.setMinimumWidth(480)
+
+        self.form.changed.connect(self._sync)
+        self.reset_button.clicked.connect(self.reset_defaults)
+        self.train_button.clicked.connect(self.train)
+        self.cancel_button.clicked.connect(self.cancel)
+        session.project_changed.connect(self._project_changed)
+        session.path_changed.connect(lambda _p: self._sync())
+        session.modified_changed.connect(lambda _m: self._sync())
+        session.busy_changed.connect(lambda _b: self._sync())
+        session.model_changed.connect(self._show_model)
+        self._project_changed()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def running(self) -> bool:
+        return self._train_worker is not None
+
+    @property
+    def loading(self) -> bool:
+        """A model is being loaded."""
+        return self._load_worker is not None
+
+    @property
+    def model_path(self) -> Path | None:
+        """The model folder of the open project (None: it has none)."""
+        return self._model_path
+
+    def keep_model(self, project: Project) -> Project:
+        """``project`` naming the model folder it has now (training may have written one since it was opened)."""
+        return project if project.model == self._model_path else project.with_model(self._model_path)
+
+    def default_config(self) -> TrainConfig:
+        """``TrainConfig()`` with the open project's hierarchy."""
+        p = self.session.project
+        hierarchy = p.hierarchy if p is not None else DEFAULT_HIERARCHY
+        return dataclasses.replace(TrainConfig(), hierarchy=hierarchy)
+
+    def reset_defaults(self) -> None:
+        self.form.set_config(self.default_config())
+
+    def _why_not(self) -> str | None:
+        """Why Train cannot start now, or None."""
+        s = self.session
+        if s.project is None:
+            return "open a project first"
+        if s.path is None:
+            return "save the project first (Ctrl+S): its model is saved beside it"
+        if s.modified:
+            return ("save the project first (Ctrl+S): training reads the project as saved, as hierface train "
+                    "does")
+        if s.busy:
+            return "the ASM is running: wait for it or cancel it (Esc)"
+        if self.running:
+            return "training is running"
+        return None
+
+    def _sync(self) -> None:
+        try:
+            self.form.config()
+            problem = None
+        except HierfaceError as exc:
+            problem = str(exc)
+        self.error_label.setText(problem or "")
+        self.error_label.setVisible(bool(problem))
+        reason = self._why_not() or (f"fix the settings first: {problem}" if problem else None)
+        self.train_button.setEnabled(reason is None)
+        self.train_button.setToolTip(reason or "train the project's model (saved beside the project file)")
+        self.cancel_button.setEnabled(self.running)
+        self.form.setEnabled(not self.running)
+        self.reset_button.setEnabled(not self.running)
+
+    def _show_model(self) -> None:
+        m = self.session.model
+        if m is None:
+            self.model_label.setText("No model yet." if self._model_path is None else
+                                     f"No model shown ({self._model_path.name} is not loaded).")
+            return
+        where = self._model_path.name if self._model_path is not None else "not saved"
+        nodes = ", ".join(f"{n} k={info.get('k', '?')}" for n, info in m.info.get("nodes", {}).items())
+        self.model_label.setText(f"Model: {where}, {m.n_train} training frames; {nodes}")
+
+    # ------------------------------------------------------------------ the project's model
+    def _project_changed(self) -> None:
+        """Another project: stop what ran for the old one, show the defaults, load the new one's model."""
+        self._generation += 1
+        if self._train_worker is not None:
+            self._train_worker.cancel()
+        if self._load_worker is not None:
+            self._load_worker.cancel()
+        s = self.session
+        self._model_path = None
+        if s.project is not None:
+            self._model_path = s.project.model
+            if s.path is not None:      # a recovered copy may predate the last training: the file knows
+                try:
+                    self._model_path = project_model_path(s.path)
+                except (HierfaceError, OSError):
+                    pass
+                side = model_path_for(s.path)
+                if self._model_path is None and is_model_folder(side):   # trained, never recorded
+                    self._model_path = side
+        self.form.set_config(self.default_config())
+        self._clear_progress()
+        self._sync()
+        self._show_model()
+        if self._model_path is not None:
+            if self._model_path.is_dir():
+                self.load_model(self._model_path)
+            else:
+                self.status.emit(f"the project's model {self._model_path} is missing; train it again (Train)")
+
+    def load_model(self, folder: Path) -> Worker:
+        """Load ``folder`` in a worker; it becomes ``session.model`` unless another project was opened meanwhile."""
+        gen = self._generation
+        w = Worker(lambda: load_model_job(folder), name=f"load {folder.name}")
+        w.signals.finished.connect(lambda model, g=gen: self._loaded(model, g))
+        w.signals.error.connect(lambda exc, g=gen: self._load_failed(exc, folder, g))
+        w.signals.done.connect(lambda w=w: self._load_done(w))
+        self._load_worker = w
+        self.pool.start(w)
+        return w
+
+    def _load_done(self, worker: Worker) -> None:
+        if self._load_worker is worker:
+            self._load_worker = None
+
+    def _loaded(self, model, gen: int) -> None:
+        if gen != self._generation:
+            return
+        if not self.running:   # the form shows what the model was trained with: Train again retrains it alike
+            try:
+                self.form.set_config(TrainConfig.from_dict(model.info.get("config")))
+            except (HierfaceError, TypeError, ValueError):
+                pass
+        self.session.set_model(model)
+        self.status.emit(f"loaded the model {self._model_path.name} ({model.n_train} training frames)")
+
+    def _load_failed(self, exc: Exception, folder: Path, gen: int) -> None:
+        if gen != self._generation:
+            return
+        if isinstance(exc, HierfaceError):
+            exc = ModelFileError(f"The project is open, without its model: {exc}")
+        self.error.emit(exc)
+        self._show_model()
+
+    # ------------------------------------------------------------------ training
+    def train(self) -> bool:
+        """Train the open project's model in a worker (False when it cannot start; see the button's tooltip)."""
+        reason = self._why_not()
+        if reason is not None:
+            self.status.emit(f"cannot train: {reason}")
+            return False
+        try:
+            config = self.form.config()
+        except HierfaceError as exc:
+            self.error_label.setText(str(exc))
+            return False
+        options = self.form.options()
+        path = self.session.path
+        gen = self._generation
+        self._nodes = [n.name for n in config.hierarchy.nodes]
+        self._weights = stage_weights(self.session.model)
+        w = Worker(lambda: train_project_job(path, config, options), name=f"train {path.name}")
+        w.signals.progress.connect(self._progress)
+        w.signals.finished.connect(lambda result, g=gen: self._trained(result, path, g))
+        w.signals.error.connect(lambda exc, g=gen: self._train_failed(exc, g))
+        w.signals.cancelled.connect(lambda g=gen: self._train_cancelled(g))
+        w.signals.done.connect(lambda w=w: self._train_done(w))
+        self._train_worker = w
+        self._started = time.monotonic()
+        self.last_progress = None
+        self.stage_label.setText("starting")
+        self.progress_bar.setValue(0)
+        self.time_label.setText("")
+        self.pool.start(w)
+        self._sync()
+        return True
+
+    def cancel(self) -> bool:
+        """Ask a running training to stop at its next step."""
+        if self._train_worker is None:
+            return False
+        self._train_worker.cancel()
+        self.stage_label.setText("cancelling…")
+        self.cancel_button.setEnabled(False)
+        return True
+
+    def _progress(self, p: Progress) -> None:
+        self.last_progress = p
+        f = overall_fraction(p, self._nodes, self._weights)
+        self.stage_label.setText(stage_text(p))
+        self.progress_bar.setValue(int(round(1000 * f)))
+        self.time_label.setText(time_text(time.monotonic() - self._started, f))
+        self.progress.emit(p)
+
+    def _clear_progress(self) -> None:
+        if not self.running:
+            self.stage_label.setText("")
+            self.progress_bar.setValue(0)
+            self.time_label.setText("")
+
+    def _trained(self, result: TrainResult, project: Path, gen: int) -> None:
+        elapsed = time.monotonic() - self._started
+        recorded = ""
+        if gen == self._generation and self.session.modified:
+            # Edited while training ran: the file is left alone (rewriting it would make the recovery copy of
+            # those edits look older than it); the next save names the model (keep_model).
+            recorded = f"; save the project (Ctrl+S) to record it in {project.name}"
+        else:
+            try:
+                record_model(project, result.folder)   # the project file names its model (nothing else changes)
+            except (HierfaceError, OSError) as exc:
+                recorded = f"; {project.name} could not be updated to name it ({exc})"
+        if gen != self._generation:
+            self.status.emit(f"the model of {project.name} was saved as {result.folder}{recorded}")
+            return
+        self._model_path = result.folder
+        bg = result.folder / "background.mp4"
+        model = dataclasses.replace(result.model, background_video=bg if bg.is_file() else None)
+        self.session.set_model(model)
+        self.stage_label.setText("done")
+        self.progress_bar.setValue(1000)
+        self.time_label.setText(time_text(elapsed, 1.0))
+        self.status.emit(f"trained on {model.n_train} frames in {elapsed:.1f} s: the model is saved as "
+                         f"{result.folder.name}{recorded}")
+
+    def _stopped(self, what: str) -> None:
+        """A run that ended without a model: say so, and no time left to wait for."""
+        self.stage_label.setText(f"{what}: the previous model is as it was")
+        self.progress_bar.setValue(0)
+        self.time_label.setText(time_text(time.monotonic() - self._started, 1.0))
+
+    def _train_failed(self, exc: Exception, gen: int) -> None:
+        if gen == self._generation:
+            self._stopped("failed")
+            self.error.emit(exc)
+
+    def _train_cancelled(self, gen: int) -> None:
+        if gen == self._generation:
+            self._stopped("cancelled")
+            self.status.emit("training cancelled; the model folder and the model shown are as they were")
+
+    def _train_done(self, worker: Worker) -> None:
+        if self._train_worker is worker:
+            self._train_worker = None
+        self._sync()
