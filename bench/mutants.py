@@ -107,9 +107,9 @@ MUTANTS = (
     # the per-frame pipeline
     Mutant("smoothing not renormalised at the edges", "hierface_core/synthesis/predict.py",
            "return (w / w.sum()) @ frames", "return (w / self.weights.sum()) @ frames", (T_PREDICT,)),
-    Mutant("smoothing window reversed", "hierface_core/synthesis/predict.py",
-           "w = self.weights[lo - t + h: hi - t + h + 1]",
-           "w = self.weights[::-1][lo - t + h: hi - t + h + 1]", (T_PREDICT,)),
+    Mutant("a flat window instead of the binomial", "hierface_core/synthesis/predict.py",
+           "self.weights = smoothing_weights(width)", "self.weights = np.ones(len(smoothing_weights(width)))",
+           (T_PREDICT,)),
     Mutant("no look-ahead wait", "hierface_core/synthesis/predict.py",
            "return self._output() if self._seen - 1 - self._done >= self.lag else None",
            "return self._output()", (T_PREDICT,)),
