@@ -469,9 +469,7 @@ class MainWindow(QMainWindow):
         view = self.editor.view_state()
         s.set_view_state(view)
         try:
-            # keep the project's model: the folder Training wrote since the project was opened
-            # (app/training/train_panel.py; the open Project still names the one it had)
-            save_project(path, self.training.train_panel.keep_model(s.project))
+            save_project(path, s.project)
         except (HierfaceError, OSError) as exc:
             self.show_error(self._plain_write_error(exc, path), "Cannot save the project")
             return False

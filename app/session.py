@@ -175,6 +175,12 @@ class Session(QObject):
         if self._project is not None:
             self._project = self._project.with_view(view)
 
+    def set_model_folder(self, folder: Path | None) -> None:
+        """Record the folder of the project's trained model (saved with the project; like the view, not an edit:
+        no undo step, and the project does not count as modified)."""
+        if self._project is not None and self._project.model != (None if folder is None else Path(folder)):
+            self._project = self._project.with_model(folder)
+
     def update_settings(self, **settings) -> None:
         if self._project is not None:
             self._project = self._project.with_settings(**settings)

@@ -67,15 +67,12 @@ class SummaryView(QWidget):
         lay.addWidget(self.text, 1)
         self.set_model(None)
 
-    def follow(self, session, model_path=None) -> None:
-        """Show ``session``'s model whenever it changes, read from its folder: ``model_path()`` when given
-        (the folder the model shown was trained into or loaded from), else the open project's model."""
+    def follow(self, session) -> None:
+        """Show ``session``'s model whenever it changes, read from the open project's model folder (the one it
+        was trained into or loaded from)."""
         def update():
-            folder = model_path() if model_path is not None else None
             p = session.project
-            if folder is None and p is not None:
-                folder = p.model
-            self.set_model(session.model, folder)
+            self.set_model(session.model, None if p is None else p.model)
         session.model_changed.connect(update)
         update()
 

@@ -46,7 +46,7 @@ from PySide6.QtWidgets import (
 from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, NodeSpec
 from hierface_core.errors import ConfigError, HierfaceError, ModelFileError
 from hierface_core.files.landmarks import GROUPS
-from hierface_core.files.project import Project, model_path_for, project_model_path, record_model
+from hierface_core.files.project import model_path_for, project_model_path, record_model
 from hierface_core.files.store import is_model_folder
 from hierface_core.progress import Progress
 from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
@@ -542,7 +542,6 @@ class TrainPanel(QWidget):
         super().__init__(parent)
         self.session = session
         self.pool = pool
-        self._model_path: Path | None = None      # the model folder the open project names
         self._generation = 0                      # counts projects: results for an earlier one are not shown
         self._train_worker: Worker | None = None
         self._load_worker: Worker | None = None
@@ -611,12 +610,9 @@ class TrainPanel(QWidget):
 
     @property
     def model_path(self) -> Path | None:
-        """The model folder of the open project (None: it has none)."""
-        return self._model_path
-
-    def keep_model(self, project: Project) -> Project:
-        """``project`` naming the model folder it has now (training may have written one since it was opened)."""
-        return project if project.model == self._model_path else project.with_model(self._model_path)
+        """The model folder of the open project (None: it has none); the session's project records it."""
+        p = self.session.project
+        return None if p is None else p.model
 
     def default_config(self) -> TrainConfig:
         """``TrainConfig()`` with the open project's hierarchy."""
@@ -659,12 +655,12 @@ class TrainPanel(QWidget):
         self.reset_button.setEnabled(not self.running)
 
     def _show_model(self) -> None:
-        m = self.session.model
+        m, folder = self.session.model, self.model_path
         if m is None:
-            self.model_label.setText("No model yet." if self._model_path is None else
-                                     f"No model shown ({self._model_path.name} is not loaded).")
+            self.model_label.setText("No model yet." if folder is None else
+                                     f"No model shown ({folder.name} is not loaded).")
             return
-        where = self._model_path.name if self._model_path is not None else "not saved"
+        where = folder.name if folder is not None else "not saved"
         nodes = ", ".join(f"{n} k={info.get('k', '?')}" for n, info in m.info.get("nodes", {}).items())
         self.model_label.setText(f"Model: {where}, {m.n_train} training frames; {nodes}")
 
@@ -677,26 +673,26 @@ class TrainPanel(QWidget):
         if self._load_worker is not None:
             self._load_worker.cancel()
         s = self.session
-        self._model_path = None
-        if s.project is not None:
-            self._model_path = s.project.model
-            if s.path is not None:      # a recovered copy may predate the last training: the file knows
-                try:
-                    self._model_path = project_model_path(s.path)
-                except (HierfaceError, OSError):
-                    pass
-                side = model_path_for(s.path)
-                if self._model_path is None and is_model_folder(side):   # trained, never recorded
-                    self._model_path = side
+        if s.project is not None and s.path is not None:
+            folder = s.project.model
+            try:                        # a recovered copy may predate the last training: the file knows
+                folder = project_model_path(s.path)
+            except (HierfaceError, OSError):
+                pass
+            side = model_path_for(s.path)
+            if folder is None and is_model_folder(side):   # trained, never recorded
+                folder = side
+            s.set_model_folder(folder)
         self.form.set_config(self.default_config())
         self._clear_progress()
         self._sync()
         self._show_model()
-        if self._model_path is not None:
-            if self._model_path.is_dir():
-                self.load_model(self._model_path)
+        folder = self.model_path
+        if folder is not None:
+            if folder.is_dir():
+                self.load_model(folder)
             else:
-                self.status.emit(f"the project's model {self._model_path} is missing; train it again (Train)")
+                self.status.emit(f"the project's model {folder} is missing; train it again (Train)")
 
     def load_model(self, folder: Path) -> Worker:
         """Load ``folder`` in a worker; it becomes ``session.model`` unless another project was opened meanwhile."""
@@ -722,7 +718,7 @@ class TrainPanel(QWidget):
             except (HierfaceError, TypeError, ValueError):
                 pass
         self.session.set_model(model)
-        self.status.emit(f"loaded the model {self._model_path.name} ({model.n_train} training frames)")
+        self.status.emit(f"loaded the model {self.model_path.name} ({model.n_train} training frames)")
 
     def _load_failed(self, exc: Exception, folder: Path, gen: int) -> None:
         if gen != self._generation:
@@ -793,7 +789,7 @@ class TrainPanel(QWidget):
         recorded = ""
         if gen == self._generation and self.session.modified:
             # Edited while training ran: the file is left alone (rewriting it would make the recovery copy of
-            # those edits look older than it); the next save names the model (keep_model).
+            # those edits look older than it); the next save names the model (Session.set_model_folder).
             recorded = f"; save the project (Ctrl+S) to record it in {project.name}"
         else:
             try:
@@ -803,7 +799,7 @@ class TrainPanel(QWidget):
         if gen != self._generation:
             self.status.emit(f"the model of {project.name} was saved as {result.folder}{recorded}")
             return
-        self._model_path = result.folder
+        self.session.set_model_folder(result.folder)
         bg = result.folder / "background.mp4"
         model = dataclasses.replace(result.model, background_video=bg if bg.is_file() else None)
         self.session.set_model(model)

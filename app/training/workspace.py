@@ -59,10 +59,8 @@ class TrainingWorkspace(QWidget):
             self.add_view(view, title)
             view.error.connect(self.error)
             view.status.connect(self.status)
-        for view in (self.mode_view, self.cluster_view, self.speech_view):
+        for view in (self.mode_view, self.cluster_view, self.speech_view, self.summary_view):
             view.follow(session)
-        # the summary reads the folder of the model shown: the one it was trained into or loaded from
-        self.summary_view.follow(session, model_path=lambda: self.train_panel.model_path)
         self.cluster_view.jump_to_frame.connect(self.jump_to_frame)
         self.splitter.addWidget(self.views)
         lay = QHBoxLayout(self)
