@@ -14,12 +14,13 @@ speaker normalisation uses running statistics.
 
 Latency a frame carries, besides processing: its own 40 ms of audio, the analysis' look-ahead
 (the resampling filter needs samples after the window), and ``lag`` frames of smoothing look-ahead.
-:attr:`LiveAnimator.lookahead_s` reports the last two.
+Each :class:`LiveFrame` says how many samples had to arrive before it could be made.
 """
 
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,7 +86,8 @@ class LiveAnimator:
         self.renderer = FrameRenderer(model, output_size=size)
         self.clock = clock
         self._next = 0          # index of the next frame to output
-        self._analysed_upto: list[int] = []   # samples pushed when each analysed frame became ready
+        # samples pushed when each analysed frame not yet output became ready (frames _next, _next + 1, ...)
+        self._analysed_upto: deque[int] = deque()
 
     @property
     def fps(self) -> float:
@@ -130,27 +132,10 @@ class LiveAnimator:
         now = self.clock()
         out = []
         for i in range(n):
-            index = self._next + i
             # a frame needs the analysis of the frame ``lag`` after it (or the last analysed, at the end)
-            needed = self._analysed_upto[min(index + self.lag, len(self._analysed_upto) - 1)]
-            out.append(LiveFrame(index, rendered.frames[i], rendered.shapes[i],
+            needed = self._analysed_upto[min(self.lag, len(self._analysed_upto) - 1)]
+            self._analysed_upto.popleft()
+            out.append(LiveFrame(self._next + i, rendered.frames[i], rendered.shapes[i],
                                  {k: int(v[i]) for k, v in result.clusters.items()}, needed, now - t0))
         self._next += n
         return out
-
-    def lookahead_s(self) -> float:
-        """Audio after a frame's own 40 ms window that must arrive before the frame can be made (s).
-
-        The analysis' look-ahead (from the resampling filter, measured on this stream's rate) plus
-        ``lag`` frames of smoothing.
-        """
-        probe = self.model.mfcc.stream(self.rate)
-        frame = int(round(self.rate / self.fps))
-        pushed, block = 0, max(1, self.rate // 1000)
-        # push 1 ms blocks until the first frame comes out: the samples it needed past its window
-        while len(probe.push(np.zeros(block, np.float32))) == 0:
-            pushed += block
-            if pushed > 10 * self.rate:
-                break
-        analysis = max(0, pushed + block - frame) / self.rate
-        return analysis + self.lag / self.fps
