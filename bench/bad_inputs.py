@@ -28,7 +28,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 DATA = ROOT.parent / "shared" / "data"
 
-from hierface_core.files.audio import Audio, write_wav  # noqa: E402
 
 
 def run(argv, timeout=60):

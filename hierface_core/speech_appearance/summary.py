@@ -66,8 +66,6 @@ def k_selection(node_info) -> tuple[list[int], list[list[float]]]:
 
 def grid_edge_note(node_info) -> str | None:
     """A warning when the chosen k is the smallest or largest k tried (the best k may lie beyond the grid)."""
-    if isinstance(node_info, _Info):
-        node_info = node_info.value
     ks, _ = k_selection(node_info)
     k = node_info.get("k") if isinstance(node_info, dict) else None
     if len(ks) < 2 or k not in ks:
@@ -109,7 +107,7 @@ def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> l
         if table:
             lines.append("                k selection (held-out error per start): " + "; ".join(
                 f"k={k}: " + " ".join(errs) for k, errs in table.items()))
-        edge = grid_edge_note(n)
+        edge = grid_edge_note(n.value)
         if edge:
             lines.append(f"                note: {edge}")
     cfg = info["config"]

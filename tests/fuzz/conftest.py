@@ -25,11 +25,9 @@ text may hold a 5000-digit number or 5000-deep nesting) and ``json_values()``.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import json
 import os
-import signal
 from types import SimpleNamespace
 
 import pytest

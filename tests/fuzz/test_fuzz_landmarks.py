@@ -17,6 +17,7 @@ import pytest
 from hypothesis import event, given, note
 from hypothesis import strategies as st
 
+from _reading import read_or_refuse
 from hierface_core.errors import HierfaceError
 from hierface_core.files.landmarks import MAX_FRAMES, N_POINTS, STATES, LandmarkSequence, landmarks_to_json, read_landmarks_json
 from hierface_core.files.pts import pts_text, read_pts, read_pts_folder
@@ -79,16 +80,8 @@ def _check_sequence(seq) -> None:
 
 def _read_json(path, data: bytes, example_timeout) -> None:
     path.write_bytes(data)
-    with example_timeout():
-        try:
-            seq = read_landmarks_json(path)
-        except HierfaceError as exc:
-            note(f"error: {exc}")
-            event(f"refused: {type(exc).__name__}")
-            _check_error(exc, path)
-            return
-    event("read")
-    _check_sequence(seq)
+    read_or_refuse(lambda: read_landmarks_json(path), lambda exc: _check_error(exc, path), _check_sequence,
+                   example_timeout)
 
 
 @given(data=st.data())

@@ -26,9 +26,10 @@ import shutil
 import cv2
 import numpy as np
 import pytest
-from hypothesis import event, given, note
+from hypothesis import given, note
 from hypothesis import strategies as st
 
+from _reading import read_or_refuse
 from hierface_core.errors import HierfaceError
 from hierface_core.appearance.hierarchy import Hierarchy
 from hierface_core.files.landmarks import N_POINTS, STATES
@@ -105,30 +106,16 @@ def _check_project(project) -> None:
 
 def _load(path, data: bytes, example_timeout) -> None:
     path.write_bytes(data)
-    with example_timeout():
-        try:
-            project = load_project(path)
-        except HierfaceError as exc:
-            note(f"error: {type(exc).__name__}: {exc}")
-            event(f"refused: {type(exc).__name__}")
-            _check_error(exc)
-            return
-    event("loaded")
-    _check_project(project)
+    read_or_refuse(lambda: load_project(path), _check_error, _check_project, example_timeout)
 
 
 def _recover(doc_path, example_timeout) -> None:
-    with example_timeout():
-        try:
-            project, original = read_recovery(doc_path)
-        except HierfaceError as exc:
-            note(f"error: {type(exc).__name__}: {exc}")
-            event(f"refused: {type(exc).__name__}")
-            _check_error(exc)
-            return
-    event("loaded")
-    _check_project(project)
-    assert original is None or original.name
+    def check(result) -> None:
+        project, original = result
+        _check_project(project)
+        assert original is None or original.name
+
+    read_or_refuse(lambda: read_recovery(doc_path), _check_error, check, example_timeout)
 
 
 def _seed_bytes(doc) -> bytes:

@@ -39,7 +39,6 @@ def test_reference_frame_sample_and_scatter_roundtrip():
     shape = _grid_shape()
     tri = triangulate(shape)
     frame = ReferenceFrame.build(shape, tri)
-    img = _image()
     # The frame's mean shape is ``shape`` shifted to the frame's origin; sampling an image whose
     # landmarks are the frame's own shape returns the frame pixels themselves.
     ref = frame.to_image(np.arange(frame.n_pixels, dtype=np.float32))

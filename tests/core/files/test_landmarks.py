@@ -1,7 +1,5 @@
-import contextlib
 import json
 import os
-import signal
 
 import numpy as np
 import pytest

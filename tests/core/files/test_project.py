@@ -1,11 +1,9 @@
 """The project file: round trips, relative paths, versions, recovery copies, iBUG 68 -> 82."""
 
-import contextlib
 import io
 import json
 import os
 import shutil
-import signal
 import time
 
 import cv2
