@@ -34,19 +34,6 @@ def smoothing_weights(width: int) -> np.ndarray:
     return w / w.sum()
 
 
-def smooth(x: np.ndarray, width: int) -> np.ndarray:
-    """Centred smoothing of ``(T, n)`` along time; edges renormalised (no shrink to zero)."""
-    w = smoothing_weights(width)
-    if len(w) == 1 or len(x) < 2:
-        return np.array(x, dtype=np.float64, copy=True)
-    h = len(w) // 2
-    x = np.asarray(x, dtype=np.float64)
-    ones = np.ones(len(x))
-    num = np.stack([np.convolve(x[:, j], w, mode="full")[h:h + len(x)] for j in range(x.shape[1])], axis=1)
-    den = np.convolve(ones, w, mode="full")[h:h + len(x)]
-    return num / den[:, None]
-
-
 @dataclass(frozen=True)
 class SynthesisResult:
     """Synthesized parameters of an utterance.
@@ -82,7 +69,7 @@ class FrameSmoother:
 
     Frame ``t`` is output once frame ``t + lag`` has arrived (or at :meth:`flush`), as the weighted
     mean of frames ``t - h .. t + lag`` (``h = width // 2``) with the window's weights, renormalised
-    over the frames that exist. ``lag = h`` is the centred window of :func:`smooth` (a file: each frame
+    over the frames that exist. ``lag = h`` is the centred window (a file: each frame
     waits for the ``h`` after it); ``lag = 0`` is causal (live: no wait, the newer half of the window,
     so a width of 5 weighs the current and two previous frames 6:4:1); anything between trades
     latency for smoothness.

@@ -87,7 +87,6 @@ class FrameRenderer:
         # The render frame: the root's shape-free frame at the output's scale (fewer pixels to
         # reconstruct when the output is smaller than the training video).
         rf = root.appearance.frame
-        self.parent_approximation = bool(parent_approximation)
         s_out = float(min(self.scale.min(), 1.0)) if parent_approximation else 1.0
         tp = root.appearance.texture_pca
         mean_r, P_r = tp.mean.astype(np.float32), tp.components.astype(np.float32)

@@ -7,8 +7,22 @@ import pytest
 from numpy.testing import assert_allclose
 
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.synthesis.predict import (FramePipeline, FrameSmoother, StreamingSynthesizer, smooth,
-                                             smoothing_weights, synthesize)
+from hierface_core.synthesis.predict import (FramePipeline, FrameSmoother, StreamingSynthesizer, smoothing_weights,
+                                             synthesize)
+
+
+def smooth(x: np.ndarray, width: int) -> np.ndarray:
+    """The reference: the whole track convolved at once with the centred window (what hierface did before
+    the per-frame pipeline). Centred smoothing of ``(T, n)`` along time; edges renormalised (no shrink to zero)."""
+    w = smoothing_weights(width)
+    if len(w) == 1 or len(x) < 2:
+        return np.array(x, dtype=np.float64, copy=True)
+    h = len(w) // 2
+    x = np.asarray(x, dtype=np.float64)
+    ones = np.ones(len(x))
+    num = np.stack([np.convolve(x[:, j], w, mode="full")[h:h + len(x)] for j in range(x.shape[1])], axis=1)
+    den = np.convolve(ones, w, mode="full")[h:h + len(x)]
+    return num / den[:, None]
 
 
 def _run(sm: FrameSmoother, x: np.ndarray) -> tuple[list, list]:
