@@ -24,6 +24,7 @@ import platform
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -31,7 +32,7 @@ from hierface_core import __version__
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
 from hierface_core.files.audio import load_audio
 from hierface_core.speech_appearance.clusters import ClusterConfig, check_fraction, check_int, iter_fit_clustered_model
-from hierface_core.errors import ConfigError, LandmarkError, TrainingError, VideoError
+from hierface_core.errors import ConfigError, HierfaceError, LandmarkError, TrainingError, VideoError
 from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
 from hierface_core.files.landmarks import LandmarkSequence, read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
@@ -41,7 +42,7 @@ from hierface_core.appearance.procrustes import align_shapes
 from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.speech.normalisation import check_speaker_normalisation, normalise
 from hierface_core.files.store import file_sha256
-from hierface_core.files.video import iter_frames, probe_video
+from hierface_core.files.video import VideoInfo, iter_frames, probe_video
 from hierface_core.appearance.warp import ReferenceFrame, triangulate
 from hierface_core.appearance.colour import bgr_to_yiq
 
@@ -159,19 +160,40 @@ class Corpus:
     video: Path
 
 
+def open_annotated_video(video: Path, landmarks: LandmarkSequence | Path, frames: tuple[int, int] | None,
+                         fps: float, range_error: type[HierfaceError] = TrainingError
+                         ) -> tuple[VideoInfo, LandmarkSequence, int, int]:
+    """Probe ``video``, read ``landmarks`` and check that they belong together.
+
+    Returns the video's facts, the landmarks and the frame range ``(start, end)`` (end
+    exclusive; the whole video when ``frames`` is None).
+
+    Raises
+    ------
+    VideoError
+        The video does not run at ``fps`` frames/s (or does not decode).
+    LandmarkError
+        The landmarks do not fit the video (frame count, points outside the image).
+    TrainingError (or ``range_error``)
+        ``frames`` is outside the video.
+    """
+    info = probe_video(video)
+    if abs(info.fps - fps) > 0.05:
+        raise VideoError(
+            f"{video} runs at {info.fps:.3f} frames/s; hierface models {fps:g} frames/s video. "
+            f"Convert it first, e.g. ffmpeg -i IN -r {fps:g} OUT.mp4")
+    seq = landmarks if isinstance(landmarks, LandmarkSequence) else read_landmarks(landmarks)
+    seq.validate_for_video(info.n_frames, info.size)
+    start, end = frames if frames is not None else (0, info.n_frames)
+    if not (0 <= start < end <= info.n_frames):
+        raise range_error(f"--frames {start}:{end} is outside the video's 0:{info.n_frames}")
+    return info, seq, start, end
+
+
 def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
     """Stage ``read``: video facts, landmarks, audio features."""
     yield Progress("read", 0, 3, "probing the video")
-    info = probe_video(inp.video)
-    if abs(info.fps - config.fps) > 0.05:
-        raise VideoError(
-            f"{inp.video} runs at {info.fps:.3f} frames/s; hierface models {config.fps:g} frames/s video. "
-            f"Convert it first, e.g. ffmpeg -i IN -r {config.fps:g} OUT.mp4")
-    seq = inp.landmarks if isinstance(inp.landmarks, LandmarkSequence) else read_landmarks(inp.landmarks)
-    seq.validate_for_video(info.n_frames, info.size)
-    start, end = inp.frames if inp.frames is not None else (0, info.n_frames)
-    if not (0 <= start < end <= info.n_frames):
-        raise TrainingError(f"--frames {start}:{end} is outside the video's 0:{info.n_frames}")
+    info, seq, start, end = open_annotated_video(inp.video, inp.landmarks, inp.frames, config.fps)
     yield Progress("read", 1, 3, "decoding the audio")
     audio = load_audio(inp.video)
     feats_all = config.mfcc.features(audio, n_frames=info.n_frames)
@@ -236,16 +258,10 @@ def _sample_textures(corpus: Corpus, nodes: dict[str, _NodeData], chroma_frame: 
     chroma = np.empty((n, chroma_frame.n_pixels, 2), dtype=np.int8)
     root = nodes[root_name]
     background = None
-    wanted = {int(f): i for i, f in enumerate(corpus.frame_indices)}
-    start, stop = int(corpus.frame_indices[0]), int(corpus.frame_indices[-1]) + 1
     done = 0
-    for f, image in enumerate(iter_frames(corpus.video, start, stop), start=start):
-        i = wanted.get(f)
-        if i is None:
-            continue
+    for i, image in iter_landmarked_frames(corpus.video, corpus.frame_indices):
         for nd in nodes.values():
-            bgr = nd.frame.sample(image, nd.image_shapes[i])
-            nd.textures[i] = bgr_to_yiq(bgr)[:, 0]
+            nd.textures[i] = sample_luminance(nd.frame, image, nd.image_shapes[i])
         iq = bgr_to_yiq(chroma_frame.sample(image, root.image_shapes[i]))[:, 1:]
         chroma[i] = np.clip(np.round(iq), -128, 127).astype(np.int8)
         if i == background_index:
@@ -253,9 +269,40 @@ def _sample_textures(corpus: Corpus, nodes: dict[str, _NodeData], chroma_frame: 
         done += 1
         if done % 10 == 0 or done == n:
             yield Progress("textures", done, n)
-    if done != n:
-        raise VideoError(f"{corpus.video} ended after {done} of the {n} landmarked frames; the file may be truncated")
     return chroma, background
+
+
+def sample_luminance(frame: ReferenceFrame, image: np.ndarray, image_shape: np.ndarray) -> np.ndarray:
+    """A node's shape-free luminance Y ``(n_pixels,)`` float32 in one BGR frame, as training samples it.
+
+    ``image_shape`` is the node's mesh in the image: its landmarks and margin ring
+    (:func:`~hierface_core.appearance.hierarchy.with_ring`). Not yet photometrically normalised.
+    """
+    return bgr_to_yiq(frame.sample(image, image_shape))[:, 0]
+
+
+def iter_landmarked_frames(video: Path, frame_indices: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
+    """``(row, image)`` for each of ``frame_indices`` (ascending video frame numbers), in one decoding pass.
+
+    ``row`` is the position in ``frame_indices``; one frame is decoded at a time.
+
+    Raises
+    ------
+    VideoError
+        The video ends before the last of ``frame_indices`` (or a frame fails to decode).
+    """
+    n = len(frame_indices)
+    wanted = {int(f): i for i, f in enumerate(frame_indices)}
+    start, stop = int(frame_indices[0]), int(frame_indices[-1]) + 1
+    done = 0
+    for f, image in enumerate(iter_frames(video, start, stop), start=start):
+        i = wanted.get(f)
+        if i is None:
+            continue
+        done += 1
+        yield i, image
+    if done != n:
+        raise VideoError(f"{video} ended after {done} of the {n} landmarked frames; the file may be truncated")
 
 
 def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[HierfaceModel]:

@@ -8,15 +8,9 @@ import numpy as np
 import pytest
 
 from hierface_core.files.audio import load_audio
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.live import LiveAnimator
 from hierface_core.synthesis.predict import FramePipeline
 from hierface_core.synthesis.render import FrameRenderer
-
-
-@pytest.fixture(scope="module")
-def model(trained_sample):
-    return HierfaceModel.load(trained_sample)
 
 
 @pytest.fixture(scope="module")

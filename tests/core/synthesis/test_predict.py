@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.predict import (FramePipeline, FrameSmoother, StreamingSynthesizer, smoothing_weights,
                                              synthesize)
 
@@ -71,11 +70,6 @@ def test_a_lag_of_one_sees_one_frame_ahead():
 def test_a_lag_beyond_half_the_window_is_refused():
     with pytest.raises(ValueError, match="lag must be 0..2"):
         FrameSmoother(5, lag=3)
-
-
-@pytest.fixture(scope="module")
-def model(trained_sample):
-    return HierfaceModel.load(trained_sample)
 
 
 def _features(model, T=120, seed=0):
