@@ -1,8 +1,13 @@
-"""``python -m app [PROJECT_OR_VIDEO]``: start the hierface editor.
+"""``python -m app [PROJECT_OR_VIDEO]``: start hierface.
 
 PROJECT_OR_VIDEO is a project file (``.hfproj``), a video, or a folder of images
 (a new project on it). Without one, an autosaved project that was never saved is
 offered for recovery.
+
+``python -m app --demo [-o DIR] [--headless]`` (what ``./hf demo`` runs): build the sample project
+(the synthetic speaker's video, its landmarks, a trained model and a sentence the model never
+heard, ``hierface demo``'s files) and open the app on it in Playback, ready to press play. With no
+display, or with ``--headless``, it runs the headless demo alone and says so.
 """
 
 from __future__ import annotations
@@ -10,13 +15,45 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from pathlib import Path
+
+
+def display_available(env=os.environ, platform: str = sys.platform) -> bool:
+    """Whether a window can be shown: a display server on Linux (X11 or Wayland), or a Qt platform named."""
+    if env.get("QT_QPA_PLATFORM"):
+        return True
+    if platform.startswith("linux") or platform.startswith("freebsd"):
+        return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
+    return True
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m app", description="hierface landmark editor")
+    parser = argparse.ArgumentParser(prog="python -m app", description="hierface: speech-driven facial animation")
     parser.add_argument("path", nargs="?", help="a project file (.hfproj), a video, or a folder of images")
+    parser.add_argument("--demo", action="store_true",
+                        help="build the sample project and open it in Playback (what ./hf demo runs)")
+    parser.add_argument("-o", "--output", default="demo-output",
+                        help="(--demo) folder for the demo's files (default demo-output)")
+    parser.add_argument("--headless", action="store_true", help="(--demo) run the headless demo only, no window")
     args = parser.parse_args(argv)
     os.environ.setdefault("LANG", "C.UTF-8")
+
+    if args.demo:
+        from hierface_core.errors import HierfaceError
+        from hierface_core.sample.demo import run_demo
+
+        try:
+            code = run_demo(Path(args.output))
+        except HierfaceError as exc:
+            print(f"hierface: {exc}", file=sys.stderr)
+            return exc.exit_code
+        if args.headless or not display_available():
+            why = "--headless" if args.headless else "no display (DISPLAY / WAYLAND_DISPLAY unset)"
+            print(f"\n{why}: ran the headless demo only. On a desktop, `./hf demo` opens the app on "
+                  f"{Path(args.output) / 'sample.hfproj'} in Playback.")
+            return code
+        if code != 0:
+            return code
 
     from PySide6.QtGui import QIcon
     from PySide6.QtWidgets import QApplication
@@ -36,11 +73,34 @@ def main(argv: list[str] | None = None) -> int:
     app.setWindowIcon(QIcon(str(icon_path())))
     win = MainWindow()
     win.show()
-    if args.path:
+    if args.demo:
+        open_demo(win, Path(args.output))
+    elif args.path:
         win.open_path(args.path)
     else:
         win.recover_untitled()
     return app.exec()
+
+
+def open_demo(win, out_dir: Path) -> None:
+    """Open the demo's project in ``win`` and its unheard sentence in Playback (once the model has loaded)."""
+    from hierface_core.sample.demo import DEMO_PROJECT, DEMO_SOUND
+
+    sound = out_dir / DEMO_SOUND
+    pb = win.playback
+
+    def model_ready() -> None:
+        if win.session.model is not None and pb.source is None:
+            win.session.model_changed.disconnect(model_ready)
+            win.tabs.setCurrentWidget(pb)
+            pb.load_sound(sound)
+            win.statusBar().showMessage("The demo: a sentence the model never heard, synthesized from its sound "
+                                        "alone. Press Space to play", 15000)
+
+    win.session.model_changed.connect(model_ready)
+    if win.open_path(out_dir / DEMO_PROJECT):
+        win.tabs.setCurrentWidget(pb)
+        model_ready()
 
 
 if __name__ == "__main__":

@@ -128,6 +128,18 @@ TRAINING_KEYS: tuple[tuple[str, str], ...] = (
     ("R", "Reset the mode sliders to the mean"),
 )
 
+#: Keys of the Playback tab (shortcuts local to it, so Space, Home, L and the arrows there never compete with
+#: the editor's), for the help overlay: (keys, what they do).
+PLAYBACK_KEYS: tuple[tuple[str, str], ...] = (
+    ("Space", "Play / pause"),
+    ("Home", "Back to the start"),
+    ("Left / Right", "Previous / next frame (paused)"),
+    ("L", "Loop on / off"),
+    ("Ctrl+R", "Record from the microphone"),
+    ("Ctrl+L", "Live microphone on / off"),
+    ("Ctrl+E", "Export video, parameters, landmarks"),
+)
+
 SPECS = {a.name: a for a in ACTIONS}
 
 
@@ -159,7 +171,7 @@ def key_text(key: str) -> str:
 
 
 #: Order of the help overlay's sections (filled into columns in this order).
-HELP_ORDER = ("Go", "Edit", "File", "Annotate", "View", "Mouse", "Training", "Help")
+HELP_ORDER = ("Go", "Edit", "File", "Annotate", "View", "Mouse", "Training", "Playback", "Help")
 
 
 def help_sections() -> list[tuple[str, list[tuple[str, str]]]]:
@@ -175,6 +187,7 @@ def help_sections() -> list[tuple[str, list[tuple[str, str]]]]:
         sections.setdefault(spec.section, []).append((" / ".join(key_text(k) for k in keys), spec.description))
     sections["Mouse"] = list(MOUSE)
     sections["Training"] = list(TRAINING_KEYS)
+    sections["Playback"] = list(PLAYBACK_KEYS)
     return [(s, rows) for s, rows in sections.items() if rows]
 
 

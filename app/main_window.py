@@ -52,6 +52,7 @@ from . import APP_NAME, ORGANISATION
 from .actions import TextFieldKeys, build_actions
 from .autosave import Autosaver
 from .editor.workspace import EditorWorkspace
+from .playback.workspace import PlaybackWorkspace
 from .training.workspace import TrainingWorkspace
 from .help_overlay import HelpOverlay
 from .session import Session
@@ -122,7 +123,7 @@ class MainWindow(QMainWindow):
     """
 
     def __init__(self, *, settings: QSettings | None = None, recovery_dir: Path | None = None,
-                 autosave_ms: int = 2000):
+                 autosave_ms: int = 2000, audio_backend=None):
         super().__init__()
         self.settings = settings if settings is not None else QSettings(ORGANISATION, APP_NAME)
         self.session = Session(self)
@@ -139,6 +140,8 @@ class MainWindow(QMainWindow):
         self.add_workspace(self.editor, self.editor.title)
         self.training = TrainingWorkspace(self.session, self.pool)
         self.add_workspace(self.training, self.training.title)
+        self.playback = PlaybackWorkspace(self.session, self.pool, audio_backend)
+        self.add_workspace(self.playback, self.playback.title)
         self.tabs.currentChanged.connect(self._tab_changed)
         self.help_overlay = HelpOverlay(self.tabs)
 
@@ -264,6 +267,8 @@ class MainWindow(QMainWindow):
         self.training.status.connect(lambda m: self.statusBar().showMessage(m, 6000))
         self.training.error.connect(lambda exc: self.show_error(exc, "Training"))
         self.training.jump_to_frame.connect(self._show_frame_in_editor)
+        self.playback.status.connect(lambda m: self.statusBar().showMessage(m, 6000))
+        self.playback.error.connect(lambda exc: self.show_error(exc, "Playback"))
 
     def _update_title(self) -> None:
         s = self.session
@@ -647,6 +652,7 @@ class MainWindow(QMainWindow):
         if not self.confirm_discard():
             ev.ignore()
             return
+        self.playback.shutdown()
         self.pool.shutdown(10000)
         self.editor.shutdown()
         self.autosaver.discard()

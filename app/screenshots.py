@@ -39,10 +39,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--model", help="(--training) this model folder instead of one trained on the sample")
     parser.add_argument("--video", help="(--training --model) the model's training video")
     parser.add_argument("--audio", help="(--training) this second recording instead of a synthetic one")
+    parser.add_argument("--playback", action="store_true",
+                        help="the Playback tab (a sentence the sample model never heard) and its live view")
     args = parser.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("LANG", "C.UTF-8")
     width, height = (int(v) for v in args.size.lower().split("x"))
+    if args.playback:
+        return playback_screenshots(Path(args.out), (width, height), model=args.model, sound=args.audio)
     if args.training:
         return training_screenshots(Path(args.out), (width, height), model=args.model, video=args.video,
                                     audio=args.audio)
@@ -236,6 +240,85 @@ def training_screenshots(out: Path, size: tuple[int, int], *, model: str | None 
         win.pool.shutdown(10000)
         win.editor.shutdown()
     print("wrote " + ", ".join(str(out / n) for n in names))
+    return 0
+
+
+def playback_screenshots(out: Path, size: tuple[int, int], *, model: str | None = None,
+                         sound: str | None = None) -> int:
+    """The Playback tab on the demo's project, paused mid-sentence, and its live view fed by the fake
+    microphone with the same sentence: ``out/playback.png``, ``out/playback-live.png``."""
+    import contextlib
+
+    from PySide6.QtCore import QSettings
+    from PySide6.QtWidgets import QApplication
+    from threadpoolctl import threadpool_limits
+
+    from hierface_core.files.audio import load_audio
+    from hierface_core.sample.demo import DEMO_PROJECT, DEMO_SOUND, run_demo
+    from hierface_core.speech.resample import resample
+
+    from .audio.backend import FakeBackend
+    from .main_window import MainWindow
+    from .theme import apply_theme
+
+    threadpool_limits(1)
+    out.mkdir(parents=True, exist_ok=True)
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    apply_theme(app)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        demo = tmp / "demo"
+        with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
+            run_demo(demo, stream=quiet)
+        sound_path = Path(sound) if sound else demo / DEMO_SOUND
+        speech = load_audio(sound_path)
+        mic = resample(speech.samples, speech.rate, 16000).astype(np.float32)
+        backend = FakeBackend(input_signal=np.tile(mic, 3))
+        settings = QSettings(str(tmp / "settings.ini"), QSettings.Format.IniFormat)
+        win = MainWindow(settings=settings, recovery_dir=tmp / "recovery", audio_backend=backend)
+        win.confirm_discard = lambda: True
+        win.resize(*size)
+        win.show()
+        pb = win.playback
+        if model is not None:
+            from hierface_core.speech_appearance.model import HierfaceModel
+
+            pb.set_model(HierfaceModel.load(model), Path(model))
+        else:
+            win.open_path(demo / DEMO_PROJECT)
+        end = time.monotonic() + 60
+        while pb.model is None and time.monotonic() < end:
+            _spin(app, 0.05)
+        win.tabs.setCurrentWidget(pb)
+        pb.load_sound(sound_path)
+        end = time.monotonic() + 300
+        while (pb.clip is None or pb._job is not None) and time.monotonic() < end:
+            _spin(app, 0.05)
+        # play 1.2 s on the fake device, then pause: the drift line and the playhead are real
+        pb.play()
+        pb._timer.stop()
+        for _ in range(240):
+            backend.clock.advance(0.005)
+            pb.tick()
+        pb.pause()
+        win.statusBar().showMessage("Space plays and pauses; click or drag the timeline to seek")
+        _spin(app, 0.5)
+        win.grab().save(str(out / "playback.png"))
+        pb.start_live()
+        for _ in range(300):
+            backend.clock.advance(0.01)
+            _spin(app, 0.004)
+        _spin(app, 0.5)
+        pb._update_live_stats()
+        win.statusBar().showMessage("Live: the microphone animates the face as it is spoken")
+        _spin(app, 0.2)
+        win.grab().save(str(out / "playback-live.png"))
+        pb.stop_live()
+        win.session.set_project(None)
+        win.close()
+        win.pool.shutdown(10000)
+        win.editor.shutdown()
+    print(f"wrote {out / 'playback.png'}, {out / 'playback-live.png'}")
     return 0
 
 

@@ -43,3 +43,42 @@ def trained_model(folder: Path, data: Path) -> Path:
                     "--landmarks", str(data / "cnn2" / "cnn2_train.landmarks.json"), "-o", str(path)],
                    check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return path
+
+
+def rss_mb() -> float:
+    """This process's resident memory, MB."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def playback_on_pulse(tmp: Path, model, folder: Path):
+    """A main window (offscreen) with the real audio backend, its Playback tab on ``model`` and on the PulseAudio
+    server's ``pulse`` devices (start :class:`tests.audio_server.PulseServer` first); returns (app, window, tab)."""
+    from PySide6.QtCore import QSettings, Qt
+    from PySide6.QtWidgets import QApplication
+
+    from app.audio.backend import SoundDeviceBackend
+    from app.main_window import MainWindow
+
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    win = MainWindow(settings=QSettings(str(tmp / "settings.ini"), QSettings.Format.IniFormat),
+                     recovery_dir=tmp / "recovery", audio_backend=SoundDeviceBackend())
+    win.confirm_discard = lambda: True
+    win.show()
+    pb = win.playback
+    pb.set_model(model, folder)
+    win.tabs.setCurrentWidget(pb)
+    for combo in (pb.output_combo, pb.input_combo):
+        i = combo.findText("pulse", flags=Qt.MatchFlag.MatchContains)
+        if i >= 0:
+            combo.setCurrentIndex(i)
+    return app, win, pb
+
+
+def close_window(win) -> None:
+    win.close()
+    win.pool.shutdown(10000)
+    win.playback.shutdown()

@@ -32,7 +32,12 @@ from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, tr
 #: The mark a demo leaves in its folder: only such a folder (or an empty one) is written into again.
 DEMO_MARK = ".hierface-demo"
 #: What a demo writes into its folder.
-DEMO_NAMES = frozenset({DEMO_MARK, "training", "model", "test", "demo.mp4", "demo.landmarks.json"})
+DEMO_NAMES = frozenset({DEMO_MARK, "training", "model", "test", "demo.mp4", "demo.landmarks.json",
+                        "sample.hfproj", "sample.landmarks.json"})
+#: The demo's project file (the training video, its landmarks and the model), opened by ``./hf demo``'s app.
+DEMO_PROJECT = "sample.hfproj"
+#: The sentence the model never heard, with its exact mouth beside it (``clip.landmarks.json``).
+DEMO_SOUND = Path("test") / "clip.mp4"
 
 
 def check_demo_folder(out_dir: Path) -> None:
@@ -54,6 +59,19 @@ def check_demo_folder(out_dir: Path) -> None:
         return
     raise OutputError(f"{out_dir} holds files that are not an earlier demo's; the demo writes only into a new, "
                       "empty or earlier demo folder. Give it another folder (-o DIR)")
+
+
+def write_demo_project(out_dir: Path, speaker, model_path: Path) -> Path:
+    """The project the app opens: the sample speaker's video, its exact landmarks (confirmed) and the model."""
+    from hierface_core.files.landmarks import read_landmarks_json
+    from hierface_core.files.project import new_project, save_project
+
+    project = new_project(speaker.video_path)
+    seq = read_landmarks_json(speaker.landmarks_path)
+    project = project.with_landmarks(seq).with_model(model_path)
+    path = Path(out_dir) / DEMO_PROJECT
+    save_project(path, project)
+    return path
 
 
 def run_demo(out_dir: Path, *, config: TrainConfig = TrainConfig(), stream=sys.stdout) -> int:
@@ -79,6 +97,7 @@ def run_demo(out_dir: Path, *, config: TrainConfig = TrainConfig(), stream=sys.s
         progress.close()
         model_path = out_dir / "model"
         model.save(model_path)
+        write_demo_project(out_dir, speaker, model_path)
         say(f"    {model_path} ({HierfaceModel.size_on_disk(model_path) / 1e6:.1f} MB): "
             + ", ".join(f"{n} k={v['k']}" for n, v in model.info["nodes"].items()))
         say(f"3/4 a sentence the model never heard: \"{TEST_SENTENCE}\"")

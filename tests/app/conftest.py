@@ -30,6 +30,7 @@ from hierface_core.files.project import new_project, save_project
 @pytest.fixture
 def make_window(qtbot, tmp_path):
     """``make_window()`` -> a shown MainWindow; every window made is closed at the end of the test."""
+    from app.audio.backend import FakeBackend
     from app.main_window import MainWindow
 
     made = []
@@ -38,6 +39,8 @@ def make_window(qtbot, tmp_path):
         n = len(made)
         settings = QSettings(str(tmp_path / f"settings{n}.ini"), QSettings.Format.IniFormat)
         kwargs.setdefault("recovery_dir", tmp_path / "recovery")
+        # the fake audio devices unless a test asks for real ones (tests/app/test_playback.py does)
+        kwargs.setdefault("audio_backend", FakeBackend())
         win = MainWindow(settings=settings, **kwargs)
         # no modal questions in tests: unsaved changes may be dropped, a test that wants
         # another answer replaces these
@@ -57,6 +60,7 @@ def make_window(qtbot, tmp_path):
         win.pool.shutdown(20000)
         win.close()
         win.editor.shutdown()
+        win.playback.shutdown()
         win.deleteLater()
     QApplication.processEvents()
 

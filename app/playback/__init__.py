@@ -1,0 +1,1 @@
+"""The Playback workspace: synthesized speech played in sync, recording, the live microphone, export."""

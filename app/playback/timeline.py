@@ -1,0 +1,220 @@
+"""The playback timeline: waveform, synthesized trajectories, chosen clusters, and the ground truth beside them.
+
+Four plots on one time axis (seconds), each with the playhead:
+
+- the waveform (min/max envelope);
+- the mouth opening (inner lips / inter-ocular distance), synthesized (solid) and, when the sound
+  comes from an annotated video, the person's own (dashed), with its r_open in the title;
+- the first texture modes of the mouth node, synthesized (solid) against ground truth (dashed): the
+  paper's Figs 9 and 10;
+- the cluster chosen for each frame (eq 8) at the mouth node.
+
+Clicking or dragging the playhead anywhere asks for a seek (:attr:`Timeline.seek_requested`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt, Signal
+
+#: Texture modes drawn (the paper's figures show the first few).
+N_MODES = 3
+MODE_COLOURS = ("#8ab4f8", "#f28b82", "#81c995")
+TRUTH_COLOUR = "#fdd663"
+SYNTH_COLOUR = "#8ab4f8"
+ENVELOPE_BINS = 2000
+#: Seconds of the live microphone the timeline shows.
+LIVE_WINDOW_S = 6.0
+
+
+def envelope(samples: np.ndarray, rate: int, bins: int = ENVELOPE_BINS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Min/max envelope of ``samples`` ``(n,)`` in ``bins`` bins: times ``(b,)`` s, lower ``(b,)``, upper ``(b,)``."""
+    n = len(samples)
+    if n == 0:
+        z = np.zeros(1)
+        return z, z, z
+    bins = max(1, min(bins, n))
+    edges = np.linspace(0, n, bins + 1).astype(np.int64)
+    lo = np.minimum.reduceat(samples, edges[:-1])
+    hi = np.maximum.reduceat(samples, edges[:-1])
+    t = (edges[:-1] + edges[1:]) / 2 / rate
+    return t, lo, hi
+
+
+class Timeline(pg.GraphicsLayoutWidget):
+    """The timeline of the clip being played.
+
+    Signals
+    -------
+    seek_requested(float)
+        Clip time in seconds the user clicked or dragged the playhead to.
+    """
+
+    seek_requested = Signal(float)
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.setBackground("#1b1c1f")
+        self.plots: dict[str, pg.PlotItem] = {}
+        titles = (("wave", "sound"), ("opening", "opening"), ("modes", "modes"), ("cluster", "cluster"))
+        for i, (key, title) in enumerate(titles):
+            p = self.addPlot(row=i, col=0)
+            p.setMenuEnabled(False)
+            p.setMouseEnabled(x=False, y=False)
+            p.hideButtons()
+            p.setLabel("left", title)
+            p.getAxis("left").setWidth(62)
+            p.getAxis("left").enableAutoSIPrefix(False)
+            p.showGrid(x=True, y=False, alpha=0.15)
+            if i:
+                p.setXLink(self.plots["wave"])
+            if i < len(titles) - 1:
+                p.getAxis("bottom").setStyle(showValues=False)
+            self.plots[key] = p
+        self.plots["cluster"].setLabel("bottom", "time", units="s")
+        self.ci.layout.setRowStretchFactor(0, 2)
+        self.ci.layout.setRowStretchFactor(2, 2)
+        self.playheads = []
+        for p in self.plots.values():
+            line = pg.InfiniteLine(0, angle=90, movable=True, pen=pg.mkPen("#e8eaed", width=1.5))
+            line.sigDragged.connect(self._dragged)
+            p.addItem(line)
+            self.playheads.append(line)
+            p.scene().sigMouseClicked.connect(self._clicked)
+        self.r_open: float | None = None
+        self.duration_s = 0.0
+
+    # ------------------------------------------------------------------ content
+    def clear_clip(self) -> None:
+        for p in self.plots.values():
+            for item in list(p.listDataItems()):
+                p.removeItem(item)
+            for item in [i for i in p.items if isinstance(i, pg.FillBetweenItem)]:
+                p.removeItem(item)
+        for p in self.plots.values():
+            p.setTitle(None)
+        self.r_open = None
+        self.duration_s = 0.0
+
+    def set_clip(self, clip, model, truth=None) -> None:
+        """Draw ``clip`` (a :class:`~hierface_core.synthesis.clip.SynthesizedClip` of ``model``), and ``truth``
+        beside it.
+
+        ``truth`` is a :class:`~app.playback.workspace.ClipTruth` (frames, opening, mouth texture
+        parameters, r_open) or None.
+        """
+        self.clear_clip()
+        fps = clip.fps
+        T = clip.n_frames
+        t = (np.arange(T) + 0.5) / fps
+        tw, lo, hi = envelope(clip.audio.samples, clip.audio.rate)
+        wave = self.plots["wave"]
+        c_lo = wave.plot(tw, lo, pen=pg.mkPen("#5f6368"))
+        c_hi = wave.plot(tw, hi, pen=pg.mkPen("#5f6368"))
+        wave.addItem(pg.FillBetweenItem(c_lo, c_hi, brush=pg.mkBrush(138, 180, 248, 90)))
+        peak = float(max(np.abs(lo).max(), np.abs(hi).max(), 1e-3))
+        wave.setYRange(-peak, peak, padding=0.05)
+        op = self.plots["opening"]
+        op.plot(t, clip.opening, pen=pg.mkPen(SYNTH_COLOUR, width=2))
+        op.setTitle(_legend([(SYNTH_COLOUR, "synthesized")]) + " &nbsp;mouth opening / eye distance", size="8pt")
+        mouth = _mouth_node(clip)
+        modes = self.plots["modes"]
+        params = clip.result.params[mouth]
+        b = model.nodes[mouth].appearance.texture_params(params)
+        n_modes = min(N_MODES, b.shape[1])
+        for j in range(n_modes):
+            modes.plot(t, b[:, j], pen=pg.mkPen(MODE_COLOURS[j], width=2))
+        modes_title = _legend([(MODE_COLOURS[j], f"b{j + 1}") for j in range(n_modes)]) + \
+            f" &nbsp;{mouth} texture modes (Figs 9, 10)"
+        modes.setTitle(modes_title, size="8pt")
+        if truth is not None:
+            tt = (truth.frames + 0.5) / fps
+            op.plot(tt, truth.opening, pen=pg.mkPen(TRUTH_COLOUR, width=1.5, style=Qt.PenStyle.DashLine))
+            r = f" &nbsp;<b>r_open {truth.r_open:.2f}</b> over {len(truth.frames)} frames" \
+                if truth.r_open is not None else ""
+            op.setTitle(_legend([(SYNTH_COLOUR, "synthesized"), (TRUTH_COLOUR, "the person (dashed)")]) + r, size="8pt")
+            self.r_open = truth.r_open
+            if truth.texture_params is not None:
+                for j in range(min(N_MODES, truth.texture_params.shape[1])):
+                    modes.plot(tt, truth.texture_params[:, j],
+                               pen=pg.mkPen(MODE_COLOURS[j], width=1.2, style=Qt.PenStyle.DashLine))
+                modes.setTitle(modes_title + ", the person's dashed", size="8pt")
+        cl = self.plots["cluster"]
+        k = clip.result.clusters[mouth]
+        cl.plot(np.r_[np.arange(T), T] / fps, k, stepMode="center", pen=pg.mkPen("#c58af9", width=1.5))
+        cl.setTitle(f"cluster chosen at the {mouth} node (eq 8)", size="8pt")
+        self.duration_s = clip.duration_s
+        wave.setXRange(0, max(clip.duration_s, 1 / fps), padding=0.01)
+
+    # ------------------------------------------------------------------ live
+    def start_live(self, seconds: float = LIVE_WINDOW_S) -> None:
+        """Show the live microphone instead of a clip: the last ``seconds`` of level, opening and cluster."""
+        self.clear_clip()
+        self.live_window_s = float(seconds)
+        self._live_curves = {
+            "wave": self.plots["wave"].plot([], [], pen=pg.mkPen("#8ab4f8", width=1.5)),
+            "opening": self.plots["opening"].plot([], [], pen=pg.mkPen(SYNTH_COLOUR, width=2)),
+            "cluster": self.plots["cluster"].plot([], [], pen=pg.mkPen("#c58af9", width=1.5)),
+        }
+        self.plots["wave"].setTitle("live: microphone level (RMS)", size="8pt")
+        self.plots["opening"].setTitle(_legend([(SYNTH_COLOUR, "synthesized")]) + " &nbsp;mouth opening, live",
+                                       size="8pt")
+        self.plots["modes"].setTitle("(texture modes are drawn for a clip)", size="8pt")
+        self.plots["cluster"].setTitle("cluster chosen at the mouth node, live", size="8pt")
+        for line in self.playheads:
+            line.hide()
+        self.plots["wave"].enableAutoRange(axis="y")
+        self.plots["opening"].enableAutoRange(axis="y")
+
+    def draw_live(self, trace, levels) -> None:
+        """Redraw the live plots from ``trace`` [(t, opening, cluster)] and ``levels`` [(t, rms)]."""
+        curves = getattr(self, "_live_curves", None)
+        if not curves or not trace:
+            return
+        tr = np.asarray(trace, dtype=np.float64)
+        end = tr[-1, 0]
+        keep = tr[:, 0] >= end - self.live_window_s
+        curves["opening"].setData(tr[keep, 0], tr[keep, 1])
+        curves["cluster"].setData(tr[keep, 0], tr[keep, 2])
+        if levels:
+            lv = np.asarray(levels, dtype=np.float64)
+            k = lv[:, 0] >= end - self.live_window_s
+            curves["wave"].setData(lv[k, 0], lv[k, 1])
+        x1 = max(end, self.live_window_s)
+        self.plots["wave"].setXRange(x1 - self.live_window_s, x1, padding=0)
+
+    def stop_live(self) -> None:
+        self._live_curves = None
+        for line in self.playheads:
+            line.show()
+
+    # ------------------------------------------------------------------ playhead
+    def set_position(self, t_s: float) -> None:
+        for line in self.playheads:
+            if not line.moving:
+                line.setValue(t_s)
+
+    def _dragged(self, line) -> None:
+        self.seek_requested.emit(float(min(max(line.value(), 0.0), self.duration_s)))
+
+    def _clicked(self, event) -> None:
+        if event.button() != Qt.MouseButton.LeftButton or self.duration_s <= 0:
+            return
+        for p in self.plots.values():
+            if p.sceneBoundingRect().contains(event.scenePos()):
+                x = p.vb.mapSceneToView(event.scenePos()).x()
+                self.seek_requested.emit(float(min(max(x, 0.0), self.duration_s)))
+                return
+
+
+def _legend(items) -> str:
+    """Rich-text legend for a plot title: ``[(colour, label), ...]``."""
+    return " ".join(f"<span style='color:{c}'>━ {label}</span>" for c, label in items)
+
+
+def _mouth_node(clip) -> str:
+    """The node the timeline follows: the one named mouth, else the last (deepest) node."""
+    names = list(clip.result.params)
+    return "mouth" if "mouth" in names else names[-1]
+

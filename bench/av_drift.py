@@ -1,0 +1,131 @@
+"""A/V drift of file playback through a real PortAudio device (METRICS.md): every frame shown, against the
+frame whose 40 ms of audio the output device is playing at that moment (from the stream's own clock).
+
+Starts a private PulseAudio server with a null sink (tests/audio_server.py: paced in real time like a sound
+card), opens the Playback tab offscreen on it, loads ``--seconds`` of speech, plays it to the end and reads the
+follower's log. Prints the drift histogram, the worst drift, frames never shown, underruns, and how the
+stream's clock advanced against the wall clock over the run.
+
+Target (issue 9): within +-1 frame on every frame shown over 60 s of audio.
+
+    .venv/bin/python bench/av_drift.py [--model MODEL] [--seconds 60] [--sound FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from _common import DATA, ROOT, close_window, playback_on_pulse
+
+sys.path.insert(0, str(ROOT / "tests"))
+
+
+def speech(seconds: float, rate: int = 16000) -> np.ndarray:
+    """``seconds`` of real speech (../shared/data/speech, looped) or, without it, the sample speaker's sentences."""
+    from hierface_core.files.audio import load_audio
+    from hierface_core.speech.resample import resample
+
+    files = sorted((DATA / "speech").glob("codec2_*.wav")) + sorted((DATA / "speech").glob("*.mpg"))
+    parts = []
+    if files:
+        for p in files:
+            a = load_audio(p)
+            parts.append(resample(a.samples, a.rate, rate) if a.rate != rate else a.samples)
+    else:
+        from hierface_core.sample import TEST_SENTENCE
+        from hierface_core.sample.speaker import speak_phrases
+
+        s, r, _ = speak_phrases([TEST_SENTENCE] * 3)
+        parts.append(resample(s, r, rate))
+    x = np.concatenate(parts).astype(np.float32)
+    reps = int(np.ceil(seconds * rate / len(x)))
+    return np.tile(x, reps)[: int(seconds * rate)]
+
+
+def sample_model(folder: Path) -> Path:
+    """The sample speaker's model (trained quietly into ``folder``)."""
+    import contextlib
+
+    from hierface_core import cli
+    from hierface_core.sample import make_sample_speaker
+
+    sp = make_sample_speaker(folder / "sample")
+    out = folder / "sample.model"
+    with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
+        if cli.main(["train", str(sp.video_path), "--landmarks", str(sp.landmarks_path), "-o", str(out)]):
+            raise SystemExit("training the sample model failed")
+    return out
+
+
+def play_and_log(pb, app, timeout_s: float) -> None:
+    """Play the loaded clip to its end with the Qt event loop running (the real timer polls the clock)."""
+    assert pb.play(), pb.device_label.text()
+    end = time.monotonic() + timeout_s
+    while pb.playing and time.monotonic() < end:
+        app.processEvents()
+        time.sleep(0.001)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", type=Path, help="a trained model (default: the sample speaker's, trained now)")
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--sound", type=Path, help="play this file instead of the shared speech")
+    args = ap.parse_args()
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    from audio_server import PulseServer
+
+    from hierface_core.speech_appearance.model import HierfaceModel
+
+    threadpool_limits(1)
+    server = PulseServer().start()
+    try:
+        import soundfile as sf
+
+        from app.playback.follow import drift_summary
+
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)
+            folder = args.model or sample_model(tmp)
+            sound = args.sound
+            if sound is None:
+                sound = tmp / "speech.wav"
+                sf.write(str(sound), speech(args.seconds), 16000, subtype="PCM_16")
+            app, win, pb = playback_on_pulse(tmp, HierfaceModel.load(folder), folder)
+            t0 = time.perf_counter()
+            pb.load_sound(sound)
+            while pb.clip is None or pb._job is not None:
+                app.processEvents()
+                time.sleep(0.005)
+            clip = pb.clip
+            print(f"{sound.name}: {clip.duration_s:.1f} s, {clip.n_frames} frames at {clip.size[0]}x{clip.size[1]}, "
+                  f"synthesized and rendered in {time.perf_counter() - t0:.1f} s; output device "
+                  f"{pb.output_combo.currentText()}")
+            w0 = time.perf_counter()
+            play_and_log(pb, app, clip.duration_s + 30)
+            wall = time.perf_counter() - w0
+            log = list(pb.follower.log)
+            s = drift_summary([a - b for a, b, _ in log], clip.n_frames, [a for a, _, _ in log])
+            p = pb.player
+            print(f"played {wall:.2f} s wall clock for {clip.duration_s:.2f} s of audio "
+                  f"(latency {1000 * (p.latency_s or 0):.0f} ms as PortAudio reports it); underruns {p.underruns}")
+            print(f"frames shown {s['shown']} of {clip.n_frames}, never shown {s['skipped']}")
+            print(f"A/V drift (shown - playing, frames): histogram {s['histogram']}")
+            print(f"worst drift {s['worst']:+d} frames; within +-1 frame: {100 * s['within_1']:.2f}% of frames shown "
+                  f"(target 100%)")
+            close_window(win)
+    finally:
+        server.stop()
+    return 0 if s["within_1"] == 1.0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

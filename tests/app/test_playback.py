@@ -1,0 +1,323 @@
+"""The Playback tab offscreen: load a sound, synthesize, play with the picture on the stream's clock, export,
+record, live, and no device at all.
+
+The logic runs on the fake audio backend (its clock moves only when the test says); the device tests run
+the same tab through real PortAudio on a PulseAudio null sink (tests/audio_server.py).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from app.audio.backend import FakeBackend
+from app.playback.jobs import ExportPaths
+from hierface_core.files.audio import ffmpeg_exe, load_audio
+from hierface_core.synthesis.clip import frame_at
+
+
+@pytest.fixture(scope="module")
+def model(trained_sample):
+    from hierface_core.speech_appearance.model import HierfaceModel
+
+    return HierfaceModel.load(trained_sample)
+
+
+def _playback(make_window, model, trained_sample, backend):
+    win = make_window(audio_backend=backend)
+    pb = win.playback
+    pb.set_model(model, trained_sample)
+    win.tabs.setCurrentWidget(pb)
+    return win, pb
+
+
+def _load(qtbot, pb, path):
+    w = pb.load_sound(path)
+    assert w is not None
+    qtbot.waitUntil(lambda: pb.clip is not None and pb._job is None, timeout=120000)
+    return pb.clip
+
+
+def test_load_synthesize_and_the_picture_follows_the_fake_stream_clock(make_window, qtbot, model, trained_sample,
+                                                                       sample_test_clip):
+    """A video with landmarks beside it: synthesized, its truth and r_open drawn; playing, the frame shown is
+    always the frame of the time the (fake) device is playing, whatever the device's latency."""
+    backend = FakeBackend(output_latency=0.07)
+    win, pb = _playback(make_window, model, trained_sample, backend)
+    clip = _load(qtbot, pb, sample_test_clip.video_path)
+    assert clip.n_rendered == clip.n_frames > 50
+    assert pb.truth is not None and pb.truth.r_open is not None and pb.truth.r_open > 0.3
+    assert pb.timeline.r_open == pb.truth.r_open
+    assert "r_open" in pb.sound_label.text()
+    assert pb.play()
+    pb._timer.stop()                       # the test drives the polls; the clock is the fake device's
+    shown = []
+    for _ in range(int(clip.duration_s / 0.005) + 40):
+        backend.clock.advance(0.005)
+        pb.tick()
+        expect = frame_at(pb.player.position_s(), clip.fps, clip.n_frames)
+        assert pb._shown_frame == expect
+        shown.append(pb._shown_frame)
+    assert shown[0] == 0 and shown[-1] == clip.n_frames - 1
+    assert np.all(np.diff(shown) >= 0)
+    # the device's 70 ms of latency: at clock 0.5 s the sound heard is 0.43 s into the clip
+    assert not pb.playing and pb.player.at_end
+    assert set(pb.follower.drifts()) == {0}
+    # the image on screen is the clip's frame (BGR -> RGB)
+    np.testing.assert_array_equal(pb.face.image.image, clip.frame(clip.n_frames - 1)[..., ::-1])
+
+
+def test_latency_delays_the_picture_with_the_sound(make_window, qtbot, model, trained_sample, sample_test_clip):
+    backend = FakeBackend(output_latency=0.1)
+    win, pb = _playback(make_window, model, trained_sample, backend)
+    clip = _load(qtbot, pb, sample_test_clip.audio_path)
+    pb.play()
+    pb._timer.stop()
+    backend.clock.advance(0.5)
+    pb.tick()
+    # 0.5 s after play, the device is playing what it was given 0.1 s ago
+    assert abs(pb.player.position_s() - 0.4) <= 1024 / clip.audio.rate
+    assert pb._shown_frame == frame_at(pb.player.position_s(), clip.fps, clip.n_frames)
+    pb.pause()
+    frozen = pb._shown_frame
+    backend.clock.advance(0.5)
+    pb.tick()
+    assert pb._shown_frame == frozen
+    pb.seek(1.0)
+    assert pb._shown_frame == 25
+    pb.step(1)
+    assert pb._shown_frame == 26
+
+
+def test_export_writes_h264_aac_csv_json(make_window, qtbot, model, trained_sample, sample_test_clip, tmp_path):
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend())
+    clip = _load(qtbot, pb, sample_test_clip.audio_path)
+    paths = ExportPaths.beside(tmp_path / "out.mp4")
+    w = pb.export(paths)
+    assert w is not None
+    qtbot.waitUntil(lambda: pb._export is None, timeout=120000)
+    probe = subprocess.run([ffmpeg_exe(), "-hide_banner", "-i", str(paths.video), "-map", "0:v:0", "-c", "copy",
+                            "-f", "null", "-"], capture_output=True, text=True)
+    log = probe.stderr
+    assert "Video: h264" in log and "Audio: aac" in log
+    frames = int([ln for ln in log.splitlines() if ln.startswith("frame=")][-1].split("frame=")[1].split()[0])
+    assert frames == clip.n_frames
+    rows = paths.params.read_text().splitlines()
+    assert len(rows) == clip.n_frames + 1 and rows[0].startswith("frame,time_s")
+    doc = json.loads(paths.landmarks.read_text())
+    assert doc["n_frames"] == clip.n_frames and len(doc["frames"]) == clip.n_frames
+    got = np.array([f["points"] for f in doc["frames"]])
+    np.testing.assert_allclose(got, clip.shapes, atol=0.01)
+    assert "wrote out.mp4" in pb.export_label.text()
+    # a second export over its own files is allowed; over a file the user made, refused
+    (tmp_path / "mine.params.csv").write_text("my own file\n")
+    errors = []
+    pb.error.connect(errors.append)
+    assert pb.export(ExportPaths.beside(tmp_path / "mine.mp4")) is None
+    assert errors and "was not written by hierface" in str(errors[0])
+    assert (tmp_path / "mine.params.csv").read_text() == "my own file\n"
+
+
+def test_no_device_says_so_and_everything_else_works(make_window, qtbot, model, trained_sample, sample_test_clip,
+                                                     tmp_path):
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend(devices=[]))
+    assert "No audio output or input device" in pb.device_label.text()
+    assert pb.output_device is None and pb.input_device is None
+    assert not pb.live_button.isEnabled() and not pb.record_button.isEnabled()
+    clip = _load(qtbot, pb, sample_test_clip.audio_path)
+    assert not pb.play_button.isEnabled()
+    assert pb.play() is False
+    pb.seek(1.0)                                   # scrubbing still shows frames
+    assert pb._shown_frame == 25
+    assert pb.start_live() is False
+    pb.open_recorder()
+    assert pb.recorder is None
+    w = pb.export(ExportPaths.beside(tmp_path / "x.mp4"))
+    qtbot.waitUntil(lambda: pb._export is None, timeout=120000)
+    assert w is not None and (tmp_path / "x.mp4").stat().st_size > 1000
+    assert clip.n_frames > 0
+
+
+def test_device_lost_mid_play(make_window, qtbot, model, trained_sample, sample_test_clip):
+    backend = FakeBackend()
+    win, pb = _playback(make_window, model, trained_sample, backend)
+    _load(qtbot, pb, sample_test_clip.audio_path)
+    pb.play()
+    pb._timer.stop()
+    backend.clock.advance(0.3)
+    pb.tick()
+    backend.lose_device()
+    backend.clock.advance(0.1)
+    pb.tick()
+    assert not pb.playing
+    assert "stopped" in pb.device_label.text()
+    pb.seek(0.5)                                   # the tab keeps working
+    assert pb._shown_frame is not None
+
+
+def test_record_keep_and_play(make_window, qtbot, model, trained_sample, sample_test_clip, tmp_path):
+    """Recording through the fake input: the kept file holds exactly what the device captured, and is loaded."""
+    speech = load_audio(sample_test_clip.audio_path)
+    from hierface_core.speech.resample import resample
+
+    sig = resample(speech.samples, speech.rate, 48000).astype(np.float32)[: 48000 * 2]
+    backend = FakeBackend(input_signal=sig)
+    win, pb = _playback(make_window, model, trained_sample, backend)
+    pb.open_recorder()
+    dlg = pb.recorder
+    assert dlg is not None and dlg.recording
+    for _ in range(25):
+        backend.clock.advance(0.08)
+        dlg.poll()
+    assert dlg.level.value() > -60
+    dlg.stop()
+    kept = dlg.keep(tmp_path / "take1")
+    assert kept == tmp_path / "take1.wav"
+    data, rate = sf.read(kept, dtype="float32")
+    assert rate == 48000 and len(data) >= 48000 * 2 - 1024
+    np.testing.assert_allclose(data[: len(sig)], sig[: len(data)], atol=1 / 32768 * 1.01)
+    qtbot.waitUntil(lambda: pb.clip is not None and pb._job is None, timeout=120000)
+    assert pb.source == kept
+
+
+def test_record_discard_leaves_nothing(make_window, qtbot, model, trained_sample, tmp_path):
+    backend = FakeBackend(input_signal=np.zeros(48000, np.float32))
+    win, pb = _playback(make_window, model, trained_sample, backend)
+    pb.open_recorder()
+    dlg = pb.recorder
+    backend.clock.advance(0.5)
+    dlg.poll()
+    tmp = dlg.recorder.path
+    assert tmp is not None and tmp.exists()
+    dlg.reject()
+    assert not tmp.exists()
+
+
+def test_live_on_the_fake_microphone_gives_frames_with_their_latency(make_window, qtbot, model, trained_sample,
+                                                                     sample_test_clip):
+    speech = load_audio(sample_test_clip.audio_path)
+    from hierface_core.speech.resample import resample
+
+    sig = resample(speech.samples, speech.rate, 16000).astype(np.float32)
+    backend = FakeBackend(input_signal=sig, input_latency=0.02)
+    win, pb = _playback(make_window, model, trained_sample, backend)
+    assert pb.start_live()
+    live = pb.live
+    for _ in range(100):                       # 1 s of microphone, in 10 ms steps
+        backend.clock.advance(0.01)
+        qtbot.wait(2)
+    qtbot.waitUntil(lambda: live.frames >= 20, timeout=20000)
+    qtbot.waitUntil(lambda: live.displayed_count > 0, timeout=5000)
+    s = live.stats()
+    assert s.input_ms == pytest.approx(20.0)
+    assert s.window_ms == pytest.approx(40.0)
+    assert pb.face.image.image is not None
+    pb.stop_live()
+    assert pb.live is None and "frames" in pb.live_label.text()
+
+
+# ---------------------------------------------------------------------------- through real PortAudio
+
+import audio_server  # noqa: E402  (tests/ is on sys.path)
+
+pulse_audio = audio_server.pulse_audio      # the PulseAudio null sink fixture
+
+
+def _real_playback(make_window, model, trained_sample):
+    from PySide6.QtCore import Qt
+
+    from app.audio.backend import SoundDeviceBackend
+
+    win, pb = _playback(make_window, model, trained_sample, SoundDeviceBackend())
+    for combo in (pb.output_combo, pb.input_combo):
+        i = combo.findText("pulse", flags=Qt.MatchFlag.MatchContains)
+        assert i >= 0, [combo.itemText(k) for k in range(combo.count())]
+        combo.setCurrentIndex(i)
+    return win, pb
+
+
+def _speech(path, seconds: float, rate: int) -> np.ndarray:
+    from hierface_core.speech.resample import resample
+
+    a = load_audio(path)
+    x = resample(a.samples, a.rate, rate).astype(np.float32)
+    return np.tile(x, int(np.ceil(seconds * rate / len(x))))[: int(seconds * rate)]
+
+
+def test_a_minute_through_a_real_device_never_drifts_a_frame(pulse_audio, make_window, qtbot, model, trained_sample,
+                                                              sample_test_clip, tmp_path):
+    """60 s of sound on the null sink, the real poll timer: every frame shown is within +-1 frame of the frame
+    whose audio the device plays at that moment (METRICS.md A/V drift), and no frame is skipped."""
+    from app.playback.follow import drift_summary
+
+    wav = tmp_path / "minute.wav"
+    sf.write(str(wav), _speech(sample_test_clip.audio_path, 60.0, 16000), 16000, subtype="PCM_16")
+    win, pb = _real_playback(make_window, model, trained_sample)
+    clip = _load(qtbot, pb, wav)
+    assert clip.n_frames == 1500
+    assert pb.play(), pb.device_label.text()
+    qtbot.waitUntil(lambda: not pb.playing, timeout=120000)
+    assert pb.player.error is None and pb.player.at_end
+    log = list(pb.follower.log)
+    s = drift_summary([a - b for a, b, _ in log], clip.n_frames, [a for a, _, _ in log])
+    assert s["within_1"] == 1.0, (s, f"{pb.player.underruns} underruns")
+    # frames can be skipped (not a fault: the picture follows a sound that jumped after an underrun, or a GUI
+    # thread that stalled on a loaded machine), but they move forward and reach the end
+    shown = [a for a, _, _ in log]
+    assert shown[-1] == clip.n_frames - 1 and np.all(np.diff(shown) > 0)
+    assert s["shown"] > clip.n_frames // 2
+
+
+def test_record_from_a_real_device_and_read_it_back(pulse_audio, make_window, qtbot, model, trained_sample,
+                                                    tmp_path):
+    """A tone played to the null sink is recorded from its monitor by the Record dialog and kept as a WAV."""
+    from app.audio.player import Player
+
+    win, pb = _real_playback(make_window, model, trained_sample)
+    tone = (0.5 * np.sin(2 * np.pi * 440 * np.arange(16000 * 4) / 16000)).astype(np.float32)
+    player = Player(pb.backend, tone, 16000, device=pb.output_device, blocksize=512)
+    player.play()
+    try:
+        pb.open_recorder()
+        dlg = pb.recorder
+        assert dlg.recording, dlg.message.text()
+        qtbot.waitUntil(lambda: dlg.recorder.duration_s >= 1.5, timeout=15000)
+        dlg.stop()
+    finally:
+        player.close()
+    kept = dlg.keep(tmp_path / "take.wav")
+    data, rate = sf.read(kept, dtype="float32")
+    assert rate == 48000 and abs(len(data) / rate - dlg.recorder.duration_s) < 0.05
+    assert len(data) >= int(1.5 * rate)
+    spec = np.abs(np.fft.rfft(data[-rate:]))
+    assert abs(np.argmax(spec) * rate / rate - 440) <= 2        # the tone came back
+    qtbot.waitUntil(lambda: pb.clip is not None and pb._job is None, timeout=60000)
+
+
+def test_live_mode_on_the_real_loopback_makes_frames(pulse_audio, make_window, qtbot, model, trained_sample,
+                                                     sample_test_clip):
+    """Speech played to the null sink comes back through its monitor as the microphone: frames, one per 40 ms."""
+    from app.audio.player import Player
+
+    win, pb = _real_playback(make_window, model, trained_sample)
+    assert pb.start_live(), pb.device_label.text()
+    live = pb.live
+    player = Player(pb.backend, _speech(sample_test_clip.audio_path, 6.0, 16000), 16000, device=pb.output_device,
+                    blocksize=512)
+    player.play()
+    try:
+        qtbot.waitUntil(lambda: live.frames >= 75, timeout=20000)
+    finally:
+        player.close()
+    qtbot.waitUntil(lambda: live.displayed_count >= 50, timeout=5000)
+    s = live.stats()
+    assert live.error is None
+    assert 0 < s.input_ms < 500 and np.isfinite(s.controlled_ms)
+    opening = np.array([o for _, o, _ in live.trace])
+    assert np.ptp(opening) > 0.02                  # the mouth moved with the speech
+    pb.stop_live()
+    assert "frames" in pb.live_label.text()

@@ -1,0 +1,80 @@
+"""The Playback tab's logic without a window: the frame follower and the live session's latency bookkeeping."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.playback.follow import FrameFollower
+from app.playback.jobs import ExportPaths, preview_size
+
+
+class ClockPlayer:
+    """A player whose position is whatever the test sets."""
+
+    def __init__(self):
+        self.t = 0.0
+
+    def position_s(self) -> float:
+        return self.t
+
+
+def test_follower_answers_the_frame_of_the_clock_once():
+    p = ClockPlayer()
+    f = FrameFollower(p, 25.0, 100)
+    assert f.poll() == 0
+    f.shown(0)
+    assert f.poll() is None                 # still frame 0: nothing to draw
+    p.t = 0.039
+    assert f.poll() is None
+    p.t = 0.041
+    assert f.poll() == 1
+    p.t = 10.0                              # beyond the clip: the last frame
+    assert f.poll() == 99
+
+
+def test_follower_drift_is_shown_minus_playing_after_drawing():
+    """A frame drawn late, while the device already plays the next frame's audio, has drift -1."""
+    p = ClockPlayer()
+    f = FrameFollower(p, 25.0, 100)
+    p.t = 0.079
+    frame = f.poll()
+    assert frame == 1
+    assert f.shown(frame) == 0
+    p.t = 0.081                             # drawing took 2 ms: frame 2's audio has begun
+    frame = f.poll()
+    p.t = 0.125                             # ... and this one took 44 ms
+    assert f.shown(frame) == -1
+    assert f.drifts() == [0, -1]
+    assert f.worst_drift == -1
+    f.forget()
+    assert f.poll() == 3
+
+
+def test_preview_size_keeps_the_training_size_unless_the_frames_do_not_fit():
+    class M:
+        image_size = (512, 512)
+        fps = 25.0
+
+    assert preview_size(M(), 30.0) is None                       # 750 frames of 512x512: 590 MB
+    side = preview_size(M(), 120.0)                              # 3000 frames: 2.4 GB at full size
+    assert side is not None and side % 2 == 0
+    assert 3000 * side * side * 3 <= 1 << 30
+    assert preview_size(M(), 3600.0) == 256                      # never smaller than 256
+
+
+def test_export_paths_beside_the_video(tmp_path):
+    p = ExportPaths.beside(tmp_path / "talk.mp4")
+    assert (p.video.name, p.params.name, p.landmarks.name) == ("talk.mp4", "talk.params.csv", "talk.landmarks.json")
+    assert ExportPaths.beside(tmp_path / "talk").video.name == "talk.mp4"
+
+
+@pytest.mark.parametrize("n", [0, 1])
+def test_envelope_bounds_the_samples(n):
+    from app.playback.timeline import envelope
+
+    x = np.sin(np.linspace(0, 40, 10001)).astype(np.float32) * (0.5 + n)
+    t, lo, hi = envelope(x, 1000, bins=100)
+    assert len(t) == len(lo) == len(hi) == 100
+    assert np.all(lo <= hi) and lo.min() == x.min() and hi.max() == x.max()
+    assert t[0] > 0 and t[-1] < 10.001
