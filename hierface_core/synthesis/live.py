@@ -3,8 +3,8 @@
 The path of a live microphone (and of any stream whose end is not known):
 
     samples -> MfccStream (12 MFCCs per frame, equal to the whole-file analysis)
-            -> FramePipeline (cluster choice and estimate per frame, causal or short-lag
-               smoothing, running speaker normalisation)
+            -> StreamingSynthesizer (the FramePipeline: cluster choice and estimate per frame,
+               causal or short-lag smoothing, running speaker normalisation)
             -> FrameRenderer (parent-approximation, colour, warp, composite)
 
 It is the same computation as ``hierface synth`` (:func:`hierface_core.synthesis.predict.synthesize`
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hierface_core.synthesis.predict import FramePipeline
+from hierface_core.synthesis.predict import StreamingSynthesizer
 from hierface_core.synthesis.render import FrameRenderer
 
 
@@ -81,8 +81,8 @@ class LiveAnimator:
         self.model = model
         self.rate = int(rate)
         self.mfcc = model.mfcc.stream(self.rate)
-        self.pipeline = FramePipeline(model, smoothing=smoothing, lag=lag, projection=projection, choice=choice,
-                                      running_normalisation=True)
+        self.synthesizer = StreamingSynthesizer(model, lag=lag, smoothing=smoothing, projection=projection,
+                                                choice=choice)
         self.renderer = FrameRenderer(model, output_size=size)
         self.clock = clock
         self._next = 0          # index of the next frame to output
@@ -95,7 +95,7 @@ class LiveAnimator:
 
     @property
     def lag(self) -> int:
-        return self.pipeline.lag
+        return self.synthesizer.lag
 
     @property
     def output_size(self) -> tuple[int, int]:
@@ -104,7 +104,7 @@ class LiveAnimator:
     def reset(self) -> None:
         """Start a new stream (time 0, fresh normalisation and smoothing)."""
         self.mfcc.reset()
-        self.pipeline.reset()
+        self.synthesizer.reset()
         self.renderer.reset()
         self._next = 0
         self._analysed_upto.clear()
@@ -114,14 +114,14 @@ class LiveAnimator:
         t0 = self.clock()
         feats = self.mfcc.push(samples)
         self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(feats))
-        return self._frames(self.pipeline.push(feats), t0)
+        return self._frames(self.synthesizer.push_frames(feats), t0)
 
     def flush(self) -> list[LiveFrame]:
         """End the stream: the frames still waiting for look-ahead."""
         t0 = self.clock()
         feats = self.mfcc.flush()
         self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(feats))
-        parts = [self.pipeline.push(feats), self.pipeline.flush()]
+        parts = [self.synthesizer.push_frames(feats), self.synthesizer.flush()]
         return self._frames(parts[0], t0) + self._frames(parts[1], t0)
 
     def _frames(self, result, t0: float) -> list[LiveFrame]:

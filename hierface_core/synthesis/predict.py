@@ -8,7 +8,8 @@ texture vectors", NOTES.md 9: smoothing ``c`` is smoothing both, they are linear
 One path does it all, :class:`FramePipeline`: features in, parameters out, frame by frame, with
 ``lag`` frames of look-ahead for the smoothing window. :func:`synthesize` (``hierface synth``,
 playback) pushes a whole utterance with the centred window; :class:`StreamingSynthesizer` (the live
-microphone) pushes one frame at a time with a causal window and running speaker normalisation.
+microphone: :class:`~hierface_core.synthesis.live.LiveAnimator`) pushes frames as they are analysed, with a
+causal or short-lag window and running speaker normalisation.
 """
 
 from __future__ import annotations
@@ -209,23 +210,40 @@ class FrameParams:
 
 
 class StreamingSynthesizer:
-    """One frame of features in, one frame of parameters out, at once: the :class:`FramePipeline` with
-    ``lag`` 0 (causal smoothing) and running speaker normalisation (the live microphone).
+    """Speech features in as they are analysed, parameters out as soon as they can be: the :class:`FramePipeline`
+    with running speaker normalisation and a short look-ahead (the live microphone,
+    :class:`~hierface_core.synthesis.live.LiveAnimator`, is built on it).
 
-    The causal window is the newer half of the binomial window of the model's smoothing
-    width (so a width of 5 weighs the current and two previous frames 6:4:1).
+    ``lag`` 0 (the default) is causal: the newer half of the binomial window of the model's smoothing
+    width (a width of 5 weighs the current and two previous frames 6:4:1), each frame out as soon as
+    its features are in. ``lag`` 1 or 2 waits that many frames (40 ms each) for a smoother window.
     """
 
-    def __init__(self, model: HierfaceModel, *, smoothing: int | None = None, projection: str | None = None,
-                 choice: str | None = None):
+    def __init__(self, model: HierfaceModel, *, lag: int = 0, smoothing: int | None = None,
+                 projection: str | None = None, choice: str | None = None):
         self.model = model
-        self.pipeline = FramePipeline(model, smoothing=smoothing, lag=0, projection=projection, choice=choice,
+        self.pipeline = FramePipeline(model, smoothing=smoothing, lag=lag, projection=projection, choice=choice,
                                       running_normalisation=True)
+
+    @property
+    def lag(self) -> int:
+        return self.pipeline.lag
 
     def reset(self) -> None:
         self.pipeline.reset()
 
-    def push(self, feature: np.ndarray) -> FrameParams:
-        """Parameters of the frame whose MFCC vector is ``feature`` (n_mfcc,)."""
+    def push_frames(self, features: np.ndarray) -> SynthesisResult:
+        """Push MFCC frames ``(B, n_mfcc)`` (raw: normalised here); returns the frames now complete."""
+        return self.pipeline.push(features)
+
+    def flush(self) -> SynthesisResult:
+        """The frames still waiting for look-ahead (the end of the stream)."""
+        return self.pipeline.flush()
+
+    def push(self, feature: np.ndarray) -> FrameParams | None:
+        """Parameters of the frame ``lag`` frames before the one whose MFCC vector is ``feature`` ``(n_mfcc,)``
+        (with ``lag`` 0: of that frame), or None while it waits for its look-ahead."""
         r = self.pipeline.push(np.asarray(feature, dtype=np.float64).reshape(1, -1))
+        if r.n_frames == 0:
+            return None
         return FrameParams({k: v[0] for k, v in r.params.items()}, {k: int(v[0]) for k, v in r.clusters.items()})

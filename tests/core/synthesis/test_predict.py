@@ -104,6 +104,21 @@ def test_pushing_in_blocks_gives_the_same_frames(model, block):
         assert (np.concatenate([p.clusters[name] for p in parts]) == whole.clusters[name]).all()
 
 
+@pytest.mark.parametrize("lag", [1, 2])
+def test_the_streaming_synthesizer_with_a_lag_waits_that_many_frames(model, lag):
+    """Frame t comes out when frame t + lag is in, equal to the pipeline with that lag; flush gives the rest."""
+    feats = _features(model, T=30, seed=4)
+    live = StreamingSynthesizer(model, lag=lag)
+    assert live.lag == lag
+    ref = FramePipeline(model, lag=lag, running_normalisation=True).push(feats)
+    outs = [live.push(row) for row in feats]
+    assert all(o is None for o in outs[:lag]) and all(o is not None for o in outs[lag:])
+    for t, fp in enumerate(outs[lag:]):
+        for name in model.nodes:
+            assert_allclose(fp.params[name], ref.params[name][t], atol=1e-12)
+    assert live.flush().n_frames == lag
+
+
 def test_the_streaming_synthesizer_is_the_causal_pipeline_with_running_normalisation(model):
     feats = _features(model, T=40, seed=2)
     live = StreamingSynthesizer(model)
