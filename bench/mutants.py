@@ -43,6 +43,9 @@ T_COLOUR = "tests/core/appearance/test_colour.py"
 T_HIERARCHY = "tests/core/appearance/test_hierarchy.py"
 T_RENDER = "tests/core/synthesis/test_render.py"
 T_PREDICT = "tests/core/synthesis/test_predict.py"
+T_CLIP = "tests/core/synthesis/test_clip.py"
+T_PLAYBACK = "tests/app/test_playback.py"
+T_PLAYBACK_LOGIC = "tests/app/test_playback_logic.py"
 
 MUTANTS = (
     # issue 7's four named tests: each is what its name says
@@ -113,6 +116,25 @@ MUTANTS = (
     Mutant("no look-ahead wait", "hierface_core/synthesis/predict.py",
            "return self._output() if self._seen - 1 - self._done >= self.lag else None",
            "return self._output()", (T_PREDICT,)),
+    # issue 9: playback and live
+    Mutant("the picture runs on its own: one frame per poll", "app/playback/follow.py",
+           "return None if f == self.current else f",
+           "return f if self.current is None else min(self.current + 1, self.n_frames - 1)",
+           (f"{T_PLAYBACK}::test_load_synthesize_and_the_picture_follows_the_fake_stream_clock",)),
+    Mutant("drift measured before drawing", "app/playback/follow.py",
+           "        t = self.player.position_s()\n        playing = frame_at(t, self.fps, self.n_frames)",
+           "        t = frame / self.fps\n        playing = frame_at(t, self.fps, self.n_frames)",
+           (T_PLAYBACK_LOGIC,)),
+    Mutant("clip frames rendered by a fresh renderer per batch", "hierface_core/synthesis/clip.py",
+           "            batch = renderer.render(",
+           "            renderer = FrameRenderer(model, output_size=size)\n            batch = renderer.render(",
+           (T_CLIP,)),
+    Mutant("live latency counted from the completing block", "app/playback/live.py",
+           "arrival = self._arrivals[0][1] if self._arrivals else block.arrival_time",
+           "arrival = block.arrival_time", (T_PLAYBACK_LOGIC,)),
+    Mutant("the position ignores the output latency", "app/audio/player.py",
+           "dac = float(time.outputBufferDacTime)", "dac = float(time.currentTime)",
+           (f"{T_PLAYBACK}::test_latency_delays_the_picture_with_the_sound",)),
 )
 
 

@@ -78,3 +78,42 @@ def test_envelope_bounds_the_samples(n):
     assert len(t) == len(lo) == len(hi) == 100
     assert np.all(lo <= hi) and lo.min() == x.min() and hi.max() == x.max()
     assert t[0] > 0 and t[-1] < 10.001
+
+
+def test_live_session_times_each_frame_from_the_block_holding_its_last_sample(trained_sample, sample_test_clip):
+    """The arrival a frame's latency counts from is that of the block holding the last sample the frame needed,
+    not of the block whose push happened to complete it; look-ahead and window come from the frame itself."""
+    from app.audio.backend import FakeBackend
+    from app.audio.capture import Capture
+    from app.playback.live import LiveSession
+    from hierface_core.files.audio import load_audio
+    from hierface_core.speech.resample import resample
+    from hierface_core.speech_appearance.model import HierfaceModel
+
+    model = HierfaceModel.load(trained_sample)
+    a = load_audio(sample_test_clip.audio_path)
+    sig = resample(a.samples, a.rate, 16000).astype(np.float32)[:16000]
+    backend = FakeBackend(input_signal=sig, input_latency=0.0)
+    cap = Capture(backend, rate=16000, blocksize=400)          # 25 ms blocks: frames complete mid-block
+    session = LiveSession(model, cap, clock=backend.now)
+    cap.start()
+    outputs = []
+    for _ in range(40):
+        backend.clock.advance(0.025)
+        for block in cap.read():
+            outputs += session.process(block)
+    assert len(outputs) >= 20
+    for o in outputs:
+        need = o.frame.samples_needed
+        block_of_last_sample = (need - 1) // 400
+        # input block k is delivered at (k + 1) * 25 ms on the fake clock
+        assert o.arrival_time == pytest.approx((block_of_last_sample + 1) * 0.025)
+        assert o.ready_time >= o.arrival_time
+    # frames overwritten before the view took them are counted as dropped
+    assert session.dropped == len(outputs) - 1
+    assert session.take() is outputs[-1] and session.take() is None
+    part = session.displayed(outputs[-1], when=outputs[-1].arrival_time + 0.012)
+    assert part == pytest.approx(0.012)
+    s = session.stats()
+    assert s.window_ms == pytest.approx(40.0) and s.controlled_ms == pytest.approx(12.0)
+    assert s.total_ms == pytest.approx(s.input_ms + 40.0 + s.lookahead_ms + 12.0)
