@@ -127,7 +127,6 @@ class LiveSession:
         self._latest: LiveOutput | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._arrivals: deque[tuple[int, float]] = deque()   # (samples received after the block, arrival time)
         self.frames = self.displayed_count = self.dropped = 0
         self._processing: deque[float] = deque(maxlen=HISTORY)
         self._controlled: deque[float] = deque(maxlen=HISTORY)
@@ -180,7 +179,6 @@ class LiveSession:
     def process(self, block) -> list[LiveOutput]:
         """Push one captured block; returns the frames it completed (the worker calls this; tests may too)."""
         end = block.index + len(block.samples)
-        self._arrivals.append((end, block.arrival_time))
         self.block_log.append((block.index, block.adc_time))
         if len(block.samples):
             self.levels.append((end / self.capture.rate, float(np.sqrt(np.mean(np.square(block.samples))))))
@@ -189,10 +187,9 @@ class LiveSession:
         out = []
         rate, fps = self.animator.rate, self.animator.fps
         for f in frames:
-            while self._arrivals and self._arrivals[0][0] < f.samples_needed:
-                self._arrivals.popleft()
-            arrival = self._arrivals[0][1] if self._arrivals else block.arrival_time
-            o = LiveOutput(f, arrival, ready)
+            # every frame this push completed needed a sample of this block (else an earlier push had completed
+            # it): its last needed sample arrived with this block
+            o = LiveOutput(f, block.arrival_time, ready)
             out.append(o)
             self._processing.append(f.processing_s)
             self._lookahead.append(max(0.0, f.samples_needed / rate - (f.index + 1) / fps))
