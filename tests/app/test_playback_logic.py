@@ -95,7 +95,7 @@ def test_live_session_times_each_frame_from_the_block_holding_its_last_sample(tr
     sig = resample(a.samples, a.rate, 16000).astype(np.float32)[:16000]
     backend = FakeBackend(input_signal=sig, input_latency=0.0)
     cap = Capture(backend, rate=16000, blocksize=400)          # 25 ms blocks: frames complete mid-block
-    session = LiveSession(model, cap, clock=backend.now)
+    session = LiveSession(model, cap, clock=lambda: backend.now() + 0.003)   # processing "takes" 3 ms
     cap.start()
     outputs = []
     for _ in range(40):
@@ -108,7 +108,7 @@ def test_live_session_times_each_frame_from_the_block_holding_its_last_sample(tr
         block_of_last_sample = (need - 1) // 400
         # input block k is delivered at (k + 1) * 25 ms on the fake clock
         assert o.arrival_time == pytest.approx((block_of_last_sample + 1) * 0.025)
-        assert o.ready_time >= o.arrival_time
+        assert o.ready_time == pytest.approx(o.arrival_time + 0.003)
     # frames overwritten before the view took them are counted as dropped
     assert session.dropped == len(outputs) - 1
     assert session.take() is outputs[-1] and session.take() is None
