@@ -321,3 +321,60 @@ def test_live_mode_on_the_real_loopback_makes_frames(pulse_audio, make_window, q
     assert np.ptp(opening) > 0.02                  # the mouth moved with the speech
     pb.stop_live()
     assert "frames" in pb.live_label.text()
+
+
+def test_cancel_a_synthesis_leaves_nothing_half_loaded(make_window, qtbot, model, trained_sample, sample_test_clip):
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend())
+    pb.load_sound(sample_test_clip.video_path)
+    pb.cancel()
+    qtbot.waitUntil(lambda: pb._job is None, timeout=60000)
+    assert pb.clip is None and pb.source is None and pb.player is None
+    assert pb.sound_label.text() == "Cancelled"
+    assert not pb.progress.isVisible() and pb.open_button.isEnabled()
+
+
+def test_loop_plays_again_from_the_start(make_window, qtbot, model, trained_sample, sample_test_clip):
+    backend = FakeBackend(output_latency=0.0)
+    win, pb = _playback(make_window, model, trained_sample, backend)
+    clip = _load(qtbot, pb, sample_test_clip.audio_path)
+    pb.face.setFocus()
+    qtbot.keyClick(pb.face, "l")                    # L: loop on (a shortcut local to the tab)
+    assert pb.loop_box.isChecked() and pb.player.loop
+    pb.play()
+    pb._timer.stop()
+    t = 0.0
+    while t < clip.duration_s + 0.5:
+        backend.clock.advance(0.01)
+        t += 0.01
+        pb.tick()
+    assert pb.playing
+    assert pb._shown_frame == frame_at(pb.player.position_s(), clip.fps, clip.n_frames) < 20
+
+
+def test_space_plays_and_pauses(make_window, qtbot, model, trained_sample, sample_test_clip):
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend())
+    _load(qtbot, pb, sample_test_clip.audio_path)
+    pb.face.setFocus()                              # the face view has the focus, not a button
+    qtbot.keyClick(pb.face, " ")
+    assert pb.playing and pb.play_button.text() == "Pause"
+    qtbot.keyClick(pb.face, " ")
+    assert not pb.playing and pb.play_button.text() == "Play"
+
+
+def test_live_microphone_lost_says_so_and_stops(make_window, qtbot, model, trained_sample):
+    backend = FakeBackend(input_signal=np.zeros(16000, np.float32))
+    win, pb = _playback(make_window, model, trained_sample, backend)
+    assert pb.start_live()
+    backend.clock.advance(0.2)
+    backend.lose_device()
+    backend.clock.advance(0.1)
+    qtbot.waitUntil(lambda: pb.live is None, timeout=10000)
+    assert "stopped" in pb.device_label.text().lower() or "lost" in pb.device_label.text().lower()
+    assert not pb.live_button.isChecked()
+
+
+def test_the_help_lists_the_playback_keys():
+    from app.actions import help_sections
+
+    sections = dict(help_sections())
+    assert ("Space", "Play / pause") in sections["Playback"]
