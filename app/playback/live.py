@@ -19,6 +19,7 @@ No Qt here: the view passes a callback that posts to the GUI thread; tests use t
 
 from __future__ import annotations
 
+import gc
 import threading
 from collections import deque
 from dataclasses import dataclass
@@ -149,6 +150,9 @@ class LiveSession:
     def start(self) -> None:
         """Start the microphone and the worker (raises AudioDeviceError when the input cannot open)."""
         self.capture.start()
+        # Everything alive now (the model, Qt, numpy) is moved out of the collector's sight: a full collection
+        # then walks only what the stream itself allocates (15-50 ms stalls become ~0, bench/bench_live.py).
+        gc.freeze()
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="hierface-live", daemon=True)
         self._thread.start()

@@ -35,9 +35,22 @@ def yiq_planes_to_bgr(y: np.ndarray, iq: np.ndarray) -> np.ndarray:
 
     yiq = cv2.merge([np.asarray(y, np.float32), np.asarray(iq[..., 0], np.float32),
                      np.asarray(iq[..., 1], np.float32)])
-    out = cv2.transform(yiq, _YIQ_TO_BGR)
-    np.maximum(out, 0, out=out)
-    return cv2.convertScaleAbs(out)
+    return yiq_image_to_bgr(yiq)
+
+
+def yiq_image_to_bgr(yiq: np.ndarray, *, out: np.ndarray | None = None,
+                     scratch: np.ndarray | None = None) -> np.ndarray:
+    """``(H, W, 3)`` float32 YIQ (C-contiguous) to ``(H, W, 3)`` uint8 BGR, with OpenCV.
+
+    Rounded to nearest, clipped to 0..255: the same as :func:`yiq_planes_to_bgr`, which calls it.
+    ``out`` (uint8) and ``scratch`` (float32), both ``(H, W, 3)`` C-contiguous, are filled
+    instead of newly allocated arrays when given (a renderer's buffers, reused every frame).
+    """
+    import cv2
+
+    bgr = cv2.transform(yiq, _YIQ_TO_BGR) if scratch is None else cv2.transform(yiq, _YIQ_TO_BGR, dst=scratch)
+    np.maximum(bgr, 0, out=bgr)
+    return cv2.convertScaleAbs(bgr) if out is None else cv2.convertScaleAbs(bgr, dst=out)
 
 
 def bgr_to_luma(image: np.ndarray) -> np.ndarray:

@@ -9,8 +9,9 @@ Two directions, both built on :func:`cv2.remap`:
 * **reference frame -> new shape** (synthesis): the destination changes every frame,
   so :func:`warp_to_shape` rasterises the destination triangles' labels with
   ``cv2.fillConvexPoly`` over the shape's bounding box, maps each pixel back through
-  its triangle's affine transform and samples with one ``remap``. Nothing is cached
-  between calls; this is what the benchmark measures against scikit-image.
+  its triangle's affine transform (coefficients looked up by label with ``cv2.LUT``)
+  and samples with one ``remap``. Nothing is cached between calls; this is what the
+  benchmark measures against scikit-image.
 
 Coordinates follow the project's convention (origin at the top-left pixel's corner);
 OpenCV's pixel centres sit at integer coordinates, hence the 0.5 shifts below.
@@ -68,23 +69,33 @@ def triangle_affines(src: np.ndarray, dst: np.ndarray, triangles: np.ndarray) ->
     dh = np.concatenate([d, np.ones(d.shape[:2] + (1,))], axis=2)  # (m, 3, 3)
     det = np.linalg.det(dh)
     ok = np.abs(det) > 1e-12
+    # Solve dh @ X = s for X (3, 2): A = X.T (each system on its own: the same result batched or not)
+    if ok.all():
+        return np.ascontiguousarray(np.linalg.solve(dh, s).transpose(0, 2, 1))
     out = np.zeros((len(triangles), 2, 3))
-    # Solve dh @ X = s for X (3, 2): A = X.T
     out[ok] = np.linalg.solve(dh[ok], s[ok]).transpose(0, 2, 1)
     return out
 
 
 def raster_labels(points_cv: np.ndarray, triangles: np.ndarray, x0: int, y0: int,
-                   w: int, h: int) -> np.ndarray:
-    """``(h, w)`` int32 image of triangle index + 1 (0 outside), for OpenCV-centred points."""
-    labels = np.zeros((h, w), dtype=np.int32)
+                   w: int, h: int, *, dtype=np.int32) -> np.ndarray:
+    """``(h, w)`` image of triangle index + 1 (0 outside), for OpenCV-centred points.
+
+    ``dtype`` int32, or uint8 when there are fewer than 256 triangles (what :func:`warp_maps`
+    looks up with ``cv2.LUT``); the labels are the same either way. Where triangles share
+    pixels (their common edges) the later triangle's label wins.
+    """
+    if np.dtype(dtype) == np.uint8 and len(triangles) > 255:
+        raise ValueError(f"{len(triangles)} triangles do not fit uint8 labels")
+    labels = np.zeros((h, w), dtype=dtype)
     # Far-off or non-finite points (a damaged model) are held a few image sizes out, inside int32's range
     # once shifted; any point of a sane shape is untouched.
     reach = 4.0 * max(w, h) + 16.0
     rel = np.clip(np.nan_to_num(np.asarray(points_cv, dtype=np.float64) - [x0, y0], nan=0.0), -reach, reach)
-    fixed = np.round(rel * (1 << _SHIFT)).astype(np.int32)
-    for t, tri in enumerate(triangles):
-        cv2.fillConvexPoly(labels, fixed[tri], t + 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    corners = np.round(rel * (1 << _SHIFT)).astype(np.int32)[np.asarray(triangles, dtype=np.intp)]  # (m, 3, 2)
+    fill = cv2.fillConvexPoly
+    for t in range(len(corners)):
+        fill(labels, corners[t], t + 1, cv2.LINE_8, _SHIFT)
     return labels
 
 
@@ -290,17 +301,35 @@ def warp_maps(source_shape: np.ndarray, dest_shape: np.ndarray, triangles: np.nd
     if w == 0 or h == 0:
         none = np.zeros((0, 0), np.float32)
         return WarpMaps(none, none, np.zeros((0, 0), bool), (x0, y0))
-    labels = raster_labels(dst, triangles, x0, y0, w, h)
+    m = len(triangles)
     A = triangle_affines(src, dst, triangles).astype(np.float32)  # (m, 2, 3)
     # Per-pixel affine coefficients via a lookup table of triangle index (0 = outside).
-    lut = np.zeros((len(triangles) + 1, 6), dtype=np.float32)
-    lut[1:] = A.reshape(-1, 6)
+    lut = np.zeros((max(m + 1, 256), 6), dtype=np.float32)
+    lut[1:m + 1] = A.reshape(-1, 6)
     lut[0] = (0, 0, -10, 0, 0, -10)  # maps outside pixels off the source
-    coef = lut[labels]  # (h, w, 6)
     xs = np.arange(x0, x0 + w, dtype=np.float32)[None, :]
     ys = np.arange(y0, y0 + h, dtype=np.float32)[:, None]
-    mx = coef[..., 0] * xs + coef[..., 1] * ys + coef[..., 2]
-    my = coef[..., 3] * xs + coef[..., 4] * ys + coef[..., 5]
+    if m <= 255:
+        # uint8 labels and one cv2.LUT per coefficient: the (h, w, 6) gather below, several times faster.
+        # The same float32 operations in the same order, so the same maps to the bit.
+        labels = raster_labels(dst, triangles, x0, y0, w, h, dtype=np.uint8)
+        table = np.ascontiguousarray(lut[:256].T)  # (6, 256)
+        scratch = np.empty((h, w), np.float32)
+        maps = []
+        for k in (0, 3):  # x, then y: c0 * x + c1 * y + c2
+            out = cv2.LUT(labels, table[k])
+            out *= xs
+            term = cv2.LUT(labels, table[k + 1], dst=scratch)
+            term *= ys
+            out += term
+            out += cv2.LUT(labels, table[k + 2], dst=scratch)
+            maps.append(out)
+        mx, my = maps
+    else:
+        labels = raster_labels(dst, triangles, x0, y0, w, h)
+        coef = lut[labels]  # (h, w, 6)
+        mx = coef[..., 0] * xs + coef[..., 1] * ys + coef[..., 2]
+        my = coef[..., 3] * xs + coef[..., 4] * ys + coef[..., 5]
     return WarpMaps(mx, my, labels > 0, (x0, y0))
 
 

@@ -17,6 +17,10 @@ parents, deepest first (:meth:`~hierface_core.appearance.hierarchy.Hierarchy.lea
 Without parent-approximation (``approximate=False``) the child's grey levels are pasted
 over its parent's as they are, and the parent, with its children in it, over its own
 parent, up to the root: section 5's "obvious approach", kept to measure the seam it leaves.
+
+With parent-approximation the whole texture merge is linear in the nodes' appearance
+parameters once a frame's photometric scales and offsets are known, so it can also be
+folded into one fixed matrix (:class:`LinearTextureMerge`): the renderer's per-frame path.
 """
 
 from __future__ import annotations
@@ -90,6 +94,60 @@ class MergedNodes:
     pastes: list
 
 
+@dataclass(frozen=True, eq=False)
+class LinearTextureMerge:
+    """The root's texture parameters after parent-approximation as one linear map of per-frame features.
+
+    :meth:`ParentApproximation.merge` moves a parent's texture parameters by
+    ``delta @ B`` with ``delta = (child_grey - parent_grey) / s_parent``: affine in both nodes'
+    parameters, with the frame's photometric scales ``s`` and offsets ``o`` as coefficients.
+    Scaled by ``rho_n = s_n / s_root`` (so ``rho_root = 1``) and with ``omega_n = o_n / s_root``,
+    every node's ``u_n = rho_n b_n`` is linear in the features, per node n,
+
+        z = [rho_n, rho_n c_n (n_c values), omega_n]
+
+    (``b_n = m_n + Q_n c_n``, the texture part of eq 3, gives ``u_n = rho_n m_n + Q_n rho_n c_n``)
+    and stays so through each paste of child ``ch`` into parent ``p``::
+
+        u_p += (rho_ch child_mean + u_ch child_map^T + omega_ch
+                - rho_p parent_mean - u_p parent_basis^T - omega_p) parent_basis
+
+    Running the merge walk once on matrices gives the root's merged parameters ``b = z @ K``,
+    and eq 2's product ``b P^T`` is ``z (K P^T)``: the same sums associated differently (equal
+    to float32 rounding, about 1e-4 grey levels), with ``D`` columns instead of the root's
+    ``n_g`` and no per-frame paste products.
+
+    Attributes
+    ----------
+    root : str
+    layout : dict of node name to (rho column, slice of the rho * c columns, omega column)
+    K : ndarray, shape (D, n_g_root) float64
+    """
+
+    root: str
+    layout: dict
+    K: np.ndarray
+
+    @property
+    def n_features(self) -> int:
+        return int(self.K.shape[0])
+
+    def features(self, params: dict, scale: dict, offset: dict) -> np.ndarray:
+        """``(T, D)`` float32 features of a batch.
+
+        params : node -> (T, n_c) appearance parameters; scale, offset : node -> (T,) the
+        photometric scale and offset each frame's texture is denormalised with.
+        """
+        s_root = np.asarray(scale[self.root], np.float64)
+        z = np.empty((len(s_root), self.n_features), np.float32)
+        for name, (rho_col, c_cols, omega_col) in self.layout.items():
+            rho = np.ones_like(s_root) if name == self.root else np.asarray(scale[name], np.float64) / s_root
+            z[:, rho_col] = rho
+            z[:, c_cols] = np.atleast_2d(params[name]) * rho[:, None]
+            z[:, omega_col] = np.asarray(offset[name], np.float64) / s_root
+        return z
+
+
 class ParentApproximation:
     """Merges every child node into the root, leaves first (the one merge walk of hierface).
 
@@ -123,6 +181,38 @@ class ParentApproximation:
     def shapes(self, shapes: dict) -> np.ndarray:
         """The root's aligned shapes ``(T, n_root_points, 2)`` from every node's ``(T, n_points, 2)``."""
         return self.merge(shapes).shape
+
+    def linear_texture_merge(self) -> LinearTextureMerge:
+        """The texture side of :meth:`merge` (with parent-approximation) as a :class:`LinearTextureMerge`."""
+        if not self.approximate or (len(self.model.nodes) > 1 and not self._pastes):
+            raise ValueError("the linear form is of parent-approximation's texture merge")
+        model = self.model
+        layout, D = {}, 0
+        for name, node in model.nodes.items():
+            n_c = node.appearance.n_params
+            layout[name] = (D, slice(D + 1, D + 1 + n_c), D + 1 + n_c)
+            D += n_c + 2
+        K = {}  # node -> (D, n_g) with u_n = z @ K[n]
+        for name, node in model.nodes.items():
+            app = node.appearance
+            ns = app.n_shape_modes
+            rho_col, c_cols, _ = layout[name]
+            k = np.zeros((D, app.texture_pca.n_components))
+            k[rho_col] = app.combined_pca.mean[ns:]            # b = m + Q c: the texture rows of eq 3
+            k[c_cols] = app.combined_pca.components[ns:].T
+            K[name] = k
+        for spec in model.hierarchy.leaves_up():
+            p = self._pastes[spec.name]
+            ch, par = layout[spec.name], layout[spec.parent]
+            basis = p.parent_basis.astype(np.float64)
+            x = K[spec.name] @ p.child_map.astype(np.float64).T - K[spec.parent] @ basis.T  # (D, n_paste)
+            x[ch[0]] += p.child_mean
+            x[ch[2]] += 1.0
+            x[par[0]] -= p.parent_mean
+            x[par[2]] -= 1.0
+            K[spec.parent] = K[spec.parent] + x @ basis
+        root = model.hierarchy.root.name
+        return LinearTextureMerge(root, layout, K[root])
 
     def merge(self, shapes: dict, texture_params: dict | None = None, scale: dict | None = None,
               offset: dict | None = None) -> MergedNodes:

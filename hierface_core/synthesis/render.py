@@ -11,6 +11,14 @@ For a batch of frames' node parameters (from :mod:`hierface_core.synthesis.predi
    also gives I and Q (NOTES.md 12);
 4. Y, I, Q are warped together from the root's mean shape to the synthesized shape in
    the background frame's pose, and blended into the background with a feathered edge.
+
+Per frame the cost is what a live stream pays (``bench/bench_live.py``). So steps 1-3
+run as one product of per-frame features with a fixed matrix when parent-approximation
+allows (:class:`~hierface_core.synthesis.parent_approximation.LinearTextureMerge`), the
+reference image is built in buffers kept between frames, and the feathered blend is
+computed only where it is neither the face nor the background. All of it gives the
+straightforward computation's frames to the bit, except the linear merge's float32
+rounding: a pixel in about a million one grey level off.
 """
 
 from __future__ import annotations
@@ -20,12 +28,27 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from hierface_core.appearance.colour import NearestSource, yiq_planes_to_bgr
+from hierface_core.appearance.colour import NearestSource, yiq_image_to_bgr
 from hierface_core.appearance.hierarchy import with_ring
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import ReferenceFrame, warp_to_shape
 from hierface_core.synthesis.parent_approximation import ParentApproximation, sample_frame_columns
+
+# The feathered alpha counts as opaque at or above this, as clear at or below _CLEAR (see _composite).
+_OPAQUE = np.float32(1 - 1e-6)
+_CLEAR = np.float32(1e-6)
+
+
+def _times_transpose(K: np.ndarray, P: np.ndarray, block: int = 8192) -> np.ndarray:
+    """``K @ P.T`` for ``K`` (D, n_g) and a basis ``P`` (n_pixels, n_g): ``(D, n_pixels)`` float32.
+
+    In float64, a block of pixels at a time (no float64 copy of the whole basis).
+    """
+    out = np.empty((K.shape[0], P.shape[0]), np.float32)
+    for i in range(0, P.shape[0], block):
+        out[:, i:i + block] = K @ P[i:i + block].astype(np.float64).T
+    return out
 
 
 @dataclass(frozen=True)
@@ -68,6 +91,9 @@ class FrameRenderer:
         False pastes each child of the root over the root's texture without the projection
         through the root's texture PCA: section 5's "obvious approach", kept to measure what
         parent-approximation removes (the seam step).
+
+    A renderer carries state from batch to batch (colour source hysteresis, photometric
+    smoothing) and reuses its per-frame buffers: one renderer per stream, one thread at a time.
     """
 
     def __init__(self, model: HierfaceModel, *, output_size: tuple[int, int] | None = None,
@@ -99,11 +125,26 @@ class FrameRenderer:
         else:
             self.render_frame = rf
             self._render_basis = (mean_r, P_r)
+        # With parent-approximation a frame's root texture is mean + z (K P^T), z its merge features
+        # (LinearTextureMerge): one product with fewer columns than P's when the nodes have fewer
+        # appearance parameters in all than the root has texture modes, and no per-frame paste products.
+        self._linear = None
+        if parent_approximation:
+            linear = self._merge.linear_texture_merge()
+            if linear.n_features < tp.n_components:
+                mean_r, P_r = self._render_basis
+                self._linear = (linear, linear.K.astype(np.float32), _times_transpose(linear.K, P_r))
+                self._render_basis = (mean_r, None)
         cf, rf = model.chroma_frame, self.render_frame
         A = np.c_[rf.shape - 0.5, np.ones(len(rf.shape))]
         sol, *_ = np.linalg.lstsq(A, cf.shape - 0.5, rcond=None)  # (3, 2): root px -> chroma px
         self._chroma_map = sol.T.astype(np.float64)  # (2, 3) for warpAffine with WARP_INVERSE_MAP
-        self._chroma_cache: dict[int, np.ndarray] = {}
+        # Colour source -> its YIQ image of the render frame (see _yiq_image), least recently used first.
+        self._yiq_cache: dict[int, np.ndarray] = {}
+        # The reference image's BGR, float32 then uint8, (rh, rw, 3): buffers reused every frame.
+        rw, rh = self.render_frame.size
+        self._bgr_float = np.empty((rh, rw, 3), np.float32)
+        self._bgr = np.empty((rh, rw, 3), np.uint8)
         self.photometric_alpha = float(photometric_alpha)
         self._photo_state: dict[str, tuple[float, float]] = {}
         self._background_iter = iter(background_frames) if background_frames is not None else None
@@ -123,16 +164,29 @@ class FrameRenderer:
         return out_s, out_o
 
     def _chroma_image(self, source: int) -> np.ndarray:
-        """I and Q of training frame ``source`` in the root's frame, ``(h, w, 2)`` float32 (cached)."""
-        img = self._chroma_cache.get(source)
+        """I and Q of training frame ``source`` in the render frame, ``(rh, rw, 2)`` float32."""
+        rw, rh = self.render_frame.size
+        iq = self.model.chroma_frame.to_image(self.model.chroma[source].astype(np.float32))
+        return cv2.warpAffine(iq, self._chroma_map, (rw, rh), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                              borderMode=cv2.BORDER_REPLICATE)
+
+    def _yiq_image(self, source: int) -> np.ndarray:
+        """The render frame's YIQ image for colour source ``source``: ``(rh, rw, 3)`` float32, cached (16 sources).
+
+        Channels 1 and 2 are :meth:`_chroma_image` (the source's I and Q). Channel 0 is 0 where
+        :meth:`_reference_bgr` does not write it, and there holds the last frame's Y.
+        """
+        img = self._yiq_cache.pop(source, None)
         if img is None:
             rw, rh = self.render_frame.size
-            iq = self.model.chroma_frame.to_image(self.model.chroma[source].astype(np.float32))
-            img = cv2.warpAffine(iq, self._chroma_map, (rw, rh), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                 borderMode=cv2.BORDER_REPLICATE)
-            if len(self._chroma_cache) >= 16:
-                self._chroma_cache.pop(next(iter(self._chroma_cache)))
-            self._chroma_cache[source] = img
+            img = np.zeros((rh, rw, 3), np.float32)
+            # I, Q into channels 1, 2 (OpenCV: a numpy strided copy takes twice as long). Warping
+            # (0, I, Q) as one 3-channel image would be quicker still, but OpenCV's 3-channel
+            # bilinear sums differ from its 2-channel ones in the last bit.
+            cv2.mixChannels([self._chroma_image(source)], [img], [0, 1, 1, 2])
+            if len(self._yiq_cache) >= 16:
+                self._yiq_cache.pop(next(iter(self._yiq_cache)))
+        self._yiq_cache[source] = img  # (re)inserted last: the most recently used
         return img
 
     def _scaled_background(self, frame: np.ndarray) -> np.ndarray:
@@ -163,26 +217,43 @@ class FrameRenderer:
         shapes : (T, n_root_points, 2) aligned root shapes after the merge
         texture : (T, n_render_pixels) float32 root luminance (grey levels) in :attr:`render_frame`
         source : (T,) colour source frame per frame
-        root_b : (T, n_g) root texture parameters after parent-approximation
+        root_b : (T, n_g) float32 root texture parameters after parent-approximation
+
+        With parent-approximation the texture comes from the linear form of the merge
+        (:class:`~hierface_core.synthesis.parent_approximation.LinearTextureMerge`) when that
+        has fewer columns, else from :meth:`ParentApproximation.merge` and eq 2; the two agree
+        to float32 rounding (about 1e-4 grey levels).
         """
         model = self.model
-        shapes, tex_b, scale, offset = {}, {}, {}, {}
+        rname = model.hierarchy.root.name
+        shapes, c_all, tex_b, scale, offset = {}, {}, {}, {}, {}
         for name, node in model.nodes.items():
-            c = np.atleast_2d(params[name])
+            c = c_all[name] = np.atleast_2d(params[name])
             shapes[name] = node.appearance.shape(c)
-            tex_b[name] = node.appearance.texture_params(c).astype(np.float32)
+            if self._linear is None:
+                tex_b[name] = node.appearance.texture_params(c).astype(np.float32)
             src = self._sources[name](c)
             scale[name], offset[name] = self._photometric(name, node.train_scale[src], node.train_offset[src])
-            if name == model.hierarchy.root.name:
+            if name == rname:
                 root_source = src
-        merged = self._merge.merge(shapes, tex_b, scale, offset)
-        rname = model.hierarchy.root.name
         mean_r, P_r = self._render_basis
-        g = mean_r + merged.texture_params @ P_r.T
-        grey = g * scale[rname][:, None] + offset[rname][:, None]
-        for pixels, child_grey in merged.pastes:  # only without parent-approximation
+        if self._linear is not None:
+            linear, K, KP = self._linear
+            shape, pastes = self._merge.merge(shapes).shape, []
+            z = linear.features(c_all, scale, offset)
+            texture_params = z @ K
+            grey = z @ KP  # = texture_params @ P_r.T, to float32 rounding
+        else:
+            merged = self._merge.merge(shapes, tex_b, scale, offset)
+            shape, texture_params, pastes = merged.shape, merged.texture_params, merged.pastes
+            grey = texture_params @ P_r.T
+        # eq 2 and the photometric scale and offset, in place in the one (T, n_render_pixels) array
+        grey += mean_r
+        grey *= scale[rname][:, None]
+        grey += offset[rname][:, None]
+        for pixels, child_grey in pastes:  # only without parent-approximation
             grey[:, pixels] = child_grey
-        return merged.shape, grey, root_source, merged.texture_params
+        return shape, grey, root_source, texture_params
 
     def render(self, params: dict) -> RenderedFrames:
         """Render a batch: ``params`` maps node name to ``(T, n_c)``."""
@@ -199,28 +270,72 @@ class FrameRenderer:
             mesh = with_ring(shapes[t][None], root.outline, root.spec.margin)[0]
             dest = pose(mesh) * self.scale
             out_shapes[t] = dest[: shapes.shape[1]]
-            ref_bgr = yiq_planes_to_bgr(rf.to_image(grey[t]), self._chroma_image(int(source[t])))
+            ref_bgr = self._reference_bgr(grey[t], int(source[t]))
             warped = warp_to_shape(ref_bgr, rf.shape, dest, rf.triangles, (ow, oh))
-            frame = background.copy()
-            self._composite(frame, warped)
-            frames[t] = frame
+            frames[t] = background
+            self._composite(frames[t], warped)
         return RenderedFrames(frames, out_shapes, source)
 
-    def _composite(self, frame: np.ndarray, warped) -> None:
-        h, w = warped.mask.shape
-        if h == 0 or w == 0:
-            return
-        x0, y0 = warped.origin
+    def _reference_bgr(self, grey: np.ndarray, source: int) -> np.ndarray:
+        """Root luminance ``grey`` (n_render_pixels,) with the I and Q of training frame ``source``.
+
+        Returns the ``(rh, rw, 3)`` uint8 BGR image of :attr:`render_frame`: what
+        ``yiq_planes_to_bgr(render_frame.to_image(grey), self._chroma_image(source))`` gives, to
+        the bit, made in buffers kept from frame to frame (overwritten by the next call): Y goes
+        into channel 0 of the source's cached YIQ image (:meth:`_yiq_image`) at the mesh pixels
+        and their padding ring, the pixels ``to_image`` writes (elsewhere it stays 0, its fill).
+        """
+        rf = self.render_frame
+        yiq = self._yiq_image(source)
+        flat = yiq.reshape(-1, 3)  # a view: the image is C-contiguous
+        flat[rf.pixels, 0] = grey
+        flat[rf.pad_pixels, 0] = flat[rf.pad_sources, 0]
+        return yiq_image_to_bgr(yiq, out=self._bgr, scratch=self._bgr_float)
+
+    def _feathered_alpha(self, mask: np.ndarray) -> np.ndarray:
+        """Blend weight ``(h, w)`` float32 (C-contiguous) in [0, 1] of a patch whose mesh covers ``mask`` (h, w) bool.
+
+        The mask eroded by the blur's radius, so the blend band lies wholly inside the mesh
+        (outside it the patch holds nothing), then Gaussian-blurred over :attr:`feather` pixels.
+        """
+        h, w = mask.shape
         f = self.feather
         k = int(2 * round(f) + 1)
         # Zero padding: the mesh touches its own bounding box, and OpenCV's default borders
         # would keep the edge rows opaque (a hard line along the top of the forehead).
         pad = k + 2
-        alpha = np.pad(warped.mask.astype(np.float32), pad)
-        # Erode by the blur's radius so the blend band lies wholly inside the mesh (outside it
-        # the patch holds nothing).
-        alpha = cv2.erode(alpha, np.ones((3, 3), np.uint8), iterations=k // 2 + 1)
-        alpha = cv2.GaussianBlur(alpha, (k, k), f / 2)[pad:pad + h, pad:pad + w]
+        # The mask is 0/1, so eroding it as uint8 gives the float32 erosion's values (cheaper).
+        m = cv2.copyMakeBorder(np.ascontiguousarray(mask).view(np.uint8), pad, pad, pad, pad,
+                               cv2.BORDER_CONSTANT, value=0)
+        m = cv2.erode(m, np.ones((3, 3), np.uint8), iterations=k // 2 + 1)
+        alpha = cv2.GaussianBlur(m.astype(np.float32), (k, k), f / 2)
+        return np.ascontiguousarray(alpha[pad:pad + h, pad:pad + w])
+
+    def _composite(self, frame: np.ndarray, warped) -> None:
+        """Blend ``warped`` (a :class:`~hierface_core.appearance.warp.WarpResult`, uint8 BGR patch)
+        into ``frame`` (H, W, 3) uint8 C-contiguous, in place, through :meth:`_feathered_alpha`.
+
+        Each pixel becomes ``floor(background * (1 - a) + patch * a + 0.5)`` in float32. Where
+        ``a`` is within 1e-6 of 1 (most of the face: the blur's float32 sums) that is the patch's
+        value and where it is within 1e-6 of 0 the background's, to the bit (the other term
+        weighs under 3e-4 of a grey level against the 0.5 of rounding), so those pixels are
+        copied or left and only the band between (about a tenth of the box) is computed.
+        """
+        h, w = warped.mask.shape
+        if h == 0 or w == 0:
+            return
+        x0, y0 = warped.origin
+        alpha = self._feathered_alpha(warped.mask)
+        opaque = alpha >= _OPAQUE
         region = frame[y0:y0 + h, x0:x0 + w]
-        a = alpha[..., None]
-        region[:] = (region * (1 - a) + warped.patch * a + 0.5).astype(np.uint8)
+        copied = cv2.copyTo(warped.patch, opaque.view(np.uint8), region)  # writes into the view
+        if copied is not region:
+            region[...] = copied
+        band = np.flatnonzero((alpha > _CLEAR) & ~opaque)  # flat indices in the (h, w) box
+        a = alpha.ravel()[band][:, None]
+        W = frame.shape[1]
+        at = band + (band // w) * (W - w) + (y0 * W + x0)  # the same pixels' flat indices in the frame
+        pixels = np.reshape(frame, (-1, 3), copy=False)
+        background = np.take(pixels, at, axis=0)
+        patch = np.take(np.reshape(warped.patch, (-1, 3)), band, axis=0)
+        pixels[at] = (background * (1 - a) + patch * a + 0.5).astype(np.uint8)

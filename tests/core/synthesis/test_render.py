@@ -181,3 +181,171 @@ def test_without_parent_approximation_the_root_texture_is_eq2_and_the_mouth_is_p
     mouth_tex = mouth.appearance.texture(params["mouth"])[0].astype(np.float32)
     resampled = sample_frame_columns(mouth.appearance.frame, mouth_tex[:, None], mouth.placement.paste_source)[:, 0]
     assert_allclose(grey[0, paste], resampled * mouth.train_scale[j] + mouth.train_offset[j], atol=1e-2)
+
+
+# -- the per-frame fast paths give the straightforward computation's results to the bit ----------------
+
+def _posed_mesh_warp(model, renderer, patch_seed: int):
+    """A WarpResult of the root's mean mesh in the background pose at the renderer's output size, holding
+    a random patch (every blend weight meets a different foreground and background)."""
+    from hierface_core.appearance.warp import WarpResult, warp_maps
+
+    rf = renderer.render_frame
+    dest = _posed(_mesh(model), model.background_pose) * renderer.scale
+    maps = warp_maps(rf.shape, dest, rf.triangles, renderer.output_size)
+    h, w = maps.mask.shape
+    patch = np.random.default_rng(patch_seed).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    return WarpResult(patch, maps.mask, maps.origin)
+
+
+@pytest.mark.parametrize("size", [None, (128, 64)])
+def test_the_composite_is_the_feathered_float_blend_of_every_pixel(model, size):
+    """``floor(background (1 - a) + patch a + 0.5)`` in float32 over the whole box, with a the mesh mask
+    zero-padded, eroded by the blur's radius and Gaussian-blurred (typed out here): the same bits."""
+    r = FrameRenderer(model, output_size=size)
+    warped = _posed_mesh_warp(model, r, 1)
+    ow, oh = r.output_size
+    frame = np.random.default_rng(2).integers(0, 256, (oh, ow, 3), dtype=np.uint8)
+    h, w = warped.mask.shape
+    x0, y0 = warped.origin
+    f = r.feather
+    k = int(2 * round(f) + 1)
+    pad = k + 2
+    a = np.pad(warped.mask.astype(np.float32), pad)
+    a = cv2.erode(a, np.ones((3, 3), np.uint8), iterations=k // 2 + 1)
+    a = cv2.GaussianBlur(a, (k, k), f / 2)[pad:pad + h, pad:pad + w][..., None]
+    expected = frame.copy()
+    region = expected[y0:y0 + h, x0:x0 + w]
+    region[:] = (region * (1 - a) + warped.patch * a + 0.5).astype(np.uint8)
+    assert 0.02 < ((a > 0) & (a < 1)).mean() < 0.5            # a real band of partial weights
+    out = frame.copy()
+    r._composite(out, warped)
+    assert_array_equal(out, expected)
+
+
+@pytest.mark.parametrize("size", [None, (128, 128), (200, 150)])
+def test_the_reference_image_is_the_yiq_of_the_root_texture_and_the_colour_source(model, size):
+    """``_reference_bgr`` (buffers kept between frames) is ``yiq_planes_to_bgr`` of the texture scattered
+    into the render frame and the source's I and Q, to the bit, also when the source changes back."""
+    from hierface_core.appearance.colour import yiq_planes_to_bgr
+
+    r = FrameRenderer(model, output_size=size)
+    rf = r.render_frame
+    rng = np.random.default_rng(3)
+    for source in (10, 400, 10, 10, 700):
+        grey = rng.uniform(-20, 280, rf.n_pixels).astype(np.float32)
+        expected = yiq_planes_to_bgr(rf.to_image(grey), r._chroma_image(source))
+        assert_array_equal(r._reference_bgr(grey, source), expected)
+
+
+def test_warp_maps_are_the_affine_of_each_pixels_triangle_with_few_or_many_triangles():
+    """``warp_maps``: uint8 labels looked up with cv2.LUT (< 256 triangles) or int32 labels (more), the same
+    maps to the bit as each pixel's triangle's affine map evaluated in float32 (typed out here)."""
+    from hierface_core.appearance.warp import raster_labels, triangle_affines, triangulate, warp_maps
+
+    rng = np.random.default_rng(4)
+    for n in (40, 400):                                       # about 70 and 790 triangles
+        src = rng.uniform(5, 195, (n, 2))
+        dst = src * 1.1 + rng.normal(0, 1.5, (n, 2)) + [10, 4]
+        tri = triangulate(src)
+        assert (len(tri) < 256) == (n == 40)
+        maps = warp_maps(src, dst, tri, (240, 230))
+        x0, y0 = maps.origin
+        h, w = maps.mask.shape
+        labels = raster_labels(dst - 0.5, tri, x0, y0, w, h)
+        A = triangle_affines(src - 0.5, dst - 0.5, tri).astype(np.float32)
+        coef = np.concatenate([np.float32([[0, 0, -10, 0, 0, -10]]), A.reshape(-1, 6)])[labels]
+        xs = np.arange(x0, x0 + w, dtype=np.float32)[None, :]
+        ys = np.arange(y0, y0 + h, dtype=np.float32)[:, None]
+        assert_array_equal(maps.mask, labels > 0)
+        assert_array_equal(maps.mx, coef[..., 0] * xs + coef[..., 1] * ys + coef[..., 2])
+        assert_array_equal(maps.my, coef[..., 3] * xs + coef[..., 4] * ys + coef[..., 5])
+        assert_array_equal(raster_labels(dst - 0.5, tri[:255], x0, y0, w, h, dtype=np.uint8),
+                           raster_labels(dst - 0.5, tri[:255], x0, y0, w, h))
+    with pytest.raises(ValueError):
+        raster_labels(dst - 0.5, tri, x0, y0, w, h, dtype=np.uint8)
+
+
+# -- the linear form of parent-approximation's texture merge ---------------------------------------------
+
+def _mock_hierarchy_model(rng):
+    """Four nodes: root ``face`` with children ``mouth`` and ``eyes``, and ``inner`` under ``mouth``;
+    random combined models (eq 3's texture rows) and random pastes (a grandchild, two siblings)."""
+    from types import SimpleNamespace as NS
+
+    from hierface_core.synthesis.parent_approximation import _Paste
+
+    sizes = {"face": (9, 30), "mouth": (5, 12), "eyes": (4, 7), "inner": (3, 6)}   # n_c, n_g
+    nodes = {}
+    for name, (n_c, n_g) in sizes.items():
+        n_s = 2
+        combined = NS(mean=rng.normal(size=n_s + n_g), components=rng.normal(size=(n_s + n_g, n_c)))
+        app = NS(n_params=n_c, n_shape_modes=n_s, combined_pca=combined, texture_pca=NS(n_components=n_g),
+                 mean_shape=np.zeros((3, 2)))
+        nodes[name] = NS(appearance=app, placement=NS(merge_shape=lambda parent, child, pm, cm: parent))
+    order = [NS(name="inner", parent="mouth"), NS(name="mouth", parent="face"), NS(name="eyes", parent="face")]
+    model = NS(nodes=nodes, hierarchy=NS(root=NS(name="face"), leaves_up=lambda: order))
+    pastes = {}
+    for spec in order:
+        n = int(rng.integers(10, 25))
+        f32 = lambda *shape: rng.normal(size=shape).astype(np.float32)  # noqa: E731
+        pastes[spec.name] = _Paste(np.arange(n), f32(n), f32(n, sizes[spec.name][1]), f32(n),
+                                   f32(n, sizes[spec.parent][1]))
+    return model, pastes
+
+
+def test_the_linear_texture_merge_gives_the_walks_root_parameters_through_two_levels_and_siblings():
+    """``features @ K`` against ParentApproximation.merge on eq 3's texture parameters, with every node in
+    its own photometric scale and offset (frame by frame)."""
+    from hierface_core.synthesis.parent_approximation import ParentApproximation
+
+    rng = np.random.default_rng(5)
+    model, pastes = _mock_hierarchy_model(rng)
+    pa = ParentApproximation(model, textures=False)
+    pa._pastes.update(pastes)
+    linear = pa.linear_texture_merge()
+    assert linear.n_features == sum(n.appearance.n_params + 2 for n in model.nodes.values())
+    T = 4
+    c = {name: rng.normal(size=(T, n.appearance.n_params)) for name, n in model.nodes.items()}
+    scale = {name: rng.uniform(0.3, 3.0, T) for name in model.nodes}
+    offset = {name: rng.uniform(-40, 40, T) for name in model.nodes}
+    tex = {}
+    for name, node in model.nodes.items():
+        a = node.appearance
+        tex[name] = (a.combined_pca.mean + c[name] @ a.combined_pca.components.T)[:, a.n_shape_modes:]
+    shapes = {name: np.zeros((T, 3, 2)) for name in model.nodes}
+    walk = pa.merge(shapes, {k: v.astype(np.float32) for k, v in tex.items()}, scale, offset).texture_params
+    assert np.abs(walk - tex["face"]).max() > 1.0                # the pastes move the root
+    assert_allclose(linear.features(c, scale, offset) @ linear.K, walk, rtol=1e-4, atol=1e-3)
+    with pytest.raises(ValueError):
+        ParentApproximation(model, textures=False, approximate=False).linear_texture_merge()
+
+
+@pytest.mark.parametrize("size", [None, (128, 128)])
+def test_the_renderers_root_texture_is_the_merge_walk_then_eq2_within_a_hundredth_of_a_grey_level(model, size):
+    """FrameRenderer takes the linear form here (fewer columns than the root's texture modes); its grey
+    levels are ParentApproximation.merge's root parameters through eq 2 in the colour source's
+    photometrics (no smoothing), the basis resampled to the render frame's scale (typed out)."""
+    from hierface_core.synthesis.parent_approximation import ParentApproximation
+
+    frames = [20, 333, 640]
+    params = {name: node.train_params[frames] for name, node in model.nodes.items()}
+    r = FrameRenderer(model, output_size=size, photometric_alpha=1.0)
+    assert r._linear is not None
+    _, grey, source, root_b = r.merged(params)
+    assert_array_equal(source, frames)
+    # Each node's own training frames are their nearest: those frames' photometrics.
+    scale = {n: node.train_scale[frames].astype(np.float32) for n, node in model.nodes.items()}
+    offset = {n: node.train_offset[frames].astype(np.float32) for n, node in model.nodes.items()}
+    tex = {n: node.appearance.texture_params(params[n]).astype(np.float32) for n, node in model.nodes.items()}
+    shapes = {n: node.appearance.shape(params[n]) for n, node in model.nodes.items()}
+    b = ParentApproximation(model).merge(shapes, tex, scale, offset).texture_params
+    assert_allclose(root_b, b, rtol=1e-4, atol=1e-3)
+    tp, rf = model.root.appearance.texture_pca, model.root.appearance.frame
+    mean, P = tp.mean.astype(np.float32), tp.components.astype(np.float32)
+    if size is not None:                                    # half the training size: the render frame's scale
+        coords = r.render_frame.source_coordinates(rf.shape)
+        mean = sample_frame_columns(rf, mean[:, None], coords, 0.5)[:, 0]
+        P = sample_frame_columns(rf, P, coords, 0.5)
+    expected = (mean + b @ P.T) * scale["face"][:, None] + offset["face"][:, None]
+    assert_allclose(grey, expected, atol=1e-2)
