@@ -82,3 +82,25 @@ def close_window(win) -> None:
     win.close()
     win.pool.shutdown(10000)
     win.playback.shutdown()
+
+
+def scheduler_stalls(seconds: float = 5.0, period: float = 0.002) -> dict:
+    """The machine's own stalls: a bare loop sleeping ``period`` s for ``seconds`` s, and how late it woke.
+
+    On a shared virtual machine the process is sometimes not run for tens of ms; a figure measured in the same
+    minute (a frame skipped, a late display) is read against this one.
+    """
+    import numpy as np
+
+    t = [time.perf_counter()]
+    while t[-1] - t[0] < seconds:
+        time.sleep(period)
+        t.append(time.perf_counter())
+    gaps = np.diff(t) - period
+    return {"max_ms": 1000 * float(gaps.max()), "p99_ms": 1000 * float(np.percentile(gaps, 99)),
+            "over_30ms": int((gaps > 0.03).sum()), "seconds": seconds}
+
+
+def stall_text(s: dict) -> str:
+    return (f"machine stalls (a bare {s['seconds']:.0f} s sleep loop in this run): woke up to {s['max_ms']:.0f} ms late, "
+            f"{s['over_30ms']} times over 30 ms, p99 {s['p99_ms']:.1f} ms")

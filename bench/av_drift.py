@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import DATA, ROOT, close_window, playback_on_pulse
+from _common import DATA, ROOT, close_window, playback_on_pulse, scheduler_stalls, stall_text
 
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -109,6 +109,7 @@ def main() -> int:
             print(f"{sound.name}: {clip.duration_s:.1f} s, {clip.n_frames} frames at {clip.size[0]}x{clip.size[1]}, "
                   f"synthesized and rendered in {time.perf_counter() - t0:.1f} s; output device "
                   f"{pb.output_combo.currentText()}")
+            stalls = scheduler_stalls()
             w0 = time.perf_counter()
             play_and_log(pb, app, clip.duration_s + 30)
             wall = time.perf_counter() - w0
@@ -117,7 +118,13 @@ def main() -> int:
             p = pb.player
             print(f"played {wall:.2f} s wall clock for {clip.duration_s:.2f} s of audio "
                   f"(latency {1000 * (p.latency_s or 0):.0f} ms as PortAudio reports it); underruns {p.underruns}")
-            print(f"frames shown {s['shown']} of {clip.n_frames}, never shown {s['skipped']}")
+            print(f"frames shown {s['shown']} of {clip.n_frames}, never shown {s['skipped']}; blocks whose DAC time "
+                  f"jumped (the device's own clock not advancing with its samples): {p.clock_jumps}")
+            steps = np.diff([t for _, _, t in log])
+            big = np.sort(steps)[-5:] * 1000
+            print(f"clock advance between two frames shown: median {1000 * np.median(steps):.1f} ms, largest "
+                  + ", ".join(f"{v:.0f}" for v in big) + " ms")
+            print(stall_text(stalls))
             print(f"A/V drift (shown - playing, frames): histogram {s['histogram']}")
             print(f"worst drift {s['worst']:+d} frames; within +-1 frame: {100 * s['within_1']:.2f}% of frames shown "
                   f"(target 100%)")

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import DATA, ROOT, close_window, playback_on_pulse, rss_mb, trained_model
+from _common import DATA, ROOT, close_window, playback_on_pulse, rss_mb, scheduler_stalls, stall_text, trained_model
 
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -103,6 +103,7 @@ def main() -> int:
             backend = pb.backend
             import gc
 
+            stalls = scheduler_stalls()
             assert pb.start_live(lag=args.lag), pb.device_label.text()
             live = pb.live
             # the microphone needs a moment to deliver (PulseAudio): wait for the first blocks
@@ -115,9 +116,21 @@ def main() -> int:
             t0 = time.monotonic()
             t_end = t0 + seconds + 5
             rss0 = None    # after a warm-up of 10 s (caches, Qt's buffers): what grows after it keeps growing
+            logs = {"shown": [], "blocks": [], "levels": []}
+            next_drain = 0.0
+
+            def drain():      # the session keeps only its last entries: collect every one, oldest first
+                for key, d in (("shown", live.shown_log), ("blocks", live.block_log), ("levels", live.levels)):
+                    have = logs[key]
+                    last = have[-1][0] if have else float("-inf")
+                    have += [e for e in list(d) if e[0] > last]
+
             while player.playing and time.monotonic() < t_end:
                 app.processEvents()
                 time.sleep(0.001)
+                if time.monotonic() > next_drain:
+                    next_drain = time.monotonic() + 1.0
+                    drain()
                 if rss0 is None and time.monotonic() - t0 > WARMUP_S:
                     gc.collect()
                     rss0 = rss_mb()
@@ -126,12 +139,11 @@ def main() -> int:
             gc.collect()
             rss1 = rss_mb()
             stats = live.stats()
-            shown = list(live.shown_log)
-            blocks = list(live.block_log)
+            drain()
+            shown, blocks, levels = logs["shown"], logs["blocks"], logs["levels"]
             trace_n = live.frames
             input_latency = live.capture.latency_s or 0.0
             out_latency = player.latency_s or 0.0
-            levels = list(live.levels)
             pb.stop_live()
             player.close()
             close_window(win)
@@ -140,13 +152,14 @@ def main() -> int:
 
     fps = float(model.fps)
     spf = RATE / fps
-    proc = [r for r in live._processing]
-    part = [(d - a) * 1000 for _, a, _, d in shown]
-    display = [(d - r) * 1000 for _, _, r, d in shown]
+    proc = [p for *_, p in shown]
+    part = [(d - a) * 1000 for _, a, _, d, _ in shown]
+    display = [(d - r) * 1000 for _, _, r, d, _ in shown]
     look = list(live._lookahead)
     print(f"model {folder.name}: {model.image_size[0]}x{model.image_size[1]}, lag {args.lag}; streamed "
           f"{seconds:.0f} s through the PulseAudio null sink's monitor (loopback)")
-    print(f"frames made {trace_n}, shown {len(shown)}, dropped {stats.dropped}, input overruns {stats.overruns}")
+    print(f"frames made {trace_n}, shown {stats.displayed}, dropped {stats.dropped}, input overruns {stats.overruns}")
+    print(stall_text(stalls))
     print(f"device input latency (PortAudio): {1000 * input_latency:.1f} ms; output latency {1000 * out_latency:.1f} ms")
     print(f"analysis window {1000 / fps:.0f} ms, look-ahead median {1000 * pct(look, 50):.1f} ms")
     print(f"processing       median {1000 * pct(proc, 50):6.2f} ms  p95 {1000 * pct(proc, 95):6.2f}  "
@@ -160,7 +173,7 @@ def main() -> int:
     e2e = []
     blocks_idx = np.array([b for b, _ in blocks])
     blocks_adc = np.array([a for _, a in blocks])
-    shown_by_frame = {f: d for f, _, _, d in shown}
+    shown_by_frame = {f: d for f, _, _, d, _ in shown}
     for k in np.flatnonzero((level_v[1:] > 0.02) & (level_v[:-1] <= 0.005)) + 1:
         onset_sample = int(round(level_t[k - 1] * RATE))      # the block after the quiet one
         j = np.searchsorted(blocks_idx, onset_sample, side="right") - 1

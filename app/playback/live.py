@@ -20,6 +20,7 @@ No Qt here: the view passes a callback that posts to the GUI thread; tests use t
 from __future__ import annotations
 
 import gc
+import sys
 import threading
 from collections import deque
 from dataclasses import dataclass
@@ -34,6 +35,8 @@ HISTORY = 2000
 LIVE_RATE = 16000
 #: Samples per input block: 10 ms at 16 kHz (a frame waits at most this long for its block).
 LIVE_BLOCK = 160
+#: The interpreter's thread switch interval while live (s; Python's default is 0.005).
+SWITCH_INTERVAL_S = 0.0005
 
 
 @dataclass(frozen=True)
@@ -128,6 +131,7 @@ class LiveSession:
         self._latest: LiveOutput | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._switch: float | None = None
         self.frames = self.displayed_count = self.dropped = 0
         self._processing: deque[float] = deque(maxlen=HISTORY)
         self._controlled: deque[float] = deque(maxlen=HISTORY)
@@ -136,8 +140,8 @@ class LiveSession:
         self.trace: deque[tuple[float, float, int]] = deque(maxlen=HISTORY)
         #: (time s, RMS) of each input block
         self.levels: deque[tuple[float, float]] = deque(maxlen=HISTORY * 4)
-        #: (frame index, arrival, ready, on screen) of each frame shown, for the latency benchmark
-        self.shown_log: deque[tuple[int, float, float, float]] = deque(maxlen=HISTORY)
+        #: (frame index, arrival, ready, on screen, processing s) of each frame shown, for the latency benchmark
+        self.shown_log: deque[tuple[int, float, float, float, float]] = deque(maxlen=HISTORY)
         #: (first sample index, ADC time) of each input block, for the latency benchmark
         self.block_log: deque[tuple[int, float]] = deque(maxlen=HISTORY * 4)
         names = list(model.nodes)
@@ -153,6 +157,10 @@ class LiveSession:
         # Everything alive now (the model, Qt, numpy) is moved out of the collector's sight: a full collection
         # then walks only what the stream itself allocates (15-50 ms stalls become ~0, bench/bench_live.py).
         gc.freeze()
+        # The worker and the GUI thread take turns at the interpreter lock; at Python's default 5 ms a frame's
+        # many short Python steps each wait for the GUI's paint to let go. 0.5 ms turns cut that wait.
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch, SWITCH_INTERVAL_S))
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="hierface-live", daemon=True)
         self._thread.start()
@@ -163,6 +171,9 @@ class LiveSession:
             self._thread.join(timeout)
         self._thread = None
         self.capture.stop()
+        if self._switch is not None:
+            sys.setswitchinterval(self._switch)
+            self._switch = None
 
     def close(self) -> None:
         self.stop()
@@ -225,7 +236,8 @@ class LiveSession:
         t = self._now() if when is None else when
         part = t - output.arrival_time
         self._controlled.append(part)
-        self.shown_log.append((output.frame.index, output.arrival_time, output.ready_time, t))
+        self.shown_log.append((output.frame.index, output.arrival_time, output.ready_time, t,
+                               output.frame.processing_s))
         self.displayed_count += 1
         return part
 

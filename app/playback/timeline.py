@@ -164,28 +164,44 @@ class Timeline(pg.GraphicsLayoutWidget):
         self.plots["cluster"].setTitle("cluster chosen at the mouth node, live", size="8pt")
         for line in self.playheads:
             line.hide()
-        self.plots["wave"].enableAutoRange(axis="y")
-        self.plots["opening"].enableAutoRange(axis="y")
+        # fixed ranges, widened only when a value leaves them: an autorange per redraw re-lays the plots out
+        for p in self.plots.values():
+            p.disableAutoRange()
+        self._live_top = {"wave": 0.05, "opening": 0.2, "cluster": 1.0}
+        for key, top in self._live_top.items():
+            self.plots[key].setYRange(0, top, padding=0.05)
 
     def draw_live(self, trace, levels) -> None:
-        """Redraw the live plots from ``trace`` [(t, opening, cluster)] and ``levels`` [(t, rms)]."""
+        """Redraw the live plots from ``trace`` [(t, opening, cluster)] and ``levels`` [(t, rms)], oldest first."""
         curves = getattr(self, "_live_curves", None)
         if not curves or not trace:
             return
-        tr = np.asarray(trace, dtype=np.float64)
+        n = int(self.live_window_s * 25 * 1.2)          # frames in the window (and a little more)
+        tr = np.asarray(trace[-n:], dtype=np.float64)
         end = tr[-1, 0]
         keep = tr[:, 0] >= end - self.live_window_s
-        curves["opening"].setData(tr[keep, 0], tr[keep, 1])
-        curves["cluster"].setData(tr[keep, 0], tr[keep, 2])
+        curves["opening"].setData(tr[keep, 0], tr[keep, 1], skipFiniteCheck=True)
+        curves["cluster"].setData(tr[keep, 0], tr[keep, 2], skipFiniteCheck=True)
+        self._widen("opening", tr[keep, 1])
+        self._widen("cluster", tr[keep, 2])
         if levels:
-            lv = np.asarray(levels, dtype=np.float64)
+            lv = np.asarray(levels[-4 * n:], dtype=np.float64)
             k = lv[:, 0] >= end - self.live_window_s
-            curves["wave"].setData(lv[k, 0], lv[k, 1])
+            curves["wave"].setData(lv[k, 0], lv[k, 1], skipFiniteCheck=True)
+            self._widen("wave", lv[k, 1])
         x1 = max(end, self.live_window_s)
         self.plots["wave"].setXRange(x1 - self.live_window_s, x1, padding=0)
 
+    def _widen(self, key: str, values: np.ndarray) -> None:
+        top = float(values.max()) if len(values) else 0.0
+        if top > self._live_top[key]:
+            self._live_top[key] = top * 1.5
+            self.plots[key].setYRange(0, self._live_top[key], padding=0.05)
+
     def stop_live(self) -> None:
         self._live_curves = None
+        for p in self.plots.values():
+            p.enableAutoRange()
         for line in self.playheads:
             line.show()
 

@@ -56,6 +56,9 @@ POLL_MS = 4
 #: Output buffer of file playback (s): generous, so a busy machine does not underrun; the picture follows the
 #: device's clock, so sync does not depend on it (only how soon the sound starts after Play).
 PLAYER_LATENCY_S = 0.2
+#: How often the live timeline and figures are redrawn (ms): often enough to read, rarely enough that the paint
+#: does not delay the frames (at 10 Hz the hierface part of the latency had a p95 of 62 ms, without it 41).
+LIVE_REDRAW_MS = 200
 
 
 def default_backend():
@@ -118,7 +121,7 @@ class PlaybackWorkspace(QWidget):
         self._live_poster = _Poster(self)
         self._live_poster.posted.connect(self._show_live_frame, Qt.ConnectionType.QueuedConnection)
         self._live_timer = QTimer(self)
-        self._live_timer.setInterval(100)
+        self._live_timer.setInterval(LIVE_REDRAW_MS)
         self._live_timer.timeout.connect(self._update_live_stats)
         session.model_changed.connect(self._model_changed)
         self.refresh_devices()
