@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import resource
 import sys
 import tempfile
 import time
@@ -28,18 +27,10 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import require_data, trained_model
+from _common import require_data, rss_mb, trained_model
 
 TARGET_P99_MS = 10.0
 TARGET_GROWTH_MB = 20.0
-
-
-def _rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 class _GcPauses:
@@ -149,10 +140,10 @@ def main() -> int:
                 anim.push(speech[i:i + block])
                 pushed += block
                 if rss0 is None and pushed >= warm_up:
-                    rss0 = _rss_mb()
+                    rss0 = rss_mb()
                 if pushed >= total:
                     break
-        rss1 = _rss_mb()
+        rss1 = rss_mb()
         growth = rss1 - rss0
         print(f"memory: {args.minutes:g} min of audio streamed in {time.perf_counter() - t0:.0f} s, RSS "
               f"{rss0:.0f} MB after {warm_up / rate:.0f} s -> {rss1:.0f} MB at the end: growth {growth:+.1f} MB "
