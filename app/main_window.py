@@ -140,7 +140,7 @@ class MainWindow(QMainWindow):
         self.add_workspace(self.editor, self.editor.title)
         self.training = TrainingWorkspace(self.session, self.pool)
         self.add_workspace(self.training, self.training.title)
-        self.playback = PlaybackWorkspace(self.session, self.pool, audio_backend)
+        self.playback = PlaybackWorkspace(self.session, self.pool, audio_backend, settings=self.settings)
         self.add_workspace(self.playback, self.playback.title)
         self.tabs.currentChanged.connect(self._tab_changed)
         self.help_overlay = HelpOverlay(self.tabs)

@@ -85,6 +85,8 @@ class PlaybackWorkspace(QWidget):
     pool : WorkerPool
     backend : AudioBackend, optional
         Default :func:`default_backend` (tests pass the fake one or a real one on a null sink).
+    settings : QSettings, optional
+        Where the chosen devices are remembered (by name: indices change when devices come and go).
 
     Signals
     -------
@@ -95,8 +97,10 @@ class PlaybackWorkspace(QWidget):
     error = Signal(object)
     status = Signal(str)
 
-    def __init__(self, session: Session, pool: WorkerPool, backend=None, parent: QWidget | None = None):
+    def __init__(self, session: Session, pool: WorkerPool, backend=None, parent: QWidget | None = None, *,
+                 settings=None):
         super().__init__(parent)
+        self.settings = settings
         self.session = session
         self.pool = pool
         self.backend = backend if backend is not None else default_backend()
@@ -233,6 +237,8 @@ class PlaybackWorkspace(QWidget):
             c.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon)
             c.setMinimumContentsLength(18)
         self.output_combo.currentIndexChanged.connect(self._output_changed)
+        self.output_combo.currentIndexChanged.connect(lambda _i: self._remember_device("output"))
+        self.input_combo.currentIndexChanged.connect(lambda _i: self._remember_device("input"))
         form.addRow("Output", self.output_combo)
         form.addRow("Input", self.input_combo)
         self.rescan_button = QPushButton("Rescan devices")
@@ -410,6 +416,9 @@ class PlaybackWorkspace(QWidget):
         if self.player is not None and self.player.playing:
             self.status.emit("Pause before rescanning the devices")
             return
+        if self.live is not None or self.recorder is not None and self.recorder.isVisible():
+            self.status.emit("Stop live mode and recording before rescanning the devices")
+            return
         self._close_player()
         try:
             if hasattr(self.backend, "refresh"):
@@ -422,12 +431,14 @@ class PlaybackWorkspace(QWidget):
             combo.blockSignals(True)
             combo.clear()
             default = self.backend.default_device(kind)
+            chosen = self.settings.value(f"playback/{kind}_device") if self.settings is not None else None
             chans = "max_output_channels" if kind == "output" else "max_input_channels"
-            for d in devices:
-                if getattr(d, chans) > 0:
-                    combo.addItem(d.label, d.index)
-                    if d.index == default:
-                        combo.setCurrentIndex(combo.count() - 1)
+            usable = [d for d in devices if getattr(d, chans) > 0]
+            pick = next((d.index for d in usable if d.name == chosen), default)
+            for d in usable:
+                combo.addItem(d.label, d.index)
+                if d.index == pick:
+                    combo.setCurrentIndex(combo.count() - 1)
             if combo.count() == 0:
                 combo.addItem(f"no {kind} device", None)
             combo.blockSignals(False)
@@ -455,6 +466,12 @@ class PlaybackWorkspace(QWidget):
     @property
     def input_device(self) -> int | None:
         return self.input_combo.currentData()
+
+    def _remember_device(self, kind: str) -> None:
+        combo = self.output_combo if kind == "output" else self.input_combo
+        d = self.backend.device(combo.currentData()) if combo.currentData() is not None else None
+        if d is not None and self.settings is not None:
+            self.settings.setValue(f"playback/{kind}_device", d.name)
 
     def _output_changed(self, _i: int) -> None:
         if self.clip is not None:

@@ -13,6 +13,7 @@ import subprocess
 import numpy as np
 import pytest
 import soundfile as sf
+from PySide6.QtCore import Qt
 
 from app.audio.backend import FakeBackend
 from app.playback.jobs import ExportPaths
@@ -378,3 +379,44 @@ def test_the_help_lists_the_playback_keys():
 
     sections = dict(help_sections())
     assert ("Space", "Play / pause") in sections["Playback"]
+
+
+def test_the_chosen_devices_are_remembered_by_name(qtbot, tmp_path):
+    """Chosen once, the device is chosen again next time, even at another index; gone, the default is used."""
+    from PySide6.QtCore import QSettings
+
+    from app.audio.backend import AudioDevice
+    from app.playback.workspace import PlaybackWorkspace
+    from app.session import Session
+    from app.workers import WorkerPool
+
+    devs = [AudioDevice(0, "Speakers", "Fake", 0, 2, 48000.0), AudioDevice(1, "Headphones", "Fake", 0, 2, 48000.0),
+            AudioDevice(2, "Mic", "Fake", 1, 0, 48000.0)]
+    settings = QSettings(str(tmp_path / "s.ini"), QSettings.Format.IniFormat)
+
+    def tab(devices):
+        w = PlaybackWorkspace(Session(), WorkerPool(1), FakeBackend(devices=devices), settings=settings)
+        qtbot.addWidget(w)
+        return w
+
+    pb = tab(devs)
+    assert pb.output_combo.currentText().startswith("Speakers")
+    pb.output_combo.setCurrentIndex(pb.output_combo.findText("Headphones", flags=Qt.MatchFlag.MatchStartsWith))
+    moved = [AudioDevice(0, "Mic", "Fake", 1, 0, 48000.0), AudioDevice(3, "Speakers", "Fake", 0, 2, 48000.0),
+             AudioDevice(5, "Headphones", "Fake", 0, 2, 48000.0)]
+    again = tab(moved)
+    assert again.output_combo.currentText().startswith("Headphones") and again.output_device == 5
+    gone = tab([d for d in moved if d.name != "Headphones"])
+    assert gone.output_combo.currentText().startswith("Speakers")
+
+
+def test_rescan_while_live_is_refused_and_keeps_the_devices(make_window, qtbot, model, trained_sample):
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend(input_signal=np.zeros(1600, np.float32)))
+    messages = []
+    pb.status.connect(messages.append)
+    assert pb.start_live()
+    before = pb.input_device
+    pb.refresh_devices()
+    assert pb.live is not None and pb.input_device == before is not None
+    assert messages and "before rescanning" in messages[-1]
+    pb.stop_live()
