@@ -114,17 +114,20 @@ def main() -> int:
             play_and_log(pb, app, clip.duration_s + 30)
             wall = time.perf_counter() - w0
             log = list(pb.follower.log)
-            s = drift_summary([a - b for a, b, _ in log], clip.n_frames, [a for a, _, _ in log])
+            s = drift_summary([a - b for a, b, *_ in log], clip.n_frames, [e[0] for e in log])
+            slow = [e for e in log if e[3] > 1 / clip.fps]
             p = pb.player
             print(f"played {wall:.2f} s wall clock for {clip.duration_s:.2f} s of audio "
                   f"(latency {1000 * (p.latency_s or 0):.0f} ms as PortAudio reports it); underruns {p.underruns}")
             print(f"frames shown {s['shown']} of {clip.n_frames}, never shown {s['skipped']}; blocks whose DAC time "
                   f"jumped (the device's own clock not advancing with its samples): {p.clock_jumps}")
-            steps = np.diff([t for _, _, t in log])
+            steps = np.diff([e[2] for e in log])
             big = np.sort(steps)[-5:] * 1000
             print(f"clock advance between two frames shown: median {1000 * np.median(steps):.1f} ms, largest "
                   + ", ".join(f"{v:.0f}" for v in big) + " ms")
             print(stall_text(stalls))
+            print(f"frames whose drawing took longer than a frame (the process not run meanwhile): {len(slow)}, "
+                  f"their drifts {sorted(e[0] - e[1] for e in slow)}")
             print(f"A/V drift (shown - playing, frames): histogram {s['histogram']}")
             print(f"worst drift {s['worst']:+d} frames; within +-1 frame: {100 * s['within_1']:.2f}% of frames shown "
                   f"(target 100%)")

@@ -12,6 +12,7 @@ No Qt here: tests drive it with a fake clock.
 
 from __future__ import annotations
 
+import time
 from collections import deque
 
 from hierface_core.synthesis.clip import frame_at
@@ -36,8 +37,10 @@ class FrameFollower:
         self.fps = float(fps)
         self.n_frames = int(n_frames)
         self.current: int | None = None
-        #: (frame shown, frame playing when it was on screen, clip time) per shown frame, newest last.
-        self.log: deque[tuple[int, int, float]] = deque(maxlen=DRIFT_HISTORY)
+        #: (frame shown, frame playing when it was on screen, clip time, wall seconds from the poll that chose it
+        #: to its being on screen) per shown frame, newest last.
+        self.log: deque[tuple[int, int, float, float]] = deque(maxlen=DRIFT_HISTORY)
+        self._polled = time.perf_counter()
 
     def frame_now(self) -> int:
         """The frame whose audio the output device is playing now."""
@@ -45,6 +48,7 @@ class FrameFollower:
 
     def poll(self) -> int | None:
         """The frame to show now, when it is not the one on screen (else None)."""
+        self._polled = time.perf_counter()
         f = self.frame_now()
         return None if f == self.current else f
 
@@ -53,7 +57,7 @@ class FrameFollower:
         self.current = int(frame)
         t = self.player.position_s()
         playing = frame_at(t, self.fps, self.n_frames)
-        self.log.append((self.current, playing, t))
+        self.log.append((self.current, playing, t, time.perf_counter() - self._polled))
         return self.current - playing
 
     def forget(self) -> None:
@@ -62,7 +66,7 @@ class FrameFollower:
 
     def drifts(self) -> list[int]:
         """Drift of every frame shown (oldest first), in frames."""
-        return [s - p for s, p, _ in self.log]
+        return [s - p for s, p, *_ in self.log]
 
     @property
     def worst_drift(self) -> int:
