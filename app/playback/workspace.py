@@ -732,6 +732,9 @@ class PlaybackWorkspace(QWidget):
 
     # ------------------------------------------------------------------ export
     def _ask_export(self) -> None:
+        if self._export is not None:              # the button reads "Cancel export" while one runs
+            self.cancel_export()
+            return
         if self.clip is None or self.source is None:
             self.status.emit("Open a sound first")
             return
@@ -768,6 +771,11 @@ class PlaybackWorkspace(QWidget):
                                   f"{paths.landmarks.name} in {seconds:.1f} s")
         self.status.emit(f"Exported {paths.video}")
 
+    def cancel_export(self) -> None:
+        """Stop the running export; its files are not left half written (each goes to a temporary name first)."""
+        if self._export is not None:
+            self._export.cancel()
+
     def _export_done(self) -> None:
         self._export = None
         self._update_controls()
@@ -782,7 +790,9 @@ class PlaybackWorkspace(QWidget):
         self.play_button.setText("Pause" if self.playing else "Play")
         self.play_button.setIcon(self._icons["pause" if self.playing else "play"])
         self.start_button.setEnabled(self.clip is not None)
-        self.export_button.setEnabled(self.clip is not None and self._export is None)
+        self.export_button.setEnabled(self.clip is not None)
+        self.export_button.setText("Cancel export" if self._export is not None
+                                   else "Export video, parameters, landmarks…")
         self.live_button.setEnabled(have_model and (self.input_device is not None or self.live is not None))
         if not have_model:
             self.model_label.setText("No model: train one in the Training tab, or open a model folder")

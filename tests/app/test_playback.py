@@ -429,3 +429,17 @@ def test_rescan_while_live_is_refused_and_keeps_the_devices(make_window, qtbot, 
     assert pb.live is not None and pb.input_device == before is not None
     assert messages and "before rescanning" in messages[-1]
     pb.stop_live()
+
+
+def test_cancel_an_export_leaves_no_file(make_window, qtbot, model, trained_sample, sample_test_clip, tmp_path):
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend())
+    _load(qtbot, pb, sample_test_clip.audio_path)
+    paths = ExportPaths.beside(tmp_path / "out.mp4")
+    pb.export(paths)
+    assert pb.export_button.text() == "Cancel export"
+    pb.export_button.click()                       # the same button cancels
+    qtbot.waitUntil(lambda: pb._export is None, timeout=60000)
+    assert "cancelled" in pb.export_label.text()
+    assert not any(p.exists() for p in (paths.video, paths.params, paths.landmarks))
+    assert [p.name for p in tmp_path.iterdir()] == []      # no temporary left either
+    assert pb.export_button.text().startswith("Export")
