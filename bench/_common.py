@@ -104,3 +104,20 @@ def scheduler_stalls(seconds: float = 5.0, period: float = 0.002) -> dict:
 def stall_text(s: dict) -> str:
     return (f"machine stalls (a bare {s['seconds']:.0f} s sleep loop in this run): woke up to {s['max_ms']:.0f} ms late, "
             f"{s['over_30ms']} times over 30 ms, p99 {s['p99_ms']:.1f} ms")
+
+
+def shared_speech(rate: int = 16000, patterns: tuple[str, ...] = ("codec2_*.wav", "*.mpg"),
+                  data: Path = DATA) -> list:
+    """The real speech of ``data/speech`` (other speakers than the training clip's), one float32 array ``(n,)``
+    per file at ``rate`` Hz, files in the order of ``patterns`` (each sorted); [] when the folder is absent."""
+    import numpy as np
+
+    from hierface_core.files.audio import load_audio
+    from hierface_core.speech.resample import resample
+
+    out = []
+    for pattern in patterns:
+        for p in sorted((data / "speech").glob(pattern)):
+            a = load_audio(p)
+            out.append(np.asarray(resample(a.samples, a.rate, rate) if a.rate != rate else a.samples, np.float32))
+    return out

@@ -23,23 +23,17 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import DATA, ROOT, close_window, playback_on_pulse, scheduler_stalls, stall_text
+from _common import ROOT, close_window, playback_on_pulse, scheduler_stalls, shared_speech, stall_text
 
 sys.path.insert(0, str(ROOT / "tests"))
 
 
 def speech(seconds: float, rate: int = 16000) -> np.ndarray:
     """``seconds`` of real speech (../shared/data/speech, looped) or, without it, the sample speaker's sentences."""
-    from hierface_core.files.audio import load_audio
     from hierface_core.speech.resample import resample
 
-    files = sorted((DATA / "speech").glob("codec2_*.wav")) + sorted((DATA / "speech").glob("*.mpg"))
-    parts = []
-    if files:
-        for p in files:
-            a = load_audio(p)
-            parts.append(resample(a.samples, a.rate, rate) if a.rate != rate else a.samples)
-    else:
+    parts = shared_speech(rate)
+    if not parts:
         from hierface_core.sample import TEST_SENTENCE
         from hierface_core.sample.speaker import speak_phrases
 
@@ -114,7 +108,7 @@ def main() -> int:
             play_and_log(pb, app, clip.duration_s + 30)
             wall = time.perf_counter() - w0
             log = list(pb.follower.log)
-            s = drift_summary([a - b for a, b, *_ in log], clip.n_frames, [e[0] for e in log])
+            s = drift_summary(log, clip.n_frames)
             slow = [e for e in log if e[3] > 1 / clip.fps]
             p = pb.player
             print(f"played {wall:.2f} s wall clock for {clip.duration_s:.2f} s of audio "

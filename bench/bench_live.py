@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import require_data, rss_mb, trained_model
+from _common import require_data, rss_mb, shared_speech, trained_model
 
 TARGET_P99_MS = 10.0
 TARGET_GROWTH_MB = 20.0
@@ -61,14 +61,7 @@ def _reference_workload():
 
 
 def _speech(data: Path, rate: int = 16000) -> np.ndarray:
-    from hierface_core.files.audio import load_audio
-    from hierface_core.speech.resample import resample
-
-    parts = []
-    for p in sorted((data / "speech").glob("*.mpg")) + sorted((data / "speech").glob("codec2_*.wav")):
-        a = load_audio(p)
-        parts.append(resample(a.samples, a.rate, rate) if a.rate != rate else a.samples)
-    return np.concatenate(parts).astype(np.float32)
+    return np.concatenate(shared_speech(rate, ("*.mpg", "codec2_*.wav"), data)).astype(np.float32)
 
 
 def main() -> int:

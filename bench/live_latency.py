@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import DATA, ROOT, close_window, playback_on_pulse, rss_mb, scheduler_stalls, stall_text, trained_model
+from _common import (DATA, ROOT, close_window, playback_on_pulse, rss_mb, scheduler_stalls, shared_speech,
+                     stall_text, trained_model)
 
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -41,23 +42,16 @@ TARGET_GROWTH_MB = 20.0
 WARMUP_S = 10.0
 
 
-def burst_signal(seconds: float) -> tuple[np.ndarray, list[int]]:
-    """Speech bursts after silences, ``seconds`` long, at :data:`RATE`; returns the samples and each burst's start."""
-    from hierface_core.files.audio import load_audio
-    from hierface_core.speech.resample import resample
-
-    parts = []
-    for p in sorted((DATA / "speech").glob("codec2_*.wav")) + sorted((DATA / "speech").glob("*.mpg")):
-        a = load_audio(p)
-        x = resample(a.samples, a.rate, RATE) if a.rate != RATE else a.samples
-        parts.append(x / max(1e-3, float(np.abs(x).max())) * 0.7)
+def burst_signal(seconds: float) -> np.ndarray:
+    """Speech bursts after silences, ``seconds`` long, at :data:`RATE`."""
+    parts = [x / max(1e-3, float(np.abs(x).max())) * 0.7 for x in shared_speech(RATE)]
     if not parts:
         raise SystemExit(f"shared speech not found in {DATA / 'speech'}")
     speech = np.concatenate(parts).astype(np.float32)
     # the bursts start where the speech is loud, so each onset is sharp
     env = np.convolve(np.abs(speech), np.ones(160) / 160, mode="same")
     loud = np.flatnonzero(env > 0.1)
-    out, starts, pos, k = [], [], 0, 0
+    out, pos, k = [], 0, 0
     n_total = int(seconds * RATE)
     while pos < n_total:
         out.append(np.zeros(int(SILENCE_S * RATE), np.float32))
@@ -68,10 +62,9 @@ def burst_signal(seconds: float) -> tuple[np.ndarray, list[int]]:
             burst = np.pad(burst, (0, int(BURST_S * RATE) - len(burst)))
         ramp = np.minimum(1, np.arange(len(burst)) / 16)          # 1 ms fade-in: no click, a sharp onset
         out.append((burst * ramp).astype(np.float32))
-        starts.append(pos)
         pos += len(burst)
         k += 1
-    return np.concatenate(out)[:n_total], [s for s in starts if s < n_total - RATE // 2]
+    return np.concatenate(out)[:n_total]
 
 
 def pct(x, q) -> float:
@@ -98,7 +91,7 @@ def main() -> int:
             folder = args.model or trained_model(tmp, DATA)
             model = HierfaceModel.load(folder)
             seconds = args.minutes * 60
-            signal, _ = burst_signal(seconds)
+            signal = burst_signal(seconds)
             app, win, pb = playback_on_pulse(tmp, model, folder)
             backend = pb.backend
             import gc

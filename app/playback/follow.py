@@ -75,25 +75,23 @@ class FrameFollower:
         return max(d, key=abs) if d else 0
 
 
-def drift_summary(drifts, n_frames: int | None = None, shown_frames=None) -> dict:
+def drift_summary(log, n_frames: int | None = None) -> dict:
     """Figures of a playback's drift log: frames shown, worst drift, share within +-1 frame, histogram.
 
     Parameters
     ----------
-    drifts : sequence of int
-        :meth:`FrameFollower.drifts`.
+    log : sequence of (shown, playing, ...) tuples
+        :attr:`FrameFollower.log`.
     n_frames : int, optional
         The clip's length: then ``skipped`` counts frames never shown.
-    shown_frames : sequence of int, optional
-        The frames shown (the log's first column), for ``skipped``.
     """
-    d = list(drifts)
+    d = [e[0] - e[1] for e in log]
     hist: dict[int, int] = {}
     for v in d:
         hist[v] = hist.get(v, 0) + 1
     out = {"shown": len(d), "worst": max(d, key=abs) if d else 0,
            "within_1": (sum(abs(v) <= 1 for v in d) / len(d)) if d else float("nan"),
            "histogram": dict(sorted(hist.items()))}
-    if n_frames is not None and shown_frames is not None:
-        out["skipped"] = int(n_frames - len(set(shown_frames)))
+    if n_frames is not None:
+        out["skipped"] = int(n_frames - len({e[0] for e in log}))
     return out

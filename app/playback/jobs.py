@@ -116,7 +116,7 @@ def clip_truth(model, clip: SynthesizedClip, video: Path, landmarks: Path, *, wi
         try:
             from hierface_core.evaluation.truth import ground_truth
 
-            gt = yield from ground_truth(model, video, landmarks, frames=(0, min(clip.n_frames, seq.n_frames)))
+            gt = yield from ground_truth(model, video, seq, frames=(0, min(clip.n_frames, seq.n_frames)))
             node = "mouth" if "mouth" in gt.texture_params else list(gt.texture_params)[-1]
             keep = np.isin(gt.frames, have)
             frames, tex = np.asarray(gt.frames)[keep], np.asarray(gt.texture_params[node])[keep]

@@ -22,6 +22,7 @@ from __future__ import annotations
 import gc
 import sys
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 
@@ -220,8 +221,6 @@ class LiveSession:
         return out
 
     def _now(self) -> float:
-        import time
-
         return self.clock() if self.clock is not None else time.perf_counter()
 
     # ------------------------------------------------------------------ GUI side

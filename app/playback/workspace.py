@@ -421,8 +421,7 @@ class PlaybackWorkspace(QWidget):
             return
         self._close_player()
         try:
-            if hasattr(self.backend, "refresh"):
-                self.backend.refresh()
+            self.backend.refresh()
             devices = self.backend.devices()
         except HierfaceError as exc:
             devices = []

@@ -265,7 +265,7 @@ def test_a_minute_through_a_real_device_never_drifts_a_frame(pulse_audio, make_w
     qtbot.waitUntil(lambda: not pb.playing, timeout=120000)
     assert pb.player.error is None and pb.player.at_end
     log = list(pb.follower.log)
-    s = drift_summary([a - b for a, b, *_ in log], clip.n_frames, [e[0] for e in log])
+    s = drift_summary(log, clip.n_frames)
     # A frame is judged on what the app does: from the poll that chose it to its being on screen, its drawing
     # takes a few ms. When the machine does not run the process for longer than a frame in between (a shared
     # VM here stalls up to ~110 ms, see bench/av_drift.py), the device moves on meanwhile; such frames are
