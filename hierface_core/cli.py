@@ -4,6 +4,8 @@
     hierface train PROJECT.hfproj -o MODEL
     hierface synth MODEL INPUT -o OUT.mp4 [--landmarks-out L.json] [--params-out P.csv] [--size 256]
                    [--frames START:END] [--background still|loop]
+    hierface evaluate MODEL INPUT [--landmarks L.json] [--other-speaker] [--frames START:END] -o REPORT
+    hierface evaluate --cv 5 VIDEO --landmarks L.json [--seeds 0,1,2] [--compare "NAME: OPTIONS"] -o REPORT
     hierface info MODEL
     hierface annotate VIDEO --landmarks SEED.json -o OUT.json [--rounds R]
     hierface demo [-o DIR]
@@ -29,7 +31,7 @@ import warnings
 from pathlib import Path
 
 from hierface_core import __version__
-from hierface_core.errors import Cancelled, HierfaceError, InputFileError, InputWarning
+from hierface_core.errors import Cancelled, ConfigError, HierfaceError, InputFileError, InputWarning
 
 EPILOG = "Every number the paper gives is a default; see `hierface COMMAND --help` for each parameter."
 
@@ -131,7 +133,7 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
                             ("n_starts", args.starts), ("projection", args.projection),
                             ("choice", args.choice)) if v is not None}
     tc = {k: v for k, v in (("variance_kept", args.variance), ("smoothing", args.smoothing),
-                            ("seed", args.seed), ("speaker_normalisation", args.normalisation)) if v is not None}
+                            ("seed", getattr(args, "seed", None)), ("speaker_normalisation", args.normalisation)) if v is not None}
     return TrainConfig(clusters=ClusterConfig(**cl), **tc)
 
 
@@ -284,6 +286,171 @@ def _rounds(text: str) -> int:
     return value
 
 
+# -- evaluate ------------------------------------------------------------------------------
+
+def _seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(v) for v in text.replace(" ", "").split(",") if v != ""]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seeds as whole numbers separated by commas, e.g. 0,1,2; "
+                                         f"got {text!r}") from None
+    if not seeds or any(v < 0 or v >= 2**32 for v in seeds) or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"expected distinct seeds 0..2^32-1 separated by commas, got {text!r}")
+    return seeds
+
+
+def _compare_sets(base_args, compare: list[str]) -> dict:
+    """The option sets of ``--compare NAME:OPTIONS``: each the base options with its own on top."""
+    import shlex
+
+    parser = argparse.ArgumentParser(prog="--compare", add_help=False, exit_on_error=False)
+    _add_train_options(parser)
+    configs = {"default": _train_config(base_args)}
+    for text in compare:
+        name, sep, opts = text.partition(":")
+        name = name.strip()
+        if not sep or not name:
+            raise ConfigError(f"--compare takes NAME: OPTIONS (e.g. \"soft: --choice soft\"), got {text!r}")
+        if name in configs:
+            raise ConfigError(f"--compare names the option set {name!r} twice (\"default\" is the options given "
+                              "outside --compare)")
+        try:
+            extra, unknown = parser.parse_known_args(shlex.split(opts))
+        except (argparse.ArgumentError, ValueError) as exc:
+            raise ConfigError(f"--compare {name}: {exc}") from None
+        if unknown:
+            raise ConfigError(f"--compare {name}: unknown option(s) {' '.join(unknown)}; give train options "
+                              "such as --choice, --smoothing, --projection, --k-min")
+        merged = argparse.Namespace(**vars(base_args))
+        for k, v in vars(extra).items():
+            if v is not None:
+                setattr(merged, k, v)
+        configs[name] = _train_config(merged)
+    return configs
+
+
+def cmd_evaluate(args) -> int:
+    from hierface_core.evaluation.evaluate import cross_validate, evaluate_audio, evaluate_video
+    from hierface_core.evaluation.report import write_report
+    from hierface_core.files.store import check_outputs
+    from hierface_core.progress import run
+    from hierface_core.speech_appearance.model import HierfaceModel
+    from hierface_core.synthesis.animate import SynthOptions
+
+    out = Path(args.output)
+    landmarks = Path(args.landmarks) if args.landmarks else None
+    if args.cv is not None:
+        if len(args.inputs) != 1:
+            raise ConfigError("evaluate --cv takes one video or project (it trains a model per fold), "
+                              f"got {len(args.inputs)} inputs")
+        if args.other_speaker or args.frames:
+            raise ConfigError("--other-speaker and --frames are for one model on one clip, not with --cv")
+        video = Path(args.inputs[0])
+        if not video.exists():
+            raise InputFileError(f"video not found: {video}")
+        if args.background == "loop":
+            raise ConfigError("--background loop is not available with --cv (the fold models keep no background "
+                              "video); evaluate a trained model for it")
+        configs = _compare_sets(args, args.compare or [])       # every option checked before any work
+        inputs = {"video": video, "--landmarks": landmarks}
+        if video.suffix == ".hfproj":
+            from hierface_core.files.project import project_landmarks_path, train_config, training_input
+
+            if landmarks is not None:
+                raise InputFileError("a project holds its own landmarks; drop --landmarks")
+            inp = training_input(video, include_automatic=not args.confirmed_only)
+            configs = {k: train_config(video, c) for k, c in configs.items()}
+            inputs = {"project": video, "video": inp.video, "landmarks": project_landmarks_path(video)}
+            video, landmarks = inp.video, inp.landmarks
+        elif landmarks is None:
+            raise InputFileError("evaluate --cv needs the video's landmarks: give --landmarks FILE.json, "
+                                 "or a project (.hfproj)")
+        check_outputs({"-o": out}, inputs, report_folders=frozenset({"-o"}))
+        options = SynthOptions(background="still")
+        work = cross_validate(video, landmarks, n_folds=args.cv, seeds=args.seeds or [0, 1, 2], configs=configs,
+                              options=options, render=not args.no_render)
+    else:
+        if args.compare or args.seeds:
+            raise ConfigError("--compare and --seeds are for --cv (a model per fold and seed)")
+        given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation")
+                 if getattr(args, k) is not None]
+        if given:
+            raise ConfigError(f"--{given[0].replace('_', '-')} is a training option: it applies with --cv; a "
+                              "trained model keeps the options it was trained with")
+        if len(args.inputs) != 2:
+            raise ConfigError("evaluate takes MODEL INPUT (a trained model and a video or sound), or --cv N VIDEO; "
+                              f"got {len(args.inputs)} inputs")
+        model_path, clip = Path(args.inputs[0]), Path(args.inputs[1])
+        if not clip.exists():
+            raise InputFileError(f"input not found: {clip}")
+        opts = {k: v for k, v in (("smoothing", args.smoothing), ("projection", args.projection),
+                                  ("choice", args.choice), ("background", args.background)) if v is not None}
+        options = SynthOptions(**opts)
+        check_outputs({"-o": out}, {"model": model_path, "input": clip, "--landmarks": landmarks},
+                      report_folders=frozenset({"-o"}))
+        model = HierfaceModel.load(model_path)
+        if options.background == "loop" and model.background_video is None:
+            raise InputFileError("this model holds no background video; use --background still "
+                                 "(or retrain with --background-frames N)")
+        if landmarks is None:
+            if args.other_speaker or args.frames:
+                raise ConfigError("--other-speaker and --frames need the clip's landmarks (--landmarks FILE.json)")
+            beside = clip.with_suffix(".landmarks.json")
+            if beside.exists():
+                print(f"note: {beside.name} lies beside the input; give --landmarks {beside} to score against it",
+                      file=sys.stderr)
+            work = evaluate_audio(model, clip, options=options, model_path=model_path,
+                                  render=not args.no_render)
+        else:
+            work = evaluate_video(model, clip, landmarks, frames=args.frames,
+                                  speaker="other" if args.other_speaker else "same", options=options,
+                                  model_path=model_path, render=not args.no_render)
+    progress = _progress()
+    t = time.perf_counter()
+    with _thread_limits():
+        try:
+            report = run(work, progress)
+        finally:
+            progress.close()
+        write_report(report, out)
+    for line in _report_summary(report.data):
+        print(line)
+    print(f"wrote {out} in {time.perf_counter() - t:.1f} s (report.md, report.json and the plots)")
+    return 0
+
+
+def _report_summary(data: dict) -> list[str]:
+    """The headline figures of a report, a few lines for the terminal."""
+    def f(v, d=3):
+        return "-" if v is None else (f"{v:+d}" if isinstance(v, int) and not isinstance(v, bool) else f"{v:.{d}f}")
+
+    lines = []
+    if data["kind"] == "cross-validation":
+        lines.append(f"{'':<22} {'r_open mean':>11} {'worst':>7} {'lip error':>9} {'amplitude':>9} {'sharpness':>9}")
+        for row in list(data["option_sets"]) + list(data["baselines"]):
+            t = data["table"].get(row, {})
+            g = lambda k, s="mean": (t.get(k) or {}).get(s)  # noqa: E731
+            lines.append(f"{row:<22} {f(g('r_open')):>11} {f(g('r_open', 'worst')):>7} {f(g('lip_error'), 4):>9} "
+                         f"{f(g('opening_amplitude')):>9} {f(g('mouth_sharpness')):>9}")
+        return lines
+    for name, m in data.get("methods", {}).items():
+        extra = "".join(f"  {k.replace('_', ' ')} {f(m[k], 4 if 'error' in k else 3)}"
+                        for k in ("lip_error", "opening_amplitude") if m.get(k) is not None)
+        lines.append(f"{name:<22} r_open {f(m.get('r_open'))}{extra}")
+    fig = data.get("figures", {})
+    bits = []
+    if "mouth_sharpness" in fig:
+        bits.append(f"mouth sharpness {f(fig['mouth_sharpness'], 2)}")
+        bits += [f"seam step ({k}) {f(v.get('step'), 2)}" for k, v in (fig.get("seam_step") or {}).items()]
+    if "opening_amplitude_vs_training" in fig:
+        bits.append(f"opening amplitude vs training {f(fig['opening_amplitude_vs_training'], 2)}")
+    bits.append(f"A/V offset {f(fig.get('av_offset'))}")
+    if fig.get("speech_distance") is not None:
+        bits.append(f"speech distance {f(fig['speech_distance'], 2)}")
+    lines.append("; ".join(bits))
+    return lines
+
+
 # -- demo ----------------------------------------------------------------------------------
 
 def cmd_demo(args) -> int:
@@ -294,12 +461,41 @@ def cmd_demo(args) -> int:
 
 # -- parser --------------------------------------------------------------------------------
 
-def build_parser() -> argparse.ArgumentParser:
+def _add_train_options(p: argparse.ArgumentParser) -> None:
+    """The modelling options of ``train``, shared by ``evaluate --cv`` and its ``--compare`` sets."""
     from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterConfig
+    from hierface_core.speech_appearance.model import MAX_SMOOTHING
+    from hierface_core.speech_appearance.train import TrainConfig
+    from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
+
+    tc, cc = TrainConfig, ClusterConfig
+    p.add_argument("--variance", type=_number, help="share of the variance kept by each PCA, in (0, 1] "
+                   f"(default {_default(tc, 'variance_kept')})")
+    p.add_argument("--k-min", type=int, help=f"smallest k tried (default {_default(cc, 'k_min')}; docs/adr/0006)")
+    p.add_argument("--k-max", type=int, help=f"largest k tried (default {_default(cc, 'k_max')}, and never more "
+                   f"than {_default(cc, 'max_k_fraction'):.0%}% of the frames)")
+    p.add_argument("--k-step", type=int, help=f"step of the k grid (default {_default(cc, 'k_step')})")
+    p.add_argument("--starts", type=int, help=f"random k-means starts per k (default {_default(cc, 'n_starts')})")
+    p.add_argument("--projection", choices=PROJECTIONS,
+                   help="how a cluster predicts appearance from speech (eq 11): paper = the transposed speech "
+                   "rows R_s^T of the cluster's eigenvectors, lstsq = their least-squares pseudo-inverse "
+                   f"(default {_default(cc, 'projection')})")
+    p.add_argument("--choice", choices=CHOICES,
+                   help="cluster choice per frame: hard = the nearest cluster by speech Mahalanobis distance "
+                   "(eq 8), soft = every cluster's estimate weighted by its posterior "
+                   f"(default {_default(cc, 'choice')})")
+    p.add_argument("--smoothing", type=int, help=f"temporal smoothing window in frames, 1..{MAX_SMOOTHING} "
+                   f"(1: none; default {_default(tc, 'smoothing')})")
+    p.add_argument("--normalisation", choices=SPEAKER_NORMALISATIONS,
+                   help="speaker normalisation of the speech features: none, or cmvn = per-utterance cepstral "
+                   f"mean and variance normalisation (default {_default(tc, 'speaker_normalisation')})")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
     from hierface_core.synthesis.animate import MAX_OUTPUT_SIDE, X264_PRESETS
     from hierface_core.speech_appearance.model import MAX_SMOOTHING
     from hierface_core.speech_appearance.train import BACKGROUND_FRAMES, TrainConfig
-    from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
 
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
@@ -309,7 +505,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"hierface {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    tc, cc = TrainConfig, ClusterConfig
+    tc = TrainConfig
     t = sub.add_parser("train", parents=[common], help="train a model from a landmarked video",
                        description="Train a hierarchical speech-appearance model of one speaker from a video "
                        "with landmarks on its frames (sections 3-5 of the paper).")
@@ -328,26 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with a project: train on confirmed frames only (default: every labelled frame)")
     t.add_argument("--seed", type=_bounded_int(0, 2**32 - 1, "seed"),
                    help=f"random seed of the k-means starts, a whole number (default {_default(tc, 'seed')})")
-    t.add_argument("--variance", type=_number, help="share of the variance kept by each PCA, in (0, 1] "
-                   f"(default {_default(tc, 'variance_kept')})")
-    t.add_argument("--k-min", type=int, help=f"smallest k tried (default {_default(cc, 'k_min')}; docs/adr/0006)")
-    t.add_argument("--k-max", type=int, help=f"largest k tried (default {_default(cc, 'k_max')}, and never more "
-                   f"than {_default(cc, 'max_k_fraction'):.0%}% of the frames)")
-    t.add_argument("--k-step", type=int, help=f"step of the k grid (default {_default(cc, 'k_step')})")
-    t.add_argument("--starts", type=int, help=f"random k-means starts per k (default {_default(cc, 'n_starts')})")
-    t.add_argument("--projection", choices=PROJECTIONS,
-                   help="how a cluster predicts appearance from speech (eq 11): paper = the transposed speech "
-                   "rows R_s^T of the cluster's eigenvectors, lstsq = their least-squares pseudo-inverse "
-                   f"(default {_default(cc, 'projection')})")
-    t.add_argument("--choice", choices=CHOICES,
-                   help="cluster choice per frame: hard = the nearest cluster by speech Mahalanobis distance "
-                   "(eq 8), soft = every cluster's estimate weighted by its posterior "
-                   f"(default {_default(cc, 'choice')})")
-    t.add_argument("--smoothing", type=int, help=f"temporal smoothing window in frames, 1..{MAX_SMOOTHING} "
-                   f"(1: none; default {_default(tc, 'smoothing')})")
-    t.add_argument("--normalisation", choices=SPEAKER_NORMALISATIONS,
-                   help="speaker normalisation of the speech features: none, or cmvn = per-utterance cepstral "
-                   f"mean and variance normalisation (default {_default(tc, 'speaker_normalisation')})")
+    _add_train_options(t)
     t.add_argument("--background-frames", type=_bounded_int(0, MAX_BACKGROUND_FRAMES, "frames"),
                    default=BACKGROUND_FRAMES, help="training frames kept in the model for synth --background loop "
                    f"(default {BACKGROUND_FRAMES}; 0: none)")
@@ -378,6 +555,44 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--crf", type=_bounded_int(0, 51, "(libx264 quality)"),
                    help="libx264 quality, 0 (lossless) to 51 (worst) (default 20)")
     s.set_defaults(func=cmd_synth)
+
+    e = sub.add_parser("evaluate", parents=[common], help="how good a model is: a report with every figure "
+                       "and the baselines beside it",
+                       description="Score a model against an annotated video (its sound drives the model, its "
+                       "landmarks and frames are the truth), against another speaker's clip, or on sound alone; or "
+                       "cross-validate training on one annotated video (--cv). Writes a report folder: report.md, "
+                       "report.json with every figure, and PNG plots. Figures as ../shared/METRICS.md defines them.",
+                       epilog="examples:\n"
+                       "  hierface evaluate MODEL held_out.mp4 --landmarks held_out.landmarks.json -o report\n"
+                       "  hierface evaluate MODEL other.mpg --landmarks other.landmarks.json --other-speaker -o r2\n"
+                       "  hierface evaluate MODEL speech.wav -o r3\n"
+                       "  hierface evaluate --cv 5 clip.mp4 --landmarks clip.landmarks.json --seeds 0,1,2 "
+                       "--compare \"soft: --choice soft\" -o cv",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    e.add_argument("inputs", nargs="+", metavar="MODEL INPUT | VIDEO",
+                   help="a model folder and the video or sound to drive it with; with --cv, the annotated video "
+                   "or a project (.hfproj)")
+    e.add_argument("-o", "--output", required=True, help="report folder to write; an existing folder is replaced "
+                   "only if it is a hierface report")
+    e.add_argument("--landmarks", help="the input's 82-point landmarks (landmark JSON or a folder of .pts): the "
+                   "truth; without them the sound alone is judged")
+    e.add_argument("--other-speaker", action="store_true",
+                   help="the clip shows someone else: score r_open against their own mouth, skip lip errors")
+    e.add_argument("--frames", type=_range, metavar="START:END", help="only frames START to END-1 of the input")
+    e.add_argument("--no-render", action="store_true",
+                   help="skip rendering (no mouth sharpness, seam step or contact sheet; much faster)")
+    e.add_argument("--background", choices=["still", "loop"],
+                   help="the background the frames are rendered on (seam step at the face's boundary depends on it)")
+    e.add_argument("--cv", type=_bounded_int(2, 50, "folds"), metavar="K",
+                   help="blocked K-fold cross-validation (METRICS.md: 5): a model per fold and seed, trained on the "
+                   "other folds, scored on its own")
+    e.add_argument("--seeds", type=_seeds, help="with --cv: k-means seeds, comma-separated (default 0,1,2)")
+    e.add_argument("--compare", action="append", metavar="\"NAME: OPTIONS\"",
+                   help="with --cv: another option set in the same table, e.g. \"soft: --choice soft --smoothing 1\" "
+                   "(repeatable; the options given outside --compare are the set called default)")
+    e.add_argument("--confirmed-only", action="store_true", help="with --cv on a project: confirmed frames only")
+    _add_train_options(e)
+    e.set_defaults(func=cmd_evaluate)
 
     i = sub.add_parser("info", parents=[common], help="what a model was built from and with",
                        description="Print what a model was built from and with (read from its manifest alone).")

@@ -41,6 +41,10 @@ class LandmarkError(InputFileError):
     """A landmark file does not fit the template or the video (counts, NaN, bounds)."""
 
 
+class ReportError(InputFileError):
+    """An evaluation report folder is not a hierface report, is damaged, or of a newer version."""
+
+
 class ModelFileError(HierfaceError):
     """A model or project file is corrupt, truncated, or of a newer format version."""
 

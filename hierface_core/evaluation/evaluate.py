@@ -1,160 +1,732 @@
-"""Lip-sync evaluation by the definitions of METRICS.md, with its baselines in the same run.
+"""How good a model is: the runs behind ``hierface evaluate`` (paper section 6, ../shared/METRICS.md).
 
-* :func:`evaluate_folds`: blocked k-fold on one landmarked video (train on the other
-  folds, score the held-out fold), hierface against mean shape, nearest frame, ridge and
-  loudness, with several k-means seeds.
-* :func:`evaluate_clips`: a model trained on one speaker driven by other speakers' clips,
-  scored against each clip's own mouth opening (r_open only: their lips are not ours).
+Three runs, each a generator of :class:`~hierface_core.progress.Progress` that returns a
+:class:`~hierface_core.evaluation.report.Report`:
+
+* :func:`evaluate_video`: a trained model driven by an annotated video's sound, scored against
+  the video's landmarks and frames. With ``speaker="same"`` (the trained person on other
+  frames) every figure: the trajectories of Figs 9 and 10, r_open, lip and point error, opening
+  amplitude, mouth sharpness, seam step, the A/V offset, the share of parameters within
+  +-2 s.d., jitter; with ``speaker="other"`` (another person's clip) only what another face can
+  judge: r_open against their own opening, their opening amplitude, speech distance (Fig 11),
+  A/V offset, jitter. The baselines of METRICS.md (mean shape, nearest frame, ridge, loudness)
+  are fitted on the model's own training frames (stored in the model) and scored in the same run.
+* :func:`evaluate_audio`: sound alone (no truth): speech distance, A/V offset, jitter, opening
+  amplitude against the training speaker's, sharpness and seam step against the training frames.
+* :func:`cross_validate`: METRICS.md's blocked folds of one annotated video, a model per fold,
+  seed and option set, each scored by :func:`evaluate_video` on its held-out fold only.
+
+Frames are paired by index: synthesized frame ``t`` is video frame ``start + t``; a frame without
+landmarks is left out of every per-frame figure and drawn as a gap.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
+from hierface_core.appearance.colour import bgr_to_luma
+from hierface_core.appearance.hierarchy import with_ring
+from hierface_core.errors import ConfigError, ModelFileError
 from hierface_core.evaluation import metrics
-from hierface_core.files.audio import load_audio
-from hierface_core.evaluation.baselines import MeanShapeBaseline, NearestFrameBaseline, RidgeBaseline, loudness_opening
-from hierface_core.files.landmarks import LandmarkSequence, read_landmarks
-from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.progress import run
+from hierface_core.evaluation.baselines import (MeanShapeBaseline, NearestFrameBaseline, RidgeBaseline,
+                                                segments_from_index)
+from hierface_core.evaluation.report import Report
+from hierface_core.evaluation.truth import ground_truth
+from hierface_core.files.audio import Audio, load_audio
+from hierface_core.files.landmarks import LandmarkSequence
+from hierface_core.files.video import iter_frames
+from hierface_core.progress import Progress, Work
 from hierface_core.speech.mfcc import frame_log_energy
-from hierface_core.speech.normalisation import normalise
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.speech_appearance.train import (TrainConfig, TrainingInput, iter_landmarked_frames,
+                                                   open_annotated_video, train)
+from hierface_core.synthesis.animate import SynthOptions, synthesize_features
 from hierface_core.synthesis.parent_approximation import merged_shapes
-from hierface_core.synthesis.predict import speech_features, synthesize
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train
-from hierface_core.files.video import probe_video
+from hierface_core.synthesis.predict import SynthesisResult
+from hierface_core.synthesis.render import FrameRenderer
+
+__all__ = ["SPEAKERS", "TrainingReference", "training_reference", "Baselines", "evaluate_video",
+           "evaluate_audio", "cross_validate", "CV_FIGURES", "node_boundary"]
+
+#: ``speaker`` of :func:`evaluate_video`: the trained person, or someone else (their mouth is the truth for r_open).
+SPEAKERS = ("same", "other")
+#: Synthesized frames rendered per batch (bounded memory: the frames are scored and dropped).
+RENDER_BATCH = 25
+#: Modes of each node drawn and correlated against the ground truth (Figs 9 and 10 show the first few).
+TRAJECTORY_MODES = 3
+#: Frames in the contact sheet of the mouth.
+CONTACT_FRAMES = 8
+#: Training frames read for the reference of sharpness and seam step when the clip has no frames of its own.
+REFERENCE_FRAMES = 100
 
 
-@dataclass(frozen=True)
-class FoldScores:
-    r_open: float
-    lip_error: float
-    jitter: float = float("nan")
+# ----------------------------------------------------------------------------- the baselines
 
+@dataclass(frozen=True, eq=False)
+class TrainingReference:
+    """What a model was trained on, as the baselines need it.
 
-def _score(Q: np.ndarray, P: np.ndarray) -> FoldScores:
-    return FoldScores(metrics.r_open(Q, P), metrics.lip_error(Q, P))
-
-
-def evaluate_folds(video: Path, landmarks: Path, *, n_folds: int = 5, seeds: Sequence[int] = (0, 1, 2),
-                   config: TrainConfig = TrainConfig(), synth_options: dict | None = None,
-                   log: Callable[[str], None] = print) -> dict:
-    """Blocked k-fold evaluation; returns a JSON-ready report.
-
-    Every method sees the same folds; hierface is trained once per fold and seed
-    (``config.seed`` replaced), its r_open and lip error averaged over seeds per fold.
+    Attributes
+    ----------
+    mfcc : ndarray, shape (n_train, n_mfcc)
+        MFCCs of the training frames before speaker normalisation.
+    shapes : ndarray, shape (n_train, 82, 2)
+        Their landmarks, video pixels.
+    frames : ndarray, shape (n_train,)
+        Their video frame numbers (a jump is a segment boundary for the ridge context).
     """
-    synth_options = synth_options or {}
-    seq = read_landmarks(landmarks)
-    info = probe_video(video)
+
+    mfcc: np.ndarray
+    shapes: np.ndarray
+    frames: np.ndarray
+
+
+def training_reference(model: HierfaceModel) -> TrainingReference:
+    """The training MFCCs and shapes stored in ``model``.
+
+    Raises
+    ------
+    ModelFileError
+        The model was written before hierface stored them: retrain it.
+    """
+    if model.train_mfcc is None or model.train_shapes is None:
+        raise ModelFileError("this model was written before hierface stored its training MFCCs and shapes, "
+                             "which the baselines of an evaluation are fitted on; train it again to evaluate it")
+    return TrainingReference(np.asarray(model.train_mfcc, np.float64), np.asarray(model.train_shapes, np.float64),
+                             np.asarray(model.train_frames, np.int64))
+
+
+class Baselines:
+    """METRICS.md's baselines fitted on one model's training frames.
+
+    ``predict(mfcc)`` gives each shape baseline's ``(T, 82, 2)`` shapes for raw MFCCs ``(T, n_mfcc)``
+    of one contiguous clip: "mean shape", "nearest frame", "nearest frame (cmvn)" (per-utterance
+    normalisation, METRICS.md's anchor for other speakers) and "ridge". Loudness needs no fit.
+    """
+
+    NAMES = ("mean shape", "nearest frame", "nearest frame (cmvn)", "ridge")
+
+    def __init__(self, ref: TrainingReference):
+        seg = segments_from_index(ref.frames)
+        self.mean = MeanShapeBaseline().fit(ref.shapes)
+        self.nearest = NearestFrameBaseline().fit(ref.mfcc, ref.shapes)
+        self.nearest_cmvn = NearestFrameBaseline(cmvn=True).fit(ref.mfcc, ref.shapes, segments=seg)
+        self.ridge = RidgeBaseline().fit(ref.mfcc, ref.shapes, segments=seg)
+
+    def predict(self, mfcc: np.ndarray) -> dict[str, np.ndarray]:
+        return {"mean shape": self.mean.predict(len(mfcc)), "nearest frame": self.nearest.predict(mfcc),
+                "nearest frame (cmvn)": self.nearest_cmvn.predict(mfcc), "ridge": self.ridge.predict(mfcc)}
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _f(x) -> float | None:
+    """A JSON number: float, or None for nan/inf (JSON has neither)."""
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def _series(x) -> list:
+    return [_f(v) for v in np.asarray(x, dtype=np.float64).ravel()]
+
+
+def _model_summary(model: HierfaceModel, model_path: Path | None) -> dict:
+    info = model.info or {}
+    return {"path": str(model_path) if model_path else None, "trained_on": info.get("inputs"),
+            "frames": info.get("frames"), "config": info.get("config"), "hierface_version": info.get("hierface_version"),
+            "nodes": [n.name for n in model.hierarchy.nodes], "image_size": list(model.image_size)}
+
+
+def _synthesize(model: HierfaceModel, audio: Audio, raw: np.ndarray, options: SynthOptions) -> SynthesisResult:
+    """Parameters of every frame from raw MFCCs, as ``hierface synth`` makes them (a silent clip: a still face)."""
+    rms = float(np.sqrt(np.mean(np.square(audio.samples, dtype=np.float64)))) if audio.samples.size else 0.0
+    return synthesize_features(model, raw, rms, options)
+
+
+def node_boundary(model: HierfaceModel, name: str, shapes: np.ndarray) -> np.ndarray:
+    """Node ``name``'s outer boundary polygon ``(T, m, 2)`` on root shapes ``(T, 82, 2)``: its margin ring
+    (the mesh edge its texture ends at), or its outline when it has no margin."""
+    node = model.nodes[name]
+    pts = np.asarray(shapes, dtype=np.float64)[:, node.spec.points]
+    if node.spec.margin > 0:
+        return with_ring(pts, node.outline, node.spec.margin)[:, len(node.spec.points):]
+    return pts[:, node.outline]
+
+
+class _FrameFigures:
+    """Per-frame sharpness and seam rings of a stream of frames, and a few mouth crops for the contact sheet."""
+
+    def __init__(self, model: HierfaceModel, contact_rows: Sequence[int] = ()):
+        self.model = model
+        self.names = [n.name for n in model.hierarchy.nodes]
+        self.sharpness: list[float] = []
+        self.rings: dict[str, list[float]] = {n: [] for n in self.names}
+        self.contact_rows = set(int(r) for r in contact_rows)
+        self.crops: dict[int, np.ndarray] = {}
+
+    def add(self, row: int, image: np.ndarray, shape: np.ndarray) -> None:
+        luma = bgr_to_luma(image)
+        h, w = luma.shape
+        self.sharpness.append(float(metrics.mouth_sharpness_frames([luma], shape[None])[0]))
+        for name in self.names:
+            poly = node_boundary(self.model, name, shape[None])[0]
+            self.rings[name].append(metrics.ring_step([luma], poly))
+        if row in self.contact_rows:
+            box = metrics.lip_box(shape, (w, h), margin=2 * metrics.SHARPNESS_MARGIN)
+            if box is not None:
+                x0, y0, x1, y1 = box
+                self.crops[row] = image[y0:y1, x0:x1].copy()
+
+    def sharpness_median(self) -> float:
+        v = np.asarray(self.sharpness, dtype=np.float64)
+        v = v[np.isfinite(v)]
+        return float(np.median(v)) if v.size else float("nan")
+
+    def ring(self, name: str) -> float:
+        v = np.asarray(self.rings[name], dtype=np.float64)
+        v = v[np.isfinite(v)]
+        return float(v.mean()) if v.size else float("nan")
+
+
+def _render_figures(model: HierfaceModel, params: dict, options: SynthOptions, contact_rows: Sequence[int],
+                    stage: str) -> Work[_FrameFigures]:
+    """Render every frame as ``hierface synth`` does (training size) and score it as it goes."""
+    background = None
+    if options.background == "loop":
+        from hierface_core.synthesis.animate import _loop_background
+
+        background = _loop_background(model)
+    renderer = FrameRenderer(model, background_frames=background)
+    figs = _FrameFigures(model, contact_rows)
+    T = len(next(iter(params.values())))
+    yield Progress(stage, 0, T)
+    for a in range(0, T, RENDER_BATCH):
+        b = min(a + RENDER_BATCH, T)
+        out = renderer.render({k: v[a:b] for k, v in params.items()})
+        for t in range(b - a):
+            figs.add(a + t, out.frames[t], out.shapes[t])
+        yield Progress(stage, b, T)
+    return figs
+
+
+def _reference_figures(model: HierfaceModel, frames: Iterator[tuple[int, np.ndarray, np.ndarray]], n: int,
+                       contact_rows: Sequence[int], stage: str) -> Work[_FrameFigures]:
+    """The same figures on real frames: ``frames`` gives (row, image, landmarks)."""
+    figs = _FrameFigures(model, contact_rows)
+    yield Progress(stage, 0, n)
+    done = 0
+    for row, image, shape in frames:
+        figs.add(row, image, shape)
+        done += 1
+        if done % RENDER_BATCH == 0 or done == n:
+            yield Progress(stage, done, n)
+    return figs
+
+
+def _training_frames(model: HierfaceModel) -> tuple[Iterator[tuple[int, np.ndarray, np.ndarray]], int, str]:
+    """The model's own training frames with their landmarks (its background video, else its still frame)."""
+    shapes = np.asarray(model.train_shapes, dtype=np.float64)
+    if model.background_video is not None:
+        n_video = min(REFERENCE_FRAMES, len(shapes))
+
+        def gen():
+            for i, image in enumerate(iter_frames(model.background_video, 0, n_video)):
+                yield i, image, shapes[i]
+        return gen(), n_video, f"the first {n_video} training frames (the model's background video)"
+    k = int(np.argmin(np.abs(model.train_frames - int((model.info or {}).get("background_frame", -1)))))
+    return iter([(0, model.background, shapes[k])]), 1, "the model's still background frame (one training frame)"
+
+
+def _contact_rows(n: int, k: int = CONTACT_FRAMES) -> list[int]:
+    if n <= 0:
+        return []
+    return sorted(set(np.linspace(0, n - 1, min(k, n)).round().astype(int).tolist()))
+
+
+def _av(opening_series: np.ndarray, energy: np.ndarray) -> dict:
+    lags, r = metrics.av_correlations(opening_series, energy)
+    try:
+        off = metrics.av_offset(opening_series, energy)
+    except ValueError:
+        off = None
+    return {"offset": off, "lags": [int(v) for v in lags], "r": _series(r)}
+
+
+def _node_figures(model: HierfaceModel, res: SynthesisResult) -> tuple[dict, dict]:
+    within = {name: _f(metrics.share_within(res.params[name], node.appearance.combined_pca.std))
+              for name, node in model.nodes.items()}
+    jitter = {name: _f(metrics.jitter(res.clusters[name])) for name in model.nodes}
+    return within, jitter
+
+
+def _speech_distance(model: HierfaceModel, res: SynthesisResult) -> tuple[float | None, np.ndarray | None]:
+    if model.train_speech is None or len(res.speech) < 2 or not np.any(res.speech):
+        return None, None
+    train = np.asarray(model.train_speech, dtype=np.float64)
+    return _f(metrics.speech_distance(train, res.speech)), train
+
+
+def _mouth_node(model: HierfaceModel) -> str:
+    """The node whose figures lead the report: "mouth" if the hierarchy has it, else the last child."""
+    names = [n.name for n in model.hierarchy.nodes]
+    return "mouth" if "mouth" in names else names[-1]
+
+
+# ----------------------------------------------------------------------------- one clip
+
+def _check(speaker: str, options: SynthOptions) -> None:
+    if speaker not in SPEAKERS:
+        raise ConfigError(f"speaker must be one of {', '.join(SPEAKERS)}, got {speaker!r}")
+    if options.size is not None:
+        raise ConfigError("an evaluation renders at the training video's size (mouth sharpness is compared at the "
+                          "same size); drop the output size")
+    if options.frames is not None:
+        raise ConfigError("give the frames to evaluate as frames=(start, end), not in the synthesis options")
+
+
+def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | LandmarkSequence, *,
+                   frames: tuple[int, int] | None = None, speaker: str = "same",
+                   options: SynthOptions = SynthOptions(), model_path: Path | None = None,
+                   render: bool = True, trajectories: bool = True) -> Work[Report]:
+    """Drive ``model`` with the sound of ``video`` and score it against the video's landmarks and frames.
+
+    Parameters
+    ----------
+    model : HierfaceModel
+    video : path-like
+        An annotated video at the model's frame rate (its sound drives the model).
+    landmarks : path-like or LandmarkSequence
+        Its 82-point landmarks (one entry per video frame; ``null`` frames are skipped).
+    frames : (start, end), optional
+        Only frames ``start`` to ``end - 1`` (end exclusive; default the whole video).
+    speaker : "same" or "other"
+        Whether the video shows the trained person (every figure) or another (see the module docstring).
+    options : SynthOptions
+        Synthesis overrides (smoothing, projection, choice, background); never an output size.
+    render : bool
+        Render the frames and measure sharpness and seam step (the slow part; off for a quick look).
+    trajectories : bool
+        With ``speaker="same"``, project the real frames onto the model (Figs 9 and 10).
+
+    Returns
+    -------
+    Report
+        (the generator's return value; it yields progress of the stages ``read``, ``truth``,
+        ``synthesis``, ``render`` and ``reference``).
+
+    Raises
+    ------
+    ModelFileError
+        The model predates the training data the baselines need (retrain it).
+    LandmarkError, VideoError, ConfigError, InputFileError
+        As :func:`~hierface_core.evaluation.truth.ground_truth`.
+    """
+    _check(speaker, options)
+    video = Path(video)
+    t0 = time.perf_counter()
+    ref = training_reference(model)
+    yield Progress("read", 0, 2, "probing the video and reading the landmarks")
+    info, seq, start, end = open_annotated_video(video, landmarks, frames, model.fps, range_error=ConfigError)
     audio = load_audio(video)
-    feats = config.mfcc.features(audio, n_frames=info.n_frames).astype(np.float64)
-    energy = frame_log_energy(audio.samples, audio.rate, fps=config.fps, n_frames=info.n_frames)
-    P = seq.points
-    folds = metrics.blocked_folds(seq.n_frames, n_folds)
-    methods = ("hierface", "mean shape", "nearest frame", "ridge", "loudness")
-    per_fold = {m: {"r_open": [], "lip_error": []} for m in methods}
-    per_fold["hierface"]["jitter"] = []
-    per_fold["hierface"]["per_seed_r_open"] = []
-    for f, (train_idx, test_idx) in enumerate(folds):
-        train_idx = train_idx[seq.present[train_idx]]
-        Pt = P[test_idx]
-        # Baselines.
-        ms = MeanShapeBaseline().fit(P[train_idx]).predict(len(test_idx))
-        nf = NearestFrameBaseline().fit(feats[train_idx], P[train_idx]).predict(feats[test_idx])
-        rg = RidgeBaseline().fit(feats[train_idx], P[train_idx], segments=_segments(train_idx)
-                                 ).predict(feats[test_idx])
-        for name, Q in (("mean shape", ms), ("nearest frame", nf), ("ridge", rg)):
-            s = _score(Q, Pt)
-            per_fold[name]["r_open"].append(s.r_open)
-            per_fold[name]["lip_error"].append(s.lip_error)
-        per_fold["loudness"]["r_open"].append(
-            metrics.lagged_correlation(loudness_opening(energy[test_idx]), metrics.opening(Pt)))
-        per_fold["loudness"]["lip_error"].append(float("nan"))
-        # hierface, one model per seed.
-        mask = np.zeros(seq.n_frames, bool)
-        mask[train_idx] = True
-        fold_seq = _keep_frames(seq, mask)
-        r_seeds, l_seeds, j_seeds = [], [], []
-        for seed in seeds:
-            cfg = dataclasses.replace(config, seed=int(seed))
-            model = run(train(TrainingInput(Path(video), fold_seq), cfg))
-            res = synthesize(model, _model_features(model, feats[test_idx]), **synth_options)
-            Q = merged_shapes(model, res.params)
-            s = _score(Q, Pt)
-            r_seeds.append(s.r_open)
-            l_seeds.append(s.lip_error)
-            j_seeds.append(metrics.jitter(res.clusters[model.hierarchy.nodes[-1].name]))
-        per_fold["hierface"]["r_open"].append(float(np.mean(r_seeds)))
-        per_fold["hierface"]["lip_error"].append(float(np.mean(l_seeds)))
-        per_fold["hierface"]["jitter"].append(float(np.mean(j_seeds)))
-        per_fold["hierface"]["per_seed_r_open"].append([float(v) for v in r_seeds])
-        log(f"fold {f} ({test_idx[0]}-{test_idx[-1]}): " + ", ".join(
-            f"{m} {per_fold[m]['r_open'][-1]:.3f}" for m in methods))
-    report = {"n_folds": n_folds, "seeds": list(seeds), "methods": {}}
-    for m in methods:
-        r = metrics.summarise_folds(per_fold[m]["r_open"])
-        le = per_fold[m]["lip_error"]
-        report["methods"][m] = {
-            "r_open_mean": r["mean"], "r_open_worst": r["worst"], "r_open_per_fold": r["per_fold"],
-            "lip_error_mean": float(np.mean(le)) if np.isfinite(le).all() else float("nan"),
-        }
-    h = report["methods"]["hierface"]
-    h["jitter_mean"] = float(np.mean(per_fold["hierface"]["jitter"]))
-    h["r_open_per_seed"] = per_fold["hierface"]["per_seed_r_open"]
-    nf = report["methods"]["nearest frame"]["r_open_per_fold"]
-    h["folds_beating_nearest_frame"] = int(sum(a > b for a, b in zip(h["r_open_per_fold"], nf)))
-    return report
+    T = end - start
+    raw_all = model.mfcc.features(audio, n_frames=info.n_frames).astype(np.float64)
+    raw = raw_all[start:end]
+    energy = frame_log_energy(audio.samples, audio.rate, fps=model.fps, n_frames=info.n_frames)[start:end]
+    P_all = np.array(seq.points[start:end], dtype=np.float64)          # (T, 82, 2), NaN where skipped
+    present = np.isfinite(P_all).all((1, 2))
+    if present.sum() < metrics.MIN_CORRELATION_FRAMES:
+        from hierface_core.errors import LandmarkError
+
+        raise LandmarkError(f"only {int(present.sum())} frames of {video.name} in {start}:{end} have landmarks; "
+                            f"an evaluation needs at least {metrics.MIN_CORRELATION_FRAMES}")
+    yield Progress("read", 1, 2, f"{T} frames, {int((~present).sum())} without landmarks")
+
+    yield Progress("synthesis", 0, 1)
+    res = _synthesize(model, audio, raw, options)
+    Q = merged_shapes(model, res.params)                               # (T, 82, 2), the background frame's pose
+    preds = Baselines(ref).predict(raw)
+    yield Progress("synthesis", 1, 1)
+    yield Progress("read", 2, 2)
+
+    rows = np.flatnonzero(present)
+    P = P_all[rows]
+    same = speaker == "same"
+    methods: dict[str, dict] = {}
+    for name, S in [("hierface", Q)] + list(preds.items()):
+        if not same and name == "mean shape":
+            continue
+        if same and name == "nearest frame (cmvn)":
+            continue
+        Sp = S[rows]
+        m = {"r_open": _f(metrics.r_open(Sp, P)), "opening_amplitude": _f(metrics.opening_amplitude(Sp, P))}
+        if same:
+            pe = metrics.point_error_report(Sp, P)
+            m |= {"lip_error": _f(metrics.lip_error(Sp, P)), "point_error": _f(pe["overall"]),
+                  "lip_point_error": _f(pe["lips"])}
+        methods[name] = m
+    methods["loudness"] = {"r_open": _f(metrics.lagged_correlation(energy[rows], metrics.opening(P)))}
+
+    open_q = metrics.opening(Q) / metrics.iod(Q)
+    open_p = metrics.opening(P_all) / metrics.iod(P_all)
+    av = _av(open_q, energy)
+    av_ref = _av(open_p, energy)
+    within, jitter = _node_figures(model, res)
+    distance, train_speech = _speech_distance(model, res)
+    mouth = _mouth_node(model)
+
+    figures = {"av_offset": av["offset"], "av_offset_person": av_ref["offset"], "within_2sd": within,
+               "jitter": jitter, "speech_distance": distance, "mouth_node": mouth}
+    series = {
+        "frames": [start, end],
+        "present": [bool(v) for v in present],
+        "opening": {"person": _series(open_p), "hierface": _series(open_q),
+                    **{k: _series(metrics.opening(S) / metrics.iod(S)) for k, S in preds.items()
+                       if k in ("ridge", "nearest frame")}},
+        "energy": _series(energy),
+        "av_correlation": {"lags": av["lags"], "hierface": av["r"], "person": av_ref["r"]},
+        "clusters": {k: [int(v) for v in c] for k, c in res.clusters.items()},
+    }
+    notes = []
+    images: dict[str, np.ndarray] = {}
+    if same and trajectories:
+        gt = yield from ground_truth(model, video, seq, frames=(start, end))
+        traj, mode_r = {}, {}
+        for name, node in model.nodes.items():
+            k = min(TRAJECTORY_MODES, node.appearance.texture_pca.n_components)
+            synth_b = np.asarray(node.appearance.texture_params(res.params[name]), np.float64)[:, :k]
+            sd = node.appearance.texture_pca.std[:k]
+            truth_b = np.full((T, k), np.nan)
+            truth_b[gt.frames - start] = gt.texture_params[name][:, :k]
+            traj[name] = {"sd": _series(sd), "hierface": [_series(synth_b[:, j]) for j in range(k)],
+                          "person": [_series(truth_b[:, j]) for j in range(k)]}
+            mode_r[name] = [_f(metrics.lagged_correlation(synth_b[:, j], truth_b[:, j])) for j in range(k)]
+        series["texture_modes"] = traj
+        figures["texture_mode_r"] = mode_r
+    if speaker == "other":
+        notes.append("another speaker's clip: their own mouth opening is the truth for r_open and the opening "
+                     "amplitude; lip and point errors are not meaningful across faces and are not reported")
+
+    if render:
+        contact = _contact_rows(T)
+        out = yield from _render_figures(model, res.params, options, contact, "render")
+        if same:
+            def real_frames():
+                for i, image in iter_landmarked_frames(video, rows + start):   # i: the i-th of those frames
+                    yield int(rows[i]), image, P_all[rows[i]]
+            reference = yield from _reference_figures(model, real_frames(), len(rows), contact, "reference")
+            ref_text = "the person's own frames of the clip"
+        else:
+            gen, n_ref, ref_text = _training_frames(model)
+            reference = yield from _reference_figures(model, gen, n_ref, (), "reference")
+        figures |= _rendered_figures(model, out, reference, ref_text, options)
+        images["contact_sheet"] = _contact_sheet(out, reference if same else None, contact, start)
+    figures["seconds"] = round(time.perf_counter() - t0, 1)
+    data = {
+        "kind": "video" if same else "other-speaker",
+        "model": _model_summary(model, model_path),
+        "input": {"video": video.name, "landmarks": None if isinstance(landmarks, LandmarkSequence)
+                  else Path(landmarks).name, "frames": [start, end], "n_frames": T,
+                  "frames_with_landmarks": int(present.sum()), "speaker": speaker,
+                  "synthesis": _options_dict(options)},
+        "methods": methods, "figures": figures, "series": series, "notes": notes,
+    }
+    if train_speech is not None:
+        data["series"]["speech"] = {"training": _points(train_speech), "clip": _points(res.speech)}
+    return Report(data, images)
 
 
-def _model_features(model: HierfaceModel, feats: np.ndarray) -> np.ndarray:
-    return normalise(feats, model.speaker_normalisation)
+def _options_dict(options: SynthOptions) -> dict:
+    return {k: v for k, v in (("smoothing", options.smoothing), ("projection", options.projection),
+                              ("choice", options.choice), ("background", options.background)) if v is not None}
 
 
-def _segments(idx: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0], np.cumsum(np.diff(idx) != 1)])
+def _points(s: np.ndarray, k: int = 2, n_max: int = 2000) -> list:
+    """The first ``k`` speech parameters of at most ``n_max`` frames (evenly spaced), for the Fig 11 scatter."""
+    s = np.asarray(s, dtype=np.float64)
+    if len(s) > n_max:
+        s = s[np.linspace(0, len(s) - 1, n_max).astype(int)]
+    return [_series(s[:, j]) for j in range(min(k, s.shape[1]))]
 
 
-def _keep_frames(seq: LandmarkSequence, mask: np.ndarray) -> LandmarkSequence:
+def _rendered_figures(model: HierfaceModel, out: _FrameFigures, reference: _FrameFigures, ref_text: str,
+                      options: SynthOptions) -> dict:
+    so, sr = out.sharpness_median(), reference.sharpness_median()
+    seam = {}
+    for name in out.names:
+        node = model.nodes[name]
+        key = "face" if node.spec.parent is None else name
+        ro, rr = out.ring(name), reference.ring(name)
+        seam[key] = {"step": _f(ro / rr if np.isfinite(ro) and np.isfinite(rr) and rr > 0 else float("nan")),
+                     "output_grey_levels": _f(out.ring(name)), "reference_grey_levels": _f(reference.ring(name))}
+    return {"mouth_sharpness": _f(metrics.sharpness_ratio(so, sr)), "sharpness_output": _f(so),
+            "sharpness_reference": _f(sr), "seam_step": seam, "reference": ref_text,
+            "background": options.background}
+
+
+def _contact_sheet(out: _FrameFigures, reference: _FrameFigures | None, rows: Sequence[int], start: int
+                   ) -> np.ndarray:
+    from hierface_core.evaluation.plots import image_grid
+
+    cells = [[out.crops.get(r) for r in rows]]
+    labels = ["hierface"]
+    if reference is not None:
+        cells.append([reference.crops.get(r) for r in rows])
+        labels.append("person")
+    size = None
+    for row in cells:
+        for c in row:
+            if c is not None:
+                h, w = c.shape[:2]
+                size = (int(160 * w / max(h, 1)), 160) if h else None
+                break
+        if size:
+            break
+    return image_grid(cells, row_labels=labels, col_labels=[f"frame {start + r}" for r in rows],
+                      cell_size=size, title="the mouth: synthesized above, the person below (same sound)"
+                      if reference is not None else "the mouth, synthesized")
+
+
+# ----------------------------------------------------------------------------- sound alone
+
+def evaluate_audio(model: HierfaceModel, audio_path: Path, *, options: SynthOptions = SynthOptions(),
+                   model_path: Path | None = None, render: bool = True) -> Work[Report]:
+    """Drive ``model`` with a sound that has no truth and report what can be judged without one.
+
+    Speech distance to the training speaker (Fig 11), the A/V offset, jitter, the share within
+    +-2 s.d., the opening amplitude against the training speaker's own, and (``render``) mouth
+    sharpness and seam step against the model's training frames.
+    """
+    _check("same", options)
+    t0 = time.perf_counter()
+    ref = training_reference(model)
+    audio_path = Path(audio_path)
+    yield Progress("read", 0, 1, "decoding the sound")
+    audio = load_audio(audio_path)
+    raw = model.mfcc.features(audio).astype(np.float64)
+    T = len(raw)
+    if T < metrics.MIN_CORRELATION_FRAMES:
+        raise ConfigError(f"{audio_path.name} is shorter than {metrics.MIN_CORRELATION_FRAMES} video frames")
+    energy = frame_log_energy(audio.samples, audio.rate, fps=model.fps, n_frames=T)
+    yield Progress("read", 1, 1, f"{T} frames")
+    yield Progress("synthesis", 0, 1)
+    res = _synthesize(model, audio, raw, options)
+    Q = merged_shapes(model, res.params)
+    yield Progress("synthesis", 1, 1)
+    open_q = metrics.opening(Q) / metrics.iod(Q)
+    train_open = metrics.opening(ref.shapes) / metrics.iod(ref.shapes)
+    av = _av(open_q, energy)
+    within, jitter = _node_figures(model, res)
+    distance, train_speech = _speech_distance(model, res)
+    figures = {"opening_amplitude_vs_training": _f(metrics.opening_amplitude(Q, ref.shapes)),
+               "av_offset": av["offset"], "within_2sd": within, "jitter": jitter, "speech_distance": distance,
+               "mouth_node": _mouth_node(model)}
+    images = {}
+    if render:
+        contact = _contact_rows(T)
+        out = yield from _render_figures(model, res.params, options, contact, "render")
+        gen, n_ref, ref_text = _training_frames(model)
+        reference = yield from _reference_figures(model, gen, n_ref, (), "reference")
+        figures |= _rendered_figures(model, out, reference, ref_text, options)
+        images["contact_sheet"] = _contact_sheet(out, None, contact, 0)
+    figures["seconds"] = round(time.perf_counter() - t0, 1)
+    series = {"frames": [0, T], "opening": {"hierface": _series(open_q)},
+              "opening_training": _series(train_open), "energy": _series(energy),
+              "av_correlation": {"lags": av["lags"], "hierface": av["r"]},
+              "clusters": {k: [int(v) for v in c] for k, c in res.clusters.items()}}
+    if train_speech is not None:
+        series["speech"] = {"training": _points(train_speech), "clip": _points(res.speech)}
+    data = {"kind": "audio", "model": _model_summary(model, model_path),
+            "input": {"audio": audio_path.name, "n_frames": T, "duration_s": round(T / model.fps, 2),
+                      "synthesis": _options_dict(options)},
+            "methods": {}, "figures": figures, "series": series,
+            "notes": ["sound alone: no truth, so no r_open or lip error; the opening amplitude is against the "
+                      "training speaker's own"]}
+    return Report(data, images)
+
+
+# ----------------------------------------------------------------------------- cross-validation
+
+#: Figures of a cross-validation table: (key, higher is better, None) or (key, "one" for closest to 1).
+CV_FIGURES = (("r_open", "high"), ("lip_error", "low"), ("point_error", "low"), ("opening_amplitude", "one"),
+              ("mouth_sharpness", "high"), ("seam_step_mouth", "low"), ("seam_step_face", "low"),
+              ("jitter", "low"), ("av_offset", "zero"), ("within_2sd", "high"))
+
+
+def _masked(seq: LandmarkSequence, keep: np.ndarray) -> LandmarkSequence:
+    """``seq`` with every frame outside ``keep`` emptied (what a fold's model may train on)."""
     pts = seq.points.copy()
-    pts[~mask] = np.nan
-    states = tuple(s if k else "empty" for s, k in zip(seq.states, mask))
+    pts[~keep] = np.nan
+    states = tuple(s if k else "empty" for s, k in zip(seq.states, keep))
     return LandmarkSequence(pts, states, seq.image_size, seq.fps, seq.video, seq.provenance)
 
 
-def evaluate_clips(model: HierfaceModel, clips: Sequence[tuple[Path, Path]], *,
-                   train_features: np.ndarray | None = None, train_shapes: np.ndarray | None = None,
-                   synth_options: dict | None = None) -> dict:
-    """Drive ``model`` with each clip's audio; r_open against the clip's own landmarks.
-
-    With ``train_features``/``train_shapes`` (the model's training data), the nearest-frame
-    (with and without CMVN) and ridge baselines are scored in the same run.
-    """
-    synth_options = synth_options or {}
+def _fold_figures(rep: Report) -> dict[str, dict[str, float]]:
+    """Per method, the CV figures of one fold's report."""
+    d = rep.data
     out = {}
-    baselines = {}
-    if train_features is not None:
-        baselines = {
-            "nearest frame": NearestFrameBaseline().fit(train_features, train_shapes),
-            "nearest frame (cmvn)": NearestFrameBaseline(cmvn=True).fit(train_features, train_shapes),
-            "ridge": RidgeBaseline().fit(train_features, train_shapes),
-        }
-    for clip, lm in clips:
-        seq = read_landmarks(lm)
-        audio = load_audio(clip)
-        n = seq.n_frames
-        feats_raw = model.mfcc.features(audio, n_frames=n).astype(np.float64)
-        res = synthesize(model, speech_features(model, audio, n_frames=n), **synth_options)
-        Q = merged_shapes(model, res.params)
-        row = {"hierface": metrics.r_open(Q, seq.points)}
-        for name, b in baselines.items():
-            row[name] = metrics.r_open(b.predict(feats_raw), seq.points)
-        energy = frame_log_energy(audio.samples, audio.rate, n_frames=n)
-        row["loudness"] = metrics.lagged_correlation(loudness_opening(energy), metrics.opening(seq.points))
-        out[Path(clip).name] = row
+    fig = d["figures"]
+    mouth = fig.get("mouth_node")
+    for name, m in d["methods"].items():
+        out[name] = {k: m.get(k) for k in ("r_open", "lip_error", "point_error", "opening_amplitude")}
+    h = out["hierface"]
+    seam = fig.get("seam_step") or {}
+    h["mouth_sharpness"] = fig.get("mouth_sharpness")
+    h["seam_step_mouth"] = (seam.get(mouth) or {}).get("step")
+    h["seam_step_face"] = (seam.get("face") or {}).get("step")
+    h["jitter"] = (fig.get("jitter") or {}).get(mouth)
+    h["av_offset"] = fig.get("av_offset")
+    w = [v for v in (fig.get("within_2sd") or {}).values() if v is not None]
+    h["within_2sd"] = float(np.mean(w)) if w else None
     return out
+
+
+def _summary(per_fold: list, kind: str) -> dict:
+    v = np.array([np.nan if x is None else float(x) for x in per_fold])
+    ok = np.isfinite(v)
+    if not ok.any():
+        return {"mean": None, "worst": None, "per_fold": _series(v)}
+    mean = float(v[ok].mean())
+    if kind == "high":
+        worst = float(v[ok].min())
+    elif kind == "low":
+        worst = float(v[ok].max())
+    elif kind == "one":
+        worst = float(v[ok][np.argmax(np.abs(v[ok] - 1.0))])
+    else:  # zero
+        worst = float(v[ok][np.argmax(np.abs(v[ok]))])
+    # An undefined fold is not silently dropped: the mean is of the defined folds and says how many.
+    return {"mean": mean, "worst": worst, "per_fold": _series(v), "defined_folds": int(ok.sum())}
+
+
+def _relabel(work: Work, stage: str, base: int, span: int, total: int, label: str):
+    """Drive ``work``, reporting its progress as ``span`` units from ``base`` of one overall stage."""
+    while True:
+        try:
+            p = next(work)
+        except StopIteration as stop:
+            return stop.value
+        yield Progress(stage, base + min(span - 1, int(span * p.fraction * 0.999)), total, f"{label}: {p.stage}")
+
+
+def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: int = 5,
+                   seeds: Sequence[int] = (0, 1, 2), configs: Mapping[str, TrainConfig] | None = None,
+                   options: SynthOptions = SynthOptions(), render: bool = True,
+                   trainer=train) -> Work[Report]:
+    """METRICS.md's blocked cross-validation: a model per fold, seed and option set, each scored on its held-out fold.
+
+    Parameters
+    ----------
+    video : path-like
+        One annotated video (its sound and landmarks).
+    landmarks : path-like or LandmarkSequence
+    n_folds : int
+        Contiguous folds (:func:`~hierface_core.evaluation.metrics.blocked_folds`): 5 gives 0-149, 150-299, ...
+        on 750 frames.
+    seeds : sequence of int
+        The k-means seeds (``TrainConfig.seed``); each fold's figures are averaged over them.
+    configs : mapping of name to TrainConfig
+        The option sets compared in one table (default ``{"default": TrainConfig()}``).
+    options : SynthOptions
+        Synthesis overrides used for every model.
+    render : bool
+        Render each held-out fold for mouth sharpness and seam step.
+    trainer : callable
+        ``trainer(TrainingInput, TrainConfig)`` giving a model generator (:func:`train`; a test spies on it).
+
+    Returns
+    -------
+    Report
+        ``kind`` "cross-validation": per option set and baseline, each figure's mean, worst fold and
+        per-fold values (hierface's averaged over seeds, with the per-seed r_open).
+
+    The fold's landmarks are emptied before training, so a model never sees the frames it is
+    scored on, and the baselines are fitted on the model's own (training) frames.
+    """
+    configs = dict(configs or {"default": TrainConfig()})
+    if not configs:
+        raise ConfigError("give at least one option set to cross-validate")
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ConfigError("give at least one seed")
+    _check("same", options)
+    video = Path(video)
+    t0 = time.perf_counter()
+    fps = next(iter(configs.values())).fps
+    yield Progress("cross-validation", 0, 1, "probing the video and reading the landmarks")
+    info, seq, _, _ = open_annotated_video(video, landmarks, None, fps, range_error=ConfigError)
+    folds = metrics.blocked_folds(seq.n_frames, n_folds)
+    jobs = [(f, name, seed) for f in range(len(folds)) for name in configs for seed in seeds]
+    UNITS = 100
+    total = len(jobs) * UNITS
+    per: dict[str, dict[str, list]] = {}          # method -> figure -> per fold (list of per-seed values)
+    baselines_done = set()
+    opening_cv = {name: np.full(seq.n_frames, np.nan) for name in configs}
+    person_open = metrics.opening(seq.points) / metrics.iod(seq.points)
+    for j, (f, name, seed) in enumerate(jobs):
+        train_idx, test_idx = folds[f]
+        keep = np.zeros(seq.n_frames, bool)
+        keep[train_idx] = True
+        fold_seq = _masked(seq, keep)
+        cfg = dataclasses.replace(configs[name], seed=seed)
+        label = f"fold {f + 1}/{len(folds)}, {name}, seed {seed}"
+        model = yield from _relabel(trainer(TrainingInput(video, fold_seq, partial=True), cfg),
+                                    "cross-validation", j * UNITS, UNITS // 2, total, label + ", training")
+        span = (int(test_idx[0]), int(test_idx[-1]) + 1)
+        rep = yield from _relabel(evaluate_video(model, video, seq, frames=span, options=options, render=render,
+                                                 trajectories=False),
+                                  "cross-validation", j * UNITS + UNITS // 2, UNITS // 2, total, label + ", scoring")
+        figs = _fold_figures(rep)
+        for method, values in figs.items():
+            if method != "hierface":
+                if (f, method) in baselines_done:
+                    continue               # the same for every seed and option set: fitted on the same frames
+                baselines_done.add((f, method))
+                row = method
+            else:
+                row = name
+            slot = per.setdefault(row, {})
+            for k, v in values.items():
+                folds_k = slot.setdefault(k, [[] for _ in folds])
+                folds_k[f].append(v)
+        if seed == seeds[0]:
+            op = rep.data["series"]["opening"]["hierface"]
+            opening_cv[name][span[0]:span[1]] = [np.nan if v is None else v for v in op]
+        yield Progress("cross-validation", (j + 1) * UNITS, total, label)
+
+    table: dict[str, dict] = {}
+    kinds = dict(CV_FIGURES)
+    for row, figs in per.items():
+        out = {}
+        for k, per_fold in figs.items():
+            means = [None if all(v is None for v in vs) else float(np.mean([v for v in vs if v is not None]))
+                     for vs in per_fold]
+            if all(m is None for m in means):
+                continue
+            out[k] = _summary(means, kinds.get(k, "high"))
+            if row in configs and k == "r_open":
+                out[k]["per_seed"] = [[_f(v) if v is not None else None for v in vs] for vs in per_fold]
+        table[row] = out
+    data = {
+        "kind": "cross-validation",
+        "input": {"video": video.name, "landmarks": None if isinstance(landmarks, LandmarkSequence)
+                  else Path(landmarks).name, "n_frames": seq.n_frames,
+                  "frames_with_landmarks": int(seq.present.sum()), "synthesis": _options_dict(options)},
+        "n_folds": len(folds), "folds": [[int(t[0]), int(t[-1]) + 1] for _, t in folds], "seeds": seeds,
+        "configs": {name: c.to_dict() for name, c in configs.items()},
+        "option_sets": list(configs), "baselines": [m for m in ("ridge", "nearest frame", "mean shape", "loudness")
+                                                    if m in table],
+        "table": table,
+        "series": {"opening": {"person": _series(person_open), **{n: _series(v) for n, v in opening_cv.items()}}},
+        "figures": {"seconds": round(time.perf_counter() - t0, 1), "models_trained": len(jobs)},
+        "notes": [f"{len(folds)} blocked folds x {len(seeds)} seeds; each model trained on the other folds' frames "
+                  "only; hierface's per-fold figures are the mean over seeds; baselines are fitted on the same "
+                  "training frames"],
+    }
+    return Report(data, {})
+

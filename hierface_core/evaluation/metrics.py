@@ -40,6 +40,13 @@ __all__ = [
     "lip_error",
     "point_error",
     "point_error_report",
+    "opening_spread",
+    "opening_amplitude",
+    "lip_box",
+    "mouth_sharpness_frames",
+    "mouth_sharpness",
+    "sharpness_ratio",
+    "share_within",
     "ring_step",
     "seam_step",
     "speech_distance",
@@ -231,6 +238,177 @@ def point_error_report(Q, P) -> dict[str, float]:
         ``{"overall": float, "lips": float}``.
     """
     return {"overall": point_error(Q, P), "lips": point_error(Q, P, LIP_POINTS)}
+
+
+# ----------------------------------------------------------------------------- amplitude and sharpness
+
+def opening_spread(shapes) -> float:
+    """S.d. over frames of the opening divided by the frame's own IOD (the liveliness of a mouth).
+
+    Parameters
+    ----------
+    shapes : array_like, shape (n_frames, 82, 2)
+
+    Returns
+    -------
+    float
+        ``ddof=0`` s.d. over the frames with landmarks; ``nan`` for fewer than 2 such frames.
+    """
+    s = _shapes(shapes, "shapes")
+    v = opening(s) / iod(s)
+    v = v[np.isfinite(v)]
+    return float(v.std()) if v.size >= 2 else float("nan")
+
+
+def opening_amplitude(Q, P) -> float:
+    """Opening amplitude: :func:`opening_spread` of ``Q`` over that of ``P``.
+
+    1 means the mouth moves as much as the person's; a mouth that barely moves scores
+    near 0. Each shape is divided by its own IOD (METRICS.md's "opening divided by IOD"),
+    so that ``Q`` and ``P`` may be different faces (another speaker's clip). When both
+    are given frame by frame (the same frames), only the frames where both have
+    landmarks count; ``Q`` and ``P`` of different lengths are compared as wholes
+    (the training speaker's amplitude against a synthesized clip's).
+
+    Returns
+    -------
+    float
+        ``nan`` when either spread is undefined, ``inf`` when ``P`` does not move and ``Q`` does.
+    """
+    q, p = _shapes(Q, "Q"), _shapes(P, "P")
+    if q.shape[0] == p.shape[0]:
+        both = np.isfinite(q).all((1, 2)) & np.isfinite(p).all((1, 2))
+        q, p = q[both], p[both]
+    sq, sp = opening_spread(q), opening_spread(p)
+    if not (np.isfinite(sq) and np.isfinite(sp)):
+        return float("nan")
+    if sp == 0.0:
+        return float("inf") if sq > 0.0 else float("nan")
+    return sq / sp
+
+
+#: Margin of the box around the lips in which mouth sharpness is measured (METRICS.md), pixels.
+SHARPNESS_MARGIN = 8
+
+
+def lip_box(shape, image_size: tuple[int, int], margin: int = SHARPNESS_MARGIN) -> tuple[int, int, int, int] | None:
+    """The pixel box ``(x0, y0, x1, y1)`` (end exclusive) around points 62-81 plus ``margin``, inside the image.
+
+    Parameters
+    ----------
+    shape : array_like, shape (82, 2)
+    image_size : (width, height)
+
+    Returns
+    -------
+    tuple or None
+        None when the shape has no finite lip points or the box lies outside the image.
+    """
+    lips = np.asarray(shape, dtype=np.float64)[LIP_POINTS]
+    if not np.isfinite(lips).all():
+        return None
+    w, h = image_size
+    x0 = max(int(np.floor(lips[:, 0].min() - margin)), 0)
+    y0 = max(int(np.floor(lips[:, 1].min() - margin)), 0)
+    x1 = min(int(np.ceil(lips[:, 0].max() + margin)) + 1, w)
+    y1 = min(int(np.ceil(lips[:, 1].max() + margin)) + 1, h)
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return None
+    return x0, y0, x1, y1
+
+
+def _laplacian_variance(luma: np.ndarray, box: tuple[int, int, int, int]) -> float:
+    """Variance of the 3x3 Laplacian ``[[0,1,0],[1,-4,1],[0,1,0]]`` over the box's pixels.
+
+    The box's edge pixels see their real neighbours where the image has them; at the image
+    border the image is mirrored without repeating the edge (OpenCV's default border).
+    """
+    x0, y0, x1, y1 = box
+    h, w = luma.shape
+    gx0, gy0, gx1, gy1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, w), min(y1 + 1, h)
+    c = np.asarray(luma[gy0:gy1, gx0:gx1], dtype=np.float64)
+    # Mirror only where the box meets the image border (the crop has a real neighbour elsewhere).
+    pad = ((1 if gy0 == y0 else 0, 1 if gy1 == y1 else 0), (1 if gx0 == x0 else 0, 1 if gx1 == x1 else 0))
+    if any(any(p) for p in pad):
+        c = np.pad(c, pad, mode="reflect")
+    lap = c[1:-1, :-2] + c[1:-1, 2:] + c[:-2, 1:-1] + c[2:, 1:-1] - 4.0 * c[1:-1, 1:-1]
+    return float(lap.var())
+
+
+def mouth_sharpness_frames(frames_luma, shapes, margin: int = SHARPNESS_MARGIN) -> np.ndarray:
+    """Per frame, the variance of the 3x3 Laplacian of the luminance in the lip box.
+
+    Parameters
+    ----------
+    frames_luma : ndarray (n, H, W) or sequence of (H, W)
+        Luminance frames (uint8 luma is typical).
+    shapes : array_like, shape (n, 82, 2)
+        The landmarks of those frames, in their pixels (they place the box).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``nan`` for a frame without lip points or whose box leaves the image.
+    """
+    frames = _as_frames(frames_luma)
+    s = _shapes(shapes, "shapes")
+    if len(frames) != s.shape[0]:
+        raise ValueError(f"{len(frames)} frames but {s.shape[0]} shapes; give one shape per frame")
+    out = np.full(len(frames), np.nan)
+    for i, (lum, shp) in enumerate(zip(frames, s)):
+        box = lip_box(shp, (lum.shape[1], lum.shape[0]), margin)
+        if box is not None:
+            out[i] = _laplacian_variance(lum, box)
+    return out
+
+
+def mouth_sharpness(frames_luma, shapes, margin: int = SHARPNESS_MARGIN) -> float:
+    """Mouth sharpness of a sequence: the median over frames of :func:`mouth_sharpness_frames`.
+
+    Returns
+    -------
+    float
+        ``nan`` when no frame could be measured.
+    """
+    v = mouth_sharpness_frames(frames_luma, shapes, margin)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else float("nan")
+
+
+def sharpness_ratio(output: float, reference: float) -> float:
+    """Mouth sharpness as METRICS.md reports it: output over reference (1: as sharp as the person).
+
+    Both medians must be measured at the same image size (a resized image is softer).
+    """
+    if not (np.isfinite(output) and np.isfinite(reference)) or reference <= 0.0:
+        return float("nan")
+    return float(output / reference)
+
+
+def share_within(params, sd, k: float = 2.0) -> float:
+    """Share of parameter values within ``k`` s.d. of their mode's mean (0), over frames and modes.
+
+    Parameters
+    ----------
+    params : array_like, shape (n_frames, n_modes)
+        Appearance parameters ``c`` (zero-mean by construction).
+    sd : array_like, shape (n_modes,)
+        Each mode's s.d. (the square root of its PCA variance).
+    k : float
+
+    Returns
+    -------
+    float
+        In [0, 1]; ``nan`` for no values. A mode of s.d. 0 counts a value of 0 as inside.
+    """
+    c = np.atleast_2d(np.asarray(params, dtype=np.float64))
+    sd = np.asarray(sd, dtype=np.float64).ravel()
+    if c.shape[1] != sd.size:
+        raise ValueError(f"{c.shape[1]} parameters per frame but {sd.size} mode s.d.s")
+    if c.size == 0:
+        return float("nan")
+    inside = np.abs(c) <= k * sd[None, :] + 1e-12
+    return float(inside.mean())
 
 
 # ----------------------------------------------------------------------------- seam step

@@ -392,6 +392,31 @@ def is_model_folder(path: str | os.PathLike) -> bool:
     return isinstance(doc, dict) and doc.get("format") == MODEL_FORMAT
 
 
+#: ``format`` of a report folder's report.json (see :mod:`hierface_core.evaluation.report`).
+REPORT_FORMAT = "hierface-report"
+#: The files a report folder may hold besides its PNG plots.
+REPORT_FILES = frozenset({"report.json", "report.md"})
+
+
+def is_report_folder(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a folder hierface wrote as an evaluation report (report.json says so; it holds only
+    report.json, report.md and PNG plots)."""
+    path = Path(path)
+    try:
+        names = {n for n in os.listdir(path) if not n.startswith(TMP_PREFIX)}
+    except OSError:
+        return False
+    if "report.json" not in names or not all(n in REPORT_FILES or n.endswith(".png") for n in names):
+        return False
+    if any((path / n).is_dir() for n in names):
+        return False
+    try:
+        doc = json.loads(read_bytes_bounded(path / "report.json", MAX_JSON_BYTES).decode("utf-8"))
+    except (HierfaceError, ValueError, RecursionError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == REPORT_FORMAT
+
+
 def is_hierface_file(path: Path) -> bool:
     """Whether the file at ``path`` carries hierface's mark in its first 4 MB (see :data:`WRITTEN_BY`)."""
     try:
@@ -417,7 +442,7 @@ def _inside(child: Path, parent: Path) -> bool:
 
 
 def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: dict[str, str | os.PathLike | None],
-                  *, folders: frozenset[str] = frozenset()) -> None:
+                  *, folders: frozenset[str] = frozenset(), report_folders: frozenset[str] = frozenset()) -> None:
     """Refuse outputs that would destroy what the user has; call before any work.
 
     Parameters
@@ -428,6 +453,8 @@ def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: dict[str
         The same for the inputs (a model folder, an audio file, ...).
     folders : set of str
         The outputs that are model folders (replaced only if :func:`is_model_folder`).
+    report_folders : set of str
+        The outputs that are report folders (replaced only if :func:`is_report_folder`).
 
     Raises
     ------
@@ -450,10 +477,18 @@ def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: dict[str
                                   "Give another output name")
             if inp.is_dir() and _inside(out, inp):
                 raise OutputError(f"{name} {out} lies inside the {iname} {inp}; give an output outside it")
-            if name in folders and _inside(inp, out):
+            if (name in folders or name in report_folders) and _inside(inp, out):
                 raise OutputError(f"the {iname} {inp} lies inside {name} {out}, which would be replaced; "
                                   "give another output folder")
         if not (out.exists() or out.is_symlink()):
+            continue
+        if name in report_folders:
+            if not out.is_dir():
+                raise OutputError(f"{name} {out} exists and is not a folder; choose another name for the report")
+            if any(True for _ in out.iterdir()) and not is_report_folder(out):
+                raise OutputError(
+                    f"{name} {out} is a folder that is not a hierface report; hierface replaces only a report "
+                    f"folder it wrote. Choose a new name (e.g. {out / 'report'})")
             continue
         if name in folders:
             if not out.is_dir():

@@ -20,7 +20,7 @@ from hierface_core.speech.normalisation import check_speaker_normalisation
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
 from hierface_core.errors import HierfaceError, ModelFileError
 from hierface_core.appearance.hierarchy import ChildPlacement, Hierarchy, NodeSpec
-from hierface_core.files.landmarks import is_real_number, is_whole_number
+from hierface_core.files.landmarks import N_POINTS, is_real_number, is_whole_number
 from hierface_core.appearance.pca import PCAModel
 from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.files.store import folder_size, load_model_files, read_manifest, save_model_files
@@ -113,6 +113,13 @@ class HierfaceModel:
     train_speech : ndarray, shape (n_train, n_s) float32, or None
         Speech parameters (eq 5) of every training frame (the paper's Fig 11); None in models
         written before hierface stored them.
+    train_mfcc : ndarray, shape (n_train, n_mfcc) float32, or None
+        The MFCCs of every training frame as analysed, before speaker normalisation (the
+        nearest-frame and ridge baselines of ``hierface evaluate`` are fitted on them); None in
+        models written before hierface stored them.
+    train_shapes : ndarray, shape (n_train, 82, 2) float32, or None
+        The training frames' landmarks in video pixels (the baselines' targets, and the training
+        speaker's opening amplitude); None in older models.
     """
 
     hierarchy: Hierarchy
@@ -132,6 +139,8 @@ class HierfaceModel:
     info: dict = field(default_factory=dict)
     background_video: Path | None = None
     train_speech: np.ndarray | None = None
+    train_mfcc: np.ndarray | None = None
+    train_shapes: np.ndarray | None = None
 
     @property
     def root(self) -> NodeModel:
@@ -153,6 +162,10 @@ class HierfaceModel:
                    "train_poses": self.train_poses, "train_frames": self.train_frames}
         if self.train_speech is not None:
             arrays["train_speech"] = np.asarray(self.train_speech, dtype=np.float32)
+        if self.train_mfcc is not None:
+            arrays["train_mfcc"] = np.asarray(self.train_mfcc, dtype=np.float32)
+        if self.train_shapes is not None:
+            arrays["train_shapes"] = np.asarray(self.train_shapes, dtype=np.float32)
         manifest = {
             "hierarchy": self.hierarchy.to_dict(),
             "mfcc": self.mfcc.to_dict(),
@@ -215,7 +228,8 @@ class HierfaceModel:
         bg_video = Path(path) / "background.mp4" if manifest.get("has_background_video") else None
         return cls(hierarchy, nodes, speech_pca, mfcc, norm, cf, a["chroma"], a["background"],
                    a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
-                   bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"))
+                   bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"),
+                   a.get("train_mfcc"), a.get("train_shapes"))
 
     @staticmethod
     def read_info(path: str | os.PathLike) -> dict:
@@ -428,5 +442,14 @@ class _ArrayCheck:
         self.shape("train_frames", frames, (n_train,))
         if "train_speech" in self.a:  # optional: models written before it was stored lack it
             self.shape("train_speech", self.get("train_speech", 2), (n_train, speech_pca.n_components))
+        if "train_mfcc" in self.a:  # optional, as train_speech
+            mfcc = self.get("train_mfcc", 2)
+            self.shape("train_mfcc", mfcc, (n_train, mfcc.shape[1]))
+            if not np.isfinite(mfcc).all():
+                self.fail("array train_mfcc holds NaN or infinite values")
+        if "train_shapes" in self.a:
+            self.shape("train_shapes", self.get("train_shapes", 3), (n_train, N_POINTS, 2))
+            if not np.isfinite(self.a["train_shapes"]).all():
+                self.fail("array train_shapes holds NaN or infinite values")
         if frames.size and int(frames.min()) < 0:
             self.fail("array train_frames holds negative frame numbers")

@@ -144,7 +144,9 @@ class Corpus:
         Video frames used (with landmarks, inside the range).
     shapes : ndarray, shape (n, 82, 2)
     features : ndarray, shape (n, n_mfcc)
-        MFCCs of those frames.
+        MFCCs of those frames, speaker-normalised as the config asks.
+    mfcc : ndarray, shape (n, n_mfcc)
+        The same MFCCs before speaker normalisation.
     image_size : (width, height)
     fps : float
     n_skipped : int
@@ -158,6 +160,7 @@ class Corpus:
     fps: float
     n_skipped: int
     video: Path
+    mfcc: np.ndarray | None = None
 
 
 def open_annotated_video(video: Path, landmarks: LandmarkSequence | Path, frames: tuple[int, int] | None,
@@ -213,10 +216,11 @@ def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
     if len(idx) < 10:
         raise LandmarkError(f"only {len(idx)} frames of {inp.video} in {start}:{end} have landmarks; "
                             "at least 10 are needed (the paper used about 700)")
-    feats = feats_all[idx]
-    feats = normalise(feats, config.speaker_normalisation)
+    raw = feats_all[idx]
+    feats = normalise(raw, config.speaker_normalisation)
     yield Progress("read", 3, 3, f"{len(idx)} frames, {n_skipped} without landmarks skipped")
-    return Corpus(idx, seq.points[idx], feats.astype(np.float64), info.size, info.fps, n_skipped, Path(inp.video))
+    return Corpus(idx, seq.points[idx], feats.astype(np.float64), info.size, info.fps, n_skipped, Path(inp.video),
+                  raw.astype(np.float32))
 
 
 @dataclass
@@ -417,7 +421,8 @@ def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[Hierf
         background=background, background_pose=root.poses[background_index].copy(),
         train_poses=root.poses.copy(), train_frames=corpus.frame_indices.copy(),
         image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info,
-        train_speech=s.astype(np.float32))
+        train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc,
+        train_shapes=np.asarray(corpus.shapes, dtype=np.float32))
     return model
 
 

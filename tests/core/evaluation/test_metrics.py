@@ -281,3 +281,97 @@ def test_summarise_folds():
     assert M.summarise_folds([0.5, 0.2, 0.8], higher_is_better=False)["worst"] == 0.8
     n = M.summarise_folds([0.5, float("nan")])
     assert np.isnan(n["mean"]) and np.isnan(n["worst"])
+
+
+# ------------------------------------------------------------------ opening amplitude
+
+def test_opening_amplitude_known_answers():
+    o = np.array([2.0, 6.0, 3.0, 9.0, 4.0, 7.0])
+    P = with_openings(o, iod=60.0)
+    assert_allclose(M.opening_spread(P), np.std(o / 60.0))
+    assert_allclose(M.opening_amplitude(P, P), 1.0)                         # identical trajectories
+    assert_allclose(M.opening_amplitude(with_openings(0.5 * o + 3.0), P), 0.5)   # half as lively
+    assert_allclose(M.opening_amplitude(with_openings(np.full(6, 5.0)), P), 0.0)  # a mouth that never moves
+    # each shape over its own IOD: the same movement on a face twice the size has the same amplitude
+    assert_allclose(M.opening_amplitude(with_openings(2 * o, iod=120.0), P), 1.0)
+    # different lengths are compared as wholes (a clip against the training speaker)
+    assert_allclose(M.opening_amplitude(with_openings(np.r_[o, o]), P), 1.0)
+    # frames missing in either are left out of both when paired
+    Q = with_openings(o)
+    Q[0] = np.nan
+    assert_allclose(M.opening_amplitude(Q, P), np.std(o[1:]) / np.std(o[1:]))
+    assert M.opening_amplitude(P, with_openings(np.full(6, 5.0))) == np.inf
+    assert np.isnan(M.opening_amplitude(P[:1], P[:1]))
+
+
+# ------------------------------------------------------------------ mouth sharpness
+
+def lips_at(box_x: float, box_y: float) -> np.ndarray:
+    s = base_shape()
+    s[LIP_POINTS] = np.array([box_x, box_y]) + np.random.default_rng(5).uniform(0, 20, (20, 2))
+    return s
+
+
+def test_mouth_sharpness_checkerboard_exact():
+    # A checkerboard +-a: every pixel's 3x3 Laplacian is -8 v = -+8a, so over a box of N pixels with
+    # d more of one sign than the other its variance is 64 a^2 (1 - (d / N)^2).
+    yy, xx = np.mgrid[0:120, 0:120]
+    a = 10.0
+    board = 100.0 + a * (-1.0) ** (xx + yy)
+    s = lips_at(40, 40)
+    box = M.lip_box(s, (120, 120))
+    signs = (-1.0) ** (xx + yy)[box[1]:box[3], box[0]:box[2]]
+    assert_allclose(M.mouth_sharpness(board[None], s[None]), 64 * a * a * (1 - (signs.sum() / signs.size) ** 2))
+    # at the image border the board is mirrored without repeating the edge: still a checkerboard
+    s_edge = lips_at(2, 2)
+    box = M.lip_box(s_edge, (120, 120))
+    assert box[0] == 0 and box[1] == 0
+    signs = (-1.0) ** (xx + yy)[box[1]:box[3], box[0]:box[2]]
+    assert_allclose(M.mouth_sharpness(board[None], s_edge[None]), 64 * a * a * (1 - (signs.sum() / signs.size) ** 2))
+    # the box is the lips' extent plus 8 px, clipped to the image
+    box = M.lip_box(s, (120, 120))
+    lips = s[LIP_POINTS]
+    assert box[0] == int(np.floor(lips[:, 0].min() - 8)) and box[3] == int(np.ceil(lips[:, 1].max() + 8)) + 1
+    assert M.lip_box(lips_at(500, 500), (120, 120)) is None
+
+
+def test_blurred_copy_is_less_sharp():
+    import cv2
+
+    rng = np.random.default_rng(6)
+    img = rng.uniform(0, 255, (120, 120)).astype(np.uint8)
+    s = lips_at(40, 40)
+    sharp = M.mouth_sharpness(img[None], s[None])
+    blurred = cv2.GaussianBlur(img, (5, 5), 1.5)
+    soft = M.mouth_sharpness(blurred[None], s[None])
+    assert soft < 0.5 * sharp
+    assert M.sharpness_ratio(soft, sharp) < 0.5 and M.sharpness_ratio(sharp, sharp) == 1.0
+    # the median over frames: one odd frame does not move it
+    frames = np.stack([img, img, blurred])
+    assert_allclose(M.mouth_sharpness(frames, np.repeat(s[None], 3, 0)), sharp)
+    per = M.mouth_sharpness_frames(frames, np.stack([s, np.full_like(s, np.nan), s]))
+    assert np.isnan(per[1]) and per[0] == sharp
+    assert np.isnan(M.sharpness_ratio(sharp, 0.0))
+
+
+def test_seamless_paste_has_seam_step_one():
+    rng = np.random.default_rng(7)
+    training = np.stack([np.asarray(np.clip(128 + 20 * rng.normal(size=(64, 64)), 0, 255)) for _ in range(2)])
+    out = training.copy()
+    out[:, 20:44, 20:44] = training[:, 20:44, 20:44]                   # the child pasted from the frame itself
+    assert_allclose(M.seam_step(out, SQUARE, training, SQUARE), 1.0)
+    out[:, 20:44, 20:44] += 40.0                                      # a paste 40 grey levels too bright
+    assert M.seam_step(out, SQUARE, training, SQUARE) > 1.5
+
+
+# ------------------------------------------------------------------ share within +-2 s.d.
+
+def test_share_within_known_answer():
+    sd = np.array([1.0, 2.0])
+    c = np.array([[0.5, 3.9], [2.0, 4.1], [-2.5, -1.0], [1.0, -4.0]])
+    # inside: (0.5 yes, 3.9 yes), (2.0 yes, 4.1 no), (-2.5 no, -1 yes), (1 yes, -4 yes) -> 6 of 8
+    assert_allclose(M.share_within(c, sd), 6 / 8)
+    assert_allclose(M.share_within(c, sd, k=3.0), 1.0)
+    assert M.share_within(np.zeros((3, 2)), np.zeros(2)) == 1.0
+    with pytest.raises(ValueError, match="s.d."):
+        M.share_within(c, sd[:1])
