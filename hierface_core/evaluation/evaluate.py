@@ -140,6 +140,7 @@ def _model_summary(model: HierfaceModel, model_path: Path | None) -> dict:
     info = model.info or {}
     return {"path": str(model_path) if model_path else None, "trained_on": info.get("inputs"),
             "frames": info.get("frames"), "config": info.get("config"), "hierface_version": info.get("hierface_version"),
+            "created": info.get("created"),
             "nodes": [n.name for n in model.hierarchy.nodes], "image_size": list(model.image_size)}
 
 

@@ -34,7 +34,7 @@ from hierface_core.files.store import (MAX_JSON_BYTES, REPORT_FORMAT, atomic_dir
                                        parse_json_bounded, read_bytes_bounded)
 
 __all__ = ["REPORT_VERSION", "TARGETS", "Report", "write_report", "read_report", "report_markdown",
-           "report_plots", "met"]
+           "report_plots", "met", "model_report_folder", "report_matches_model"]
 
 REPORT_VERSION = 1
 
@@ -302,6 +302,22 @@ def report_markdown(data: dict) -> str:
 
 
 # ----------------------------------------------------------------------------- files
+
+def model_report_folder(model_folder: str | Path) -> Path:
+    """Where the GUI keeps a model's report: ``NAME.report`` beside the model folder ``NAME`` (a model folder
+    holds only the model's own files)."""
+    model_folder = Path(model_folder)
+    return model_folder.with_name(model_folder.name + ".report")
+
+
+def report_matches_model(doc: dict, model) -> bool:
+    """Whether report record ``doc`` was made with ``model`` (the same training run: its creation time and
+    training video), so that a report beside a retrained model is not shown as its own."""
+    info = getattr(model, "info", None) or {}
+    m = doc.get("model") or {}
+    return (m.get("created") is not None and m.get("created") == info.get("created")
+            and (m.get("trained_on") or {}).get("video_sha256") == (info.get("inputs") or {}).get("video_sha256"))
+
 
 def write_report(report: Report, folder: str | Path) -> Path:
     """Write ``folder``: report.json, report.md and the PNGs, in one rename.
