@@ -605,14 +605,29 @@ def _summary(per_fold: list, kind: str) -> dict:
     return {"mean": mean, "worst": worst, "per_fold": _series(v), "defined_folds": int(ok.sum())}
 
 
-def _relabel(work: Work, stage: str, base: int, span: int, total: int, label: str):
-    """Drive ``work``, reporting its progress as ``span`` units from ``base`` of one overall stage."""
+def _relabel(work: Work, stage: str, base: int, span: int, total: int, label: str, n_stages: int):
+    """Drive ``work``, reporting its progress as ``span`` units from ``base`` of one overall stage.
+
+    ``work``'s own stages each restart at 0, so its position is counted as (stages finished + the
+    current one's fraction) over ``n_stages`` expected ones, and never goes back.
+    """
+    seen: list[str] = []
+    at = base
     while True:
         try:
             p = next(work)
         except StopIteration as stop:
             return stop.value
-        yield Progress(stage, base + min(span - 1, int(span * p.fraction * 0.999)), total, f"{label}: {p.stage}")
+        if p.stage not in seen:
+            seen.append(p.stage)
+        pos = (len(seen) - 1 + p.fraction) / max(n_stages, len(seen))
+        at = max(at, base + min(span - 1, int(span * pos)))
+        yield Progress(stage, at, total, f"{label}: {p.stage}")
+
+
+#: Stages of a training run and of a fold's scoring, for the cross-validation's progress (a guide, not a rule).
+_TRAIN_STAGES = 8
+_SCORE_STAGES = 5
 
 
 def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: int = 5,
@@ -677,11 +692,13 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
         cfg = dataclasses.replace(configs[name], seed=seed)
         label = f"fold {f + 1}/{len(folds)}, {name}, seed {seed}"
         model = yield from _relabel(trainer(TrainingInput(video, fold_seq, partial=True), cfg),
-                                    "cross-validation", j * UNITS, UNITS // 2, total, label + ", training")
+                                    "cross-validation", j * UNITS, UNITS // 2, total, label + ", training",
+                                    _TRAIN_STAGES)
         span = (int(test_idx[0]), int(test_idx[-1]) + 1)
         rep = yield from _relabel(evaluate_video(model, video, seq, frames=span, options=options, render=render,
                                                  trajectories=False),
-                                  "cross-validation", j * UNITS + UNITS // 2, UNITS // 2, total, label + ", scoring")
+                                  "cross-validation", j * UNITS + UNITS // 2, UNITS // 2, total, label + ", scoring",
+                                  _SCORE_STAGES)
         figs = _fold_figures(rep)
         for method, values in figs.items():
             if method != "hierface":

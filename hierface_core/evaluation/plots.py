@@ -380,7 +380,8 @@ def _tick_labels(values: np.ndarray, m: int, e: int) -> list[str]:
         labels = [f"{v:.{sig}g}".replace("e+0", "e").replace("e-0", "e-").replace("e+", "e") for v in values]
     else:
         labels = [f"{v:.{max(0, -e)}f}" for v in values]
-    return [lab[1:] if lab.startswith("-") and v == 0 else lab for lab, v in zip(labels, np.round(values / (m * 10.0 ** e)))]
+    multiples = np.round(values / (m * 10.0 ** e))
+    return [lab[1:] if lab.startswith("-") and k == 0 else lab for lab, k in zip(labels, multiples)]
 
 
 def _choose_ticks(lo: float, hi: float, length_px: int, spacing_px: int,

@@ -190,8 +190,14 @@ def test_cross_validation_would_catch_a_leak(sample_speaker):
 
 def test_compare_option_sets_in_one_table(sample_speaker):
     configs = {"default": TrainConfig(), "no smoothing": TrainConfig(smoothing=1)}
+    reports = []
     rep = run(cross_validate(sample_speaker.video_path, sample_speaker.landmarks_path, n_folds=2, seeds=[0],
-                             configs=configs, render=False))
+                             configs=configs, render=False), reports.append)
+    # one overall stage whose count only grows (the time estimate is read from it) and ends at its total
+    done = [p.done for p in reports if p.stage == "cross-validation"]
+    assert {p.stage for p in reports} == {"cross-validation"}
+    assert done == sorted(done) and done[-1] == reports[-1].total == 4 * 100
+    assert any("fold 2/2, no smoothing, seed 0, training" in p.message for p in reports)
     d = rep.data
     assert d["option_sets"] == ["default", "no smoothing"]
     assert d["configs"]["no smoothing"]["smoothing"] == 1
