@@ -1,72 +1,86 @@
-"""5-fold blocked evaluation on the shared clip (METRICS.md), hierface against its baselines.
+"""The cross-validated evaluation of METRICS.md on the shared clip: ``hierface evaluate --cv`` as a benchmark.
 
-    .venv/bin/python bench/eval_cnn2.py [--seeds 0 1 2] [--choice hard|soft] [--projection paper|lstsq]
-        [--smoothing 5] [--json OUT.json]
+5 blocked folds of 150 frames x 3 seeds, a model per fold and seed trained on the other 600 frames, scored on
+its own fold, with the baselines fitted on the same frames (hierface_core.evaluation.evaluate.cross_validate,
+the command's own call). Prints the table and returns the headline figures with issue 11's targets.
+
+    .venv/bin/python bench/eval_cnn2.py [--seeds 0,1,2] [--folds 5] [--no-render]
+        [--compare "NAME: TRAIN OPTIONS" ...] [-o REPORT_DIR]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
-import sys
 import time
 from pathlib import Path
 
-from threadpoolctl import threadpool_limits
+from _common import Row, require_data
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from hierface_core.evaluation.evaluate import evaluate_folds  # noqa: E402
-from hierface_core.speech_appearance.train import TrainConfig  # noqa: E402
-
-DATA = ROOT.parent / "shared" / "data" / "cnn2"
+BENCH = Path(__file__).stem
 
 
-def main() -> int:
+def parser() -> argparse.ArgumentParser:
+    from hierface_core.cli import _add_train_options, _seeds
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--choice", default=None)
-    ap.add_argument("--projection", default=None)
-    ap.add_argument("--smoothing", type=int, default=None)
-    ap.add_argument("--normalisation", default=None, choices=["none", "cmvn"])
-    ap.add_argument("--k", type=int, nargs=3, metavar=("MIN", "MAX", "STEP"), help="k grid (default 40 80 10)")
-    ap.add_argument("--json", type=Path)
-    args = ap.parse_args()
-    if not DATA.exists():
-        print(f"shared data not found at {DATA}", file=sys.stderr)
-        return 2
-    config = TrainConfig()
-    cl = config.clusters
-    if args.choice:
-        cl = dataclasses.replace(cl, choice=args.choice)
-    if args.projection:
-        cl = dataclasses.replace(cl, projection=args.projection)
-    if args.k:
-        cl = dataclasses.replace(cl, k_min=args.k[0], k_max=args.k[1], k_step=args.k[2])
-    config = dataclasses.replace(config, clusters=cl)
-    if args.smoothing is not None:
-        config = dataclasses.replace(config, smoothing=args.smoothing)
-    if args.normalisation:
-        config = dataclasses.replace(config, speaker_normalisation=args.normalisation)
+    ap.add_argument("--seeds", type=_seeds, default=[0, 1, 2])
+    ap.add_argument("--folds", type=int, default=5)
+    ap.add_argument("--no-render", action="store_true", help="skip mouth sharpness and seam step (faster)")
+    ap.add_argument("--compare", action="append", default=[], metavar="\"NAME: OPTIONS\"")
+    ap.add_argument("-o", "--output", type=Path, help="also write the report folder")
+    _add_train_options(ap)
+    return ap
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    data = require_data()
+    from hierface_core.cli import _compare_sets, _report_summary
+    from hierface_core.evaluation.evaluate import cross_validate
+    from hierface_core.evaluation.report import write_report
+    from hierface_core.progress import ConsoleProgress, run
+    import sys
+
+    cnn2 = data / "cnn2"
+    configs = _compare_sets(args, args.compare)
     t = time.perf_counter()
-    with threadpool_limits(1):
-        report = evaluate_folds(DATA / "cnn2_train.mp4", DATA / "cnn2_train.landmarks.json",
-                                seeds=args.seeds, config=config)
-    report["config"] = config.to_dict()
-    report["seconds"] = round(time.perf_counter() - t, 1)
-    print(f"\n{'method':<15} {'r_open mean':>11} {'worst':>7} {'lip error':>9}   per fold")
-    for name, m in report["methods"].items():
-        folds = " ".join(f"{v:.3f}" for v in m["r_open_per_fold"])
-        print(f"{name:<15} {m['r_open_mean']:>11.3f} {m['r_open_worst']:>7.3f} {m['lip_error_mean']:>9.4f}   {folds}")
-    h = report["methods"]["hierface"]
-    print(f"hierface beats nearest frame on {h['folds_beating_nearest_frame']} of {report['n_folds']} folds; "
-          f"cluster jitter {h['jitter_mean']:.2f}; {report['seconds']} s")
-    if args.json:
-        args.json.write_text(json.dumps(report, indent=1))
-    return 0
+    report = run(cross_validate(cnn2 / "cnn2_train.mp4", cnn2 / "cnn2_train.landmarks.json", n_folds=args.folds,
+                                seeds=args.seeds, configs=configs, render=not args.no_render),
+                 ConsoleProgress(sys.stderr, interval=30))
+    seconds = time.perf_counter() - t
+    if args.output:
+        write_report(report, args.output)
+    d = report.data
+    print(f"{args.folds} blocked folds x seeds {args.seeds} on cnn2_train.mp4, {len(configs)} option set(s), "
+          f"{seconds:.0f} s")
+    for line in _report_summary(d):
+        print("  " + line)
+    rows = []
+    table = d["table"]
+    nan = float("nan")
+
+    def v(row, k, s="mean"):
+        x = (table.get(row, {}).get(k) or {}).get(s)
+        return nan if x is None else x
+
+    for name in d["option_sets"]:
+        rows += [Row.of(BENCH, f"{name}: r_open mean", v(name, "r_open"), "r", ">= 0.65"),
+                 Row.of(BENCH, f"{name}: r_open worst fold", v(name, "r_open", "worst"), "r", ">= 0.55"),
+                 Row.of(BENCH, f"{name}: lip error mean", v(name, "lip_error"), "IOD"),
+                 Row.of(BENCH, f"{name}: opening amplitude mean", v(name, "opening_amplitude"), "x", "0.8-1.2")]
+        if not args.no_render:
+            rows += [Row.of(BENCH, f"{name}: mouth sharpness mean", v(name, "mouth_sharpness"), "x", ">= 0.8"),
+                     Row.of(BENCH, f"{name}: seam step (mouth) mean", v(name, "seam_step_mouth"), "x", "<= 1.5"),
+                     Row.of(BENCH, f"{name}: seam step (face) mean", v(name, "seam_step_face"), "x", "<= 1.5")]
+        rows.append(Row.of(BENCH, f"{name}: r_open / ridge's", v(name, "r_open") / v("ridge", "r_open"), "x", ">= 1"))
+    for b in ("ridge", "nearest frame", "loudness"):
+        rows.append(Row.of(BENCH, f"{b} baseline: r_open mean", v(b, "r_open"), "r"))
+    rows.append(Row.of(BENCH, "models trained and scored", d["figures"]["models_trained"], "models"))
+    return rows
+
+
+def main() -> None:
+    measure(parser().parse_args())
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

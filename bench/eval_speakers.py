@@ -1,61 +1,75 @@
-"""New speakers: a model trained on the whole shared clip driven by other speakers' clips (GRID), each scored
-against that speaker's own mouth opening (r_open; METRICS.md), with the baselines in the same run.
+"""Other speakers: a model trained on the whole shared clip driven by the GRID clips of ``../shared/data/speech``
+(three other speakers), each scored against that speaker's own mouth (``hierface evaluate --other-speaker``):
+r_open for hierface and the baselines of the same run, speech distance and jitter.
 
-    .venv/bin/python bench/eval_speakers.py [--model MODEL] [--choice hard soft] [--normalisation none cmvn]
+    .venv/bin/python bench/eval_speakers.py [--model MODEL] [--choice hard|soft] [-o REPORTS_DIR]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
-from _common import require_data, trained_model
+from _common import Row, require_data, trained_model
+
+BENCH = Path(__file__).stem
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--model", type=Path)
-    ap.add_argument("--choice", nargs="+", default=["hard", "soft"])
-    ap.add_argument("--json", type=Path)
-    args = ap.parse_args()
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", type=Path, help="a model trained on the whole shared clip (default: train one)")
+    ap.add_argument("--choice", choices=["hard", "soft"], help="override the model's cluster choice")
+    ap.add_argument("-o", "--output", type=Path, help="write one report folder per clip into this folder")
+    return ap
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
     data = require_data()
-    from hierface_core.evaluation.evaluate import evaluate_clips
-    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.evaluation.evaluate import evaluate_video
+    from hierface_core.evaluation.report import write_report
+    from hierface_core.progress import run
     from hierface_core.speech_appearance.model import HierfaceModel
-    from hierface_core.files.audio import load_audio
+    from hierface_core.synthesis.animate import SynthOptions
 
-    clips = sorted((p, p.with_suffix(".landmarks.json")) for p in (data / "speech").glob("*.mpg"))
-    video, lm = data / "cnn2" / "cnn2_train.mp4", data / "cnn2" / "cnn2_train.landmarks.json"
+    clips = sorted((data / "speech").glob("*.mpg"))
+    options = SynthOptions(choice=args.choice) if args.choice else SynthOptions()
+    rows, table = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         path = args.model or trained_model(Path(tmp), data)
         model = HierfaceModel.load(path)
-        with threadpool_limits(1):
-            P = read_landmarks(lm).points
-            feats = model.mfcc.features(load_audio(video), n_frames=len(P)).astype(np.float64)
-            results = {}
-            for choice in args.choice:
-                results[choice] = evaluate_clips(model, clips, train_features=feats, train_shapes=P,
-                                                 synth_options={"choice": choice})
-    names = [p.name for p, _ in clips]
-    methods = ["hierface (" + c + ")" for c in args.choice] + ["nearest frame", "nearest frame (cmvn)", "ridge",
-                                                                "loudness"]
-    table = {}
-    for n in names:
-        row = {f"hierface ({c})": results[c][n]["hierface"] for c in args.choice}
-        first = results[args.choice[0]][n]
-        row.update({k: first[k] for k in ("nearest frame", "nearest frame (cmvn)", "ridge", "loudness")})
-        table[n] = row
-    print(f"{'clip':<12}" + "".join(f"{m:>22}" for m in methods))
-    for n in names:
-        print(f"{n:<12}" + "".join(f"{table[n][m]:>22.3f}" for m in methods))
-    print(f"{'mean':<12}" + "".join(f"{np.mean([table[n][m] for n in names]):>22.3f}" for m in methods))
-    if args.json:
-        args.json.write_text(json.dumps(table, indent=1))
+        for clip in clips:
+            rep = run(evaluate_video(model, clip, clip.with_suffix(".landmarks.json"), speaker="other",
+                                     options=options, model_path=path))
+            if args.output:
+                write_report(rep, args.output / clip.stem)
+            m, f = rep.data["methods"], rep.data["figures"]
+            table[clip.name] = {"hierface": m["hierface"]["r_open"], "ridge": m["ridge"]["r_open"],
+                                "nearest frame (cmvn)": m["nearest frame (cmvn)"]["r_open"],
+                                "loudness": m["loudness"]["r_open"], "speech distance": f["speech_distance"],
+                                "jitter": f["jitter"][f["mouth_node"]],
+                                "amplitude": m["hierface"]["opening_amplitude"]}
+    cols = ["hierface", "ridge", "nearest frame (cmvn)", "loudness", "amplitude", "speech distance", "jitter"]
+    print(f"{'clip':<14}" + "".join(f"{c:>22}" for c in cols))
+    for name, r in table.items():
+        print(f"{name:<14}" + "".join(f"{(r[c] if r[c] is not None else float('nan')):>22.3f}" for c in cols))
+    mean = {c: float(np.nanmean([np.nan if r[c] is None else r[c] for r in table.values()])) for c in cols}
+    print(f"{'mean':<14}" + "".join(f"{mean[c]:>22.3f}" for c in cols))
+    for name, r in table.items():
+        rows.append(Row.of(BENCH, f"{name}: r_open", r["hierface"], "r"))
+        rows.append(Row.of(BENCH, f"{name}: r_open minus loudness's", r["hierface"] - r["loudness"], "r", "> 0"))
+    rows += [Row.of(BENCH, "mean r_open", mean["hierface"], "r", ">= 0.55"),
+             Row.of(BENCH, "mean r_open, ridge baseline", mean["ridge"], "r"),
+             Row.of(BENCH, "mean r_open, loudness baseline", mean["loudness"], "r"),
+             Row.of(BENCH, "mean speech distance", mean["speech distance"], ""),
+             Row.of(BENCH, "mean jitter (mouth)", mean["jitter"], "share")]
+    return rows
+
+
+def main() -> None:
+    measure(parser().parse_args())
 
 
 if __name__ == "__main__":

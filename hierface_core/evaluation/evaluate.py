@@ -724,8 +724,6 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
         for k, per_fold in figs.items():
             means = [None if all(v is None for v in vs) else float(np.mean([v for v in vs if v is not None]))
                      for vs in per_fold]
-            if all(m is None for m in means):
-                continue
             out[k] = _summary(means, kinds.get(k, "high"))
             if row in configs and k == "r_open":
                 out[k]["per_seed"] = [[_f(v) if v is not None else None for v in vs] for vs in per_fold]

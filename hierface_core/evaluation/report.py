@@ -176,7 +176,7 @@ def _cv_plots(data: dict, pl) -> dict[str, np.ndarray]:
         lines.append(pl.Series(f"{name} (held out, seed {data['seeds'][0]})", _arr(op[name]),
                                color=pl.PALETTE[i % len(pl.PALETTE)], width=1 if i else 2))
     out["opening"] = pl.line_plot(lines, title="mouth opening, every frame predicted by the model that never saw "
-                                  "its fold", xlabel="video frame", ylabel="opening / IOD")
+                                  "its fold", xlabel="video frame", ylabel="opening / IOD", size=(1600, 360))
     return out
 
 
@@ -208,7 +208,7 @@ def report_markdown(data: dict) -> str:
     if kind == "cross-validation":
         lines.append(f"# hierface cross-validation: {inp.get('video')}")
         lines.append("")
-        lines.append(f"{data['n_folds']} blocked folds of {inp.get('n_frames')} frames x seeds "
+        lines.append(f"{data['n_folds']} blocked folds of the {inp.get('n_frames')} frames x seeds "
                      f"{', '.join(str(s) for s in data['seeds'])}; each model trained on the other folds only "
                      f"({data['figures'].get('models_trained')} models, {data['figures'].get('seconds')} s).")
         lines.append("")
@@ -233,7 +233,7 @@ def report_markdown(data: dict) -> str:
         lines.append("| | " + " | ".join(f"{a}-{b - 1}" for a, b in data["folds"]) + " |")
         lines.append("|---" * (len(data["folds"]) + 1) + "|")
         for row in list(data.get("option_sets", [])) + list(data.get("baselines", [])):
-            pf = (data["table"].get(row, {}).get("r_open") or {}).get("per_fold", [])
+            pf = (data["table"].get(row, {}).get("r_open") or {}).get("per_fold") or [None] * len(data["folds"])
             lines.append(f"| {row} | " + " | ".join(_fmt(v) for v in pf) + " |")
     else:
         what = inp.get("video") or inp.get("audio")
