@@ -422,11 +422,17 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
                     yield int(rows[i]), image, P_all[rows[i]]
             reference = yield from _reference_figures(model, real_frames(), len(rows), contact, "reference")
             ref_text = "the person's own frames of the clip"
+            person = reference
         else:
             gen, n_ref, ref_text = _training_frames(model)
             reference = yield from _reference_figures(model, gen, n_ref, (), "reference")
+            # the other speaker's own mouth at the contact sheet's frames (not a reference of any figure)
+            person = _FrameFigures(model, contact)
+            wanted = [r for r in contact if present[r]]
+            for i, image in iter_landmarked_frames(video, np.asarray(wanted, dtype=np.int64) + start):
+                person.add(wanted[i], image, P_all[wanted[i]])
         figures |= _rendered_figures(model, out, reference, ref_text, options)
-        images["contact_sheet"] = _contact_sheet(out, reference if same else None, contact, start)
+        images["contact_sheet"] = _contact_sheet(out, person, contact, start)
     figures["seconds"] = round(time.perf_counter() - t0, 1)
     data = {
         "kind": "video" if same else "other-speaker",

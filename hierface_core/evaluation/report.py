@@ -259,8 +259,8 @@ def report_markdown(data: dict) -> str:
                 label = "**hierface**" if name == "hierface" else f"{name} (baseline)"
                 lines.append(f"| {label} | " + " | ".join(_fmt(m.get(k)) for k, _ in keys) + " |")
             lines.append("")
-            lines.append("Errors are over the inter-ocular distance; r_open and the opening amplitude are against "
-                         "the person's own opening (METRICS.md).")
+            lines.append(("Errors are over the inter-ocular distance; r" if kind == "video" else "R") +
+                         "_open and the opening amplitude are against the person's own opening (METRICS.md).")
             lines.append("")
         f = data.get("figures", {})
         lines.append("## Figures")

@@ -305,3 +305,28 @@ def test_baselines_fit_on_the_training_frames_only(model):
     pred = b.predict(ref.mfcc[unique])
     np.testing.assert_allclose(pred["nearest frame"], ref.shapes[unique])
     np.testing.assert_allclose(pred["mean shape"][0], ref.shapes.mean(0))
+
+
+def test_a_video_whose_sound_is_late_shows_it_as_the_persons_av_offset(model, sample_test_clip, tmp_path):
+    """Known answer end to end: the clip with its sound delayed by 3 frames (120 ms). The person's own mouth then
+    leads the sound by 3 frames (offset -3 against the original's), while the synthesized mouth, driven by the
+    sound, stays in sync with it."""
+    import soundfile as sf
+
+    from hierface_core.files.ffmpeg import ffmpeg_exe, run as ffmpeg_run
+
+    samples, rate = sf.read(str(sample_test_clip.audio_path), dtype="float32")
+    k = 3
+    delayed = np.concatenate([np.zeros((int(round(k * rate / 25)),) + samples.shape[1:], np.float32), samples])
+    wav = tmp_path / "late.wav"
+    sf.write(str(wav), delayed[: len(samples)], rate)
+    late = tmp_path / "late.mp4"
+    ffmpeg_run([ffmpeg_exe(), "-loglevel", "error", "-i", str(sample_test_clip.video_path), "-i", str(wav),
+                "-map", "0:v", "-map", "1:a", "-c:v", "copy", "-c:a", "aac", "-b:a", "192k", str(late)])
+    kw = dict(render=False, trajectories=False)
+    orig = run(evaluate_video(model, sample_test_clip.video_path, sample_test_clip.landmarks_path, **kw)).data
+    shifted = run(evaluate_video(model, late, sample_test_clip.landmarks_path, **kw)).data
+    assert shifted["figures"]["av_offset_person"] == orig["figures"]["av_offset_person"] - k
+    assert abs(shifted["figures"]["av_offset"] - orig["figures"]["av_offset"]) <= 1
+    # and the person's r_open against the synthesized mouth falls: they are no longer in step
+    assert shifted["methods"]["hierface"]["r_open"] < orig["methods"]["hierface"]["r_open"]
