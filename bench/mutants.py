@@ -46,6 +46,8 @@ T_PREDICT = "tests/core/synthesis/test_predict.py"
 T_CLIP = "tests/core/synthesis/test_clip.py"
 T_PLAYBACK = "tests/app/test_playback.py"
 T_PLAYBACK_LOGIC = "tests/app/test_playback_logic.py"
+T_METRICS = "tests/core/evaluation/test_metrics.py"
+T_EVALUATE = "tests/core/evaluation/test_evaluate.py"
 
 MUTANTS = (
     # issue 7's four named tests: each is what its name says
@@ -135,6 +137,32 @@ MUTANTS = (
     Mutant("the position ignores the output latency", "app/audio/player.py",
            "dac = float(time.outputBufferDacTime)", "dac = float(time.currentTime)",
            (f"{T_PLAYBACK}::test_latency_delays_the_picture_with_the_sound",)),
+    # issue 10: the evaluation's figures and its folds
+    Mutant("opening amplitude without the IOD", "hierface_core/evaluation/metrics.py",
+           "    v = opening(s) / iod(s)\n", "    v = opening(s)\n",
+           (f"{T_METRICS}::test_opening_amplitude_known_answers",)),
+    Mutant("sharpness: mean over frames, not the median", "hierface_core/evaluation/metrics.py",
+           "    return float(np.median(v)) if v.size else float(\"nan\")",
+           "    return float(np.mean(v)) if v.size else float(\"nan\")",
+           (f"{T_METRICS}::test_blurred_copy_is_less_sharp",)),
+    Mutant("sharpness box without its margin", "hierface_core/evaluation/metrics.py",
+           "def lip_box(shape, image_size: tuple[int, int], margin: int = SHARPNESS_MARGIN)",
+           "def lip_box(shape, image_size: tuple[int, int], margin: int = 0)",
+           (f"{T_METRICS}::test_mouth_sharpness_checkerboard_exact",)),
+    Mutant("share within 2 s.d. against the variance", "hierface_core/evaluation/metrics.py",
+           "inside = np.abs(c) <= k * sd[None, :] + 1e-12", "inside = np.abs(c) <= k * sd[None, :] ** 2 + 1e-12",
+           (f"{T_METRICS}::test_share_within_known_answer",)),
+    Mutant("a fold's model trained on every frame", "hierface_core/evaluation/evaluate.py",
+           "        fold_seq = _masked(seq, keep)\n", "        fold_seq = seq\n",
+           (f"{T_EVALUATE}::test_cross_validation_never_trains_on_the_fold_it_scores",)),
+    Mutant("synthesized frames paired one frame late", "hierface_core/evaluation/evaluate.py",
+           "    Q = merged_shapes(model, res.params)                               # (T, 82, 2)",
+           "    Q = np.roll(merged_shapes(model, res.params), 1, axis=0)            # (T, 82, 2)",
+           (f"{T_EVALUATE}::test_r_open_in_the_report_is_the_metric_on_the_same_frames",)),
+    Mutant("the energy of the whole video, not the range", "hierface_core/evaluation/evaluate.py",
+           "n_frames=info.n_frames)[start:end]", "n_frames=info.n_frames)[:end - start]",
+           (f"{T_EVALUATE}::test_a_video_whose_sound_is_late_shows_it_as_the_persons_av_offset",
+            f"{T_EVALUATE}::test_a_range_is_the_same_frames_of_the_whole")),
 )
 
 

@@ -92,6 +92,12 @@ def test_a_range_is_the_same_frames_of_the_whole(model, sample_test_clip):
     whole = read_landmarks(sample_test_clip.landmarks_path)
     person = metrics.opening(whole.points[10: n - 5]) / metrics.iod(whole.points[10: n - 5])
     np.testing.assert_allclose(d["series"]["opening"]["person"], person)
+    from hierface_core.files.audio import load_audio
+    from hierface_core.speech.mfcc import frame_log_energy
+
+    audio = load_audio(sample_test_clip.video_path)
+    energy = frame_log_energy(audio.samples, audio.rate, n_frames=n)
+    np.testing.assert_allclose(d["series"]["energy"], energy[10: n - 5])
     assert "mouth_sharpness" not in d["figures"]                  # render=False: no rendered figures
 
 
