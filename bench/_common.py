@@ -1,10 +1,12 @@
-"""Shared helpers of the benchmark scripts: data paths, thread limits, interleaved timing."""
+"""Shared helpers of the benchmark scripts: data paths, thread limits, interleaved timing, the figures they return."""
 
 from __future__ import annotations
 
+import re
 import statistics
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -13,9 +15,62 @@ sys.path.insert(0, str(ROOT))
 DATA = ROOT.parent / "shared" / "data"
 
 
+class Skipped(SystemExit):
+    """A benchmark cannot run here: something it needs (the shared data, a tool, a display) is absent.
+
+    A :class:`SystemExit`, so that a script run on its own stops with the message (exit status 1) as before;
+    ``bench/run_all.py`` reports it as SKIPPED with the message and goes on.
+    """
+
+
+@dataclass(frozen=True)
+class Row:
+    """One headline figure of a benchmark, as ``measure(args)`` returns it (``bench/run_all.py`` tabulates them)."""
+
+    bench: str          # script name without .py, e.g. "bench_warp"
+    figure: str         # e.g. "warp 512 median ms", "ratio skimage / hierface"
+    value: float
+    unit: str           # "ms", "x", "frames/s", "MB", "frames", ...
+    target: str = ""    # human text, e.g. ">= 50", "<= 1.5", "" if none
+    met: bool | None = None   # None if no target
+
+    @classmethod
+    def of(cls, bench: str, figure: str, value: float, unit: str, target: str = "") -> "Row":
+        """A row whose ``met`` is decided from ``target`` (see :func:`target_met`)."""
+        value = float(value)
+        return cls(bench, figure, value, unit, target, target_met(value, target))
+
+
+_NUMBER = r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
+_BOUND = re.compile(rf"^(>=|<=|==|=|>|<)\s*({_NUMBER})$")
+_RANGE = re.compile(rf"^({_NUMBER})\s*(?:-|\.\.|to)\s*({_NUMBER})$")
+
+
+def target_met(value: float, target: str) -> bool | None:
+    """Whether ``value`` meets ``target``: ``">= 50"``, ``"<= 60"``, ``"> 0"``, ``"< 1"``, ``"== 0"`` or a range
+    ``"0.8-1.2"`` (both ends included); None for an empty target. NaN meets nothing. Any other text is a
+    ValueError (a target that cannot be checked is a mistake, not a figure without target)."""
+    text = target.strip()
+    if not text:
+        return None
+    value = float(value)
+    m = _BOUND.match(text)
+    if m:
+        op, bound = m.group(1), float(m.group(2))
+        return {">=": value >= bound, "<=": value <= bound, ">": value > bound, "<": value < bound,
+                "==": value == bound, "=": value == bound}[op]
+    m = _RANGE.match(text)
+    if m:
+        lo, hi = float(m.group(1)), float(m.group(2))
+        if lo > hi:
+            raise ValueError(f"target range {target!r}: its low end is above its high end")
+        return lo <= value <= hi
+    raise ValueError(f"cannot read the target {target!r} (expected '>= N', '<= N', '> N', '< N', '== N' or 'LO-HI')")
+
+
 def require_data() -> Path:
     if not (DATA / "cnn2" / "cnn2_train.mp4").exists():
-        raise SystemExit(f"shared data not found at {DATA}; this benchmark needs the real recordings")
+        raise Skipped(f"shared data not found at {DATA}; this benchmark needs the real recordings")
     return DATA
 
 

@@ -26,8 +26,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import require_data
+from _common import Row, require_data
 from threadpoolctl import threadpool_limits
+
+BENCH = Path(__file__).stem
+#: Issue 3's targets, for hierface annotate on the first task (cnn2, seeds round(i*749/9)).
+TARGETS = {"overall": "<= 0.015", "lips": "<= 0.02", "r_open": ">= 0.8", "ms_per_frame": "<= 100"}
 
 
 def _seed_file(path: Path, ref, seeds: list[int]) -> None:
@@ -128,14 +132,37 @@ def run_task(name: str, video: Path, ref_path: Path, seeds: list[int], args) -> 
     return out
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, help="--rounds for hierface annotate (default: its own)")
     ap.add_argument("--profile-search", action="store_true", help="pass --profile-search to hierface annotate")
     ap.add_argument("--only", choices=["cnn2", "offset", "grid"], action="append",
                     help="run only these tasks (repeatable; default all)")
     ap.add_argument("--json", type=Path, help="also write the figures here")
-    args = ap.parse_args()
+    return ap
+
+
+def rows_of(results: dict) -> list[Row]:
+    """hierface annotate's four figures on every task (the targets on the first), the two trackers' errors and
+    r_open beside them on the first task."""
+    units = {"overall": "error", "lips": "error", "r_open": "r", "ms_per_frame": "ms"}
+    names = {"overall": "overall error", "lips": "lips error", "r_open": "r_open",
+             "ms_per_frame": "time per labelled frame"}
+    rows = []
+    for task, methods in results.items():
+        for method, r in methods.items():
+            if method != "hierface annotate" and task != "cnn2":
+                continue
+            for key in units:
+                if method != "hierface annotate" and key == "ms_per_frame":
+                    continue
+                target = TARGETS[key] if task == "cnn2" and method == "hierface annotate" else ""
+                rows.append(Row.of(BENCH, f"{task}: {method} {names[key]}", r[key], units[key], target))
+    return rows
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    """The tasks ``args.only`` names (default all); prints the script's report, writes ``args.json`` if given."""
     data = require_data()
     only = set(args.only or ["cnn2", "offset", "grid"])
     video, ref = data / "cnn2" / "cnn2_train.mp4", data / "cnn2" / "cnn2_train.landmarks.json"
@@ -155,6 +182,11 @@ def main() -> None:
           "(menpofit 0.7.1 holistic AAM: 0.013, 0.017, 0.72, ~280 ms)")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
+    return rows_of(results)
+
+
+def main() -> None:
+    measure(parser().parse_args())
 
 
 if __name__ == "__main__":

@@ -23,9 +23,11 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import ROOT, close_window, playback_on_pulse, scheduler_stalls, shared_speech, stall_text
+from _common import ROOT, Row, close_window, playback_on_pulse, scheduler_stalls, shared_speech, stall_text
 
 sys.path.insert(0, str(ROOT / "tests"))
+
+BENCH = Path(__file__).stem
 
 
 def speech(seconds: float, rate: int = 16000) -> np.ndarray:
@@ -68,12 +70,16 @@ def play_and_log(pb, app, timeout_s: float) -> None:
         time.sleep(0.001)
 
 
-def main() -> int:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, help="a trained model (default: the sample speaker's, trained now)")
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--sound", type=Path, help="play this file instead of the shared speech")
-    args = ap.parse_args()
+    return ap
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    """One clip played to its end on a private PulseAudio null sink; prints the script's report."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     from audio_server import PulseServer
 
@@ -128,7 +134,17 @@ def main() -> int:
             close_window(win)
     finally:
         server.stop()
-    return 0 if s["within_1"] == 1.0 else 1
+    return [Row.of(BENCH, "frames shown within +-1 frame of the audio", 100 * s["within_1"], "%", ">= 100"),
+            Row.of(BENCH, "worst drift (shown - playing)", s["worst"], "frames"),
+            Row.of(BENCH, "frames never shown", s["skipped"], "frames"),
+            Row.of(BENCH, "underruns", p.underruns, "blocks"),
+            Row.of(BENCH, "ratio wall clock / audio duration", wall / clip.duration_s, "x"),
+            Row.of(BENCH, "machine stalls: longest late wake-up", stalls["max_ms"], "ms")]
+
+
+def main() -> int:
+    rows = measure(parser().parse_args())
+    return 0 if all(r.met is not False for r in rows) else 1
 
 
 if __name__ == "__main__":

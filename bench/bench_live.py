@@ -27,8 +27,9 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import require_data, rss_mb, shared_speech, trained_model
+from _common import Row, require_data, rss_mb, shared_speech, trained_model
 
+BENCH = Path(__file__).stem
 TARGET_P99_MS = 10.0
 TARGET_GROWTH_MB = 20.0
 
@@ -64,12 +65,16 @@ def _speech(data: Path, rate: int = 16000) -> np.ndarray:
     return np.concatenate(shared_speech(rate, ("*.mpg", "codec2_*.wav"), data)).astype(np.float32)
 
 
-def main() -> int:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, help="a trained model (default: train one on the shared clip)")
     ap.add_argument("--minutes", type=float, default=5.0, help="audio streamed for the memory figure")
     ap.add_argument("--lag", type=int, default=0, help="frames of smoothing look-ahead")
-    args = ap.parse_args()
+    return ap
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    """The pushes at both sizes side by side, then the memory over ``args.minutes``; prints the script's report."""
     data = require_data()
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from hierface_core.speech_appearance.model import HierfaceModel
@@ -141,6 +146,25 @@ def main() -> int:
         print(f"memory: {args.minutes:g} min of audio streamed in {time.perf_counter() - t0:.0f} s, RSS "
               f"{rss0:.0f} MB after {warm_up / rate:.0f} s -> {rss1:.0f} MB at the end: growth {growth:+.1f} MB "
               f"(target <= {TARGET_GROWTH_MB:.0f} MB: {'met' if growth <= TARGET_GROWTH_MB else 'MISSED'})")
+        expected = int(seconds * model.fps)
+        rows = []
+        for k in sizes:
+            t = np.array(times[k]) * 1e3
+            rows += [Row.of(BENCH, f"{k}x{k} processing median", np.median(t), "ms/frame"),
+                     Row.of(BENCH, f"{k}x{k} processing p99", np.percentile(t, 99), "ms/frame",
+                            f"<= {TARGET_P99_MS:g}" if k == 512 else ""),
+                     Row.of(BENCH, f"{k}x{k} frames missing (expected - out)", expected - n_frames[k], "frames")]
+        return rows + [
+            Row.of(BENCH, "ratio 512 / 256 median", ratio, "x"),
+            Row.of(BENCH, "machine noise: reference workload p99 / median",
+                   np.percentile(ref, 99) / np.median(ref), "x"),
+            Row.of(BENCH, "garbage collections inside the timed pushes", len(pauses), "collections"),
+            Row.of(BENCH, f"memory growth over {args.minutes:g} min at 512x512", growth, "MB",
+                   f"<= {TARGET_GROWTH_MB:g}")]
+
+
+def main() -> int:
+    measure(parser().parse_args())
     return 0
 
 

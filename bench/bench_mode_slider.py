@@ -29,8 +29,9 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import DATA, ROOT, trained_model  # noqa: F401  (ROOT puts the repository on sys.path)
+from _common import DATA, Row, trained_model  # (importing _common puts the repository on sys.path)
 
+BENCH = Path(__file__).stem
 TARGET = 60.0
 KINDS = ("shape", "texture", "appearance")
 
@@ -80,12 +81,16 @@ def run_case(app, view, node: str, kind: str, steps: int) -> tuple[float, float,
     return 1.0 / med, 1.0 / p90, unchanged
 
 
-def main() -> int:
+def parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser()
     parser.add_argument("--steps", type=int, default=120)
     parser.add_argument("--cnn2-model", type=Path, default=None, help="a model already trained on cnn2")
     parser.add_argument("--no-cnn2", action="store_true")
-    args = parser.parse_args()
+    return parser
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    """Every case (model, node, kind) swept ``args.steps`` times; prints the script's report."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     threadpool_limits(1)
 
@@ -143,14 +148,21 @@ def main() -> int:
     print(f"Mode viewer, slider step to pixels on screen, 512x512 instance, {args.steps} steps per case "
           f"(target >= {TARGET:.0f} updates/s median)")
     print(f"{'model':16s} {'node':7s} {'kind':11s} {'median /s':>10s} {'p90 /s':>8s}  target")
-    ok = True
+    figures = []
     for name, node, kind, med, p90, unchanged in rows:
         hit = med >= TARGET
-        ok &= hit and unchanged == 0
         note = "" if unchanged == 0 else f"  ({unchanged} steps did not change the picture)"
         print(f"{name:16s} {node:7s} {kind:11s} {med:10.1f} {p90:8.1f}  >= {TARGET:.0f} "
               f"{'ok' if hit else 'MISSED'}{note}")
-    return 0 if ok else 1
+        figures.append(Row.of(BENCH, f"{name} {node} {kind} median", med, "updates/s", f">= {TARGET:g}"))
+    figures.append(Row.of(BENCH, "steps that did not change the picture (all cases)",
+                          sum(r[5] for r in rows), "steps", "== 0"))
+    return figures
+
+
+def main() -> int:
+    rows = measure(parser().parse_args())
+    return 0 if all(r.met is not False for r in rows) else 1
 
 
 if __name__ == "__main__":

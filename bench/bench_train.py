@@ -18,7 +18,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from _common import require_data
+from _common import Row, require_data
+
+BENCH = Path(__file__).stem
 
 
 def _run(cmd: list[str]) -> tuple[float, float]:
@@ -32,10 +34,14 @@ def _run(cmd: list[str]) -> tuple[float, float]:
     return dt, ru.ru_maxrss / 1024
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=3)
-    args = ap.parse_args()
+    return ap
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    """``args.runs`` fresh ``hierface train`` processes and one ``hierface info``; prints the script's report."""
     data = require_data() / "cnn2"
     exe = str(Path(sys.executable).with_name("hierface"))
     times, peaks, sizes = [], [], []
@@ -55,6 +61,14 @@ def main() -> None:
     print(f"  peak memory max    {peak:6.0f} MB  target 1024 MB -> {peak / 1024:.2f} of the budget")
     print(f"  model size         {statistics.median(sizes):6.1f} MB on disk (menpofit's AAM pickle: 63 MB)")
     print(f"  hierface info      {dt_info:6.2f} s")
+    return [Row.of(BENCH, "train wall time (median of runs)", med, "s", "<= 60"),
+            Row.of(BENCH, "train peak memory (max of runs)", peak, "MB", "<= 1024"),
+            Row.of(BENCH, "model size on disk", statistics.median(sizes), "MB"),
+            Row.of(BENCH, "hierface info wall time", dt_info, "s")]
+
+
+def main() -> None:
+    measure(parser().parse_args())
 
 
 if __name__ == "__main__":

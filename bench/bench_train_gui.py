@@ -33,8 +33,9 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import ROOT, require_data  # noqa: F401  (ROOT puts the repository on sys.path)
+from _common import Row, require_data  # (importing _common puts the repository on sys.path)
 
+BENCH = Path(__file__).stem
 TARGET_RATIO = 0.10
 
 
@@ -115,19 +116,32 @@ def stage_times(model: Path) -> dict[str, float]:
     return json.loads((model / "manifest.json").read_text())["info"]["timings_s"]
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--cnn2", action="store_true", help="train on the shared clip instead of the sample speaker")
     ap.add_argument("--worker-niceness", type=int, default=None,
                     help="niceness added to the GUI's worker threads (default: the app's, BACKGROUND_NICENESS)")
-    args = ap.parse_args()
+    return ap
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    """The GUI's Train and ``cli.main`` train alternately, then one ``hierface train`` process; prints the
+    script's report. The worker niceness is set for the run and put back after it (the suite runs on)."""
     import functools
 
     from app import workers
 
     niceness = workers.BACKGROUND_NICENESS if args.worker_niceness is None else args.worker_niceness
-    workers.lower_thread_priority = functools.partial(workers.lower_thread_priority, niceness)
+    original = workers.lower_thread_priority
+    workers.lower_thread_priority = functools.partial(original, niceness)
+    try:
+        return _measure(args, niceness)
+    finally:
+        workers.lower_thread_priority = original
+
+
+def _measure(args: argparse.Namespace, niceness: int) -> list[Row]:
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     from PySide6.QtCore import QSettings, qInstallMessageHandler
     from PySide6.QtWidgets import QApplication
@@ -195,7 +209,20 @@ def main() -> None:
         target = f"target within {TARGET_RATIO:.0%}: {'met' if abs(ratio - 1) <= TARGET_RATIO else 'MISSED'}"
         print(f"  ratio GUI/CLI {ratio:.3f} {name}" + (f" ({target})" if name == "wall" else ""))
     print(f"  `hierface train` in its own process: {sub_dt:.2f} s wall, Python start-up and imports included")
-    if bad or bad_sub:
+    return [Row.of(BENCH, "arrays differing (GUI vs cli.main, GUI vs process)", len(set(bad) | set(bad_sub)),
+                   "arrays", "== 0"),
+            Row.of(BENCH, "background.mp4 byte-identical (1 = yes)", int(bg_same), "bool"),
+            Row.of(BENCH, "GUI wall median", wall["GUI"], "s"),
+            Row.of(BENCH, "CLI wall median", wall["CLI"], "s"),
+            Row.of(BENCH, "ratio GUI/CLI wall", wall["GUI"] / wall["CLI"], "x",
+                   f"{1 - TARGET_RATIO:g}-{1 + TARGET_RATIO:g}"),
+            Row.of(BENCH, "ratio GUI/CLI CPU", cpu["GUI"] / cpu["CLI"], "x"),
+            Row.of(BENCH, "ratio GUI/CLI CPU without the GUI thread", work["GUI"] / work["CLI"], "x")]
+
+
+def main() -> None:
+    rows = measure(parser().parse_args())
+    if any(r.met is False for r in rows if r.figure.startswith("arrays differing")):
         raise SystemExit(1)
 
 

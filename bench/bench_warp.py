@@ -7,17 +7,24 @@ against scikit-image's PiecewiseAffineTransform + warp on the same image and sha
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import interleaved, median_ms, require_data
+from _common import Row, interleaved, median_ms, require_data
+
+BENCH = Path(__file__).stem
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=15)
-    args = ap.parse_args()
+    return ap
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    """Both warps timed alternately on ``args.repeats`` new shapes; prints the script's report."""
     data = require_data()
     import cv2
     from skimage.transform import PiecewiseAffineTransform, warp
@@ -60,6 +67,15 @@ def main() -> None:
     print(f"  hierface warp_image (map built per call): median {m_ours:7.2f} ms")
     print(f"  skimage PiecewiseAffineTransform + warp : median {m_sk:7.2f} ms")
     print(f"  ratio: {m_sk / m_ours:.1f}x faster (target >= 20x); mean |difference| inside the face {diff:.2f} grey levels")
+    size = f"{image.shape[1]}x{image.shape[0]}"
+    return [Row.of(BENCH, f"{size} hierface warp_image median", m_ours, "ms"),
+            Row.of(BENCH, f"{size} skimage PiecewiseAffine median", m_sk, "ms"),
+            Row.of(BENCH, "ratio skimage / hierface", m_sk / m_ours, "x", ">= 20"),
+            Row.of(BENCH, "mean |difference| inside the face", diff, "grey levels")]
+
+
+def main() -> None:
+    measure(parser().parse_args())
 
 
 if __name__ == "__main__":

@@ -21,8 +21,9 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import ROOT  # noqa: F401  (puts the repository on sys.path)
+from _common import Row  # (importing _common puts the repository on sys.path)
 
+BENCH = Path(__file__).stem
 TARGET_MS = 100.0
 
 
@@ -63,12 +64,16 @@ def one_run(app, win, frames: int, interval_ms: int) -> tuple[list[float], float
     return gaps, ran
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=120, help="frames each run labels")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--interval", type=int, default=10, help="heartbeat timer interval (ms)")
-    args = ap.parse_args()
+    return ap
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    """``args.runs`` ASM runs with the heartbeat ticking; prints the script's report."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     from PySide6.QtCore import QSettings, qInstallMessageHandler
     from PySide6.QtWidgets import QApplication
@@ -118,6 +123,15 @@ def main() -> None:
         win.pool.shutdown(20000)
         win.close()
         win.editor.shutdown()
+    return [Row.of(BENCH, "longest wait between beats (median of runs)", med[4], "ms", f"<= {TARGET_MS:g}"),
+            Row.of(BENCH, "longest wait between beats (all runs)", worst, "ms"),
+            Row.of(BENCH, "p99 wait between beats (median of runs)", med[3], "ms"),
+            Row.of(BENCH, "median wait between beats (median of runs)", med[2], "ms"),
+            Row.of(BENCH, f"run length, label next {args.frames} (median of runs)", med[0], "s")]
+
+
+def main() -> None:
+    measure(parser().parse_args())
 
 
 if __name__ == "__main__":

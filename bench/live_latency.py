@@ -30,10 +30,12 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import (DATA, ROOT, close_window, playback_on_pulse, rss_mb, scheduler_stalls, shared_speech,
+from _common import (DATA, ROOT, Row, close_window, playback_on_pulse, rss_mb, scheduler_stalls, shared_speech,
                      stall_text, trained_model)
 
 sys.path.insert(0, str(ROOT / "tests"))
+
+BENCH = Path(__file__).stem
 
 RATE = 16000
 SILENCE_S, BURST_S = 0.8, 1.2
@@ -71,12 +73,20 @@ def pct(x, q) -> float:
     return float(np.percentile(np.asarray(x, dtype=np.float64), q)) if len(x) else float("nan")
 
 
-def main() -> int:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, help="a trained model (default: train one on the shared clip cnn2)")
     ap.add_argument("--minutes", type=float, default=1.0, help="how long to stream")
     ap.add_argument("--lag", type=int, default=0, help="frames of smoothing look-ahead")
-    args = ap.parse_args()
+    return ap
+
+
+#: The figures whose targets decide the script's exit status.
+EXIT_FIGURES = ("hierface's part p95", "frames dropped")
+
+
+def measure(args: argparse.Namespace) -> list[Row]:
+    """Speech bursts streamed through the loopback for ``args.minutes``; prints the script's report."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     from audio_server import PulseServer
 
@@ -184,8 +194,22 @@ def main() -> int:
     growth = rss1 - rss0
     print(f"memory: {rss0:.1f} MB after {WARMUP_S:.0f} s of streaming, {rss1:.1f} MB at the end: growth "
           f"{growth:+.1f} MB over {seconds - WARMUP_S:.0f} s (target <= {TARGET_GROWTH_MB:.0f} MB over 5 min)")
-    ok = pct(part, 95) <= TARGET_P95_MS and stats.dropped == 0
-    return 0 if ok else 1
+    return [Row.of(BENCH, "hierface's part p95", pct(part, 95), "ms", f"<= {TARGET_P95_MS:g}"),
+            Row.of(BENCH, "hierface's part median", pct(part, 50), "ms"),
+            Row.of(BENCH, "processing median", 1000 * pct(proc, 50), "ms"),
+            Row.of(BENCH, "display median", pct(display, 50), "ms"),
+            Row.of(BENCH, "end to end median (onset to its frame on screen)", pct(e2e, 50), "ms"),
+            Row.of(BENCH, "end to end p95 (onset to its frame on screen)", pct(e2e, 95), "ms"),
+            Row.of(BENCH, "device input latency (PortAudio)", 1000 * input_latency, "ms"),
+            Row.of(BENCH, "frames dropped", stats.dropped, "frames", "== 0"),
+            Row.of(BENCH, "input overruns", stats.overruns, "blocks"),
+            Row.of(BENCH, f"memory growth over {seconds - WARMUP_S:.0f} s", growth, "MB", f"<= {TARGET_GROWTH_MB:g}"),
+            Row.of(BENCH, "machine stalls: longest late wake-up", stalls["max_ms"], "ms")]
+
+
+def main() -> int:
+    rows = measure(parser().parse_args())
+    return 0 if all(r.met is not False for r in rows if r.figure in EXIT_FIGURES) else 1
 
 
 if __name__ == "__main__":
