@@ -653,6 +653,7 @@ class MainWindow(QMainWindow):
             ev.ignore()
             return
         self.playback.shutdown()
+        self.training.shutdown()
         self.pool.shutdown(10000)
         self.editor.shutdown()
         self.autosaver.discard()

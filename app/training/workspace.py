@@ -1,8 +1,9 @@
 """The Training tab: the training form on the left, the views of the trained model on the right.
 
 The form (:mod:`app.training.train_panel`) trains the open project's model in a worker; the views
-(modes, clusters, speech, summary) follow :attr:`app.session.Session.model` through its
-``model_changed`` signal.
+(modes, clusters, speech, summary, report) follow :attr:`app.session.Session.model` through its
+``model_changed`` signal. The report view (:mod:`app.training.report_view`) cross-validates with
+the form's current settings.
 """
 
 from __future__ import annotations
@@ -46,20 +47,23 @@ class TrainingWorkspace(QWidget):
         self.train_panel.error.connect(self.error)
         self.train_panel.status.connect(self.status)
         self.splitter.addWidget(self.train_panel)
-        # -- the views (mode_view.py, cluster_view.py, speech_view.py, summary_view.py) ---------
+        # -- the views (mode_view.py, cluster_view.py, speech_view.py, summary_view.py, report_view.py)
         from .cluster_view import ClusterView
         from .mode_view import ModeView
+        from .report_view import ReportView
         from .speech_view import SpeechView
         from .summary_view import SummaryView
 
         self.mode_view, self.cluster_view = ModeView(), ClusterView()
         self.speech_view, self.summary_view = SpeechView(), SummaryView()
+        self.report_view = ReportView(config=self.train_panel.form.config)   # the form as it is now
         for view, title in ((self.mode_view, "Modes"), (self.cluster_view, "Clusters"),
-                            (self.speech_view, "Speech"), (self.summary_view, "Summary")):
+                            (self.speech_view, "Speech"), (self.summary_view, "Summary"),
+                            (self.report_view, "Report")):
             self.add_view(view, title)
             view.error.connect(self.error)
             view.status.connect(self.status)
-        for view in (self.mode_view, self.cluster_view, self.speech_view, self.summary_view):
+        for view in (self.mode_view, self.cluster_view, self.speech_view, self.summary_view, self.report_view):
             view.follow(session)
         self.cluster_view.jump_to_frame.connect(self.jump_to_frame)
         self.splitter.addWidget(self.views)
@@ -69,3 +73,7 @@ class TrainingWorkspace(QWidget):
 
     def add_view(self, widget: QWidget, title: str) -> None:
         self.views.addTab(widget, title)
+
+    def shutdown(self, timeout_ms: int = 10000) -> bool:
+        """Stop the report view's evaluation, if one runs, and wait for it (the window is closing)."""
+        return self.report_view.shutdown(timeout_ms)

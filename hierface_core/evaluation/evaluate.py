@@ -746,7 +746,7 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
         "table": table,
         "series": {"opening": {"person": _series(person_open), **{n: _series(v) for n, v in opening_cv.items()}}},
         "figures": {"seconds": round(time.perf_counter() - t0, 1), "models_trained": len(jobs)},
-        "notes": [f"{len(folds)} blocked folds x {len(seeds)} seeds; each model trained on the other folds' frames "
+        "notes": [f"{len(folds)} blocked folds x {len(seeds)} seed{'s' if len(seeds) != 1 else ''}; each model trained on the other folds' frames "
                   "only; hierface's per-fold figures are the mean over seeds; baselines are fitted on the same "
                   "training frames"],
     }

@@ -338,8 +338,10 @@ def write_report(report: Report, folder: str | Path) -> Path:
     data = dict(report.data)
     images = dict(report_plots(data))
     images |= report.images
-    data = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "written_by": f"hierface {__version__}",
-            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **data,
+    header = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "written_by": f"hierface {__version__}",
+              "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    # The header leads the file and always describes this write (a record read back keeps its own fields).
+    data = {**header, **{k: v for k, v in data.items() if k not in header and k != "plots"},
             "plots": [f"{k}.png" for k in images]}
     pngs = {f"{k}.png": encode_png(v) for k, v in images.items()}
     text = json.dumps(data, indent=1, allow_nan=False)
