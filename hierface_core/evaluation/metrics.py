@@ -459,14 +459,17 @@ _KERNEL = np.ones((3, 3), np.uint8)
 def _frame_ring_step(luma: np.ndarray, polygon: np.ndarray) -> tuple[float, int]:
     """Sum of |inside - nearest outside| over the inner ring of one frame, and its pixel count."""
     h, w = luma.shape
-    mask = _polygon_mask(polygon, (h, w))
-    ys, xs = np.nonzero(mask)
-    if ys.size == 0:
+    # Work in the polygon's bounding box plus a margin (the rings are 1 px either side), clipped to the image.
+    # The mask is per pixel centre, so the box's mask is the whole image's mask cut to the box.
+    y0 = min(max(int(np.floor(polygon[:, 1].min())) - 3, 0), h)
+    y1 = max(min(int(np.ceil(polygon[:, 1].max())) + 4, h), y0)
+    x0 = min(max(int(np.floor(polygon[:, 0].min())) - 3, 0), w)
+    x1 = max(min(int(np.ceil(polygon[:, 0].max())) + 4, w), x0)
+    if y1 <= y0 or x1 <= x0:
         return 0.0, 0
-    # Work in the polygon's bounding box plus a margin: the rings are 1 px either side.
-    y0, y1 = max(ys.min() - 3, 0), min(ys.max() + 4, h)
-    x0, x1 = max(xs.min() - 3, 0), min(xs.max() + 4, w)
-    m = mask[y0:y1, x0:x1]
+    m = _polygon_mask(polygon - [x0, y0], (y1 - y0, x1 - x0))
+    if not m.any():
+        return 0.0, 0
     # The margin keeps the crop's edge outside the polygon except at the image border. There,
     # erosion replicates the border (no inner ring along it) and dilation pads with 0 (no outer
     # ring beyond it): only pixel pairs inside the image are compared.
