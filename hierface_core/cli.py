@@ -25,6 +25,7 @@ import dataclasses
 import json
 import signal
 import sys
+import textwrap
 import time
 import traceback
 import warnings
@@ -558,10 +559,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("evaluate", parents=[common], help="how good a model is: a report with every figure "
                        "and the baselines beside it",
-                       description="Score a model against an annotated video (its sound drives the model, its "
+                       description=textwrap.fill("Score a model against an annotated video (its sound drives the model, its "
                        "landmarks and frames are the truth), against another speaker's clip, or on sound alone; or "
                        "cross-validate training on one annotated video (--cv). Writes a report folder: report.md, "
-                       "report.json with every figure, and PNG plots. Figures as ../shared/METRICS.md defines them.",
+                       "report.json with every figure, and PNG plots. Figures as ../shared/METRICS.md defines them. "
+                       "Without --cv, --smoothing, --projection and --choice override the model's own for the "
+                       "synthesis, as in synth; the other training options apply only with --cv.", 100),
+                       usage="hierface evaluate MODEL INPUT [--landmarks L.json] [--other-speaker] "
+                       "[--frames START:END] [--no-render] [--background still|loop] -o REPORT\n"
+                       "       hierface evaluate --cv K VIDEO_OR_PROJECT [--landmarks L.json] [--seeds 0,1,2] "
+                       "[--compare \"NAME: OPTIONS\"] [TRAIN OPTIONS] [--no-render] -o REPORT",
                        epilog="examples:\n"
                        "  hierface evaluate MODEL held_out.mp4 --landmarks held_out.landmarks.json -o report\n"
                        "  hierface evaluate MODEL other.mpg --landmarks other.landmarks.json --other-speaker -o r2\n"
@@ -569,7 +576,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "  hierface evaluate --cv 5 clip.mp4 --landmarks clip.landmarks.json --seeds 0,1,2 "
                        "--compare \"soft: --choice soft\" -o cv",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    e.add_argument("inputs", nargs="+", metavar="MODEL INPUT | VIDEO",
+    e.add_argument("inputs", nargs="+", metavar="INPUTS",
                    help="a model folder and the video or sound to drive it with; with --cv, the annotated video "
                    "or a project (.hfproj)")
     e.add_argument("-o", "--output", required=True, help="report folder to write; an existing folder is replaced "
