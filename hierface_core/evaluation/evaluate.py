@@ -44,8 +44,9 @@ from hierface_core.files.video import iter_frames
 from hierface_core.progress import Progress, Work
 from hierface_core.speech.mfcc import frame_log_energy
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import (TrainConfig, TrainingInput, iter_landmarked_frames,
-                                                   open_annotated_video, train)
+from hierface_core.speech_appearance.train import (TrainConfig, TrainingInput, appearance_settings,
+                                                   iter_landmarked_frames, open_annotated_video, train_appearance,
+                                                   train_clusters)
 from hierface_core.synthesis.animate import SynthOptions, synthesize_features
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import SynthesisResult
@@ -639,7 +640,7 @@ _SCORE_STAGES = 5
 def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: int = 5,
                    seeds: Sequence[int] = (0, 1, 2), configs: Mapping[str, TrainConfig] | None = None,
                    options: SynthOptions = SynthOptions(), render: bool = True,
-                   trainer=train) -> Work[Report]:
+                   trainer=None) -> Work[Report]:
     """METRICS.md's blocked cross-validation: a model per fold, seed and option set, each scored on its held-out fold.
 
     Parameters
@@ -658,8 +659,12 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
         Synthesis overrides used for every model.
     render : bool
         Render each held-out fold for mouth sharpness and seam step.
-    trainer : callable
-        ``trainer(TrainingInput, TrainConfig)`` giving a model generator (:func:`train`; a test spies on it).
+    trainer : callable, optional
+        ``trainer(TrainingInput, TrainConfig)`` giving a model generator, called for every job (a test spies on
+        it with :func:`train`). By default each fold's appearance stage (:func:`train_appearance`: alignment,
+        textures, the appearance and speech models) is built once per distinct appearance setting and shared
+        by the fold's seeds and option sets, which differ only in the cluster stage (:func:`train_clusters`);
+        the models are the ones :func:`train` gives.
 
     Returns
     -------
@@ -690,6 +695,16 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
     baselines_done = set()
     opening_cv = {name: np.full(seq.n_frames, np.nan) for name in configs}
     person_open = metrics.opening(seq.points) / metrics.iod(seq.points)
+    stages: dict = {}                      # (fold, appearance settings) -> AppearanceStage, the current fold's
+
+    def cached(inp: TrainingInput, cfg: TrainConfig, fold: int):
+        key = (fold, appearance_settings(cfg))
+        if key not in stages:
+            for k in [k for k in stages if k[0] != fold]:
+                del stages[k]              # one fold's stages in memory at a time (jobs go fold by fold)
+            stages[key] = yield from train_appearance(inp, cfg)
+        return (yield from train_clusters(stages[key], cfg))
+
     for j, (f, name, seed) in enumerate(jobs):
         train_idx, test_idx = folds[f]
         keep = np.zeros(seq.n_frames, bool)
@@ -697,7 +712,9 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
         fold_seq = _masked(seq, keep)
         cfg = dataclasses.replace(configs[name], seed=seed)
         label = f"fold {f + 1}/{len(folds)}, {name}, seed {seed}"
-        model = yield from _relabel(trainer(TrainingInput(video, fold_seq, partial=True), cfg),
+        inp = TrainingInput(video, fold_seq, partial=True)
+        work = trainer(inp, cfg) if trainer is not None else cached(inp, cfg, f)
+        model = yield from _relabel(work,
                                     "cross-validation", j * UNITS, UNITS // 2, total, label + ", training",
                                     _TRAIN_STAGES)
         span = (int(test_idx[0]), int(test_idx[-1]) + 1)

@@ -310,7 +310,65 @@ def iter_landmarked_frames(video: Path, frame_indices: np.ndarray) -> Iterator[t
 
 
 def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[HierfaceModel]:
-    """All stages; ``return`` the model (use :func:`hierface_core.progress.run`)."""
+    """All stages; ``return`` the model (use :func:`hierface_core.progress.run`).
+
+    :func:`train_appearance` then :func:`train_clusters`: the second is all that depends on the
+    k-means seed, the cluster options and the smoothing, so a caller training several of those on
+    the same frames (the cross-validation's seeds and option sets) may run the first once.
+    """
+    stage = yield from train_appearance(inp, config)
+    return (yield from train_clusters(stage, config))
+
+
+def appearance_settings(config: TrainConfig) -> TrainConfig:
+    """``config`` with what only the cluster stage uses (seed, cluster options, smoothing) at its defaults: two
+    configurations with equal appearance settings give equal :class:`AppearanceStage` on the same input."""
+    d = TrainConfig()
+    return dataclasses.replace(config, clusters=d.clusters, smoothing=d.smoothing, seed=d.seed)
+
+
+@dataclass(frozen=True, eq=False)
+class AppearanceStage:
+    """What training builds before the speech-appearance clusters (sections 4.1 and 4.3, eqs 1-5).
+
+    Attributes
+    ----------
+    inp : TrainingInput
+    settings : TrainConfig
+        :func:`appearance_settings` of the configuration it was built with.
+    corpus : Corpus
+    nodes : dict of str to _NodeData
+        Per node: aligned shapes, mean, frame, poses (textures already released).
+    chroma_frame, chroma, background, background_index
+    appearance : dict of str to AppearanceModel
+    c_params : dict of str to ndarray, shape (n, n_c)
+    photometric : dict of str to (scale (n,), offset (n,))
+    speech_pca : PCAModel
+    speech : ndarray, shape (n, n_s)
+        The training frames' speech parameters (eq 5).
+    timings : dict of str to float
+    warnings : list of str
+    """
+
+    inp: TrainingInput
+    settings: "TrainConfig"
+    corpus: Corpus
+    nodes: dict
+    chroma_frame: ReferenceFrame
+    chroma: np.ndarray
+    background: np.ndarray
+    background_index: int
+    appearance: dict
+    c_params: dict
+    photometric: dict
+    speech_pca: object
+    speech: np.ndarray
+    timings: dict
+    warnings: tuple
+
+
+def train_appearance(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[AppearanceStage]:
+    """The stages up to the speech model: read, align, textures, appearance, speech."""
     t0 = time.perf_counter()
     timings = {}
     corpus = yield from read_corpus(inp, config)
@@ -358,7 +416,28 @@ def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[Hierf
                             "train on a video with the speaker's voice")
     yield Progress("speech", 1, 1, f"{speech_pca.n_components} speech modes")
     timings["speech"] = time.perf_counter() - t
+    return AppearanceStage(inp, appearance_settings(config), corpus, nodes, chroma_frame, chroma, background,
+                           background_index, appearance, c_params, photometric, speech_pca, s, timings,
+                           tuple(warnings))
 
+
+def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) -> Work[HierfaceModel]:
+    """The speech-appearance clusters of every node (eqs 6-7) on ``stage``, and the model.
+
+    Raises
+    ------
+    ValueError
+        ``config``'s appearance settings are not those ``stage`` was built with.
+    """
+    if appearance_settings(config) != stage.settings:
+        raise ValueError("the appearance stage was built with other settings than this configuration's")
+    inp, corpus, nodes = stage.inp, stage.corpus, stage.nodes
+    chroma_frame, chroma, background = stage.chroma_frame, stage.chroma, stage.background
+    background_index, appearance, c_params = stage.background_index, stage.appearance, stage.c_params
+    photometric, speech_pca, s = stage.photometric, stage.speech_pca, stage.speech
+    timings, warnings = dict(stage.timings), list(stage.warnings)
+    n = len(corpus.frame_indices)
+    root = nodes[config.hierarchy.root.name]
     t = time.perf_counter()
     node_models = {}
     selection = {}

@@ -336,3 +336,30 @@ def test_a_video_whose_sound_is_late_shows_it_as_the_persons_av_offset(model, sa
     assert abs(shifted["figures"]["av_offset"] - orig["figures"]["av_offset"]) <= 1
     # and the person's r_open against the synthesized mouth falls: they are no longer in step
     assert shifted["methods"]["hierface"]["r_open"] < orig["methods"]["hierface"]["r_open"]
+
+
+def test_the_shared_appearance_stage_gives_the_models_train_gives(sample_speaker, monkeypatch):
+    """By default a fold's appearance stage is built once per appearance setting and shared by its seeds and
+    cluster options: the table is the one a full training per job gives."""
+    import hierface_core.evaluation.evaluate as E
+    from hierface_core.speech_appearance.clusters import ClusterConfig
+    from hierface_core.speech_appearance.train import train_appearance, train_clusters
+
+    configs = {"default": TrainConfig(), "soft": TrainConfig(clusters=ClusterConfig(choice="soft"), smoothing=3),
+               "v90": TrainConfig(variance_kept=0.9)}
+    kw = dict(n_folds=2, seeds=[0, 1], configs=configs, render=False)
+    built = []
+
+    def counting(inp, cfg):
+        stage = yield from train_appearance(inp, cfg)
+        built.append(stage)
+        return stage
+
+    monkeypatch.setattr(E, "train_appearance", counting)
+    shared = run(cross_validate(sample_speaker.video_path, sample_speaker.landmarks_path, **kw)).data
+    assert len(built) == 2 * 2            # per fold: one for default and soft, one for v90
+    full = run(cross_validate(sample_speaker.video_path, sample_speaker.landmarks_path, trainer=train, **kw)).data
+    assert shared["table"] == full["table"]
+    assert shared["series"] == full["series"]
+    with pytest.raises(ValueError, match="other settings"):
+        run(train_clusters(built[0], TrainConfig(variance_kept=0.9)))
