@@ -257,7 +257,8 @@ def _av(opening_series: np.ndarray, energy: np.ndarray) -> dict:
         off = metrics.av_offset(opening_series, energy)
     except ValueError:
         off = None
-    return {"offset": off, "lags": [int(v) for v in lags], "r": _series(r)}
+    peak = float(r[lags == off][0]) if off is not None else float("nan")
+    return {"offset": off, "peak_r": _f(peak), "lags": [int(v) for v in lags], "r": _series(r)}
 
 
 def _node_figures(model: HierfaceModel, res: SynthesisResult) -> tuple[dict, dict]:
@@ -382,7 +383,8 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     distance, train_speech = _speech_distance(model, res)
     mouth = _mouth_node(model)
 
-    figures = {"av_offset": av["offset"], "av_offset_person": av_ref["offset"], "within_2sd": within,
+    figures = {"av_offset": av["offset"], "av_peak_r": av["peak_r"], "av_offset_person": av_ref["offset"],
+               "av_peak_r_person": av_ref["peak_r"], "within_2sd": within,
                "jitter": jitter, "speech_distance": distance, "mouth_node": mouth}
     series = {
         "frames": [start, end],
@@ -532,7 +534,8 @@ def evaluate_audio(model: HierfaceModel, audio_path: Path, *, options: SynthOpti
     within, jitter = _node_figures(model, res)
     distance, train_speech = _speech_distance(model, res)
     figures = {"opening_amplitude_vs_training": _f(metrics.opening_amplitude(Q, ref.shapes)),
-               "av_offset": av["offset"], "within_2sd": within, "jitter": jitter, "speech_distance": distance,
+               "av_offset": av["offset"], "av_peak_r": av["peak_r"], "within_2sd": within, "jitter": jitter,
+               "speech_distance": distance,
                "mouth_node": _mouth_node(model)}
     images = {}
     if render:

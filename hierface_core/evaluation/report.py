@@ -50,6 +50,10 @@ TARGETS = {
 }
 
 
+#: Below this peak correlation between the opening and the speech energy, the A/V offset is flagged as weak.
+WEAK_AV_CORRELATION = 0.2
+
+
 @dataclass(frozen=True, eq=False)
 class Report:
     """What an evaluation run found.
@@ -108,6 +112,12 @@ def report_plots(data: dict) -> dict[str, np.ndarray]:
         if "person" in opening:
             lines.append(pl.Series("the person", _arr(opening["person"]), color=(40, 40, 40), style="dashed"))
         lines.append(pl.Series("hierface", _arr(opening["hierface"]), color=pl.PALETTE[0]))
+        if kind == "audio" and series.get("energy"):
+            # no truth to draw: the speech energy, scaled to the opening's mean and s.d., shows where speech is
+            e, o = _arr(series["energy"]), _arr(opening["hierface"])
+            if np.nanstd(e) > 0:
+                scaled = np.nanmean(o) + np.nanstd(o) * (e - np.nanmean(e)) / np.nanstd(e)
+                lines.append(pl.Series("speech energy (log RMS, scaled)", scaled, color=(150, 150, 150), width=1))
         for name, colour in (("ridge", pl.PALETTE[1]), ("nearest frame", pl.PALETTE[2])):
             if name in opening:
                 lines.append(pl.Series(f"{name} baseline", _arr(opening[name]), color=colour, width=1))
@@ -277,7 +287,11 @@ def report_markdown(data: dict) -> str:
                 lines.append(f"- seam step at {where}: {_fmt(s.get('step'), 2)}{_target(s.get('step'), 'seam_step')}"
                              f" ({_fmt(s.get('output_grey_levels'), 2)} grey levels against "
                              f"{_fmt(s.get('reference_grey_levels'), 2)}; background {f.get('background')})")
-        lines.append(f"- A/V offset: {_fmt(f.get('av_offset'))} frames{_target(f.get('av_offset'), 'av_offset')}"
+        peak = f.get("av_peak_r")
+        weak = (f" (its correlation is only {peak:.2f}: the opening hardly follows the speech energy, so the "
+                "offset means little)" if peak is not None and peak < WEAK_AV_CORRELATION else
+                f" (correlation {peak:.2f})" if peak is not None else "")
+        lines.append(f"- A/V offset: {_fmt(f.get('av_offset'))} frames{_target(f.get('av_offset'), 'av_offset')}{weak}"
                      + (f"; the person's own opening against the same sound: {_fmt(f.get('av_offset_person'))}"
                         if "av_offset_person" in f else ""))
         if f.get("jitter"):

@@ -60,6 +60,9 @@ def test_clip_report_figures(clip_report, sample_test_clip, model):
     assert all(0.5 < s["step"] < 3 for s in f["seam_step"].values())
     assert set(f["within_2sd"]) == {"face", "mouth"} and all(0 <= v <= 1 for v in f["within_2sd"].values())
     assert isinstance(f["av_offset"], int) and -5 <= f["av_offset"] <= 5
+    lags = d["series"]["av_correlation"]["lags"]
+    assert f["av_peak_r"] == max(d["series"]["av_correlation"]["hierface"])
+    assert d["series"]["av_correlation"]["hierface"][lags.index(f["av_offset"])] == f["av_peak_r"]
     assert len(f["texture_mode_r"]["mouth"]) == 3
     assert clip_report.images["contact_sheet"].ndim == 3
     # series are per frame of the clip, JSON-ready
