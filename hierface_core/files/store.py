@@ -482,21 +482,15 @@ def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: dict[str
                                   "give another output folder")
         if not (out.exists() or out.is_symlink()):
             continue
-        if name in report_folders:
+        kind = "report" if name in report_folders else "model" if name in folders else None
+        if kind is not None:
+            ours = is_report_folder if kind == "report" else is_model_folder
             if not out.is_dir():
-                raise OutputError(f"{name} {out} exists and is not a folder; choose another name for the report")
-            if any(True for _ in out.iterdir()) and not is_report_folder(out):
+                raise OutputError(f"{name} {out} exists and is not a folder; choose another name for the {kind}")
+            if any(True for _ in out.iterdir()) and not ours(out):
                 raise OutputError(
-                    f"{name} {out} is a folder that is not a hierface report; hierface replaces only a report "
-                    f"folder it wrote. Choose a new name (e.g. {out / 'report'})")
-            continue
-        if name in folders:
-            if not out.is_dir():
-                raise OutputError(f"{name} {out} exists and is not a folder; choose another name for the model")
-            if any(True for _ in out.iterdir()) and not is_model_folder(out):
-                raise OutputError(
-                    f"{name} {out} is a folder that is not a hierface model; hierface replaces only a model "
-                    f"folder it wrote. Choose a new name (e.g. {out / 'model'})")
+                    f"{name} {out} is a folder that is not a hierface {kind}; hierface replaces only a {kind} "
+                    f"folder it wrote. Choose a new name (e.g. {out / kind})")
             continue
         if out.is_dir():
             raise OutputError(f"{name} {out} is a folder; give a file name for the output")
