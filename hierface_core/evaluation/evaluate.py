@@ -355,25 +355,10 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     Q = merged_shapes(model, res.params)                               # (T, 82, 2), the background frame's pose
     preds = Baselines(ref).predict(raw)
     yield Progress("synthesis", 1, 1)
-    yield Progress("read", 2, 2)
 
     rows = np.flatnonzero(present)
-    P = P_all[rows]
     same = speaker == "same"
-    methods: dict[str, dict] = {}
-    for name, S in [("hierface", Q)] + list(preds.items()):
-        if not same and name == "mean shape":
-            continue
-        if same and name == "nearest frame (cmvn)":
-            continue
-        Sp = S[rows]
-        m = {"r_open": _f(metrics.r_open(Sp, P)), "opening_amplitude": _f(metrics.opening_amplitude(Sp, P))}
-        if same:
-            pe = metrics.point_error_report(Sp, P)
-            m |= {"lip_error": _f(metrics.lip_error(Sp, P)), "point_error": _f(pe["overall"]),
-                  "lip_point_error": _f(pe["lips"])}
-        methods[name] = m
-    methods["loudness"] = {"r_open": _f(metrics.lagged_correlation(energy[rows], metrics.opening(P)))}
+    methods = _method_scores({"hierface": Q, **preds}, P_all, rows, energy, same)
 
     open_q = metrics.opening(Q) / metrics.iod(Q)
     open_p = metrics.opening(P_all) / metrics.iod(P_all)
@@ -400,42 +385,15 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     images: dict[str, np.ndarray] = {}
     if same and trajectories:
         gt = yield from ground_truth(model, video, seq, frames=(start, end))
-        traj, mode_r = {}, {}
-        for name, node in model.nodes.items():
-            k = min(TRAJECTORY_MODES, node.appearance.texture_pca.n_components)
-            synth_b = np.asarray(node.appearance.texture_params(res.params[name]), np.float64)[:, :k]
-            sd = node.appearance.texture_pca.std[:k]
-            truth_b = np.full((T, k), np.nan)
-            truth_b[gt.frames - start] = gt.texture_params[name][:, :k]
-            traj[name] = {"sd": _series(sd), "hierface": [_series(synth_b[:, j]) for j in range(k)],
-                          "person": [_series(truth_b[:, j]) for j in range(k)]}
-            mode_r[name] = [_f(metrics.lagged_correlation(synth_b[:, j], truth_b[:, j])) for j in range(k)]
-        series["texture_modes"] = traj
-        figures["texture_mode_r"] = mode_r
+        series["texture_modes"], figures["texture_mode_r"] = _texture_trajectories(model, res, gt, start, T)
     if speaker == "other":
         notes.append("another speaker's clip: their own mouth opening is the truth for r_open and the opening "
                      "amplitude; lip and point errors are not meaningful across faces and are not reported")
 
     if render:
-        contact = _contact_rows(T)
-        out = yield from _render_figures(model, res.params, options, contact, "render")
-        if same:
-            def real_frames():
-                for i, image in iter_landmarked_frames(video, rows + start):   # i: the i-th of those frames
-                    yield int(rows[i]), image, P_all[rows[i]]
-            reference = yield from _reference_figures(model, real_frames(), len(rows), contact, "reference")
-            ref_text = "the person's own frames of the clip"
-            person = reference
-        else:
-            gen, n_ref, ref_text = _training_frames(model)
-            reference = yield from _reference_figures(model, gen, n_ref, (), "reference")
-            # the other speaker's own mouth at the contact sheet's frames (not a reference of any figure)
-            person = _FrameFigures(model, contact)
-            wanted = [r for r in contact if present[r]]
-            for i, image in iter_landmarked_frames(video, np.asarray(wanted, dtype=np.int64) + start):
-                person.add(wanted[i], image, P_all[wanted[i]])
-        figures |= _rendered_figures(model, out, reference, ref_text, options)
-        images["contact_sheet"] = _contact_sheet(out, person, contact, start)
+        rendered, images["contact_sheet"] = yield from _render_and_compare(model, res, video, P_all, start, same,
+                                                                           options)
+        figures |= rendered
     figures["seconds"] = round(time.perf_counter() - t0, 1)
     data = {
         "kind": "video" if same else "other-speaker",
@@ -449,6 +407,71 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     if train_speech is not None:
         data["series"]["speech"] = {"training": _points(train_speech), "clip": _points(res.speech)}
     return Report(data, images)
+
+
+def _method_scores(shapes: dict[str, np.ndarray], P_all: np.ndarray, rows: np.ndarray, energy: np.ndarray,
+                   same: bool) -> dict[str, dict]:
+    """Per method (hierface and the shape baselines: ``(T, 82, 2)`` each) its figures against the landmarks
+    ``P_all`` on the frames ``rows`` that have them, and loudness's r_open. Another speaker's clip gets no lip
+    or point errors (across faces they mean nothing), and the baselines METRICS.md gives for it."""
+    P = P_all[rows]
+    methods: dict[str, dict] = {}
+    for name, S in shapes.items():
+        if name == ("nearest frame (cmvn)" if same else "mean shape"):
+            continue
+        Sp = S[rows]
+        m = {"r_open": _f(metrics.r_open(Sp, P)), "opening_amplitude": _f(metrics.opening_amplitude(Sp, P))}
+        if same:
+            pe = metrics.point_error_report(Sp, P)
+            m |= {"lip_error": _f(metrics.lip_error(Sp, P)), "point_error": _f(pe["overall"]),
+                  "lip_point_error": _f(pe["lips"])}
+        methods[name] = m
+    methods["loudness"] = {"r_open": _f(metrics.lagged_correlation(energy[rows], metrics.opening(P)))}
+    return methods
+
+
+def _texture_trajectories(model: HierfaceModel, res: SynthesisResult, gt, start: int, T: int) -> tuple[dict, dict]:
+    """Figs 9 and 10: per node, the first texture modes synthesized and projected from the real frames
+    (``gt``, a GroundTruth), with their s.d.s, and the correlation of each pair."""
+    traj, mode_r = {}, {}
+    for name, node in model.nodes.items():
+        k = min(TRAJECTORY_MODES, node.appearance.texture_pca.n_components)
+        synth_b = np.asarray(node.appearance.texture_params(res.params[name]), np.float64)[:, :k]
+        truth_b = np.full((T, k), np.nan)
+        truth_b[gt.frames - start] = gt.texture_params[name][:, :k]
+        traj[name] = {"sd": _series(node.appearance.texture_pca.std[:k]),
+                      "hierface": [_series(synth_b[:, j]) for j in range(k)],
+                      "person": [_series(truth_b[:, j]) for j in range(k)]}
+        mode_r[name] = [_f(metrics.lagged_correlation(synth_b[:, j], truth_b[:, j])) for j in range(k)]
+    return traj, mode_r
+
+
+def _render_and_compare(model: HierfaceModel, res: SynthesisResult, video: Path, P_all: np.ndarray, start: int,
+                        same: bool, options: SynthOptions) -> Work[tuple[dict, np.ndarray]]:
+    """Render the clip, measure sharpness and seam steps against the reference frames, and draw the contact
+    sheet. The reference is the person's own frames on their own clip, else the model's training frames."""
+    T = len(P_all)
+    present = np.isfinite(P_all).all((1, 2))
+    rows = np.flatnonzero(present)
+    contact = _contact_rows(T)
+    out = yield from _render_figures(model, res.params, options, contact, "render")
+    if same:
+        def real_frames():
+            for i, image in iter_landmarked_frames(video, rows + start):   # i: the i-th of those frames
+                yield int(rows[i]), image, P_all[rows[i]]
+        reference = yield from _reference_figures(model, real_frames(), len(rows), contact, "reference")
+        ref_text = "the person's own frames of the clip"
+        person = reference
+    else:
+        gen, n_ref, ref_text = _training_frames(model)
+        reference = yield from _reference_figures(model, gen, n_ref, (), "reference")
+        # the other speaker's own mouth at the contact sheet's frames (not a reference of any figure)
+        person = _FrameFigures(model, contact)
+        wanted = [r for r in contact if present[r]]
+        for i, image in iter_landmarked_frames(video, np.asarray(wanted, dtype=np.int64) + start):
+            person.add(wanted[i], image, P_all[wanted[i]])
+    return (_rendered_figures(model, out, reference, ref_text, options),
+            _contact_sheet(out, person, contact, start))
 
 
 def _options_dict(options: SynthOptions) -> dict:
