@@ -127,14 +127,21 @@ def _default(cls, name: str):
 
 def _train_config(args) -> "TrainConfig":  # noqa: F821
     """The configuration objects with the options given on the command line (the rest their defaults)."""
+    from hierface_core.speech.mfcc import MfccConfig
     from hierface_core.speech_appearance.clusters import ClusterConfig
+    from hierface_core.speech_appearance.kernel import KernelConfig
     from hierface_core.speech_appearance.train import TrainConfig
 
     cl = {k: v for k, v in (("k_min", args.k_min), ("k_max", args.k_max), ("k_step", args.k_step),
                             ("n_starts", args.starts), ("projection", args.projection),
                             ("choice", args.choice)) if v is not None}
     tc = {k: v for k, v in (("variance_kept", args.variance), ("smoothing", args.smoothing),
-                            ("seed", getattr(args, "seed", None)), ("speaker_normalisation", args.normalisation)) if v is not None}
+                            ("seed", getattr(args, "seed", None)), ("speaker_normalisation", args.normalisation),
+                            ("method", args.method)) if v is not None}
+    if args.context is not None:
+        tc["kernel"] = KernelConfig(context=args.context)
+    if args.energy:
+        tc["mfcc"] = MfccConfig(c0=True)
     return TrainConfig(clusters=ClusterConfig(**cl), **tc)
 
 
@@ -190,7 +197,8 @@ def cmd_synth(args) -> int:
 
     opts = {k: v for k, v in (("size", args.size), ("frames", args.frames), ("background", args.background),
                               ("smoothing", args.smoothing), ("projection", args.projection),
-                              ("choice", args.choice), ("preset", args.preset), ("crf", args.crf))
+                              ("choice", args.choice), ("method", args.method), ("preset", args.preset),
+                              ("crf", args.crf))
             if v is not None}
     options = SynthOptions(**opts)                    # every option checked before any work
     audio = Path(args.input)  # decoded block by block: memory does not grow with its length
@@ -373,7 +381,7 @@ def cmd_evaluate(args) -> int:
     else:
         if args.compare or args.seeds:
             raise ConfigError("--compare and --seeds are for --cv (a model per fold and seed)")
-        given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation")
+        given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation", "context", "energy")
                  if getattr(args, k) is not None]
         if given:
             raise ConfigError(f"--{given[0].replace('_', '-')} is a training option: it applies with --cv; a "
@@ -385,7 +393,8 @@ def cmd_evaluate(args) -> int:
         if not clip.exists():
             raise InputFileError(f"input not found: {clip}")
         opts = {k: v for k, v in (("smoothing", args.smoothing), ("projection", args.projection),
-                                  ("choice", args.choice), ("background", args.background)) if v is not None}
+                                  ("choice", args.choice), ("method", args.method),
+                                  ("background", args.background)) if v is not None}
         options = SynthOptions(**opts)
         check_outputs({"-o": out}, {"model": model_path, "input": clip, "--landmarks": landmarks},
                       report_folders=frozenset({"-o"}))
@@ -468,6 +477,7 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
     from hierface_core.speech_appearance.model import MAX_SMOOTHING
     from hierface_core.speech_appearance.train import TrainConfig
     from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
+    from hierface_core.speech_appearance.kernel import METHODS, KernelConfig
 
     tc, cc = TrainConfig, ClusterConfig
     p.add_argument("--variance", type=_number, help="share of the variance kept by each PCA, in (0, 1] "
@@ -490,10 +500,20 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--normalisation", choices=SPEAKER_NORMALISATIONS,
                    help="speaker normalisation of the speech features: none, or cmvn = per-utterance cepstral "
                    f"mean and variance normalisation (default {_default(tc, 'speaker_normalisation')})")
+    p.add_argument("--method", choices=METHODS,
+                   help="how speech predicts appearance: paper = the clusters of eqs 8-11, kernel = kernel ridge "
+                   "regression from a window of speech frames (beyond the paper; docs/adr/0013) "
+                   f"(default {_default(tc, 'method')})")
+    p.add_argument("--context", type=int, metavar="FRAMES",
+                   help="with --method kernel: speech frames either side of each frame's window "
+                   f"(default {KernelConfig().context})")
+    p.add_argument("--energy", action="store_const", const=True, default=None,
+                   help="add c0, each frame's log energy in the band, to the speech vector (the paper drops it)")
 
 
 def build_parser() -> argparse.ArgumentParser:
     from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
+    from hierface_core.speech_appearance.kernel import METHODS
     from hierface_core.synthesis.animate import MAX_OUTPUT_SIDE, X264_PRESETS
     from hierface_core.speech_appearance.model import MAX_SMOOTHING
     from hierface_core.speech_appearance.train import BACKGROUND_FRAMES, TrainConfig
@@ -551,6 +571,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--projection", choices=PROJECTIONS, help="override the model's eq 11 projection: paper (R_s^T) "
                    "or lstsq (pseudo-inverse)")
     s.add_argument("--choice", choices=CHOICES, help="override the model's cluster choice: hard (eq 8) or soft")
+    s.add_argument("--method", choices=METHODS, help="override the model's method: paper (its clusters) or kernel "
+                   "(a model trained with --method kernel)")
     s.add_argument("--preset", choices=X264_PRESETS, metavar="PRESET",
                    help="libx264 speed preset, ultrafast..veryslow (default veryfast)")
     s.add_argument("--crf", type=_bounded_int(0, 51, "(libx264 quality)"),
@@ -563,7 +585,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "landmarks and frames are the truth), against another speaker's clip, or on sound alone; or "
                        "cross-validate training on one annotated video (--cv). Writes a report folder: report.md, "
                        "report.json with every figure, and PNG plots. Figures as ../shared/METRICS.md defines them. "
-                       "Without --cv, --smoothing, --projection and --choice override the model's own for the "
+                       "Without --cv, --smoothing, --projection, --choice and --method override the model's own for the "
                        "synthesis, as in synth; the other training options apply only with --cv.", 100),
                        usage="hierface evaluate MODEL INPUT [--landmarks L.json] [--other-speaker] "
                        "[--frames START:END] [--no-render] [--background still|loop] -o REPORT\n"

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from hierface_core.errors import TrainingError
+from hierface_core.speech.context import _segments, runs as _runs, segments_from_index, stack_context
 from hierface_core.speech.normalisation import cmvn as _cmvn
 from hierface_core.files.landmarks import N_POINTS
 
@@ -55,71 +56,6 @@ def _shapes(x) -> np.ndarray:
     if s.ndim != 3 or s.shape[1:] != (N_POINTS, 2):
         raise ValueError(f"shapes must be (n_frames, {N_POINTS}, 2), got array of shape {s.shape}")
     return s
-
-
-def _segments(segments, n: int) -> np.ndarray:
-    if segments is None:
-        return np.zeros(n, dtype=np.int64)
-    seg = np.asarray(segments).ravel()
-    if seg.shape != (n,):
-        raise ValueError(f"segments must give one label per frame ({n}), got {seg.shape[0]}")
-    return seg
-
-
-def _runs(seg: np.ndarray) -> list[slice]:
-    """Slices of the runs of equal consecutive labels."""
-    if seg.size == 0:
-        return []
-    cuts = np.flatnonzero(seg[1:] != seg[:-1]) + 1
-    bounds = np.concatenate([[0], cuts, [seg.size]])
-    return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
-
-
-def segments_from_index(frame_index) -> np.ndarray:
-    """Segment labels from original frame numbers: a new segment wherever numbers jump.
-
-    Parameters
-    ----------
-    frame_index : array_like of int, shape (n,)
-        E.g. the ``train_idx`` of :func:`hierface_core.evaluation.metrics.blocked_folds`.
-
-    Returns
-    -------
-    ndarray of int64, shape (n,)
-        ``[0, 1, 2, 5, 6]`` gives ``[0, 0, 0, 1, 1]``.
-    """
-    idx = np.asarray(frame_index, dtype=np.int64).ravel()
-    if idx.size == 0:
-        return idx
-    return np.concatenate([[0], np.cumsum(np.diff(idx) != 1)]).astype(np.int64)
-
-
-def stack_context(features, context: int = 2, segments=None) -> np.ndarray:
-    """Stack each frame's features with those of its ``context`` neighbours either side.
-
-    Parameters
-    ----------
-    features : array_like, shape (n, d)
-    context : int
-        Frames t-context .. t+context are stacked, earliest first.
-    segments : array_like, shape (n,), optional
-        Segment label per frame; windows are edge-padded at every change of label (and
-        at both ends), so no window reaches into another segment.
-
-    Returns
-    -------
-    ndarray, shape (n, (2 * context + 1) * d)
-    """
-    f = _features(features)
-    n, d = f.shape
-    seg = _segments(segments, n)
-    out = np.empty((n, (2 * context + 1) * d))
-    for sl in _runs(seg):
-        block = f[sl]
-        m = block.shape[0]
-        padded = np.concatenate([np.repeat(block[:1], context, 0), block, np.repeat(block[-1:], context, 0)])
-        out[sl] = np.concatenate([padded[k: k + m] for k in range(2 * context + 1)], axis=1)
-    return out
 
 
 def cmvn(features, segments=None) -> np.ndarray:

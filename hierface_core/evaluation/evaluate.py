@@ -99,8 +99,9 @@ def training_reference(model: HierfaceModel) -> TrainingReference:
     if model.train_mfcc is None or model.train_shapes is None:
         raise ModelFileError("this model was written before hierface stored its training MFCCs and shapes, "
                              "which the baselines of an evaluation are fitted on; train it again to evaluate it")
-    return TrainingReference(np.asarray(model.train_mfcc, np.float64), np.asarray(model.train_shapes, np.float64),
-                             np.asarray(model.train_frames, np.int64))
+    first = int(model.mfcc.c0)         # METRICS.md's baselines use c1-c12: a model that keeps c0 stores it first
+    return TrainingReference(np.asarray(model.train_mfcc, np.float64)[:, first:],
+                             np.asarray(model.train_shapes, np.float64), np.asarray(model.train_frames, np.int64))
 
 
 class Baselines:
@@ -141,7 +142,7 @@ def _model_summary(model: HierfaceModel, model_path: Path | None) -> dict:
     info = model.info or {}
     return {"path": str(model_path) if model_path else None, "trained_on": info.get("inputs"),
             "frames": info.get("frames"), "config": info.get("config"), "hierface_version": info.get("hierface_version"),
-            "created": info.get("created"),
+            "created": info.get("created"), "method": model.method,
             "nodes": [n.name for n in model.hierarchy.nodes], "image_size": list(model.image_size)}
 
 
@@ -353,7 +354,7 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     yield Progress("synthesis", 0, 1)
     res = _synthesize(model, audio, raw, options)
     Q = merged_shapes(model, res.params)                               # (T, 82, 2), the background frame's pose
-    preds = Baselines(ref).predict(raw)
+    preds = Baselines(ref).predict(raw[:, int(model.mfcc.c0):])
     yield Progress("synthesis", 1, 1)
 
     rows = np.flatnonzero(present)
@@ -476,7 +477,8 @@ def _render_and_compare(model: HierfaceModel, res: SynthesisResult, video: Path,
 
 def _options_dict(options: SynthOptions) -> dict:
     return {k: v for k, v in (("smoothing", options.smoothing), ("projection", options.projection),
-                              ("choice", options.choice), ("background", options.background)) if v is not None}
+                              ("choice", options.choice), ("method", options.method),
+                              ("background", options.background)) if v is not None}
 
 
 def _points(s: np.ndarray, k: int = 2, n_max: int = 2000) -> list:

@@ -113,6 +113,10 @@ class MfccConfig:
         Smallest filter energy before the log.
     resample_attenuation_db : float
         Stop-band attenuation of the resampling filter.
+    c0 : bool
+        Also keep c0, the frame's log energy in the band (the orthonormal DCT's zeroth term), as the
+        first column: ``n_mfcc + 1`` features per frame. The paper drops it (False); the speech
+        vector then carries no loudness, and silence sounds like speech to the model.
     """
 
     fps: float = 25.0
@@ -126,6 +130,7 @@ class MfccConfig:
     n_fft: int | None = None
     energy_floor: float = 1e-10
     resample_attenuation_db: float = 60.0
+    c0: bool = False
 
     def __post_init__(self) -> None:
         try:
@@ -185,6 +190,13 @@ class MfccConfig:
             raise ValueError(f"energy_floor must be positive, got {self.energy_floor}")
         if not self.resample_attenuation_db > 0:
             raise ValueError(f"resample_attenuation_db must be positive, got {self.resample_attenuation_db}")
+        if not isinstance(self.c0, bool):
+            raise ValueError(f"c0 must be true or false, got {self.c0!r}")
+
+    @property
+    def n_features(self) -> int:
+        """Features per frame: ``n_mfcc``, plus one with ``c0``."""
+        return self.n_mfcc + int(self.c0)
 
     @property
     def window_length(self) -> int:
@@ -223,7 +235,7 @@ class MfccConfig:
             raise ModelFileError(f"invalid speech feature settings in the model ({exc})") from None
 
     def features(self, audio: Audio, n_frames: int | None = None) -> np.ndarray:
-        """MFCCs of ``audio``: ``(n_frames, n_mfcc)`` float32 (see :func:`mfcc`)."""
+        """MFCCs of ``audio``: ``(n_frames, n_features)`` float32 (see :func:`mfcc`; c0 first when kept)."""
         return _mfcc(audio.samples, audio.rate, self, n_frames)
 
     def stream(self, rate: int) -> "MfccStream":
@@ -288,7 +300,7 @@ class _Plan:
     window: np.ndarray          # (length,) float32 Hamming
     bins: slice                 # FFT bins any filter touches
     filters: np.ndarray         # (n_bins_used, n_filters) float32, includes the 1/nfft scale
-    dct: np.ndarray             # (n_filters, n_mfcc) float32, c1..c_n with the lifter folded in
+    dct: np.ndarray             # (n_filters, n_features) float32, [c0,] c1..c_n with the lifter folded in
     floor: np.float32
 
 
@@ -306,6 +318,8 @@ def _plan(cfg: MfccConfig) -> _Plan:
     dct = np.sqrt(2.0 / n) * np.cos(np.pi * np.outer(np.arange(n) + 0.5, k) / n)  # (n_filters, n_mfcc)
     if cfg.lifter > 0:
         dct = dct * (1.0 + 0.5 * cfg.lifter * np.sin(np.pi * k / cfg.lifter))
+    if cfg.c0:  # the orthonormal DCT's zeroth row; the lifter leaves c0 as it is
+        dct = np.concatenate([np.full((n, 1), np.sqrt(1.0 / n)), dct], axis=1)
     window = np.hamming(cfg.window_length)
     plan = _Plan(length=cfg.window_length, nfft=cfg.fft_length, window=window.astype(np.float32),
                  bins=bins, filters=np.ascontiguousarray(fb[bins] / cfg.fft_length, dtype=np.float32),
@@ -403,7 +417,7 @@ def _features(sig: np.ndarray, offset: int, starts: np.ndarray, cfg: MfccConfig,
     from scipy import fft
 
     plan = _plan(cfg)
-    width = cfg.n_filters if log_mel else cfg.n_mfcc
+    width = cfg.n_filters if log_mel else cfg.n_features
     out = np.empty((starts.size, width), dtype=np.float32)
     for b0 in range(0, starts.size, _BLOCK_FRAMES):
         st = starts[b0:b0 + _BLOCK_FRAMES]
@@ -429,7 +443,7 @@ def _mfcc(samples, rate, cfg: MfccConfig, n_frames: int | None, *, log_mel: bool
     sig = _analysis_signal(x, rate, cfg)
     starts = _frame_starts(0, int(n_frames), cfg.window_length, cfg.analysis_rate, cfg.fps)
     if starts.size == 0:
-        return np.zeros((0, cfg.n_filters if log_mel else cfg.n_mfcc), dtype=np.float32)
+        return np.zeros((0, cfg.n_filters if log_mel else cfg.n_features), dtype=np.float32)
     return _features(sig, 0, starts, cfg, log_mel=log_mel)
 
 
@@ -609,7 +623,7 @@ class MfccStream:
     def flush(self) -> np.ndarray:
         """End the signal: the remaining frames up to ``floor(duration * fps)``, zeros after the end."""
         if self._finished:
-            return np.zeros((0, self.config.n_mfcc), np.float32)
+            return np.zeros((0, self.config.n_features), np.float32)
         self._advance(final=True)
         out = self._emit(final=True)
         self._finished = True
@@ -665,7 +679,7 @@ class MfccStream:
             starts = _frame_starts(k0, k_hi, length, arate, cfg.fps)
             starts = starts[: int(np.searchsorted(starts + length, self._n_y, side="right"))]
         if starts.size == 0:
-            return np.zeros((0, cfg.n_mfcc), np.float32)
+            return np.zeros((0, cfg.n_features), np.float32)
         out = _features(self._y, self._y0, starts, cfg)
         self._k = k0 + starts.size
         # Keep from the next frame's first sample on (windows shorter than the hop leave gaps:

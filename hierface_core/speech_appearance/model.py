@@ -18,6 +18,7 @@ import numpy as np
 from hierface_core.appearance.combined import AppearanceModel
 from hierface_core.speech.normalisation import check_speaker_normalisation
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
+from hierface_core.speech_appearance.kernel import METHODS, KernelModel
 from hierface_core.errors import HierfaceError, ModelFileError
 from hierface_core.appearance.hierarchy import ChildPlacement, Hierarchy, NodeSpec
 from hierface_core.files.landmarks import N_POINTS, is_real_number, is_whole_number
@@ -48,6 +49,9 @@ class NodeModel:
         Appearance parameters of the training frames.
     train_scale, train_offset : ndarray, shape (n_train,)
         Photometric normalisation of each training frame's texture.
+    kernel : KernelModel or None
+        The kernel method's predictor of this node's appearance from a speech window (beyond the
+        paper; None in a model trained with the paper's method alone).
     """
 
     spec: NodeSpec
@@ -58,6 +62,7 @@ class NodeModel:
     train_params: np.ndarray
     train_scale: np.ndarray
     train_offset: np.ndarray
+    kernel: KernelModel | None = None
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         p = f"node.{self.spec.name}"
@@ -66,15 +71,18 @@ class NodeModel:
                 f"{p}.train_scale": self.train_scale, f"{p}.train_offset": self.train_offset}
         if self.placement is not None:
             out |= self.placement.to_arrays(f"{p}.placement")
+        if self.kernel is not None:
+            out |= self.kernel.to_arrays(f"{p}.kernel")
         return out
 
     @classmethod
     def from_arrays(cls, spec: NodeSpec, a: dict) -> "NodeModel":
         p = f"node.{spec.name}"
         placement = (ChildPlacement.from_arrays(a, f"{p}.placement") if spec.parent is not None else None)
+        kernel = KernelModel.from_arrays(a, f"{p}.kernel") if f"{p}.kernel.dual" in a else None
         return cls(spec, AppearanceModel.from_arrays(a, f"{p}.app"), ClusterModel.from_arrays(a, f"{p}.clusters"),
                    a[f"{p}.outline"], placement, a[f"{p}.train_params"], a[f"{p}.train_scale"],
-                   a[f"{p}.train_offset"])
+                   a[f"{p}.train_offset"], kernel)
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,6 +128,10 @@ class HierfaceModel:
     train_shapes : ndarray, shape (n_train, 82, 2) float32, or None
         The training frames' landmarks in video pixels (the baselines' targets, and the training
         speaker's opening amplitude); None in older models.
+    method : str
+        How speech predicts appearance: "paper" (the clusters, eqs 8-11) or "kernel" (every node's
+        :class:`~hierface_core.speech_appearance.kernel.KernelModel`; the clusters still give the cluster
+        shown for each frame).
     """
 
     hierarchy: Hierarchy
@@ -141,6 +153,14 @@ class HierfaceModel:
     train_speech: np.ndarray | None = None
     train_mfcc: np.ndarray | None = None
     train_shapes: np.ndarray | None = None
+    method: str = "paper"
+
+    @property
+    def context(self) -> int:
+        """Speech frames either side that a frame's prediction needs (0 for the paper's method)."""
+        if self.method != "kernel":
+            return 0
+        return max(n.kernel.context for n in self.nodes.values())
 
     @property
     def root(self) -> NodeModel:
@@ -173,6 +193,7 @@ class HierfaceModel:
             "image_size": list(self.image_size),
             "fps": self.fps,
             "smoothing": self.smoothing,
+            "method": self.method,
             "info": self.info,
             "has_background_video": background_video is not None or self.background_video is not None,
         }
@@ -225,11 +246,18 @@ class HierfaceModel:
             raise ModelFileError(f"{path} is incomplete or inconsistent ({type(exc).__name__}: {exc}); "
                                  "retrain the model") from None
         check.whole(nodes, hierarchy, cf, speech_pca, image_size)
+        method = manifest.get("method", "paper")
+        if method not in METHODS:
+            raise ModelFileError(f"{where}: unknown method {method!r} (this hierface knows {', '.join(METHODS)}); "
+                                 "the model may be from a newer hierface")
+        if method == "kernel" and any(n.kernel is None for n in nodes.values()):
+            raise ModelFileError(f"{where}: the model says it uses the kernel method but a node has no kernel "
+                                 "model; retrain it")
         bg_video = Path(path) / "background.mp4" if manifest.get("has_background_video") else None
         return cls(hierarchy, nodes, speech_pca, mfcc, norm, cf, a["chroma"], a["background"],
                    a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
                    bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"),
-                   a.get("train_mfcc"), a.get("train_shapes"))
+                   a.get("train_mfcc"), a.get("train_shapes"), method)
 
     @staticmethod
     def read_info(path: str | os.PathLike) -> dict:
@@ -407,6 +435,8 @@ class _ArrayCheck:
         self.shape(f"{p}.train_params", params, (params.shape[0], n_c))
         for name in ("train_scale", "train_offset"):
             self.shape(f"{p}.{name}", self.get(f"{p}.{name}", 1), (params.shape[0],))
+        if f"{p}.kernel.dual" in self.a:
+            self.kernel(f"{p}.kernel", n_c, n_s)
         if spec.parent is not None:
             q = f"{p}.placement"
             parent = hierarchy[spec.parent]
@@ -418,6 +448,27 @@ class _ArrayCheck:
             parent_pixels = self.a.get(f"node.{parent.name}.app.frame.pixels")
             self.index(f"{q}.paste_pixels", paste, parent_pixels.shape[0] if parent_pixels is not None else 0)
             self.shape(f"{q}.paste_source", self.get(f"{q}.paste_source", 2), (paste.shape[0], 2))
+
+    def kernel(self, q: str, n_c: int, n_s: int) -> None:
+        """A node's kernel model (``q`` = its prefix): every array of one size with the others."""
+        from hierface_core.speech_appearance.kernel import MAX_CONTEXT
+
+        ctx = self.a.get(f"{q}.context")
+        if ctx is None or ctx.ndim != 0 or ctx.dtype.kind not in "iu" or not 0 <= int(ctx) <= MAX_CONTEXT:
+            self.fail(f"array {q}.context must be a whole number of frames in 0..{MAX_CONTEXT}")
+        d = (2 * int(ctx) + 1) * n_s
+        support = self.get(f"{q}.support", 2)
+        n = support.shape[0]
+        self.shape(f"{q}.support", support, (n, d))
+        self.shape(f"{q}.dual", self.get(f"{q}.dual", 2), (n, n_c))
+        self.shape(f"{q}.c_mean", self.get(f"{q}.c_mean", 1), (n_c,))
+        self.shape(f"{q}.x_mean", self.get(f"{q}.x_mean", 1), (d,))
+        sd = self.get(f"{q}.x_sd", 1)
+        self.shape(f"{q}.x_sd", sd, (d,))
+        if sd.size and float(sd.min()) <= 0:
+            self.fail(f"array {q}.x_sd holds a value <= 0")
+        for name in ("gamma", "alpha"):
+            self.scalar(f"{q}.{name}", positive=True)
 
     def whole(self, nodes: dict, hierarchy: Hierarchy, chroma_frame: ReferenceFrame, speech_pca: PCAModel,
               image_size: tuple[int, int]) -> None:

@@ -32,6 +32,8 @@ from hierface_core import __version__
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
 from hierface_core.files.audio import load_audio
 from hierface_core.speech_appearance.clusters import ClusterConfig, check_fraction, check_int, iter_fit_clustered_model
+from hierface_core.speech_appearance.kernel import METHODS, KernelConfig, fit_kernel_model
+from hierface_core.speech.context import segments_from_index
 from hierface_core.errors import ConfigError, HierfaceError, LandmarkError, TrainingError, VideoError
 from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
 from hierface_core.files.landmarks import LandmarkSequence, read_landmarks
@@ -65,6 +67,8 @@ class TrainConfig:
     chroma_scale: float = 0.5
     seed: int = 0
     fps: float = 25.0
+    method: str = "paper"
+    kernel: KernelConfig = field(default_factory=KernelConfig)
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
@@ -74,6 +78,10 @@ class TrainConfig:
             raise ConfigError(f"hierarchy must be a Hierarchy, got {type(self.hierarchy).__name__}")
         if not isinstance(self.clusters, ClusterConfig) or not isinstance(self.mfcc, MfccConfig):
             raise ConfigError("clusters and mfcc must be a ClusterConfig and an MfccConfig")
+        if self.method not in METHODS:
+            raise ConfigError(f"method (--method) must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if not isinstance(self.kernel, KernelConfig):
+            raise ConfigError("kernel must be a KernelConfig")
         check_fraction("variance kept (--variance)", self.variance_kept)
         check_fraction("speech variance kept", self.speech_variance_kept)
         check_fraction("chroma scale", self.chroma_scale)
@@ -90,6 +98,7 @@ class TrainConfig:
             "speech_variance_kept": self.speech_variance_kept, "clusters": self.clusters.to_dict(),
             "mfcc": self.mfcc.to_dict(), "speaker_normalisation": self.speaker_normalisation,
             "smoothing": self.smoothing, "chroma_scale": self.chroma_scale, "seed": self.seed, "fps": self.fps,
+            "method": self.method, "kernel": self.kernel.to_dict(),
         }
 
     @classmethod
@@ -108,6 +117,8 @@ class TrainConfig:
                 parts["clusters"] = ClusterConfig.from_dict(d["clusters"])
             if "mfcc" in d:
                 parts["mfcc"] = MfccConfig.from_dict(d["mfcc"])
+            if "kernel" in d:
+                parts["kernel"] = KernelConfig.from_dict(d["kernel"])
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise ConfigError(f"damaged training configuration ({type(exc).__name__}: {exc})") from None
         return cls(**{**d, **parts})
@@ -321,10 +332,12 @@ def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[Hierf
 
 
 def appearance_settings(config: TrainConfig) -> TrainConfig:
-    """``config`` with what only the cluster stage uses (seed, cluster options, smoothing) at its defaults: two
+    """``config`` with what only the cluster stage uses (seed, cluster options, smoothing, the method and its
+    kernel settings) at their defaults: two
     configurations with equal appearance settings give equal :class:`AppearanceStage` on the same input."""
     d = TrainConfig()
-    return dataclasses.replace(config, clusters=d.clusters, smoothing=d.smoothing, seed=d.seed)
+    return dataclasses.replace(config, clusters=d.clusters, smoothing=d.smoothing, seed=d.seed, method=d.method,
+                               kernel=d.kernel)
 
 
 @dataclass(frozen=True, eq=False)
@@ -448,6 +461,17 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
                            "sizes": cm.sizes.tolist()}
         node_models[name] = (cm, labels)
     timings["clusters"] = time.perf_counter() - t
+    kernels = {}
+    if config.method == "kernel":
+        t = time.perf_counter()
+        segments = segments_from_index(corpus.frame_indices)
+        for name in nodes:
+            km, table = yield from fit_kernel_model(c_params[name], s, segments, config=config.kernel,
+                                                    stage=f"kernel ({name})")
+            kernels[name] = km
+            selection[name]["kernel"] = {"gamma": km.gamma * km.support.shape[1], "alpha": km.alpha,
+                                         "context": km.context, "table": table}
+        timings["kernel"] = time.perf_counter() - t
 
     built = {}
     for name, nd in nodes.items():
@@ -458,7 +482,7 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
             placement = place_child(parent.spec, spec, parent.frame, parent.mean, nd.frame, nd.mean, nd.outline)
         scale, offset = photometric[name]
         built[name] = NodeModel(spec, appearance[name], node_models[name][0], nd.outline, placement,
-                                c_params[name], scale, offset)
+                                c_params[name], scale, offset, kernels.get(name))
 
     info = {
         "hierface_version": __version__,
@@ -488,6 +512,7 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
             "k": selection[name]["k"],
             "k_selection": selection[name]["table"],
             "cluster_sizes": selection[name]["sizes"],
+            **({"kernel": selection[name]["kernel"]} if "kernel" in selection[name] else {}),
         } for name, nd in nodes.items()},
         "speech": {"modes": speech_pca.n_components, "variance_kept": speech_pca.variance_kept},
         "background_frame": int(corpus.frame_indices[background_index]),
@@ -501,7 +526,7 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         train_poses=root.poses.copy(), train_frames=corpus.frame_indices.copy(),
         image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info,
         train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc,
-        train_shapes=np.asarray(corpus.shapes, dtype=np.float32))
+        train_shapes=np.asarray(corpus.shapes, dtype=np.float32), method=config.method)
     return model
 
 

@@ -50,7 +50,7 @@ class SynthOptions:
     background : str
         "still" (training frame nearest the mean shape) or "loop" (the training video
         forwards and backwards).
-    smoothing, projection, choice : overrides of the model's synthesis settings
+    smoothing, projection, choice, method : overrides of the model's synthesis settings
     crf, preset : H.264 encoder settings
     """
 
@@ -60,6 +60,7 @@ class SynthOptions:
     smoothing: int | None = None
     projection: str | None = None
     choice: str | None = None
+    method: str | None = None
     crf: int = 20
     preset: str = "veryfast"
 
@@ -83,6 +84,10 @@ class SynthOptions:
             raise ConfigError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {self.projection!r}")
         if self.choice is not None and self.choice not in CHOICES:
             raise ConfigError(f"--choice must be one of {', '.join(CHOICES)}, got {self.choice!r}")
+        from hierface_core.speech_appearance.kernel import METHODS
+
+        if self.method is not None and self.method not in METHODS:
+            raise ConfigError(f"--method must be one of {', '.join(METHODS)}, got {self.method!r}")
         check_int("libx264 quality (--crf)", self.crf, 0, 51)
         if self.preset not in X264_PRESETS:
             raise ConfigError(f"--preset must be one of {', '.join(X264_PRESETS)}, got {self.preset!r}")
@@ -144,6 +149,7 @@ def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
         clusters = {k: np.full(T, -1) for k in closed}
         return SynthesisResult(params, params, clusters, np.zeros((T, model.speech_pca.n_components)))
     return synthesize(model, feats, smoothing=options.smoothing, projection=options.projection,
+                      method=options.method,
                       choice=options.choice)
 
 

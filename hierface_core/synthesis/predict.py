@@ -115,9 +115,12 @@ class FramePipeline:
 
     The one path from speech to appearance: ``hierface synth`` and playback push a whole file's
     features (centred smoothing, ``lag`` = half the window), the live microphone pushes each frame
-    as it is analysed (``lag`` 0 to 2). Per frame and node: the speech parameter (eq 5) picks a
-    cluster (eq 8), which estimates the appearance parameter (eqs 9-11, clamped); the estimates are
-    then smoothed over frames (:class:`FrameSmoother`).
+    as it is analysed (``lag`` 0 to 2). Per frame and node, with the paper's method: the speech
+    parameter (eq 5) picks a cluster (eq 8), which estimates the appearance parameter (eqs 9-11,
+    clamped). With the kernel method: the speech parameters of frames ``t - k .. t + k``
+    (:class:`~hierface_core.speech.context.ContextWindow`) give the node's appearance parameters
+    (:class:`~hierface_core.speech_appearance.kernel.KernelModel`), and the cluster of eq 8 is still
+    reported for each frame. The estimates are then smoothed over frames (:class:`FrameSmoother`).
 
     Parameters
     ----------
@@ -125,9 +128,13 @@ class FramePipeline:
     smoothing : int, optional
         Window width in frames (default the model's).
     lag : int, optional
-        Look-ahead in frames (default half the window: the centred window).
+        Look-ahead in frames (default: all the context the method needs, then half the smoothing
+        window: a file). Live, the look-ahead goes first to the kernel's context window, the rest to
+        the smoothing window; the context frames not heard yet are the newest one repeated.
     projection, choice : str, optional
         Override the model's cluster options.
+    method : str, optional
+        Override the model's method ("paper" on a model trained with the kernel method uses its clusters).
     running_normalisation : bool
         Normalise each frame with running statistics (live: the utterance is not known yet).
         False: the caller passes features already normalised as the model was trained
@@ -135,20 +142,41 @@ class FramePipeline:
     """
 
     def __init__(self, model: HierfaceModel, *, smoothing: int | None = None, lag: int | None = None,
-                 projection: str | None = None, choice: str | None = None, running_normalisation: bool = False):
+                 projection: str | None = None, choice: str | None = None, method: str | None = None,
+                 running_normalisation: bool = False):
+        from hierface_core.errors import ConfigError
+        from hierface_core.speech.context import ContextWindow
+        from hierface_core.speech_appearance.kernel import METHODS
+
         self.model = model
+        self.method = model.method if method is None else method
+        if self.method not in METHODS:
+            raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.method == "kernel" and any(n.kernel is None for n in model.nodes.values()):
+            raise ConfigError("this model was trained with the paper's method alone; train it with --method kernel "
+                              "to synthesize with the kernel method")
         width = model.smoothing if smoothing is None else smoothing
         self.clusters = {name: n.clusters.with_options(projection=projection, choice=choice)
                          for name, n in model.nodes.items()}
-        self.smoothers = {name: FrameSmoother(width, lag) for name in model.nodes}
-        self.lag = next(iter(self.smoothers.values())).lag
+        self.context = max(n.kernel.context for n in model.nodes.values()) if self.method == "kernel" else 0
+        if lag is None:
+            look, smooth_lag = self.context, None
+        else:
+            look = min(self.context, int(lag))
+            smooth_lag = int(lag) - look
+        self.window = ContextWindow(self.context, look)
+        self.smoothers = {name: FrameSmoother(width, smooth_lag) for name in model.nodes}
+        self.lag = look + next(iter(self.smoothers.values())).lag
         self._normalise = RunningCmvn(model.speaker_normalisation if running_normalisation else "none")
+        self._speech: deque = deque()    # speech parameters waiting for their context window
         self._pending: deque = deque()   # (raw params per node, clusters per node, s) awaiting look-ahead
 
     def reset(self) -> None:
         for sm in self.smoothers.values():
             sm.reset()
+        self.window.reset()
         self._normalise.reset()
+        self._speech.clear()
         self._pending.clear()
 
     def _collect(self, smoothed: dict) -> SynthesisResult:
@@ -163,26 +191,51 @@ class FramePipeline:
             {k: np.array([d[1][k] for d in done], dtype=np.int64) for k in names},
             np.array([d[2] for d in done]).reshape(n, n_s))
 
-    def push(self, features: np.ndarray) -> SynthesisResult:
-        """Push MFCC frames ``(B, n_mfcc)``; returns the frames now complete (maybe none)."""
-        f = np.atleast_2d(np.asarray(features, dtype=np.float64))
-        if self._normalise.method != "none":
-            f = np.stack([self._normalise(row) for row in f]) if len(f) else f
-        s = self.model.speech_pca.project(f)
-        out = {name: [] for name in self.model.nodes}
-        predicted = {name: self.clusters[name].predict(s) for name in self.model.nodes}
-        for t in range(len(s)):
+    def _predict(self, s: np.ndarray, windows: np.ndarray) -> dict:
+        """Per node, ``(c (m, n_c), clusters (m,))`` of ``m`` frames: speech parameters and their windows."""
+        if self.method == "paper":
+            return {name: cm.predict(s) for name, cm in self.clusters.items()}
+        n_s, K = s.shape[1], self.context
+        out = {}
+        for name, node in self.model.nodes.items():
+            k = node.kernel.context
+            w = windows[:, (K - k) * n_s: (K + k + 1) * n_s]      # the node's own context, centred
+            out[name] = (node.kernel.predict(w), self.clusters[name].choose(s))
+        return out
+
+    def _advance(self, windows: np.ndarray, out: dict) -> None:
+        """Predict the frames whose windows are complete and push them through the smoothers into ``out``."""
+        m = len(windows)
+        if m == 0:
+            return
+        s = np.array([self._speech.popleft() for _ in range(m)])
+        predicted = self._predict(s, windows)
+        for t in range(m):
             self._pending.append(({k: predicted[k][0][t] for k in out}, {k: int(predicted[k][1][t]) for k in out},
                                   s[t]))
             for name in out:
                 y = self.smoothers[name].push(predicted[name][0][t])
                 if y is not None:
                     out[name].append(y)
+
+    def push(self, features: np.ndarray) -> SynthesisResult:
+        """Push MFCC frames ``(B, n_features)``; returns the frames now complete (maybe none)."""
+        f = np.atleast_2d(np.asarray(features, dtype=np.float64))
+        if self._normalise.method != "none":
+            f = np.stack([self._normalise(row) for row in f]) if len(f) else f
+        s = self.model.speech_pca.project(f)
+        self._speech.extend(s)
+        out = {name: [] for name in self.model.nodes}
+        self._advance(self.window.push(s) if len(s) else np.zeros((0, 0)), out)
         return self._collect(out)
 
     def flush(self) -> SynthesisResult:
         """The last frames, without look-ahead (the end of the speech)."""
-        return self._collect({name: sm.flush() for name, sm in self.smoothers.items()})
+        out = {name: [] for name in self.model.nodes}
+        self._advance(self.window.flush(), out)
+        for name, sm in self.smoothers.items():
+            out[name].extend(sm.flush())
+        return self._collect(out)
 
 
 def _concatenate(parts: list[SynthesisResult]) -> SynthesisResult:
@@ -194,10 +247,11 @@ def _concatenate(parts: list[SynthesisResult]) -> SynthesisResult:
 
 
 def synthesize(model: HierfaceModel, features: np.ndarray, *, smoothing: int | None = None,
-               projection: str | None = None, choice: str | None = None) -> SynthesisResult:
-    """Appearance parameters of every node from MFCC features ``(T, n_mfcc)`` (normalised as the model was
+               projection: str | None = None, choice: str | None = None, method: str | None = None
+               ) -> SynthesisResult:
+    """Appearance parameters of every node from MFCC features ``(T, n_features)`` (normalised as the model was
     trained, :func:`speech_features`): the :class:`FramePipeline` with the centred window."""
-    pipe = FramePipeline(model, smoothing=smoothing, projection=projection, choice=choice)
+    pipe = FramePipeline(model, smoothing=smoothing, projection=projection, choice=choice, method=method)
     return _concatenate([pipe.push(features), pipe.flush()])
 
 
@@ -220,10 +274,10 @@ class StreamingSynthesizer:
     """
 
     def __init__(self, model: HierfaceModel, *, lag: int = 0, smoothing: int | None = None,
-                 projection: str | None = None, choice: str | None = None):
+                 projection: str | None = None, choice: str | None = None, method: str | None = None):
         self.model = model
         self.pipeline = FramePipeline(model, smoothing=smoothing, lag=lag, projection=projection, choice=choice,
-                                      running_normalisation=True)
+                                      method=method, running_normalisation=True)
 
     @property
     def lag(self) -> int:

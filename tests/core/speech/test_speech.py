@@ -443,3 +443,24 @@ def test_speech_pca_eqs_4_and_5(shared_data):
     assert resid <= 0.02 + 1e-9
     full = fit_speech_pca(feats, variance_kept=1.0)
     assert_allclose(full.reconstruct(full.project(feats)), feats, atol=1e-3)
+
+
+def test_c0_is_the_band_log_energy_before_the_paper_coefficients():
+    """MfccConfig(c0=True): the orthonormal DCT's zeroth term, sum(log E) / sqrt(n_filters), then c1..c12 unchanged."""
+    from hierface_core.files.audio import Audio
+    from hierface_core.speech.mfcc import MfccConfig, log_mel_energies
+
+    rng = np.random.default_rng(11)
+    x = (0.1 * rng.normal(size=16000) * np.linspace(0.1, 1, 16000)).astype(np.float32)
+    audio = Audio(x, 16000)
+    plain = MfccConfig().features(audio)
+    with_c0 = MfccConfig(c0=True).features(audio)
+    assert MfccConfig(c0=True).n_features == 13 and with_c0.shape == (plain.shape[0], 13)
+    np.testing.assert_allclose(with_c0[:, 1:], plain, rtol=1e-5, atol=1e-5)
+    lme = log_mel_energies(x, 16000)
+    np.testing.assert_allclose(with_c0[:, 0], lme.sum(1) / np.sqrt(26), rtol=1e-4, atol=1e-3)
+    # a louder copy raises c0 by n_filters^0.5 * log(gain^2) and leaves c1.. as they were
+    loud = MfccConfig(c0=True).features(Audio(x * 4, 16000))
+    np.testing.assert_allclose(loud[:, 0] - with_c0[:, 0], np.sqrt(26) * np.log(16.0), atol=1e-2)
+    np.testing.assert_allclose(loud[:, 1:], with_c0[:, 1:], atol=1e-3)
+    assert MfccConfig.from_dict(MfccConfig(c0=True).to_dict()).c0

@@ -1,0 +1,215 @@
+"""The kernel method: a node's appearance parameters predicted from a window of speech (beyond the paper).
+
+The paper predicts each frame's appearance from that frame's speech alone, through the local
+linear model of one cluster (eqs 8-11). Here a node's appearance parameters ``c`` are predicted
+from the speech parameters of frames ``t - k .. t + k`` (coarticulation: a mouth shape depends on
+the sounds either side) by kernel ridge regression with a Gaussian (RBF) kernel:
+
+    z = (window - mean) / sd                       (each stacked speech parameter z-scored)
+    c(z) = c_mean + sum_j a_j exp(-gamma ||z - z_j||^2)     over the training windows z_j
+
+with ``a = (K + alpha I)^-1 (C - c_mean)``. The width ``gamma`` (in units of 1 / the window's
+dimension) and the penalty ``alpha`` are chosen, like the paper's k, by the held-out error of
+predicting ``c`` on blocked folds of the training frames themselves (no fit to any test clip).
+The appearance model, the hierarchy and parent-approximation are unchanged: only how speech
+predicts appearance differs (docs/adr/0013).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hierface_core.errors import ConfigError, TrainingError
+from hierface_core.progress import Progress, Work
+from hierface_core.speech.context import stack_context
+
+__all__ = ["METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "rbf_kernel"]
+
+#: How speech predicts appearance: the paper's clusters (eqs 8-11), or the kernel method of this module.
+METHODS = ("paper", "kernel")
+#: Most context frames either side.
+MAX_CONTEXT = 12
+
+
+def _check_grid(name: str, values) -> tuple[float, ...]:
+    try:
+        grid = tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a list of numbers, got {values!r}") from None
+    if not grid or not all(math.isfinite(v) and v > 0 for v in grid):
+        raise ConfigError(f"{name} must be positive numbers, got {values!r}")
+    return grid
+
+
+@dataclass(frozen=True)
+class KernelConfig:
+    """Settings of the kernel method.
+
+    Attributes
+    ----------
+    context : int
+        Speech frames either side of the frame predicted (2: 200 ms windows). Live, the frames
+        after ``t + lag`` are not heard yet and the newest one stands in for them.
+    gammas : tuple of float
+        RBF widths tried, in units of 1 / (window dimension).
+    alphas : tuple of float
+        Ridge penalties tried.
+    folds : int
+        Blocked folds of the training frames on which the pair is chosen.
+    """
+
+    context: int = 2
+    gammas: tuple[float, ...] = (0.0625, 0.125, 0.25, 0.5, 1.0)
+    alphas: tuple[float, ...] = (0.3, 1.0, 3.0)
+    folds: int = 5
+
+    def __post_init__(self) -> None:
+        if isinstance(self.context, bool) or not isinstance(self.context, int) or not 0 <= self.context <= MAX_CONTEXT:
+            raise ConfigError(f"context (--context) must be a whole number of frames in 0..{MAX_CONTEXT}, "
+                              f"got {self.context!r}")
+        object.__setattr__(self, "gammas", _check_grid("kernel widths", self.gammas))
+        object.__setattr__(self, "alphas", _check_grid("kernel penalties", self.alphas))
+        if isinstance(self.folds, bool) or not isinstance(self.folds, int) or not 2 <= self.folds <= 20:
+            raise ConfigError(f"kernel folds must be a whole number in 2..20, got {self.folds!r}")
+
+    def to_dict(self) -> dict:
+        return {"context": self.context, "gammas": list(self.gammas), "alphas": list(self.alphas),
+                "folds": self.folds}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "KernelConfig":
+        if not isinstance(d, dict):
+            raise ConfigError(f"kernel settings must be a JSON object, got {type(d).__name__}")
+        unknown = set(d) - {"context", "gammas", "alphas", "folds"}
+        if unknown:
+            raise ConfigError(f"unknown kernel settings: {', '.join(sorted(unknown))}")
+        return cls(**d)
+
+
+def rbf_kernel(a: np.ndarray, b: np.ndarray, gamma: float) -> np.ndarray:
+    """``exp(-gamma ||a_i - b_j||^2)``, ``(len(a), len(b))``."""
+    d2 = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * (a @ b.T)
+    np.maximum(d2, 0.0, out=d2)
+    return np.exp(-gamma * d2)
+
+
+@dataclass(frozen=True, eq=False)
+class KernelModel:
+    """One node's kernel ridge regression from a speech window to appearance parameters.
+
+    Attributes
+    ----------
+    context : int
+        Frames either side of the window.
+    x_mean, x_sd : ndarray, shape (D,)
+        z-scoring of the stacked window, ``D = (2 context + 1) n_s``.
+    support : ndarray, shape (n, D)
+        The training frames' z-scored windows.
+    dual : ndarray, shape (n, n_c)
+        ``(K + alpha I)^-1 (C - c_mean)``.
+    c_mean : ndarray, shape (n_c,)
+    gamma : float
+        The RBF width, already divided by ``D``.
+    alpha : float
+    """
+
+    context: int
+    x_mean: np.ndarray
+    x_sd: np.ndarray
+    support: np.ndarray
+    dual: np.ndarray
+    c_mean: np.ndarray
+    gamma: float
+    alpha: float
+
+    @property
+    def n_c(self) -> int:
+        return int(self.dual.shape[1])
+
+    def predict(self, windows: np.ndarray) -> np.ndarray:
+        """Appearance parameters ``(T, n_c)`` of speech windows ``(T, D)`` (:func:`stack_context` of the speech
+        parameters, or :class:`~hierface_core.speech.context.ContextWindow`'s)."""
+        x = np.atleast_2d(np.asarray(windows, dtype=np.float64))
+        if x.shape[1] != self.support.shape[1]:
+            raise ValueError(f"the kernel model takes windows of {self.support.shape[1]} values, got {x.shape[1]}")
+        z = (x - self.x_mean) / self.x_sd
+        return self.c_mean + rbf_kernel(z, self.support, self.gamma) @ self.dual
+
+    def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
+        return {f"{prefix}.context": np.array(self.context), f"{prefix}.x_mean": self.x_mean,
+                f"{prefix}.x_sd": self.x_sd, f"{prefix}.support": self.support,
+                f"{prefix}.dual": self.dual, f"{prefix}.c_mean": self.c_mean,
+                f"{prefix}.gamma": np.array(self.gamma), f"{prefix}.alpha": np.array(self.alpha)}
+
+    @classmethod
+    def from_arrays(cls, a: dict, prefix: str) -> "KernelModel":
+        return cls(int(a[f"{prefix}.context"]), a[f"{prefix}.x_mean"], a[f"{prefix}.x_sd"], a[f"{prefix}.support"],
+                   a[f"{prefix}.dual"], a[f"{prefix}.c_mean"], float(a[f"{prefix}.gamma"]),
+                   float(a[f"{prefix}.alpha"]))
+
+
+def _blocks(n: int, k: int) -> list[np.ndarray]:
+    return [b for b in np.array_split(np.arange(n), k) if len(b)]
+
+
+def fit_kernel_model(c: np.ndarray, s: np.ndarray, segments: np.ndarray | None = None, *,
+                     config: KernelConfig = KernelConfig(), stage: str = "kernel"
+                     ) -> Work[tuple[KernelModel, list[dict]]]:
+    """Fit one node's kernel model; choose gamma and alpha by blocked held-out error.
+
+    Parameters
+    ----------
+    c : ndarray, shape (n, n_c)
+        The training frames' appearance parameters.
+    s : ndarray, shape (n, n_s)
+        Their speech parameters (eq 5).
+    segments : ndarray, shape (n,), optional
+        Segment label per frame (:func:`~hierface_core.speech.context.segments_from_index` of the training
+        frames): windows do not reach across a gap in the training frames.
+
+    Returns
+    -------
+    model, table
+        The model fitted on every frame, and one ``{"gamma", "alpha", "error"}`` row per pair tried
+        (the held-out squared error over the total variance; the smallest wins).
+    """
+    c = np.asarray(c, dtype=np.float64)
+    s = np.asarray(s, dtype=np.float64)
+    n = len(c)
+    if n < 2 * config.folds or len(s) != n:
+        raise TrainingError(f"the kernel method needs at least {2 * config.folds} frames with speech and "
+                            f"appearance, got {n}")
+    x = stack_context(s, config.context, segments)
+    mean, sd = x.mean(0), x.std(0)
+    sd = np.where(sd > 1e-12, sd, 1.0)
+    z = (x - mean) / sd
+    D = z.shape[1]
+    c_mean = c.mean(0)
+    y = c - c_mean
+    blocks = _blocks(n, config.folds)
+    total = float(((y - y.mean(0)) ** 2).sum()) or 1.0
+    table = []
+    steps = len(config.gammas)
+    for gi, g in enumerate(config.gammas):
+        yield Progress(stage, gi, steps, f"kernel width {g:g}")
+        K = rbf_kernel(z, z, g / D)
+        errors = {a: 0.0 for a in config.alphas}
+        for b in blocks:
+            tr = np.setdiff1d(np.arange(n), b)
+            w, V = np.linalg.eigh(K[np.ix_(tr, tr)])
+            proj = V.T @ (y[tr] - y[tr].mean(0))
+            cross = K[np.ix_(b, tr)] @ V
+            for a in config.alphas:
+                pred = y[tr].mean(0) + cross @ (proj / (w + a)[:, None])
+                errors[a] += float(((pred - y[b]) ** 2).sum())
+        table += [{"gamma": g, "alpha": a, "error": errors[a] / total} for a in config.alphas]
+    best = min(table, key=lambda r: r["error"])
+    gamma = best["gamma"] / D
+    K = rbf_kernel(z, z, gamma)
+    K[np.diag_indices(n)] += best["alpha"]
+    dual = np.linalg.solve(K, y)
+    yield Progress(stage, steps, steps, f"width {best['gamma']:g}, penalty {best['alpha']:g}")
+    return KernelModel(config.context, mean, sd, z.astype(np.float32), dual, c_mean, gamma, best["alpha"]), table

@@ -1,0 +1,64 @@
+"""The kernel method: kernel ridge regression from speech windows to appearance, its choice of width and penalty."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hierface_core.errors import ConfigError, TrainingError
+from hierface_core.progress import run
+from hierface_core.speech.context import stack_context
+from hierface_core.speech_appearance.kernel import KernelConfig, KernelModel, fit_kernel_model, rbf_kernel
+
+
+def smooth_speech(n, d=3, seed=0):
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n + 20, d))
+    k = np.ones(5) / 5
+    return np.stack([np.convolve(x[:, j], k, "same") for j in range(d)], 1)[10:-10]
+
+
+def test_recovers_a_smooth_function_of_the_window():
+    s = smooth_speech(400)
+    w = stack_context(s, 1)
+    c = np.c_[np.sin(w[:, 1] * 2) + 0.5 * w[:, 4], np.tanh(w[:, 7] - w[:, 2])]      # uses t-1, t and t+1
+    train, test = slice(0, 300), slice(300, 400)
+    model, table = run(fit_kernel_model(c[train], s[train], config=KernelConfig(context=1)))
+    assert len(table) == 15 and all(np.isfinite(r["error"]) for r in table)
+    assert min(table, key=lambda r: r["error"])["alpha"] == model.alpha
+    pred = model.predict(stack_context(s[test], 1))[1:-1]          # the ends see padded windows
+    truth = c[test][1:-1]
+    r2 = 1 - ((pred - truth) ** 2).sum() / ((truth - truth.mean(0)) ** 2).sum()
+    assert r2 > 0.8
+    # the same function of the frame alone is worse: the context is what it needs
+    alone, _ = run(fit_kernel_model(c[train], s[train], config=KernelConfig(context=0)))
+    p0 = alone.predict(s[test])[1:-1]
+    assert ((p0 - truth) ** 2).sum() > 1.5 * ((pred - truth) ** 2).sum()
+
+
+def test_exact_at_the_training_frames_as_the_penalty_vanishes():
+    s = smooth_speech(60)
+    c = np.c_[s[:, 0] ** 2, s[:, 1]]
+    model, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gammas=(1.0,), alphas=(1e-8,))))
+    np.testing.assert_allclose(model.predict(s), c, atol=1e-4)
+    # the kernel itself
+    a = np.array([[0.0, 0.0], [1.0, 0.0]])
+    np.testing.assert_allclose(rbf_kernel(a, a, 0.5), [[1, np.exp(-0.5)], [np.exp(-0.5), 1]])
+
+
+def test_round_trip_and_checks():
+    s = smooth_speech(50)
+    c = s[:, :2] * 3
+    model, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=2)))
+    back = KernelModel.from_arrays(model.to_arrays("k"), "k")
+    w = stack_context(s, 2)
+    np.testing.assert_array_equal(back.predict(w), model.predict(w))
+    with pytest.raises(ValueError, match="windows of"):
+        model.predict(s)
+    with pytest.raises(TrainingError):
+        run(fit_kernel_model(c[:5], s[:5]))
+    with pytest.raises(ConfigError, match="context"):
+        KernelConfig(context=-1)
+    with pytest.raises(ConfigError):
+        KernelConfig(alphas=(0.0,))
+    assert KernelConfig.from_dict(KernelConfig(context=1).to_dict()) == KernelConfig(context=1)
