@@ -138,8 +138,9 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
     tc = {k: v for k, v in (("variance_kept", args.variance), ("smoothing", args.smoothing),
                             ("seed", getattr(args, "seed", None)), ("speaker_normalisation", args.normalisation),
                             ("method", args.method)) if v is not None}
-    if args.context is not None:
-        tc["kernel"] = KernelConfig(context=args.context)
+    kc = {k: v for k, v in (("context", args.context), ("gain", args.gain)) if v is not None}
+    if kc:
+        tc["kernel"] = KernelConfig(**kc)
     if args.energy:
         tc["mfcc"] = MfccConfig(c0=True)
     return TrainConfig(clusters=ClusterConfig(**cl), **tc)
@@ -381,7 +382,8 @@ def cmd_evaluate(args) -> int:
     else:
         if args.compare or args.seeds:
             raise ConfigError("--compare and --seeds are for --cv (a model per fold and seed)")
-        given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation", "context", "energy")
+        given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation", "context", "energy",
+                             "gain")
                  if getattr(args, k) is not None]
         if given:
             raise ConfigError(f"--{given[0].replace('_', '-')} is a training option: it applies with --cv; a "
@@ -507,6 +509,9 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--context", type=int, metavar="FRAMES",
                    help="with --method kernel: speech frames either side of each frame's window "
                    f"(default {KernelConfig().context})")
+    p.add_argument("--gain", action="store_const", const=True, default=None,
+                   help="with --method kernel: restore each appearance mode's spread, which a regression shrinks, "
+                   "from the training frames' own held-out predictions")
     p.add_argument("--energy", action="store_const", const=True, default=None,
                    help="add c0, each frame's log energy in the band, to the speech vector (the paper drops it)")
 

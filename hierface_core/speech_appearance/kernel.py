@@ -32,6 +32,8 @@ __all__ = ["METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "rbf_ke
 METHODS = ("paper", "kernel")
 #: Most context frames either side.
 MAX_CONTEXT = 12
+#: Largest spread restored by :attr:`KernelConfig.gain`.
+MAX_GAIN = 4.0
 
 
 def _check_grid(name: str, values) -> tuple[float, ...]:
@@ -59,12 +61,18 @@ class KernelConfig:
         Ridge penalties tried.
     folds : int
         Blocked folds of the training frames on which the pair is chosen.
+    gain : bool
+        Restore the spread a regression loses: each appearance mode's predicted deviation from the mean is
+        scaled by the training frames' s.d. over that of their held-out predictions (from the same folds;
+        at least 1, at most :data:`MAX_GAIN`). A regression predicts the conditional mean, so without it
+        the mouth moves less than the person's.
     """
 
     context: int = 2
     gammas: tuple[float, ...] = (0.0625, 0.125, 0.25, 0.5, 1.0)
     alphas: tuple[float, ...] = (0.3, 1.0, 3.0)
     folds: int = 5
+    gain: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.context, bool) or not isinstance(self.context, int) or not 0 <= self.context <= MAX_CONTEXT:
@@ -74,16 +82,18 @@ class KernelConfig:
         object.__setattr__(self, "alphas", _check_grid("kernel penalties", self.alphas))
         if isinstance(self.folds, bool) or not isinstance(self.folds, int) or not 2 <= self.folds <= 20:
             raise ConfigError(f"kernel folds must be a whole number in 2..20, got {self.folds!r}")
+        if not isinstance(self.gain, bool):
+            raise ConfigError(f"kernel gain must be true or false, got {self.gain!r}")
 
     def to_dict(self) -> dict:
         return {"context": self.context, "gammas": list(self.gammas), "alphas": list(self.alphas),
-                "folds": self.folds}
+                "folds": self.folds, "gain": self.gain}
 
     @classmethod
     def from_dict(cls, d: dict) -> "KernelConfig":
         if not isinstance(d, dict):
             raise ConfigError(f"kernel settings must be a JSON object, got {type(d).__name__}")
-        unknown = set(d) - {"context", "gammas", "alphas", "folds"}
+        unknown = set(d) - {"context", "gammas", "alphas", "folds", "gain"}
         if unknown:
             raise ConfigError(f"unknown kernel settings: {', '.join(sorted(unknown))}")
         return cls(**d)
@@ -114,6 +124,8 @@ class KernelModel:
     gamma : float
         The RBF width, already divided by ``D``.
     alpha : float
+    gain : ndarray, shape (n_c,)
+        Each mode's deviation from ``c_mean`` is scaled by it (1: the regression's own).
     """
 
     context: int
@@ -124,6 +136,7 @@ class KernelModel:
     c_mean: np.ndarray
     gamma: float
     alpha: float
+    gain: np.ndarray
 
     @property
     def n_c(self) -> int:
@@ -136,19 +149,20 @@ class KernelModel:
         if x.shape[1] != self.support.shape[1]:
             raise ValueError(f"the kernel model takes windows of {self.support.shape[1]} values, got {x.shape[1]}")
         z = (x - self.x_mean) / self.x_sd
-        return self.c_mean + rbf_kernel(z, self.support, self.gamma) @ self.dual
+        return self.c_mean + (rbf_kernel(z, self.support, self.gamma) @ self.dual) * self.gain
 
     def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
         return {f"{prefix}.context": np.array(self.context), f"{prefix}.x_mean": self.x_mean,
                 f"{prefix}.x_sd": self.x_sd, f"{prefix}.support": self.support,
                 f"{prefix}.dual": self.dual, f"{prefix}.c_mean": self.c_mean,
-                f"{prefix}.gamma": np.array(self.gamma), f"{prefix}.alpha": np.array(self.alpha)}
+                f"{prefix}.gamma": np.array(self.gamma), f"{prefix}.alpha": np.array(self.alpha),
+                f"{prefix}.gain": self.gain}
 
     @classmethod
     def from_arrays(cls, a: dict, prefix: str) -> "KernelModel":
         return cls(int(a[f"{prefix}.context"]), a[f"{prefix}.x_mean"], a[f"{prefix}.x_sd"], a[f"{prefix}.support"],
                    a[f"{prefix}.dual"], a[f"{prefix}.c_mean"], float(a[f"{prefix}.gamma"]),
-                   float(a[f"{prefix}.alpha"]))
+                   float(a[f"{prefix}.alpha"]), a[f"{prefix}.gain"])
 
 
 def _blocks(n: int, k: int) -> list[np.ndarray]:
@@ -192,24 +206,30 @@ def fit_kernel_model(c: np.ndarray, s: np.ndarray, segments: np.ndarray | None =
     blocks = _blocks(n, config.folds)
     total = float(((y - y.mean(0)) ** 2).sum()) or 1.0
     table = []
+    held_out = {}                       # (gamma, alpha) -> every frame's prediction by the model without its block
     steps = len(config.gammas)
     for gi, g in enumerate(config.gammas):
         yield Progress(stage, gi, steps, f"kernel width {g:g}")
         K = rbf_kernel(z, z, g / D)
-        errors = {a: 0.0 for a in config.alphas}
+        preds = {a: np.empty_like(y) for a in config.alphas}
         for b in blocks:
             tr = np.setdiff1d(np.arange(n), b)
             w, V = np.linalg.eigh(K[np.ix_(tr, tr)])
             proj = V.T @ (y[tr] - y[tr].mean(0))
             cross = K[np.ix_(b, tr)] @ V
             for a in config.alphas:
-                pred = y[tr].mean(0) + cross @ (proj / (w + a)[:, None])
-                errors[a] += float(((pred - y[b]) ** 2).sum())
-        table += [{"gamma": g, "alpha": a, "error": errors[a] / total} for a in config.alphas]
+                preds[a][b] = y[tr].mean(0) + cross @ (proj / (w + a)[:, None])
+        for a in config.alphas:
+            held_out[g, a] = preds[a]
+            table.append({"gamma": g, "alpha": a, "error": float(((preds[a] - y) ** 2).sum()) / total})
     best = min(table, key=lambda r: r["error"])
     gamma = best["gamma"] / D
     K = rbf_kernel(z, z, gamma)
     K[np.diag_indices(n)] += best["alpha"]
     dual = np.linalg.solve(K, y)
+    gain = np.ones(c.shape[1])
+    if config.gain:
+        spread = held_out[best["gamma"], best["alpha"]].std(0)
+        gain = np.clip(y.std(0) / np.maximum(spread, 1e-12), 1.0, MAX_GAIN)
     yield Progress(stage, steps, steps, f"width {best['gamma']:g}, penalty {best['alpha']:g}")
-    return KernelModel(config.context, mean, sd, z.astype(np.float32), dual, c_mean, gamma, best["alpha"]), table
+    return KernelModel(config.context, mean, sd, z, dual, c_mean, gamma, best["alpha"], gain), table

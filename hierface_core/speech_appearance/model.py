@@ -469,6 +469,10 @@ class _ArrayCheck:
             self.fail(f"array {q}.x_sd holds a value <= 0")
         for name in ("gamma", "alpha"):
             self.scalar(f"{q}.{name}", positive=True)
+        gain = self.get(f"{q}.gain", 1)
+        self.shape(f"{q}.gain", gain, (n_c,))
+        if gain.size and float(gain.min()) <= 0:
+            self.fail(f"array {q}.gain holds a value <= 0")
 
     def whole(self, nodes: dict, hierarchy: Hierarchy, chroma_frame: ReferenceFrame, speech_pca: PCAModel,
               image_size: tuple[int, int]) -> None:

@@ -62,3 +62,18 @@ def test_round_trip_and_checks():
     with pytest.raises(ConfigError):
         KernelConfig(alphas=(0.0,))
     assert KernelConfig.from_dict(KernelConfig(context=1).to_dict()) == KernelConfig(context=1)
+
+
+def test_gain_restores_the_spread_a_regression_loses():
+    s = smooth_speech(300, seed=4)
+    rng = np.random.default_rng(5)
+    c = np.c_[s[:, 0] + 0.8 * rng.normal(size=300), 2 * s[:, 1] + 0.3 * rng.normal(size=300)]
+    plain, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0)))
+    lively, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gain=True)))
+    assert np.all(plain.gain == 1.0)
+    assert np.all(lively.gain > 1.0) and lively.gain[0] > lively.gain[1]      # the noisier mode shrinks more
+    np.testing.assert_allclose(lively.predict(s) - lively.c_mean, (plain.predict(s) - plain.c_mean) * lively.gain)
+    # on new speech, the predictions' spread is about the training frames' (not more than MAX_GAIN times)
+    s_new = smooth_speech(300, seed=6)
+    spread = lively.predict(s_new).std(0) / c.std(0)
+    assert np.all(spread > 0.6) and np.all(spread < 1.6)
