@@ -137,7 +137,7 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
                             ("choice", args.choice)) if v is not None}
     tc = {k: v for k, v in (("variance_kept", args.variance), ("smoothing", args.smoothing),
                             ("seed", getattr(args, "seed", None)), ("speaker_normalisation", args.normalisation),
-                            ("method", args.method)) if v is not None}
+                            ("method", args.method), ("interpolation", args.interpolation)) if v is not None}
     kc = {k: v for k, v in (("context", args.context), ("gain", args.gain)) if v is not None}
     if kc:
         tc["kernel"] = KernelConfig(**kc)
@@ -383,7 +383,7 @@ def cmd_evaluate(args) -> int:
         if args.compare or args.seeds:
             raise ConfigError("--compare and --seeds are for --cv (a model per fold and seed)")
         given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation", "context", "energy",
-                             "gain")
+                             "gain", "interpolation")
                  if getattr(args, k) is not None]
         if given:
             raise ConfigError(f"--{given[0].replace('_', '-')} is a training option: it applies with --cv; a "
@@ -506,6 +506,9 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
                    help="how speech predicts appearance: paper = the clusters of eqs 8-11, kernel = kernel ridge "
                    "regression from a window of speech frames (beyond the paper; docs/adr/0013) "
                    f"(default {_default(tc, 'method')})")
+    p.add_argument("--interpolation", choices=["linear", "cubic"],
+                   help="of every warp, at training and in rendering: linear (bilinear) or cubic (bicubic, keeps "
+                   f"more of the mouth's detail; slower) (default {_default(tc, 'interpolation')})")
     p.add_argument("--context", type=int, metavar="FRAMES",
                    help="with --method kernel: speech frames either side of each frame's window "
                    f"(default {KernelConfig().context})")

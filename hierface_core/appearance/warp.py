@@ -28,6 +28,10 @@ from scipy.spatial import Delaunay
 _SHIFT = 4  # sub-pixel bits for rasterisation
 _REMAP_COLS = 1024  # cv2.remap needs maps narrower than 32767 columns
 
+#: Interpolation of every warp (training's sampling, rendering): bilinear, the paper's era's choice and the
+#: cheapest; bicubic keeps more of the texture's detail through the two warps a frame goes through.
+INTERPOLATIONS = {"linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC}
+
 
 def triangulate(points: np.ndarray, *, min_angle_deg: float = 0.5) -> np.ndarray:
     """Delaunay triangles of ``points`` (n, 2) as ``(m, 3)`` int indices.
@@ -190,13 +194,15 @@ class ReferenceFrame:
         corners = np.asarray(image_shape, dtype=np.float32)[self.triangles[self.pixel_triangle]]  # (P, 3, 2)
         return np.einsum("pk,pkd->pd", self.barycentric, corners) - np.float32(0.5)
 
-    def sample(self, image: np.ndarray, image_shape: np.ndarray) -> np.ndarray:
+    def sample(self, image: np.ndarray, image_shape: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
         """Shape-free texture of ``image`` whose landmarks are ``image_shape``.
 
         Parameters
         ----------
         image : ndarray, shape (H, W) or (H, W, C)
         image_shape : ndarray, shape (n_points, 2)
+        interpolation : int
+            OpenCV interpolation flag (:data:`INTERPOLATIONS`).
 
         Returns
         -------
@@ -209,7 +215,7 @@ class ReferenceFrame:
         maps[:, :n] = xy.T
         mx = maps[0].reshape(rows, _REMAP_COLS)
         my = maps[1].reshape(rows, _REMAP_COLS)
-        out = cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out = cv2.remap(image, mx, my, interpolation, borderMode=cv2.BORDER_REPLICATE)
         return out.reshape((rows * _REMAP_COLS,) + image.shape[2:])[:n]
 
     def to_image(self, texture: np.ndarray, *, fill: float = 0.0) -> np.ndarray:

@@ -183,7 +183,7 @@ def ground_truth(model: HierfaceModel, video: Path, landmarks: Path | LandmarkSe
     yield Progress("truth", 0, n)
     for i, image in iter_landmarked_frames(video, idx):
         for name, node in nodes:
-            y = sample_luminance(node.appearance.frame, image, meshes[name][i])
+            y = sample_luminance(node.appearance.frame, image, meshes[name][i], model.interpolation)
             g, _, _ = normalise_textures(y[None], overwrite=True)
             params[name][i] = node.appearance.params(aligned[name][i], g[0])
         done += 1

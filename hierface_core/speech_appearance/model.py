@@ -25,7 +25,7 @@ from hierface_core.files.landmarks import N_POINTS, is_real_number, is_whole_num
 from hierface_core.appearance.pca import PCAModel
 from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.files.store import folder_size, load_model_files, read_manifest, save_model_files
-from hierface_core.appearance.warp import ReferenceFrame
+from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame
 
 
 #: Widest smoothing window, in frames (4 s at 25 frames/s): the window costs its width squared.
@@ -132,6 +132,9 @@ class HierfaceModel:
         How speech predicts appearance: "paper" (the clusters, eqs 8-11) or "kernel" (every node's
         :class:`~hierface_core.speech_appearance.kernel.KernelModel`; the clusters still give the cluster
         shown for each frame).
+    interpolation : str
+        Of every warp, at training and in rendering: "linear" or "cubic"
+        (:data:`~hierface_core.appearance.warp.INTERPOLATIONS`).
     """
 
     hierarchy: Hierarchy
@@ -154,6 +157,7 @@ class HierfaceModel:
     train_mfcc: np.ndarray | None = None
     train_shapes: np.ndarray | None = None
     method: str = "paper"
+    interpolation: str = "linear"
 
     @property
     def context(self) -> int:
@@ -194,6 +198,7 @@ class HierfaceModel:
             "fps": self.fps,
             "smoothing": self.smoothing,
             "method": self.method,
+            "interpolation": self.interpolation,
             "info": self.info,
             "has_background_video": background_video is not None or self.background_video is not None,
         }
@@ -250,6 +255,10 @@ class HierfaceModel:
         if method not in METHODS:
             raise ModelFileError(f"{where}: unknown method {method!r} (this hierface knows {', '.join(METHODS)}); "
                                  "the model may be from a newer hierface")
+        interpolation = manifest.get("interpolation", "linear")
+        if interpolation not in INTERPOLATIONS:
+            raise ModelFileError(f"{where}: unknown interpolation {interpolation!r} (this hierface knows "
+                                 f"{', '.join(INTERPOLATIONS)})")
         if method == "kernel" and any(n.kernel is None for n in nodes.values()):
             raise ModelFileError(f"{where}: the model says it uses the kernel method but a node has no kernel "
                                  "model; retrain it")
@@ -257,7 +266,7 @@ class HierfaceModel:
         return cls(hierarchy, nodes, speech_pca, mfcc, norm, cf, a["chroma"], a["background"],
                    a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
                    bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"),
-                   a.get("train_mfcc"), a.get("train_shapes"), method)
+                   a.get("train_mfcc"), a.get("train_shapes"), method, interpolation)
 
     @staticmethod
     def read_info(path: str | os.PathLike) -> dict:

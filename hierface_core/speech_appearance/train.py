@@ -45,7 +45,7 @@ from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.speech.normalisation import check_speaker_normalisation, normalise
 from hierface_core.files.store import file_sha256
 from hierface_core.files.video import VideoInfo, iter_frames, probe_video
-from hierface_core.appearance.warp import ReferenceFrame, triangulate
+from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, triangulate
 from hierface_core.appearance.colour import bgr_to_yiq
 
 MIN_FRAMES_WARNING = 400
@@ -69,6 +69,7 @@ class TrainConfig:
     fps: float = 25.0
     method: str = "paper"
     kernel: KernelConfig = field(default_factory=KernelConfig)
+    interpolation: str = "linear"
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
@@ -82,6 +83,9 @@ class TrainConfig:
             raise ConfigError(f"method (--method) must be one of {', '.join(METHODS)}, got {self.method!r}")
         if not isinstance(self.kernel, KernelConfig):
             raise ConfigError("kernel must be a KernelConfig")
+        if self.interpolation not in INTERPOLATIONS:
+            raise ConfigError(f"interpolation (--interpolation) must be one of {', '.join(INTERPOLATIONS)}, "
+                              f"got {self.interpolation!r}")
         check_fraction("variance kept (--variance)", self.variance_kept)
         check_fraction("speech variance kept", self.speech_variance_kept)
         check_fraction("chroma scale", self.chroma_scale)
@@ -98,7 +102,7 @@ class TrainConfig:
             "speech_variance_kept": self.speech_variance_kept, "clusters": self.clusters.to_dict(),
             "mfcc": self.mfcc.to_dict(), "speaker_normalisation": self.speaker_normalisation,
             "smoothing": self.smoothing, "chroma_scale": self.chroma_scale, "seed": self.seed, "fps": self.fps,
-            "method": self.method, "kernel": self.kernel.to_dict(),
+            "method": self.method, "kernel": self.kernel.to_dict(), "interpolation": self.interpolation,
         }
 
     @classmethod
@@ -266,7 +270,8 @@ def _prepare_nodes(corpus: Corpus, config: TrainConfig) -> Work[dict[str, _NodeD
 
 
 def _sample_textures(corpus: Corpus, nodes: dict[str, _NodeData], chroma_frame: ReferenceFrame,
-                     root_name: str, background_index: int) -> Work[tuple[np.ndarray, np.ndarray]]:
+                     root_name: str, background_index: int, interpolation: str = "linear"
+                     ) -> Work[tuple[np.ndarray, np.ndarray]]:
     n = len(corpus.frame_indices)
     for nd in nodes.values():
         nd.textures = np.empty((n, nd.frame.n_pixels), dtype=np.float32)
@@ -276,8 +281,8 @@ def _sample_textures(corpus: Corpus, nodes: dict[str, _NodeData], chroma_frame: 
     done = 0
     for i, image in iter_landmarked_frames(corpus.video, corpus.frame_indices):
         for nd in nodes.values():
-            nd.textures[i] = sample_luminance(nd.frame, image, nd.image_shapes[i])
-        iq = bgr_to_yiq(chroma_frame.sample(image, root.image_shapes[i]))[:, 1:]
+            nd.textures[i] = sample_luminance(nd.frame, image, nd.image_shapes[i], interpolation)
+        iq = bgr_to_yiq(chroma_frame.sample(image, root.image_shapes[i], INTERPOLATIONS[interpolation]))[:, 1:]
         chroma[i] = np.clip(np.round(iq), -128, 127).astype(np.int8)
         if i == background_index:
             background = image.copy()
@@ -287,13 +292,14 @@ def _sample_textures(corpus: Corpus, nodes: dict[str, _NodeData], chroma_frame: 
     return chroma, background
 
 
-def sample_luminance(frame: ReferenceFrame, image: np.ndarray, image_shape: np.ndarray) -> np.ndarray:
+def sample_luminance(frame: ReferenceFrame, image: np.ndarray, image_shape: np.ndarray,
+                     interpolation: str = "linear") -> np.ndarray:
     """A node's shape-free luminance Y ``(n_pixels,)`` float32 in one BGR frame, as training samples it.
 
     ``image_shape`` is the node's mesh in the image: its landmarks and margin ring
     (:func:`~hierface_core.appearance.hierarchy.with_ring`). Not yet photometrically normalised.
     """
-    return bgr_to_yiq(frame.sample(image, image_shape))[:, 0]
+    return bgr_to_yiq(frame.sample(image, image_shape, INTERPOLATIONS[interpolation]))[:, 0]
 
 
 def iter_landmarked_frames(video: Path, frame_indices: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
@@ -402,7 +408,8 @@ def train_appearance(inp: TrainingInput, config: TrainConfig = TrainConfig()) ->
     timings["align"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    chroma, background = yield from _sample_textures(corpus, nodes, chroma_frame, root_name, background_index)
+    chroma, background = yield from _sample_textures(corpus, nodes, chroma_frame, root_name, background_index,
+                                                     config.interpolation)
     timings["textures"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -526,7 +533,8 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         train_poses=root.poses.copy(), train_frames=corpus.frame_indices.copy(),
         image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info,
         train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc,
-        train_shapes=np.asarray(corpus.shapes, dtype=np.float32), method=config.method)
+        train_shapes=np.asarray(corpus.shapes, dtype=np.float32), method=config.method,
+        interpolation=config.interpolation)
     return model
 
 

@@ -32,7 +32,7 @@ from hierface_core.appearance.colour import NearestSource, yiq_image_to_bgr
 from hierface_core.appearance.hierarchy import with_ring
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.appearance.procrustes import RigidTransform
-from hierface_core.appearance.warp import ReferenceFrame, warp_to_shape
+from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, warp_to_shape
 from hierface_core.synthesis.parent_approximation import ParentApproximation, sample_frame_columns
 
 # The feathered alpha counts as opaque at or above this, as clear at or below _CLEAR (see _composite).
@@ -100,6 +100,7 @@ class FrameRenderer:
                  feather: float = 4.0, hysteresis: float = 0.8, photometric_alpha: float = 0.2,
                  background_frames=None, parent_approximation: bool = True):
         self.model = model
+        self._interpolation = INTERPOLATIONS[model.interpolation]
         W, H = model.image_size
         self.output_size = tuple(output_size) if output_size else (W, H)
         ow, oh = self.output_size
@@ -271,7 +272,8 @@ class FrameRenderer:
             dest = pose(mesh) * self.scale
             out_shapes[t] = dest[: shapes.shape[1]]
             ref_bgr = self._reference_bgr(grey[t], int(source[t]))
-            warped = warp_to_shape(ref_bgr, rf.shape, dest, rf.triangles, (ow, oh))
+            warped = warp_to_shape(ref_bgr, rf.shape, dest, rf.triangles, (ow, oh),
+                                   interpolation=self._interpolation)
             frames[t] = background
             self._composite(frames[t], warped)
         return RenderedFrames(frames, out_shapes, source)

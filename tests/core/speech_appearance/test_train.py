@@ -133,7 +133,8 @@ def test_train_config_defaults_round_trip_through_their_dict_form():
     d = json.loads(json.dumps(default.to_dict()))
     assert d["hierarchy"] == DEFAULT_HIERARCHY.to_dict()
     assert set(d) == {"hierarchy", "variance_kept", "speech_variance_kept", "clusters", "mfcc",
-                      "speaker_normalisation", "smoothing", "chroma_scale", "seed", "fps", "method", "kernel"}
+                      "speaker_normalisation", "smoothing", "chroma_scale", "seed", "fps", "method", "kernel",
+                      "interpolation"}
     from hierface_core.speech_appearance.kernel import KernelConfig
 
     parts = {"hierarchy": Hierarchy.from_dict(d["hierarchy"]), "clusters": ClusterConfig.from_dict(d["clusters"]),

@@ -112,3 +112,33 @@ def test_the_method_is_a_train_and_synth_option(sample_speaker, sample_test_clip
     assert dataclasses.replace(cfg, method="paper").method == "paper"
     with pytest.raises(ConfigError, match="method"):
         TrainConfig(method="magic")
+
+
+def test_cubic_interpolation_trains_projects_and_renders_sharper(sample_speaker, trained_sample, tmp_path):
+    """--interpolation cubic: stored in the model, used by training's sampling and by the ground truth's (which
+    then gives back the training parameters), and the training frames rendered from their own parameters are
+    sharper than with bilinear warps."""
+    from hierface_core.appearance.colour import bgr_to_luma
+    from hierface_core.evaluation.truth import ground_truth
+    from hierface_core.synthesis.render import FrameRenderer
+
+    out = tmp_path / "cubic"
+    run(train_to_folder(TrainingInput(sample_speaker.video_path, sample_speaker.landmarks_path, (0, 300)),
+                        TrainConfig(interpolation="cubic"), out, background_frames=0))
+    cubic = HierfaceModel.load(out)
+    assert cubic.interpolation == "cubic" and HierfaceModel.read_info(out)["interpolation"] == "cubic"
+    gt = run(ground_truth(cubic, sample_speaker.video_path, sample_speaker.landmarks_path, frames=(0, 300)))
+    for name, node in cubic.nodes.items():
+        np.testing.assert_allclose(gt.params[name], node.train_params, atol=2e-3 * np.abs(node.train_params).max())
+    linear = HierfaceModel.load(trained_sample)
+    assert linear.interpolation == "linear"
+
+    def sharpness(model):
+        rows = np.arange(0, 120, 4)
+        params = {k: n.train_params[rows] for k, n in model.nodes.items()}
+        r = FrameRenderer(model).render(params)
+        return metrics.mouth_sharpness([bgr_to_luma(f) for f in r.frames], r.shapes)
+
+    assert sharpness(cubic) > 1.05 * sharpness(linear)
+    with pytest.raises(ConfigError, match="interpolation"):
+        TrainConfig(interpolation="nearest")
