@@ -51,6 +51,7 @@ from hierface_core.files.store import is_model_folder
 from hierface_core.progress import Progress
 from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
+from hierface_core.speech_appearance.kernel import METHODS
 from hierface_core.speech_appearance.train import TrainConfig
 
 from ..session import Session
@@ -379,6 +380,17 @@ FIELDS = (
     ("Clusters", "clusters", "holdout_every", "Held-out spacing", "count", "every n-th block is held out"),
     ("Synthesis", "", "smoothing", "Smoothing", "count",
      "temporal smoothing window in frames (1: none)"),
+    ("Synthesis", "", "method", "Method", METHODS,
+     "how speech predicts appearance: paper = the clusters of eqs 8-11; kernel = kernel ridge regression from a "
+     "window of speech frames (beyond the paper, docs/adr/0013)"),
+    ("Synthesis", "kernel", "context", "Context (frames)", "count",
+     "kernel method: speech frames either side of each frame's window"),
+    ("Synthesis", "kernel", "gain", "Restore the spread", "bool",
+     "kernel method: scale each appearance mode's predicted deviation back to the training frames' spread"),
+    ("Speech", "mfcc", "c0", "Log energy (c0)", "bool",
+     "add c0, each frame's log energy in the band, to the speech vector (the paper drops it)"),
+    ("Appearance", "", "interpolation", "Interpolation", ("linear", "cubic"),
+     "of every warp, at training and in rendering: cubic keeps more of the mouth's detail (slower)"),
     ("Training", "", "seed", "Seed", "seed", "random seed of the k-means starts"),
 )
 
@@ -441,6 +453,9 @@ class TrainForm(QWidget):
             w = QComboBox()
             w.addItems(list(kind))
             w.currentTextChanged.connect(self.changed)
+        elif kind == "bool":
+            w = QCheckBox()
+            w.toggled.connect(self.changed)
         elif kind == "count":
             w = QSpinBox()
             w.setRange(0, _WIDE)
@@ -470,9 +485,11 @@ class TrainForm(QWidget):
         self._base = config
         for key, w in self.fields.items():
             part, _, name = key.rpartition(".")
-            value = getattr(config.clusters if part == "clusters" else config, name)
+            value = getattr(getattr(config, part) if part else config, name)
             w.blockSignals(True)
-            if isinstance(w, QComboBox):
+            if isinstance(w, QCheckBox):
+                w.setChecked(bool(value))
+            elif isinstance(w, QComboBox):
                 w.setCurrentText(str(value))
             elif isinstance(w, QLineEdit):
                 w.setText(str(value))
@@ -486,6 +503,8 @@ class TrainForm(QWidget):
         self.hierarchy_editor.set_hierarchy(config.hierarchy)    # emits changed
 
     def _value(self, w: QWidget):
+        if isinstance(w, QCheckBox):
+            return w.isChecked()
         if isinstance(w, QComboBox):
             return w.currentText()
         if isinstance(w, QLineEdit):
@@ -501,13 +520,13 @@ class TrainForm(QWidget):
         HierfaceError
             The core's ConfigError (or the hierarchy's TrainingError) naming the bad value.
         """
-        top, clusters = {}, {}
+        parts: dict[str, dict] = {}
         for key, w in self.fields.items():
             part, _, name = key.rpartition(".")
-            (clusters if part == "clusters" else top)[name] = self._value(w)
-        cluster_config = dataclasses.replace(self._base.clusters, **clusters)
-        return dataclasses.replace(self._base, hierarchy=self.hierarchy_editor.hierarchy(),
-                                   clusters=cluster_config, **top)
+            parts.setdefault(part, {})[name] = self._value(w)
+        top = parts.pop("", {})
+        subs = {part: dataclasses.replace(getattr(self._base, part), **values) for part, values in parts.items()}
+        return dataclasses.replace(self._base, hierarchy=self.hierarchy_editor.hierarchy(), **subs, **top)
 
     def options(self) -> TrainOptions:
         return TrainOptions(confirmed_only=self.confirmed_only.isChecked(), partial=self.partial.isChecked())

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QComboBox, QLineEdit
+from PySide6.QtWidgets import QCheckBox, QComboBox, QLineEdit
 
 from hierface_core.errors import ConfigError
 from hierface_core.files.project import (
@@ -174,6 +174,8 @@ def test_reports_reach_the_gui_thinned_but_every_stage_and_its_end(monkeypatch):
 
 
 def _widget_value(w):
+    if isinstance(w, QCheckBox):
+        return w.isChecked()
     if isinstance(w, QComboBox):
         return w.currentText()
     if isinstance(w, QLineEdit):
@@ -183,11 +185,21 @@ def _widget_value(w):
 
 def test_the_form_starts_at_the_core_defaults_and_shows_the_cores_refusals(window, qtbot, project_file):
     panel = _open(window, qtbot, project_file)
-    defaults, clusters = TrainConfig(), ClusterConfig()
+    defaults = TrainConfig()
     assert panel.form.config() == defaults
     for key, w in panel.form.fields.items():
         part, _, name = key.rpartition(".")
-        assert _widget_value(w) == getattr(clusters if part == "clusters" else defaults, name), key
+        assert _widget_value(w) == getattr(getattr(defaults, part) if part else defaults, name), key
+    # the settings beyond the paper are there too, at the core's defaults, and reach the configuration
+    panel.form.fields["method"].setCurrentText("kernel")
+    panel.form.fields["kernel.context"].setValue(1)
+    panel.form.fields["kernel.gain"].setChecked(True)
+    panel.form.fields["mfcc.c0"].setChecked(True)
+    panel.form.fields["interpolation"].setCurrentText("cubic")
+    beyond = panel.form.config()
+    assert (beyond.method, beyond.kernel.context, beyond.kernel.gain, beyond.mfcc.c0, beyond.interpolation) == (
+        "kernel", 1, True, True, "cubic")
+    panel.form.set_config(defaults)
     editor = panel.form.hierarchy_editor
     assert editor.node_names() == [n.name for n in defaults.hierarchy.nodes]
 
