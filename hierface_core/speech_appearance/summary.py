@@ -93,8 +93,18 @@ def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> l
     lines.append(f"  image         {w}x{h} at {manifest['fps']:g} frames/s")
     lines.append(f"  speech        {info['speech']['modes'].num('d')} PCA modes "
                  f"({info['speech']['variance_kept'].num('.1f', 100)}% variance) of {_Info(manifest.get('mfcc'))['n_mfcc'].num('d')} MFCCs; "
-                 f"normalisation {manifest.get('speaker_normalisation', 'none')}")
+                 f"normalisation {manifest.get('speaker_normalisation', 'none')}"
+                 + ("; with c0 (log energy)" if (manifest.get("mfcc") or {}).get("c0") else ""))
     lines.append(f"  smoothing     {manifest['smoothing']} frames")
+    method = manifest.get("method", "paper")
+    if method == "kernel":
+        k = _Info(manifest.get("info", {}))["config"]["kernel"]
+        lines.append(f"  method        kernel: appearance from {k['context'].num('d')} speech frames either side "
+                     f"(kernel ridge regression{', spread restored' if k['gain'].value is True else ''}); "
+                     "clusters kept for display")
+    else:
+        lines.append("  method        paper: the clusters of eqs 8-11")
+    lines.append(f"  warps         {manifest.get('interpolation', 'linear')} interpolation")
     for name, n in info["nodes"].items():
         lines.append(f"  node {name:<8} {n['points'].num('d')} points, {n['pixels'].num('d')} pixels; modes: shape "
               f"{n['shape_modes'].num('d')} ({n['shape_variance_kept'].num('.1f', 100)}%), texture "
