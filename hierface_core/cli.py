@@ -137,7 +137,8 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
                             ("choice", args.choice)) if v is not None}
     tc = {k: v for k, v in (("variance_kept", args.variance), ("smoothing", args.smoothing),
                             ("seed", getattr(args, "seed", None)), ("speaker_normalisation", args.normalisation),
-                            ("method", args.method), ("interpolation", args.interpolation)) if v is not None}
+                            ("method", args.method), ("interpolation", args.interpolation),
+                            ("speaker_norm", args.speaker_norm)) if v is not None}
     kc = {k: v for k, v in (("context", args.context), ("gain", args.gain)) if v is not None}
     if kc:
         tc["kernel"] = KernelConfig(**kc)
@@ -198,8 +199,8 @@ def cmd_synth(args) -> int:
 
     opts = {k: v for k, v in (("size", args.size), ("frames", args.frames), ("background", args.background),
                               ("smoothing", args.smoothing), ("projection", args.projection),
-                              ("choice", args.choice), ("method", args.method), ("preset", args.preset),
-                              ("crf", args.crf))
+                              ("choice", args.choice), ("method", args.method),
+                              ("speaker_norm", args.speaker_norm), ("preset", args.preset), ("crf", args.crf))
             if v is not None}
     options = SynthOptions(**opts)                    # every option checked before any work
     audio = Path(args.input)  # decoded block by block: memory does not grow with its length
@@ -396,7 +397,8 @@ def cmd_evaluate(args) -> int:
             raise InputFileError(f"input not found: {clip}")
         opts = {k: v for k, v in (("smoothing", args.smoothing), ("projection", args.projection),
                                   ("choice", args.choice), ("method", args.method),
-                                  ("background", args.background)) if v is not None}
+                                  ("speaker_norm", args.speaker_norm), ("background", args.background))
+                if v is not None}
         options = SynthOptions(**opts)
         check_outputs({"-o": out}, {"model": model_path, "input": clip, "--landmarks": landmarks},
                       report_folders=frozenset({"-o"}))
@@ -478,7 +480,7 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
     from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterConfig
     from hierface_core.speech_appearance.model import MAX_SMOOTHING
     from hierface_core.speech_appearance.train import TrainConfig
-    from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
+    from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
     from hierface_core.speech_appearance.kernel import METHODS, KernelConfig
 
     tc, cc = TrainConfig, ClusterConfig
@@ -506,6 +508,11 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
                    help="how speech predicts appearance: paper = the clusters of eqs 8-11, kernel = kernel ridge "
                    "regression from a window of speech frames (beyond the paper; docs/adr/0013) "
                    f"(default {_default(tc, 'method')})")
+    p.add_argument("--speaker-norm", choices=SPEAKER_MAPPINGS,
+                   help="map a new recording's cepstral mean onto the training speaker's before synthesis: off, on, "
+                   "or auto = when its speech distance to the training speaker is over "
+                   f"{AUTO_DISTANCE_RATIO}x the speaker's own (stored in the model; synth and live follow it) "
+                   f"(default {_default(tc, 'speaker_norm')})")
     p.add_argument("--interpolation", choices=["linear", "cubic"],
                    help="of every warp, at training and in rendering: linear (bilinear) or cubic (bicubic, keeps "
                    f"more of the mouth's detail; slower) (default {_default(tc, 'interpolation')})")
@@ -522,6 +529,7 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
     from hierface_core.speech_appearance.kernel import METHODS
+    from hierface_core.speech.normalisation import SPEAKER_MAPPINGS
     from hierface_core.synthesis.animate import MAX_OUTPUT_SIDE, X264_PRESETS
     from hierface_core.speech_appearance.model import MAX_SMOOTHING
     from hierface_core.speech_appearance.train import BACKGROUND_FRAMES, TrainConfig
@@ -581,6 +589,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--choice", choices=CHOICES, help="override the model's cluster choice: hard (eq 8) or soft")
     s.add_argument("--method", choices=METHODS, help="override the model's method: paper (its clusters) or kernel "
                    "(a model trained with --method kernel)")
+    s.add_argument("--speaker-norm", choices=SPEAKER_MAPPINGS,
+                   help="override the model's mapping of the recording onto the training speaker: off, on or auto")
     s.add_argument("--preset", choices=X264_PRESETS, metavar="PRESET",
                    help="libx264 speed preset, ultrafast..veryslow (default veryfast)")
     s.add_argument("--crf", type=_bounded_int(0, 51, "(libx264 quality)"),

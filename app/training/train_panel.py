@@ -49,7 +49,7 @@ from hierface_core.files.landmarks import GROUPS
 from hierface_core.files.project import model_path_for, project_model_path, record_model
 from hierface_core.files.store import is_model_folder
 from hierface_core.progress import Progress
-from hierface_core.speech.normalisation import SPEAKER_NORMALISATIONS
+from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
 from hierface_core.speech_appearance.kernel import METHODS
 from hierface_core.speech_appearance.train import TrainConfig
@@ -387,6 +387,9 @@ FIELDS = (
      "kernel method: speech frames either side of each frame's window"),
     ("Synthesis", "kernel", "gain", "Restore the spread", "bool",
      "kernel method: scale each appearance mode's predicted deviation back to the training frames' spread"),
+    ("Speech", "", "speaker_norm", "Map new speakers", SPEAKER_MAPPINGS,
+     "map a new recording's cepstral mean onto the training speaker's before synthesis: off, on, or auto (when "
+     "its speech distance says it is someone else)"),
     ("Speech", "mfcc", "c0", "Log energy (c0)", "bool",
      "add c0, each frame's log energy in the band, to the speech vector (the paper drops it)"),
     ("Appearance", "", "interpolation", "Interpolation", ("linear", "cubic"),

@@ -370,6 +370,7 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     mouth = _mouth_node(model)
 
     figures = {"av_offset": av["offset"], "av_peak_r": av["peak_r"], "av_offset_person": av_ref["offset"],
+               "speaker_mapping": _mapping(res),
                "av_peak_r_person": av_ref["peak_r"], "within_2sd": within,
                "jitter": jitter, "speech_distance": distance, "mouth_node": mouth}
     series = {
@@ -478,7 +479,14 @@ def _render_and_compare(model: HierfaceModel, res: SynthesisResult, video: Path,
 def _options_dict(options: SynthOptions) -> dict:
     return {k: v for k, v in (("smoothing", options.smoothing), ("projection", options.projection),
                               ("choice", options.choice), ("method", options.method),
-                              ("background", options.background)) if v is not None}
+                              ("speaker_norm", options.speaker_norm), ("background", options.background))
+            if v is not None}
+
+
+def _mapping(res: SynthesisResult) -> dict | None:
+    m = res.mapping
+    return None if m is None else {"mode": m.mode, "used": m.used, "distance": None if m.distance is None else
+                                   _f(m.distance), "threshold": None if m.threshold is None else _f(m.threshold)}
 
 
 def _points(s: np.ndarray, k: int = 2, n_max: int = 2000) -> list:
@@ -559,7 +567,8 @@ def evaluate_audio(model: HierfaceModel, audio_path: Path, *, options: SynthOpti
     within, jitter = _node_figures(model, res)
     distance, train_speech = _speech_distance(model, res)
     figures = {"opening_amplitude_vs_training": _f(metrics.opening_amplitude(Q, ref.shapes)),
-               "av_offset": av["offset"], "av_peak_r": av["peak_r"], "within_2sd": within, "jitter": jitter,
+               "av_offset": av["offset"], "av_peak_r": av["peak_r"], "speaker_mapping": _mapping(res),
+               "within_2sd": within, "jitter": jitter,
                "speech_distance": distance,
                "mouth_node": _mouth_node(model)}
     images = {}

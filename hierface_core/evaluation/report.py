@@ -294,6 +294,11 @@ def report_markdown(data: dict) -> str:
         lines.append(f"- A/V offset: {_fmt(f.get('av_offset'))} frames{_target(f.get('av_offset'), 'av_offset')}{weak}"
                      + (f"; the person's own opening against the same sound: {_fmt(f.get('av_offset_person'))}"
                         if "av_offset_person" in f else ""))
+        sm = f.get("speaker_mapping")
+        if sm and sm.get("mode") != "off":
+            why = (f" (speech distance {sm['distance']:.1f} against the threshold {sm['threshold']:.1f})"
+                   if sm.get("distance") is not None else "")
+            lines.append(f"- speaker mapping ({sm['mode']}): {'used' if sm['used'] else 'not used'}{why}")
         if f.get("jitter"):
             lines.append("- jitter (cluster changes per frame): " +
                          ", ".join(f"{k} {_fmt(v, 2)}" for k, v in f["jitter"].items()))

@@ -94,3 +94,57 @@ class RunningCmvn:
             return a - self._mean
         std = np.sqrt(self._m2 / (self._n - 1))
         return (a - self._mean) / np.maximum(std, self.min_std)
+
+
+# ----------------------------------------------------------------------------- a new speaker onto the trained one
+
+#: How a new recording's speech is mapped onto the training speaker's (``--speaker-norm``): never, always, or when
+#: its speech distance says it is another speaker (see :data:`AUTO_DISTANCE_RATIO`).
+SPEAKER_MAPPINGS = ("off", "on", "auto")
+#: ``auto`` maps when the recording's speech distance to the training speaker exceeds this many times the
+#: training speaker's own (the distance of each blocked fifth of the training speech to the rest). On the shared
+#: clip the held-out fifths of the same speaker were 0.95-1.06 times it; every other speaker's recording measured
+#: (GRID, codec2, alsa, asterisk) 1.8-3.3 times: 1.4 sits between them (docs/adr/0013).
+AUTO_DISTANCE_RATIO = 1.4
+#: Frames of the training mean a live running mean starts from (it then follows the speaker).
+RUNNING_PRIOR_FRAMES = 25
+
+
+def map_to_mean(features: np.ndarray, train_mean: np.ndarray) -> np.ndarray:
+    """Per-utterance cepstral mean mapping: the utterance's own mean replaced by the training speaker's.
+
+    Parameters
+    ----------
+    features : ndarray, shape (T, d)
+    train_mean : ndarray, shape (d,)
+
+    Returns
+    -------
+    ndarray, shape (T, d)
+        ``features - mean(features) + train_mean`` (a channel or a vocal tract's constant offset in the
+        cepstrum removed, the training speaker's put in its place).
+    """
+    f = np.asarray(features, dtype=np.float64)
+    if len(f) == 0:
+        return f.copy()
+    return f - f.mean(0) + np.asarray(train_mean, dtype=np.float64)
+
+
+class RunningMeanMap:
+    """:func:`map_to_mean` for a stream: the mean so far (starting from the training mean, weighted as
+    :data:`RUNNING_PRIOR_FRAMES` frames) replaced by the training mean."""
+
+    def __init__(self, train_mean: np.ndarray, prior_frames: int = RUNNING_PRIOR_FRAMES):
+        self.train_mean = np.asarray(train_mean, dtype=np.float64)
+        self.prior = float(prior_frames)
+        self.reset()
+
+    def reset(self) -> None:
+        self._sum = self.train_mean * self.prior
+        self._n = self.prior
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        f = np.asarray(frame, dtype=np.float64)
+        self._sum = self._sum + f
+        self._n += 1.0
+        return f - self._sum / self._n + self.train_mean

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core.appearance.combined import AppearanceModel
-from hierface_core.speech.normalisation import check_speaker_normalisation
+from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, check_speaker_normalisation
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
 from hierface_core.speech_appearance.kernel import METHODS, KernelModel
 from hierface_core.errors import HierfaceError, ModelFileError
@@ -135,6 +135,10 @@ class HierfaceModel:
     interpolation : str
         Of every warp, at training and in rendering: "linear" or "cubic"
         (:data:`~hierface_core.appearance.warp.INTERPOLATIONS`).
+    speaker_norm : str
+        Whether a new recording's cepstral mean is mapped onto the training speaker's before synthesis:
+        "off", "on", or "auto" (when its speech distance says it is someone else;
+        :data:`~hierface_core.speech.normalisation.AUTO_DISTANCE_RATIO`).
     """
 
     hierarchy: Hierarchy
@@ -158,6 +162,7 @@ class HierfaceModel:
     train_shapes: np.ndarray | None = None
     method: str = "paper"
     interpolation: str = "linear"
+    speaker_norm: str = "off"
 
     @property
     def context(self) -> int:
@@ -199,6 +204,7 @@ class HierfaceModel:
             "smoothing": self.smoothing,
             "method": self.method,
             "interpolation": self.interpolation,
+            "speaker_norm": self.speaker_norm,
             "info": self.info,
             "has_background_video": background_video is not None or self.background_video is not None,
         }
@@ -259,6 +265,9 @@ class HierfaceModel:
         if interpolation not in INTERPOLATIONS:
             raise ModelFileError(f"{where}: unknown interpolation {interpolation!r} (this hierface knows "
                                  f"{', '.join(INTERPOLATIONS)})")
+        speaker_norm = manifest.get("speaker_norm", "off")
+        if speaker_norm not in SPEAKER_MAPPINGS:
+            raise ModelFileError(f"{where}: unknown speaker_norm {speaker_norm!r}")
         if method == "kernel" and any(n.kernel is None for n in nodes.values()):
             raise ModelFileError(f"{where}: the model says it uses the kernel method but a node has no kernel "
                                  "model; retrain it")
@@ -266,7 +275,7 @@ class HierfaceModel:
         return cls(hierarchy, nodes, speech_pca, mfcc, norm, cf, a["chroma"], a["background"],
                    a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
                    bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"),
-                   a.get("train_mfcc"), a.get("train_shapes"), method, interpolation)
+                   a.get("train_mfcc"), a.get("train_shapes"), method, interpolation, speaker_norm)
 
     @staticmethod
     def read_info(path: str | os.PathLike) -> dict:

@@ -42,7 +42,8 @@ from hierface_core.appearance.pca import fit_pca
 from hierface_core.progress import Progress, Work
 from hierface_core.appearance.procrustes import align_shapes
 from hierface_core.speech.mfcc import MfccConfig
-from hierface_core.speech.normalisation import check_speaker_normalisation, normalise
+from hierface_core.speech.distance import self_distance
+from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, check_speaker_normalisation, normalise
 from hierface_core.files.store import file_sha256
 from hierface_core.files.video import VideoInfo, iter_frames, probe_video
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, triangulate
@@ -70,6 +71,7 @@ class TrainConfig:
     method: str = "paper"
     kernel: KernelConfig = field(default_factory=KernelConfig)
     interpolation: str = "linear"
+    speaker_norm: str = "off"
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
@@ -83,6 +85,9 @@ class TrainConfig:
             raise ConfigError(f"method (--method) must be one of {', '.join(METHODS)}, got {self.method!r}")
         if not isinstance(self.kernel, KernelConfig):
             raise ConfigError("kernel must be a KernelConfig")
+        if self.speaker_norm not in SPEAKER_MAPPINGS:
+            raise ConfigError(f"speaker norm (--speaker-norm) must be one of {', '.join(SPEAKER_MAPPINGS)}, "
+                              f"got {self.speaker_norm!r}")
         if self.interpolation not in INTERPOLATIONS:
             raise ConfigError(f"interpolation (--interpolation) must be one of {', '.join(INTERPOLATIONS)}, "
                               f"got {self.interpolation!r}")
@@ -103,6 +108,7 @@ class TrainConfig:
             "mfcc": self.mfcc.to_dict(), "speaker_normalisation": self.speaker_normalisation,
             "smoothing": self.smoothing, "chroma_scale": self.chroma_scale, "seed": self.seed, "fps": self.fps,
             "method": self.method, "kernel": self.kernel.to_dict(), "interpolation": self.interpolation,
+            "speaker_norm": self.speaker_norm,
         }
 
     @classmethod
@@ -343,7 +349,7 @@ def appearance_settings(config: TrainConfig) -> TrainConfig:
     configurations with equal appearance settings give equal :class:`AppearanceStage` on the same input."""
     d = TrainConfig()
     return dataclasses.replace(config, clusters=d.clusters, smoothing=d.smoothing, seed=d.seed, method=d.method,
-                               kernel=d.kernel)
+                               kernel=d.kernel, speaker_norm=d.speaker_norm)
 
 
 @dataclass(frozen=True, eq=False)
@@ -521,7 +527,8 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
             "cluster_sizes": selection[name]["sizes"],
             **({"kernel": selection[name]["kernel"]} if "kernel" in selection[name] else {}),
         } for name, nd in nodes.items()},
-        "speech": {"modes": speech_pca.n_components, "variance_kept": speech_pca.variance_kept},
+        "speech": {"modes": speech_pca.n_components, "variance_kept": speech_pca.variance_kept,
+                   "self_distance": self_distance(s)},
         "background_frame": int(corpus.frame_indices[background_index]),
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
         "warnings": warnings,
@@ -534,7 +541,7 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info,
         train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc,
         train_shapes=np.asarray(corpus.shapes, dtype=np.float32), method=config.method,
-        interpolation=config.interpolation)
+        interpolation=config.interpolation, speaker_norm=config.speaker_norm)
     return model
 
 

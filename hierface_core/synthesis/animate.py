@@ -8,6 +8,7 @@ audio beyond its samples and the small per-frame parameter arrays.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import warnings
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.progress import Progress, Work
 from hierface_core.synthesis.render import FrameRenderer
 from hierface_core.files.store import atomic_write_text
-from hierface_core.synthesis.predict import SynthesisResult, synthesize
+from hierface_core.synthesis.predict import SynthesisResult, map_speaker, synthesize
 from hierface_core.speech.normalisation import normalise
 from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
 
@@ -61,6 +62,7 @@ class SynthOptions:
     projection: str | None = None
     choice: str | None = None
     method: str | None = None
+    speaker_norm: str | None = None
     crf: int = 20
     preset: str = "veryfast"
 
@@ -88,6 +90,11 @@ class SynthOptions:
 
         if self.method is not None and self.method not in METHODS:
             raise ConfigError(f"--method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        from hierface_core.speech.normalisation import SPEAKER_MAPPINGS
+
+        if self.speaker_norm is not None and self.speaker_norm not in SPEAKER_MAPPINGS:
+            raise ConfigError(f"--speaker-norm must be one of {', '.join(SPEAKER_MAPPINGS)}, "
+                              f"got {self.speaker_norm!r}")
         check_int("libx264 quality (--crf)", self.crf, 0, 51)
         if self.preset not in X264_PRESETS:
             raise ConfigError(f"--preset must be one of {', '.join(X264_PRESETS)}, got {self.preset!r}")
@@ -138,7 +145,9 @@ def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float
 
 def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
                         options: SynthOptions = SynthOptions()) -> SynthesisResult:
-    """Node parameters from raw MFCCs ``(T, n_mfcc)`` (normalised as the model was trained)."""
+    """Node parameters from raw MFCCs ``(T, n_mfcc)`` (mapped onto the training speaker if ``speaker_norm`` says
+    so, then normalised as the model was trained)."""
+    feats, mapping = map_speaker(model, feats, options.speaker_norm)
     feats = normalise(feats, model.speaker_normalisation)
     if rms < SILENCE_RMS:
         warnings.warn("the input audio is silent: the video shows a still face with the mouth closed",
@@ -147,10 +156,10 @@ def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
         T = len(feats)
         params = {k: np.tile(v, (T, 1)) for k, v in closed.items()}
         clusters = {k: np.full(T, -1) for k in closed}
-        return SynthesisResult(params, params, clusters, np.zeros((T, model.speech_pca.n_components)))
-    return synthesize(model, feats, smoothing=options.smoothing, projection=options.projection,
-                      method=options.method,
-                      choice=options.choice)
+        return SynthesisResult(params, params, clusters, np.zeros((T, model.speech_pca.n_components)), mapping)
+    res = synthesize(model, feats, smoothing=options.smoothing, projection=options.projection,
+                     method=options.method, choice=options.choice)
+    return dataclasses.replace(res, mapping=mapping)
 
 
 def _loop_background(model: HierfaceModel) -> Iterator[tuple[np.ndarray, np.ndarray]]:

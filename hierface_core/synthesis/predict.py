@@ -54,10 +54,69 @@ class SynthesisResult:
     raw_params: dict
     clusters: dict
     speech: np.ndarray
+    mapping: "SpeakerMapping | None" = None
 
     @property
     def n_frames(self) -> int:
         return int(len(self.speech))
+
+
+@dataclass(frozen=True)
+class SpeakerMapping:
+    """Whether a recording's speech was mapped onto the training speaker's (``--speaker-norm``), and why.
+
+    Attributes
+    ----------
+    mode : str
+        "off", "on" or "auto".
+    used : bool
+    distance : float or None
+        The recording's speech distance to the training speaker (``auto`` only).
+    threshold : float or None
+        Above it ``auto`` maps (:data:`~hierface_core.speech.normalisation.AUTO_DISTANCE_RATIO` times the
+        training speaker's own distance).
+    """
+
+    mode: str
+    used: bool
+    distance: float | None = None
+    threshold: float | None = None
+
+
+def map_speaker(model: HierfaceModel, features: np.ndarray, mode: str | None = None
+                ) -> tuple[np.ndarray, SpeakerMapping]:
+    """A recording's raw MFCCs ``(T, n_features)`` with its cepstral mean replaced by the training speaker's,
+    when ``mode`` (default the model's ``speaker_norm``) asks for it.
+
+    Raises
+    ------
+    ConfigError
+        The model predates the training data the mapping needs.
+    """
+    from hierface_core.errors import ConfigError
+    from hierface_core.speech.distance import speech_distance
+    from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, map_to_mean
+
+    mode = model.speaker_norm if mode is None else mode
+    if mode not in SPEAKER_MAPPINGS:
+        raise ConfigError(f"--speaker-norm must be one of {', '.join(SPEAKER_MAPPINGS)}, got {mode!r}")
+    f = np.asarray(features, dtype=np.float64)
+    if mode == "off" or len(f) == 0:
+        return f, SpeakerMapping(mode, False)
+    if model.train_mfcc is None:
+        raise ConfigError("this model was written before hierface stored its training MFCCs; train it again to "
+                          "map a new speaker onto it (or give --speaker-norm off)")
+    train_mean = np.asarray(model.train_mfcc, dtype=np.float64).mean(0)
+    if mode == "on":
+        return map_to_mean(f, train_mean), SpeakerMapping(mode, True)
+    own = ((model.info or {}).get("speech") or {}).get("self_distance")
+    if model.train_speech is None or own is None or len(f) < 2:
+        return f, SpeakerMapping(mode, False)
+    s = model.speech_pca.project(normalise(f, model.speaker_normalisation))
+    d = float(speech_distance(np.asarray(model.train_speech, dtype=np.float64), s))
+    threshold = AUTO_DISTANCE_RATIO * float(own)
+    used = d > threshold
+    return (map_to_mean(f, train_mean) if used else f), SpeakerMapping(mode, used, d, threshold)
 
 
 def speech_features(model: HierfaceModel, audio: Audio, n_frames: int | None = None) -> np.ndarray:
@@ -143,7 +202,7 @@ class FramePipeline:
 
     def __init__(self, model: HierfaceModel, *, smoothing: int | None = None, lag: int | None = None,
                  projection: str | None = None, choice: str | None = None, method: str | None = None,
-                 running_normalisation: bool = False):
+                 running_normalisation: bool = False, speaker_norm: str | None = None):
         from hierface_core.errors import ConfigError
         from hierface_core.speech.context import ContextWindow
         from hierface_core.speech_appearance.kernel import METHODS
@@ -168,6 +227,14 @@ class FramePipeline:
         self.smoothers = {name: FrameSmoother(width, smooth_lag) for name in model.nodes}
         self.lag = look + next(iter(self.smoothers.values())).lag
         self._normalise = RunningCmvn(model.speaker_normalisation if running_normalisation else "none")
+        # Live, "on" and "auto" map with the running mean (a microphone is rarely the training recording;
+        # a file is mapped whole by map_speaker before it is pushed).
+        norm = model.speaker_norm if speaker_norm is None else speaker_norm
+        self._map = None
+        if running_normalisation and norm != "off" and model.train_mfcc is not None:
+            from hierface_core.speech.normalisation import RunningMeanMap
+
+            self._map = RunningMeanMap(np.asarray(model.train_mfcc, dtype=np.float64).mean(0))
         self._speech: deque = deque()    # speech parameters waiting for their context window
         self._pending: deque = deque()   # (raw params per node, clusters per node, s) awaiting look-ahead
 
@@ -176,6 +243,8 @@ class FramePipeline:
             sm.reset()
         self.window.reset()
         self._normalise.reset()
+        if self._map is not None:
+            self._map.reset()
         self._speech.clear()
         self._pending.clear()
 
@@ -221,6 +290,8 @@ class FramePipeline:
     def push(self, features: np.ndarray) -> SynthesisResult:
         """Push MFCC frames ``(B, n_features)``; returns the frames now complete (maybe none)."""
         f = np.atleast_2d(np.asarray(features, dtype=np.float64))
+        if self._map is not None and len(f):
+            f = np.stack([self._map(row) for row in f])
         if self._normalise.method != "none":
             f = np.stack([self._normalise(row) for row in f]) if len(f) else f
         s = self.model.speech_pca.project(f)
@@ -274,10 +345,11 @@ class StreamingSynthesizer:
     """
 
     def __init__(self, model: HierfaceModel, *, lag: int = 0, smoothing: int | None = None,
-                 projection: str | None = None, choice: str | None = None, method: str | None = None):
+                 projection: str | None = None, choice: str | None = None, method: str | None = None,
+                 speaker_norm: str | None = None):
         self.model = model
         self.pipeline = FramePipeline(model, smoothing=smoothing, lag=lag, projection=projection, choice=choice,
-                                      method=method, running_normalisation=True)
+                                      method=method, running_normalisation=True, speaker_norm=speaker_norm)
 
     @property
     def lag(self) -> int:

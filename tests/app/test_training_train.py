@@ -196,9 +196,10 @@ def test_the_form_starts_at_the_core_defaults_and_shows_the_cores_refusals(windo
     panel.form.fields["kernel.gain"].setChecked(True)
     panel.form.fields["mfcc.c0"].setChecked(True)
     panel.form.fields["interpolation"].setCurrentText("cubic")
+    panel.form.fields["speaker_norm"].setCurrentText("auto")
     beyond = panel.form.config()
-    assert (beyond.method, beyond.kernel.context, beyond.kernel.gain, beyond.mfcc.c0, beyond.interpolation) == (
-        "kernel", 1, True, True, "cubic")
+    assert (beyond.method, beyond.kernel.context, beyond.kernel.gain, beyond.mfcc.c0, beyond.interpolation,
+            beyond.speaker_norm) == ("kernel", 1, True, True, "cubic", "auto")
     panel.form.set_config(defaults)
     editor = panel.form.hierarchy_editor
     assert editor.node_names() == [n.name for n in defaults.hierarchy.nodes]

@@ -134,7 +134,7 @@ def test_train_config_defaults_round_trip_through_their_dict_form():
     assert d["hierarchy"] == DEFAULT_HIERARCHY.to_dict()
     assert set(d) == {"hierarchy", "variance_kept", "speech_variance_kept", "clusters", "mfcc",
                       "speaker_normalisation", "smoothing", "chroma_scale", "seed", "fps", "method", "kernel",
-                      "interpolation"}
+                      "interpolation", "speaker_norm"}
     from hierface_core.speech_appearance.kernel import KernelConfig
 
     parts = {"hierarchy": Hierarchy.from_dict(d["hierarchy"]), "clusters": ClusterConfig.from_dict(d["clusters"]),
