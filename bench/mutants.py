@@ -48,6 +48,9 @@ T_PLAYBACK = "tests/app/test_playback.py"
 T_PLAYBACK_LOGIC = "tests/app/test_playback_logic.py"
 T_METRICS = "tests/core/evaluation/test_metrics.py"
 T_EVALUATE = "tests/core/evaluation/test_evaluate.py"
+T_KERNEL = "tests/core/speech_appearance/test_kernel.py"
+T_CONTEXT = "tests/core/speech/test_context.py"
+T_SPEAKER = "tests/core/synthesis/test_speaker_map.py"
 
 MUTANTS = (
     # issue 7's four named tests: each is what its name says
@@ -163,6 +166,25 @@ MUTANTS = (
            "n_frames=info.n_frames)[start:end]", "n_frames=info.n_frames)[:end - start]",
            (f"{T_EVALUATE}::test_a_video_whose_sound_is_late_shows_it_as_the_persons_av_offset",
             f"{T_EVALUATE}::test_a_range_is_the_same_frames_of_the_whole")),
+    # issue 11: beyond the paper
+    Mutant("kernel gain ignored", "hierface_core/speech_appearance/kernel.py",
+           "(rbf_kernel(z, self.support, self.gamma) @ self.dual) * self.gain",
+           "(rbf_kernel(z, self.support, self.gamma) @ self.dual)",
+           (f"{T_KERNEL}::test_gain_restores_the_spread_a_regression_loses",)),
+    Mutant("kernel width not per window dimension", "hierface_core/speech_appearance/kernel.py",
+           "    gamma = best[\"gamma\"] / D\n", "    gamma = best[\"gamma\"]\n",
+           (f"{T_KERNEL}::test_recovers_a_smooth_function_of_the_window",)),
+    Mutant("context window pads the past with the newest frame", "hierface_core/speech/context.py",
+           "idx = np.clip(np.arange(t - k, t + k + 1), 0, last) - self._first",
+           "idx = np.clip(np.arange(t - k, t + k + 1), t, last) - self._first",
+           (T_CONTEXT,)),
+    Mutant("speaker mapping adds the offset instead of removing it", "hierface_core/speech/normalisation.py",
+           "    return f - f.mean(0) + np.asarray(train_mean, dtype=np.float64)",
+           "    return f + f.mean(0) - np.asarray(train_mean, dtype=np.float64)",
+           (f"{T_SPEAKER}::test_map_to_mean_known_answer",)),
+    Mutant("auto maps the same speaker", "hierface_core/synthesis/predict.py",
+           "    used = d > threshold\n", "    used = d < threshold\n",
+           (f"{T_SPEAKER}::test_modes_on_the_sample_speaker",)),
 )
 
 
