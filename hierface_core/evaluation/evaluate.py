@@ -141,7 +141,8 @@ def _series(x) -> list:
 def _model_summary(model: HierfaceModel, model_path: Path | None) -> dict:
     info = model.info or {}
     return {"path": str(model_path) if model_path else None, "trained_on": info.get("inputs"),
-            "frames": info.get("frames"), "config": info.get("config"), "hierface_version": info.get("hierface_version"),
+            "frames": info.get("frames"), "config": info.get("config"),
+            "hierface_version": info.get("hierface_version"),
             "created": info.get("created"), "method": model.method,
             "nodes": [n.name for n in model.hierarchy.nodes], "image_size": list(model.image_size)}
 
@@ -800,7 +801,8 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
         "table": table,
         "series": {"opening": {"person": _series(person_open), **{n: _series(v) for n, v in opening_cv.items()}}},
         "figures": {"seconds": round(time.perf_counter() - t0, 1), "models_trained": len(jobs)},
-        "notes": [f"{len(folds)} blocked folds x {len(seeds)} seed{'s' if len(seeds) != 1 else ''}; each model trained on the other folds' frames "
+        "notes": [f"{len(folds)} blocked folds x {len(seeds)} seed{'s' if len(seeds) != 1 else ''}; "
+                  "each model trained on the other folds' frames "
                   "only; hierface's per-fold figures are the mean over seeds; baselines are fitted on the same "
                   "training frames"],
     }

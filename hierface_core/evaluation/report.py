@@ -210,6 +210,31 @@ def _target(v, key: str) -> str:
     return f" (target {t}: {'met' if ok else 'missed' if ok is not None else 'n/a'})"
 
 
+def model_settings(config: dict) -> str:
+    """A model's training configuration (``info["config"]``) as one line: the method and what differs from the
+    paper's settings."""
+    if not config:
+        return "not recorded"
+    method = config.get("method", "paper")
+    bits = [f"method {method}"]
+    kernel = config.get("kernel") or {}
+    if method == "kernel":
+        bits.append(f"context {kernel.get('context')}" + (", spread restored" if kernel.get("gain") else ""))
+    if (config.get("mfcc") or {}).get("c0"):
+        bits.append("c0 (log energy) in the speech vector")
+    for key, default, text in (("smoothing", 5, "smoothing {} frames"),
+                               ("speaker_normalisation", "none", "{} at training"),
+                               ("interpolation", "linear", "{} warps"), ("speaker_norm", "off", "speaker mapping {}"),
+                               ("variance_kept", 0.98, "variance kept {}")):
+        v = config.get(key, default)
+        if v != default:
+            bits.append(text.format(v))
+    cl = config.get("clusters") or {}
+    if method == "paper":
+        bits += [f"{k} {cl[k]}" for k, d in (("choice", "hard"), ("projection", "paper")) if cl.get(k, d) != d]
+    return ", ".join(bits)
+
+
 def report_markdown(data: dict) -> str:
     """``report.md``: the figures as a person reads them, the plots below."""
     kind = data["kind"]
@@ -238,6 +263,9 @@ def report_markdown(data: dict) -> str:
         lines.append("Targets (issue 11): r_open mean >= 0.65, worst fold >= 0.55, opening amplitude 0.8-1.2, "
                      "mouth sharpness >= 0.8, seam step <= 1.5.")
         lines.append("")
+        for name in data.get("option_sets", []):
+            lines.append(f"- **{name}**: {model_settings((data.get('configs') or {}).get(name) or {})}")
+        lines.append("")
         lines.append("r_open per fold:")
         lines.append("")
         lines.append("| | " + " | ".join(f"{a}-{b - 1}" for a, b in data["folds"]) + " |")
@@ -258,6 +286,8 @@ def report_markdown(data: dict) -> str:
         lines.append(f"Model {model.get('path') or ''} trained on {fr.get('used', '?')} frames of {trained} "
                      f"({fr.get('first', '?')}-{fr.get('last', '?')}); {title}.")
         lines.append("")
+        lines.append(f"Model settings: {model_settings(model.get('config') or {})}.")
+        lines.append("")
         methods = data.get("methods", {})
         if methods:
             keys = [("r_open", "r_open"), ("lip_error", "lip error"), ("point_error", "point error"),
@@ -277,9 +307,11 @@ def report_markdown(data: dict) -> str:
         lines.append("")
         if "opening_amplitude_vs_training" in f:
             lines.append(f"- opening amplitude against the training speaker's: "
-                         f"{_fmt(f['opening_amplitude_vs_training'])}{_target(f['opening_amplitude_vs_training'], 'opening_amplitude')}")
+                         f"{_fmt(f['opening_amplitude_vs_training'])}"
+                         f"{_target(f['opening_amplitude_vs_training'], 'opening_amplitude')}")
         if "mouth_sharpness" in f:
-            lines.append(f"- mouth sharpness: {_fmt(f['mouth_sharpness'])}{_target(f['mouth_sharpness'], 'mouth_sharpness')}"
+            lines.append(f"- mouth sharpness: {_fmt(f['mouth_sharpness'])}"
+                         f"{_target(f['mouth_sharpness'], 'mouth_sharpness')}"
                          f" (median Laplacian variance {_fmt(f.get('sharpness_output'), 1)} against "
                          f"{_fmt(f.get('sharpness_reference'), 1)} on {f.get('reference')})")
             for node, s in (f.get("seam_step") or {}).items():
@@ -309,7 +341,8 @@ def report_markdown(data: dict) -> str:
             lines.append(f"- speech distance to the training speaker (Fig 11): {_fmt(f['speech_distance'], 2)}")
         if f.get("texture_mode_r"):
             lines.append("- texture-mode trajectories against the person's (Figs 9 and 10), r per mode: " +
-                         "; ".join(f"{k} " + ", ".join(_fmt(v, 2) for v in rs) for k, rs in f["texture_mode_r"].items()))
+                         "; ".join(f"{k} " + ", ".join(_fmt(v, 2) for v in rs)
+                                   for k, rs in f["texture_mode_r"].items()))
     for note in data.get("notes", []):
         lines.append("")
         lines.append(f"Note: {note}")

@@ -214,6 +214,7 @@ def test_compare_option_sets_in_one_table(sample_speaker):
     assert a is not None and b is not None
     md = report_markdown(d)
     assert "**no smoothing**" in md and "ridge (baseline)" in md
+    assert "- **no smoothing**: method paper, smoothing 1 frames" in md and "- **default**: method paper\n" in md
 
 
 # ----------------------------------------------------------------------------- the report folder
