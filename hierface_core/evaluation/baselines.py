@@ -23,7 +23,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from hierface_core.errors import TrainingError
-from hierface_core.speech.context import _segments, runs as _runs, segments_from_index, stack_context
+from hierface_core.speech.context import _as_features as _features, _segments, runs as _runs
+from hierface_core.speech.context import segments_from_index, stack_context
 from hierface_core.speech.normalisation import cmvn as _cmvn
 from hierface_core.files.landmarks import N_POINTS
 
@@ -39,17 +40,6 @@ __all__ = [
 
 
 # ----------------------------------------------------------------------------- helpers
-
-def _features(x, name: str = "features") -> np.ndarray:
-    f = np.asarray(x, dtype=np.float64)
-    if f.ndim == 1:
-        f = f[:, None]
-    if f.ndim != 2:
-        raise ValueError(f"{name} must be (n_frames, n_features), got array of shape {f.shape}")
-    if not np.isfinite(f).all():
-        raise ValueError(f"{name} contain NaN or infinite values; compute features on finite audio")
-    return f
-
 
 def _shapes(x) -> np.ndarray:
     s = np.asarray(x, dtype=np.float64)
