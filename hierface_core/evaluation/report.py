@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core import __version__
-from hierface_core.errors import InputFileError, OutputError, ReportError
-from hierface_core.files.store import (MAX_JSON_BYTES, REPORT_FORMAT, atomic_dir, is_report_folder,
+from hierface_core.errors import InputFileError, ReportError
+from hierface_core.files.store import (MAX_JSON_BYTES, REPORT_FORMAT, atomic_dir, check_outputs, is_report_folder,
                                        parse_json_bounded, read_bytes_bounded)
 
 __all__ = ["REPORT_VERSION", "TARGETS", "Report", "write_report", "read_report", "report_markdown",
@@ -382,11 +382,7 @@ def write_report(report: Report, folder: str | Path) -> Path:
     from hierface_core.evaluation.plots import encode_png
 
     folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
-        raise OutputError(f"{folder} exists and is not a folder; choose another name for the report")
-    if folder.is_dir() and any(True for _ in folder.iterdir()) and not is_report_folder(folder):
-        raise OutputError(f"{folder} is a folder that is not a hierface report; hierface replaces only a report "
-                          f"folder it wrote. Choose a new name (e.g. {folder / 'report'})")
+    check_outputs({"the report folder": folder}, {}, report_folders=frozenset({"the report folder"}))
     data = dict(report.data)
     images = dict(report_plots(data))
     images |= report.images

@@ -385,11 +385,16 @@ def is_model_folder(path: str | os.PathLike) -> bool:
     names = {n for n in names if not n.startswith(TMP_PREFIX)}
     if "manifest.json" not in names or not names <= MODEL_FILES:
         return False
+    return _json_format(path / "manifest.json", MAX_MANIFEST_BYTES) == MODEL_FORMAT
+
+
+def _json_format(path: Path, limit: int):
+    """The ``"format"`` field of the JSON object in ``path``, or None when it is unreadable or not an object."""
     try:
-        doc = json.loads(read_bytes_bounded(path / "manifest.json", MAX_MANIFEST_BYTES).decode("utf-8"))
+        doc = json.loads(read_bytes_bounded(path, limit).decode("utf-8"))
     except (HierfaceError, ValueError, RecursionError):
-        return False
-    return isinstance(doc, dict) and doc.get("format") == MODEL_FORMAT
+        return None
+    return doc.get("format") if isinstance(doc, dict) else None
 
 
 #: ``format`` of a report folder's report.json (see :mod:`hierface_core.evaluation.report`).
@@ -410,11 +415,7 @@ def is_report_folder(path: str | os.PathLike) -> bool:
         return False
     if any((path / n).is_dir() for n in names):
         return False
-    try:
-        doc = json.loads(read_bytes_bounded(path / "report.json", MAX_JSON_BYTES).decode("utf-8"))
-    except (HierfaceError, ValueError, RecursionError):
-        return False
-    return isinstance(doc, dict) and doc.get("format") == REPORT_FORMAT
+    return _json_format(path / "report.json", MAX_JSON_BYTES) == REPORT_FORMAT
 
 
 def is_hierface_file(path: Path) -> bool:
