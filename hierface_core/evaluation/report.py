@@ -222,6 +222,8 @@ def model_settings(config: dict) -> str:
         bits.append(f"context {kernel.get('context')}" + (", spread restored" if kernel.get("gain") else ""))
     if (config.get("mfcc") or {}).get("c0"):
         bits.append("c0 (log energy) in the speech vector")
+    if config.get("detail"):
+        bits.append("detail layer")
     for key, default, text in (("smoothing", 5, "smoothing {} frames"),
                                ("speaker_normalisation", "none", "{} at training"),
                                ("interpolation", "linear", "{} warps"), ("speaker_norm", "off", "speaker mapping {}"),

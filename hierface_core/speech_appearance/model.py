@@ -18,6 +18,7 @@ import numpy as np
 from hierface_core.appearance.combined import AppearanceModel
 from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, check_speaker_normalisation
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
+from hierface_core.appearance.detail import DetailModel
 from hierface_core.speech_appearance.kernel import METHODS, KernelModel
 from hierface_core.errors import HierfaceError, ModelFileError
 from hierface_core.appearance.hierarchy import ChildPlacement, Hierarchy, NodeSpec
@@ -52,6 +53,11 @@ class NodeModel:
     kernel : KernelModel or None
         The kernel method's predictor of this node's appearance from a speech window (beyond the
         paper; None in a model trained with the paper's method alone).
+    detail : DetailModel or None
+        A child of the root's detail layer (beyond the paper; ``--detail``): per training frame, in grey
+        levels over the region of the root's frame the child covers, what the root's texture PCA cannot
+        hold of that frame (:mod:`hierface_core.appearance.detail`). The renderer adds the nearest training
+        frame's (:mod:`hierface_core.synthesis.detail`). None for the root, deeper nodes, and when not trained.
     """
 
     spec: NodeSpec
@@ -63,6 +69,7 @@ class NodeModel:
     train_scale: np.ndarray
     train_offset: np.ndarray
     kernel: KernelModel | None = None
+    detail: DetailModel | None = None
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         p = f"node.{self.spec.name}"
@@ -73,6 +80,8 @@ class NodeModel:
             out |= self.placement.to_arrays(f"{p}.placement")
         if self.kernel is not None:
             out |= self.kernel.to_arrays(f"{p}.kernel")
+        if self.detail is not None:
+            out |= self.detail.to_arrays(f"{p}.detail")
         return out
 
     @classmethod
@@ -82,7 +91,8 @@ class NodeModel:
         kernel = KernelModel.from_arrays(a, f"{p}.kernel") if f"{p}.kernel.dual" in a else None
         return cls(spec, AppearanceModel.from_arrays(a, f"{p}.app"), ClusterModel.from_arrays(a, f"{p}.clusters"),
                    a[f"{p}.outline"], placement, a[f"{p}.train_params"], a[f"{p}.train_scale"],
-                   a[f"{p}.train_offset"], kernel)
+                   a[f"{p}.train_offset"], kernel,
+                   DetailModel.from_arrays(a, f"{p}.detail") if f"{p}.detail.residuals" in a else None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -455,6 +465,10 @@ class _ArrayCheck:
             self.shape(f"{p}.{name}", self.get(f"{p}.{name}", 1), (params.shape[0],))
         if f"{p}.kernel.dual" in self.a:
             self.kernel(f"{p}.kernel", n_c, n_s)
+        if f"{p}.detail.residuals" in self.a:  # optional: a child of the root's detail layer
+            if spec.parent != hierarchy.root.name:
+                self.fail(f"array {p}.detail.residuals: only a child of the root has a detail layer")
+            self.detail(f"{p}.detail", params.shape[0], hierarchy.root.name)
         if spec.parent is not None:
             q = f"{p}.placement"
             parent = hierarchy[spec.parent]
@@ -466,6 +480,17 @@ class _ArrayCheck:
             parent_pixels = self.a.get(f"node.{parent.name}.app.frame.pixels")
             self.index(f"{q}.paste_pixels", paste, parent_pixels.shape[0] if parent_pixels is not None else 0)
             self.shape(f"{q}.paste_source", self.get(f"{q}.paste_source", 2), (paste.shape[0], 2))
+
+    def detail(self, q: str, n_train: int, root: str) -> None:
+        """A detail layer (``q`` = its prefix): pixels of the root's frame, weights in [0, 1], a row per frame."""
+        pixels = self.get(f"{q}.pixels", 1, "iu")
+        root_pixels = self.a.get(f"node.{root}.app.frame.pixels")
+        self.index(f"{q}.pixels", pixels, root_pixels.shape[0] if root_pixels is not None else 0)
+        weights = self.get(f"{q}.weights", 1)
+        self.shape(f"{q}.weights", weights, pixels.shape)
+        if weights.size and not (float(weights.min()) >= 0 and float(weights.max()) <= 1):
+            self.fail(f"array {q}.weights holds values outside 0..1")
+        self.shape(f"{q}.residuals", self.get(f"{q}.residuals", 2), (n_train, pixels.shape[0]))
 
     def kernel(self, q: str, n_c: int, n_s: int) -> None:
         """A node's kernel model (``q`` = its prefix): every array of one size with the others."""

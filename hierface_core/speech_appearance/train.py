@@ -38,6 +38,9 @@ from hierface_core.errors import ConfigError, HierfaceError, LandmarkError, Trai
 from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
 from hierface_core.files.landmarks import LandmarkSequence, read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
+from hierface_core.appearance.detail import FADE_PIXELS as DETAIL_FADE
+from hierface_core.appearance.detail import MARGIN_PIXELS as DETAIL_MARGIN
+from hierface_core.appearance.detail import detail_region, fit_detail
 from hierface_core.appearance.pca import fit_pca
 from hierface_core.progress import Progress, Work
 from hierface_core.appearance.procrustes import align_shapes
@@ -72,6 +75,7 @@ class TrainConfig:
     kernel: KernelConfig = field(default_factory=KernelConfig)
     interpolation: str = "linear"
     speaker_norm: str = "off"
+    detail: bool = False
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
@@ -88,6 +92,8 @@ class TrainConfig:
         if self.speaker_norm not in SPEAKER_MAPPINGS:
             raise ConfigError(f"speaker norm (--speaker-norm) must be one of {', '.join(SPEAKER_MAPPINGS)}, "
                               f"got {self.speaker_norm!r}")
+        if not isinstance(self.detail, bool):
+            raise ConfigError(f"detail (--detail) must be true or false, got {self.detail!r}")
         if self.interpolation not in INTERPOLATIONS:
             raise ConfigError(f"interpolation (--interpolation) must be one of {', '.join(INTERPOLATIONS)}, "
                               f"got {self.interpolation!r}")
@@ -108,7 +114,7 @@ class TrainConfig:
             "mfcc": self.mfcc.to_dict(), "speaker_normalisation": self.speaker_normalisation,
             "smoothing": self.smoothing, "chroma_scale": self.chroma_scale, "seed": self.seed, "fps": self.fps,
             "method": self.method, "kernel": self.kernel.to_dict(), "interpolation": self.interpolation,
-            "speaker_norm": self.speaker_norm,
+            "speaker_norm": self.speaker_norm, "detail": self.detail,
         }
 
     @classmethod
@@ -349,7 +355,7 @@ def appearance_settings(config: TrainConfig) -> TrainConfig:
     configurations with equal appearance settings give equal :class:`AppearanceStage` on the same input."""
     d = TrainConfig()
     return dataclasses.replace(config, clusters=d.clusters, smoothing=d.smoothing, seed=d.seed, method=d.method,
-                               kernel=d.kernel, speaker_norm=d.speaker_norm)
+                               kernel=d.kernel, speaker_norm=d.speaker_norm, detail=d.detail)
 
 
 @dataclass(frozen=True, eq=False)
@@ -371,6 +377,10 @@ class AppearanceStage:
     speech_pca : PCAModel
     speech : ndarray, shape (n, n_s)
         The training frames' speech parameters (eq 5).
+    details : dict of str to (pixels (m,), weights (m,), grey (n, m) float32)
+        Per child of the root, its detail region in the root's frame
+        (:func:`~hierface_core.appearance.detail.detail_region`) and the training frames' root luminance
+        over it in grey levels: what :func:`with_detail` needs.
     timings : dict of str to float
     warnings : list of str
     """
@@ -390,6 +400,7 @@ class AppearanceStage:
     speech: np.ndarray
     timings: dict
     warnings: tuple
+    details: dict = dataclasses.field(default_factory=dict)
 
 
 def train_appearance(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[AppearanceStage]:
@@ -422,12 +433,22 @@ def train_appearance(inp: TrainingInput, config: TrainConfig = TrainConfig()) ->
     appearance = {}
     c_params = {}
     photometric = {}
+    details = {}
     for j, (name, nd) in enumerate(nodes.items()):
         yield Progress("appearance", j, len(nodes), name)
         g, scale, offset = normalise_textures(nd.textures, overwrite=True)
         nd.textures = None
         model, c = AppearanceModel.fit(nd.aligned, g, nd.frame, variance_kept=config.variance_kept,
                                        overwrite=True)
+        if nd.spec.parent is None:  # the root: the detail layer of each of its children, in its frame
+            for spec in config.hierarchy.children(name):
+                ch = nodes[spec.name]
+                paste = place_child(nd.spec, spec, nd.frame, nd.mean, ch.frame, ch.mean, ch.outline).paste_pixels
+                ts = nd.spec.texture_scale
+                pixels, weights = detail_region(nd.frame, paste, margin=DETAIL_MARGIN * ts, fade=DETAIL_FADE * ts)
+                grey = (g[:, pixels] + model.texture_pca.mean[pixels].astype(np.float32)) * scale[:, None] \
+                    + offset[:, None]
+                details[spec.name] = (pixels, weights, grey.astype(np.float32))
         del g
         appearance[name], c_params[name], photometric[name] = model, c, (scale, offset)
     yield Progress("appearance", len(nodes), len(nodes))
@@ -444,7 +465,7 @@ def train_appearance(inp: TrainingInput, config: TrainConfig = TrainConfig()) ->
     timings["speech"] = time.perf_counter() - t
     return AppearanceStage(inp, appearance_settings(config), corpus, nodes, chroma_frame, chroma, background,
                            background_index, appearance, c_params, photometric, speech_pca, s, timings,
-                           tuple(warnings))
+                           tuple(warnings), details)
 
 
 def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) -> Work[HierfaceModel]:
@@ -542,7 +563,36 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc,
         train_shapes=np.asarray(corpus.shapes, dtype=np.float32), method=config.method,
         interpolation=config.interpolation, speaker_norm=config.speaker_norm)
+    if config.detail:
+        yield Progress("detail", 0, 1)
+        model = with_detail(model, stage.details)
+        yield Progress("detail", 1, 1)
     return model
+
+
+def with_detail(model: HierfaceModel, details: dict, block: int = 64) -> HierfaceModel:
+    """``model`` with a detail layer on each child of the root that ``details`` holds (:attr:`AppearanceStage.details`).
+
+    Each training frame is rendered from its own appearance parameters (the merge and eq 2, the renderer's own
+    :meth:`~hierface_core.synthesis.render.FrameRenderer.merged`, with that frame as its photometric source);
+    its detail is the frame minus that (:func:`~hierface_core.appearance.detail.fit_detail`).
+    """
+    from hierface_core.synthesis.render import FrameRenderer
+
+    renderer = FrameRenderer(model, detail=False, hysteresis=1.0, photometric_alpha=1.0)
+    if renderer.render_frame is not model.root.appearance.frame:
+        raise AssertionError("a renderer at the training video's size renders in the root's own frame")
+    rendered = {name: [] for name in details}
+    for i in range(0, model.n_train, block):
+        params = {k: n.train_params[i:i + block] for k, n in model.nodes.items()}
+        _, grey, _, _ = renderer.merged(params)
+        for name, (pixels, _, _) in details.items():
+            rendered[name].append(grey[:, pixels])
+    nodes = dict(model.nodes)
+    for name, (pixels, weights, frames) in details.items():
+        nodes[name] = dataclasses.replace(nodes[name], detail=fit_detail(pixels, weights, frames,
+                                                                         np.concatenate(rendered[name])))
+    return dataclasses.replace(model, nodes=nodes)
 
 
 def _package_versions() -> dict:

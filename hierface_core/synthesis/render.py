@@ -33,6 +33,7 @@ from hierface_core.appearance.hierarchy import with_ring
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, warp_to_shape
+from hierface_core.synthesis.detail import DetailLayer
 from hierface_core.synthesis.parent_approximation import ParentApproximation, sample_frame_columns
 
 # The feathered alpha counts as opaque at or above this, as clear at or below _CLEAR (see _composite).
@@ -98,7 +99,7 @@ class FrameRenderer:
 
     def __init__(self, model: HierfaceModel, *, output_size: tuple[int, int] | None = None,
                  feather: float = 4.0, hysteresis: float = 0.8, photometric_alpha: float = 0.2,
-                 background_frames=None, parent_approximation: bool = True):
+                 background_frames=None, parent_approximation: bool = True, detail: bool = True):
         self.model = model
         self._interpolation = INTERPOLATIONS[model.interpolation]
         W, H = model.image_size
@@ -151,6 +152,7 @@ class FrameRenderer:
         self._background_iter = iter(background_frames) if background_frames is not None else None
         self._still = self._scaled_background(model.background)
         self._still_pose = model.background_pose
+        self._detail = DetailLayer(model, self.render_frame) if detail else None
 
     def _photometric(self, name: str, scale: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exponentially smoothed photometric scale and offset (carried across batches), float32 (T,)."""
@@ -200,6 +202,8 @@ class FrameRenderer:
         for src in self._sources.values():
             src.reset()
         self._photo_state.clear()
+        if self._detail is not None:
+            self._detail.reset()
 
     def _next_background(self) -> tuple[np.ndarray, np.ndarray]:
         if self._background_iter is not None:
@@ -227,13 +231,13 @@ class FrameRenderer:
         """
         model = self.model
         rname = model.hierarchy.root.name
-        shapes, c_all, tex_b, scale, offset = {}, {}, {}, {}, {}
+        shapes, c_all, tex_b, scale, offset, sources = {}, {}, {}, {}, {}, {}
         for name, node in model.nodes.items():
             c = c_all[name] = np.atleast_2d(params[name])
             shapes[name] = node.appearance.shape(c)
             if self._linear is None:
                 tex_b[name] = node.appearance.texture_params(c).astype(np.float32)
-            src = self._sources[name](c)
+            src = sources[name] = self._sources[name](c)
             scale[name], offset[name] = self._photometric(name, node.train_scale[src], node.train_offset[src])
             if name == rname:
                 root_source = src
@@ -252,6 +256,8 @@ class FrameRenderer:
         grey += mean_r
         grey *= scale[rname][:, None]
         grey += offset[rname][:, None]
+        if self._detail:
+            self._detail.add(grey, sources)
         for pixels, child_grey in pastes:  # only without parent-approximation
             grey[:, pixels] = child_grey
         return shape, grey, root_source, texture_params
