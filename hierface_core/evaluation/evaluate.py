@@ -150,7 +150,8 @@ def _model_summary(model: HierfaceModel, model_path: Path | None) -> dict:
 def _synthesize(model: HierfaceModel, audio: Audio, raw: np.ndarray, options: SynthOptions) -> SynthesisResult:
     """Parameters of every frame from raw MFCCs, as ``hierface synth`` makes them (a silent clip: a still face)."""
     rms = float(np.sqrt(np.mean(np.square(audio.samples, dtype=np.float64)))) if audio.samples.size else 0.0
-    return synthesize_features(model, raw, rms, options)
+    energy = frame_log_energy(audio.samples, audio.rate, fps=model.mfcc.fps, n_frames=len(raw))
+    return synthesize_features(model, raw, rms, options, energy=energy)
 
 
 def node_boundary(model: HierfaceModel, name: str, shapes: np.ndarray) -> np.ndarray:

@@ -550,6 +550,74 @@ def fit_speech_pca(features: np.ndarray, *, variance_kept: float = 0.98,
 # ----------------------------------------------------------------------------- streaming
 
 
+class EnergyStream:
+    """:func:`frame_log_energy` of live audio, frame by frame: equal to it on the whole signal.
+
+    Frame ``k`` is output once its window (``window_s`` centred on ``(k + 0.5) / fps``) has arrived;
+    :meth:`flush` outputs the rest up to ``floor(duration * fps)`` frames, with zeros after the end.
+
+    Parameters
+    ----------
+    rate : int
+        Sample rate of the pushed chunks, Hz.
+    fps : float
+    window_s : float
+    """
+
+    def __init__(self, rate: int, *, fps: float = 25.0, window_s: float = 0.04, floor: float = 1e-10):
+        if not rate > 0:
+            raise AudioError(f"the sample rate must be positive, got {rate!r}")
+        self.rate, self.fps, self.floor = int(rate), float(fps), float(floor)
+        self.length = max(1, int(round(window_s * self.rate)))
+        self.reset()
+
+    def reset(self) -> None:
+        self._x = np.zeros(0, np.float64)   # samples from global index _x0 on
+        self._x0 = 0
+        self._n_in = 0
+        self._k = 0
+
+    def _emit(self, k1: int) -> np.ndarray:
+        k0 = self._k
+        if k1 <= k0:
+            return np.zeros(0, np.float64)
+        starts = _frame_starts(k0, k1, self.length, self.rate, self.fps)
+        # the signal held, zero-padded to cover every window asked for (zeros outside the signal)
+        lo = min(int(starts[0]), self._x0)
+        hi = max(int(starts[-1]) + self.length, self._x0 + self._x.size)
+        buf = np.zeros(hi - lo, np.float64)
+        a = max(self._x0, 0)
+        buf[a - lo: a - lo + self._x.size - (a - self._x0)] = self._x[a - self._x0:]
+        cum = np.concatenate([[0.0], np.cumsum(buf * buf)])
+        i = starts - lo
+        mean_square = (cum[i + self.length] - cum[i]) / self.length
+        self._k = k1
+        nxt = int(_frame_starts(k1, k1 + 1, self.length, self.rate, self.fps)[0])
+        if nxt > self._x0:
+            cut = min(nxt - self._x0, self._x.size)
+            self._x, self._x0 = self._x[cut:], self._x0 + cut
+        return 0.5 * np.log(np.maximum(mean_square, self.floor))
+
+    def push(self, chunk: np.ndarray) -> np.ndarray:
+        """Add samples ``(n,)`` or ``(n, channels)``; returns the log energies ``(m,)`` of the frames now complete."""
+        x = _mono(chunk).astype(np.float64)
+        if x.size:
+            self._x = np.concatenate([self._x, x])
+            self._n_in += x.size
+        hop = self.rate / self.fps
+        # frames whose window ends at or before the samples pushed, never past floor(duration * fps)
+        k = int(math.floor((self._n_in - 0.5 * self.length - 0.5) / hop + 0.5))
+        while k >= self._k and int(_frame_starts(k, k + 1, self.length, self.rate, self.fps)[0]) + self.length \
+                > self._n_in:
+            k -= 1
+        k1 = max(self._k, min(k + 1, n_frames_for(self._n_in, self.rate, self.fps)))
+        return self._emit(k1)
+
+    def flush(self) -> np.ndarray:
+        """The frames left, up to ``floor(duration * fps)`` (zeros after the signal's end)."""
+        return self._emit(max(self._k, n_frames_for(self._n_in, self.rate, self.fps)))
+
+
 class MfccStream:
     """MFCCs of live audio, frame by frame, equal to :func:`mfcc` of the whole signal.
 

@@ -19,6 +19,7 @@ from hierface_core.appearance.combined import AppearanceModel
 from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, check_speaker_normalisation
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
 from hierface_core.appearance.detail import DetailModel
+from hierface_core.speech.silence import SilenceModel
 from hierface_core.speech_appearance.kernel import METHODS, KernelModel
 from hierface_core.errors import HierfaceError, ModelFileError
 from hierface_core.appearance.hierarchy import ChildPlacement, Hierarchy, NodeSpec
@@ -149,6 +150,9 @@ class HierfaceModel:
         Whether a new recording's cepstral mean is mapped onto the training speaker's before synthesis:
         "off", "on", or "auto" (when its speech distance says it is someone else;
         :data:`~hierface_core.speech.normalisation.AUTO_DISTANCE_RATIO`).
+    silence : SilenceModel or None
+        Where a recording is silent and the speaker's closed mouth it rests on there (beyond the paper;
+        ``--silence``, :mod:`hierface_core.speech.silence`); None when not trained.
     """
 
     hierarchy: Hierarchy
@@ -173,6 +177,7 @@ class HierfaceModel:
     method: str = "paper"
     interpolation: str = "linear"
     speaker_norm: str = "off"
+    silence: SilenceModel | None = None
 
     @property
     def context(self) -> int:
@@ -205,6 +210,8 @@ class HierfaceModel:
             arrays["train_mfcc"] = np.asarray(self.train_mfcc, dtype=np.float32)
         if self.train_shapes is not None:
             arrays["train_shapes"] = np.asarray(self.train_shapes, dtype=np.float32)
+        if self.silence is not None:
+            arrays |= self.silence.to_arrays("silence")
         manifest = {
             "hierarchy": self.hierarchy.to_dict(),
             "mfcc": self.mfcc.to_dict(),
@@ -281,11 +288,21 @@ class HierfaceModel:
         if method == "kernel" and any(n.kernel is None for n in nodes.values()):
             raise ModelFileError(f"{where}: the model says it uses the kernel method but a node has no kernel "
                                  "model; retrain it")
+        silence = None
+        if "silence.threshold" in a:
+            silence = SilenceModel.from_arrays(a, "silence")
+            for name, node in nodes.items():
+                c = silence.closed.get(name)
+                if c is None or c.shape != (node.train_params.shape[1],) or not np.isfinite(c).all():
+                    raise ModelFileError(f"{where}: the silence model's closed mouth of node {name} is missing or "
+                                         f"not {node.train_params.shape[1]} finite numbers; retrain the model")
+            if set(silence.closed) != set(nodes):
+                raise ModelFileError(f"{where}: the silence model names nodes the hierarchy lacks")
         bg_video = Path(path) / "background.mp4" if manifest.get("has_background_video") else None
         return cls(hierarchy, nodes, speech_pca, mfcc, norm, cf, a["chroma"], a["background"],
                    a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
                    bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"),
-                   a.get("train_mfcc"), a.get("train_shapes"), method, interpolation, speaker_norm)
+                   a.get("train_mfcc"), a.get("train_shapes"), method, interpolation, speaker_norm, silence)
 
     @staticmethod
     def read_info(path: str | os.PathLike) -> dict:

@@ -44,7 +44,8 @@ from hierface_core.appearance.detail import detail_region, fit_detail
 from hierface_core.appearance.pca import fit_pca
 from hierface_core.progress import Progress, Work
 from hierface_core.appearance.procrustes import align_shapes
-from hierface_core.speech.mfcc import MfccConfig
+from hierface_core.speech.mfcc import MfccConfig, frame_log_energy
+from hierface_core.speech.silence import fit_silence
 from hierface_core.speech.distance import self_distance
 from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, check_speaker_normalisation, normalise
 from hierface_core.files.store import file_sha256
@@ -76,6 +77,7 @@ class TrainConfig:
     interpolation: str = "linear"
     speaker_norm: str = "off"
     detail: bool = False
+    silence: bool = False
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
@@ -92,8 +94,9 @@ class TrainConfig:
         if self.speaker_norm not in SPEAKER_MAPPINGS:
             raise ConfigError(f"speaker norm (--speaker-norm) must be one of {', '.join(SPEAKER_MAPPINGS)}, "
                               f"got {self.speaker_norm!r}")
-        if not isinstance(self.detail, bool):
-            raise ConfigError(f"detail (--detail) must be true or false, got {self.detail!r}")
+        for name in ("detail", "silence"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} (--{name}) must be true or false, got {getattr(self, name)!r}")
         if self.interpolation not in INTERPOLATIONS:
             raise ConfigError(f"interpolation (--interpolation) must be one of {', '.join(INTERPOLATIONS)}, "
                               f"got {self.interpolation!r}")
@@ -114,7 +117,7 @@ class TrainConfig:
             "mfcc": self.mfcc.to_dict(), "speaker_normalisation": self.speaker_normalisation,
             "smoothing": self.smoothing, "chroma_scale": self.chroma_scale, "seed": self.seed, "fps": self.fps,
             "method": self.method, "kernel": self.kernel.to_dict(), "interpolation": self.interpolation,
-            "speaker_norm": self.speaker_norm, "detail": self.detail,
+            "speaker_norm": self.speaker_norm, "detail": self.detail, "silence": self.silence,
         }
 
     @classmethod
@@ -174,6 +177,8 @@ class Corpus:
         MFCCs of those frames, speaker-normalised as the config asks.
     mfcc : ndarray, shape (n, n_mfcc)
         The same MFCCs before speaker normalisation.
+    energy : ndarray, shape (n,)
+        Log RMS of each frame's 40 ms of sound (:func:`~hierface_core.speech.mfcc.frame_log_energy`).
     image_size : (width, height)
     fps : float
     n_skipped : int
@@ -188,6 +193,7 @@ class Corpus:
     n_skipped: int
     video: Path
     mfcc: np.ndarray | None = None
+    energy: np.ndarray | None = None
 
 
 def open_annotated_video(video: Path, landmarks: LandmarkSequence | Path, frames: tuple[int, int] | None,
@@ -227,6 +233,7 @@ def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
     yield Progress("read", 1, 3, "decoding the audio")
     audio = load_audio(inp.video)
     feats_all = config.mfcc.features(audio, n_frames=info.n_frames)
+    energy_all = frame_log_energy(audio.samples, audio.rate, fps=config.mfcc.fps, n_frames=info.n_frames)
     yield Progress("read", 2, 3, "checking the landmarks")
     present = seq.present.copy()
     present[:start] = False
@@ -247,7 +254,7 @@ def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
     feats = normalise(raw, config.speaker_normalisation)
     yield Progress("read", 3, 3, f"{len(idx)} frames, {n_skipped} without landmarks skipped")
     return Corpus(idx, seq.points[idx], feats.astype(np.float64), info.size, info.fps, n_skipped, Path(inp.video),
-                  raw.astype(np.float32))
+                  raw.astype(np.float32), energy_all[idx])
 
 
 @dataclass
@@ -355,7 +362,8 @@ def appearance_settings(config: TrainConfig) -> TrainConfig:
     configurations with equal appearance settings give equal :class:`AppearanceStage` on the same input."""
     d = TrainConfig()
     return dataclasses.replace(config, clusters=d.clusters, smoothing=d.smoothing, seed=d.seed, method=d.method,
-                               kernel=d.kernel, speaker_norm=d.speaker_norm, detail=d.detail)
+                               kernel=d.kernel, speaker_norm=d.speaker_norm, detail=d.detail,
+                               silence=d.silence)
 
 
 @dataclass(frozen=True, eq=False)
@@ -563,6 +571,13 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc,
         train_shapes=np.asarray(corpus.shapes, dtype=np.float32), method=config.method,
         interpolation=config.interpolation, speaker_norm=config.speaker_norm)
+    if config.silence:
+        from hierface_core.evaluation.metrics import opening
+
+        silence = fit_silence(corpus.energy, opening(corpus.shapes), c_params,
+                              segments=segments_from_index(corpus.frame_indices))
+        model = dataclasses.replace(model, silence=silence)
+        info["silence"] = silence.summary()
     if config.detail:
         yield Progress("detail", 0, 1)
         model = with_detail(model, stage.details)

@@ -25,6 +25,7 @@ from hierface_core.progress import Progress, Work
 from hierface_core.synthesis.render import FrameRenderer
 from hierface_core.files.store import atomic_write_text
 from hierface_core.synthesis.predict import SynthesisResult, map_speaker, synthesize
+from hierface_core.speech.mfcc import EnergyStream, frame_log_energy
 from hierface_core.speech.normalisation import normalise
 from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
 
@@ -52,6 +53,9 @@ class SynthOptions:
         "still" (training frame nearest the mean shape) or "loop" (the training video
         forwards and backwards).
     smoothing, projection, choice, method : overrides of the model's synthesis settings
+    speaker_norm : override of the model's speaker mapping
+    silence : bool or None
+        False: ignore the model's silence model (no rest on the closed mouth); None: the model's.
     crf, preset : H.264 encoder settings
     """
 
@@ -63,6 +67,7 @@ class SynthOptions:
     choice: str | None = None
     method: str | None = None
     speaker_norm: str | None = None
+    silence: bool | None = None
     crf: int = 20
     preset: str = "veryfast"
 
@@ -78,6 +83,8 @@ class SynthOptions:
             if not (isinstance(f, tuple) and len(f) == 2 and all(isinstance(v, int) for v in f)
                     and 0 <= f[0] < f[1]):
                 raise ConfigError(f"--frames must be START:END with 0 <= START < END, got {f!r}")
+        if self.silence not in (None, True, False):
+            raise ConfigError(f"silence must be true, false or unset, got {self.silence!r}")
         if self.background not in ("still", "loop"):
             raise ConfigError(f"--background must be still or loop, got {self.background!r}")
         if self.smoothing is not None:
@@ -123,30 +130,45 @@ def closed_mouth_params(model: HierfaceModel) -> dict:
 def synthesize_audio(model: HierfaceModel, audio: Audio, options: SynthOptions = SynthOptions()
                      ) -> SynthesisResult:
     """Node parameters of every output frame of ``audio`` (silence gives a still, closed face)."""
-    rms = float(np.sqrt(np.mean(np.square(audio.samples, dtype=np.float64))))
-    return synthesize_features(model, model.mfcc.features(audio), rms, options)
+    rms = float(np.sqrt(np.mean(np.square(audio.samples, dtype=np.float64)))) if audio.samples.size else 0.0
+    feats = model.mfcc.features(audio)
+    energy = frame_log_energy(audio.samples, audio.rate, fps=model.mfcc.fps, n_frames=len(feats))
+    return synthesize_features(model, feats, rms, options, energy=energy)
 
 
-def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float]:
-    """MFCCs ``(T, n_mfcc)`` and RMS of a file's audio, decoded block by block (bounded memory)."""
+def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float, np.ndarray]:
+    """MFCCs ``(T, n_mfcc)``, RMS and frame log energies ``(T,)`` of a file's audio, decoded block by block
+    (bounded memory)."""
     from hierface_core.files.audio import AudioStream
 
-    feats, sq = [], 0.0
+    feats, energy, sq = [], [], 0.0
     with AudioStream(path) as stream:
         mfcc = model.mfcc.stream(stream.rate)
+        es = EnergyStream(stream.rate, fps=model.mfcc.fps)
         for block in stream.blocks():
             sq += float(np.dot(block, block))
             feats.append(mfcc.push(block))
+            energy.append(es.push(block))
         stream.check_length()
         feats.append(mfcc.flush())
+        energy.append(es.flush())
         n = stream.n_samples
-    return np.concatenate(feats), float(np.sqrt(sq / n))
+    feats = np.concatenate(feats)
+    return feats, float(np.sqrt(sq / n)), _fit_length(np.concatenate(energy), len(feats))
+
+
+def _fit_length(x: np.ndarray, n: int) -> np.ndarray:
+    """``x`` ``(m,)`` cut or padded with its last value (or the energy floor) to ``n`` frames."""
+    if len(x) >= n:
+        return x[:n]
+    return np.concatenate([x, np.full(n - len(x), x[-1] if len(x) else 0.5 * np.log(1e-10))])
 
 
 def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
-                        options: SynthOptions = SynthOptions()) -> SynthesisResult:
+                        options: SynthOptions = SynthOptions(), energy: np.ndarray | None = None) -> SynthesisResult:
     """Node parameters from raw MFCCs ``(T, n_mfcc)`` (mapped onto the training speaker if ``speaker_norm`` says
-    so, then normalised as the model was trained)."""
+    so, then normalised as the model was trained). With the frames' log energies ``energy`` ``(T,)`` and a model
+    with a silence model (unless ``options.silence`` is False), silent frames rest on the closed mouth."""
     feats, mapping = map_speaker(model, feats, options.speaker_norm)
     feats = normalise(feats, model.speaker_normalisation)
     if rms < SILENCE_RMS:
@@ -157,8 +179,13 @@ def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
         params = {k: np.tile(v, (T, 1)) for k, v in closed.items()}
         clusters = {k: np.full(T, -1) for k in closed}
         return SynthesisResult(params, params, clusters, np.zeros((T, model.speech_pca.n_components)), mapping)
+    if options.silence and model.silence is None:
+        raise ConfigError("this model has no silence model: train it with --silence (or leave --silence out)")
+    rest = None
+    if model.silence is not None and options.silence is not False and energy is not None:
+        rest = model.silence.weights(_fit_length(np.asarray(energy, np.float64), len(feats)))
     res = synthesize(model, feats, smoothing=options.smoothing, projection=options.projection,
-                     method=options.method, choice=options.choice)
+                     method=options.method, choice=options.choice, rest=rest)
     return dataclasses.replace(res, mapping=mapping)
 
 
@@ -187,8 +214,8 @@ def render_video(model: HierfaceModel, audio: Audio | Path, out: Path, *, option
     if isinstance(audio, Audio):
         result = synthesize_audio(model, audio, options)
     else:
-        feats, rms = stream_features(model, Path(audio))
-        result = synthesize_features(model, feats, rms, options)
+        feats, rms, energy = stream_features(model, Path(audio))
+        result = synthesize_features(model, feats, rms, options, energy=energy)
     T = result.n_frames
     start, end = options.frames if options.frames else (0, T)
     start, end = max(0, start), min(T, end)

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hierface_core.speech.mfcc import EnergyStream
+from hierface_core.speech.silence import StreamingSilence
 from hierface_core.synthesis.predict import StreamingSynthesizer
 from hierface_core.synthesis.render import FrameRenderer
 
@@ -73,17 +75,26 @@ class LiveAnimator:
         Override the model's synthesis options.
     clock : callable
         Seconds, monotonic (tests pass a fake one).
+    silence : bool, optional
+        False: ignore the model's silence model (default: frames of silence rest on the closed mouth when the
+        model has one).
     """
 
     def __init__(self, model, rate: int, *, size: tuple[int, int] | None = None, lag: int = 0,
                  smoothing: int | None = None, projection: str | None = None, choice: str | None = None,
-                 clock=time.perf_counter):
+                 clock=time.perf_counter, silence: bool | None = None):
         self.model = model
         self.rate = int(rate)
         self.mfcc = model.mfcc.stream(self.rate)
         self.synthesizer = StreamingSynthesizer(model, lag=lag, smoothing=smoothing, projection=projection,
                                                 choice=choice)
         self.renderer = FrameRenderer(model, output_size=size)
+        # Silence (a model with a silence model): each frame's log energy, then its weight with no look-ahead
+        # (the entry into a silence starts min_frames - 1 frames late; the exit is at once).
+        use = model.silence is not None and silence is not False
+        self.energy = EnergyStream(self.rate, fps=model.mfcc.fps) if use else None
+        self.silence = StreamingSilence(model.silence, lag=0) if use else None
+        self._weights: deque[float] = deque()
         self.clock = clock
         self._next = 0          # index of the next frame to output
         # samples pushed when each analysed frame not yet output became ready (frames _next, _next + 1, ...)
@@ -105,6 +116,10 @@ class LiveAnimator:
         """Start a new stream (time 0, fresh normalisation and smoothing)."""
         self.mfcc.reset()
         self.synthesizer.reset()
+        if self.silence is not None:
+            self.energy.reset()
+            self.silence.reset()
+            self._weights.clear()
         self.renderer.reset()
         self._next = 0
         self._analysed_upto.clear()
@@ -114,14 +129,27 @@ class LiveAnimator:
         t0 = self.clock()
         feats = self.mfcc.push(samples)
         self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(feats))
-        return self._frames(self.synthesizer.push_frames(feats), t0)
+        return self._frames(self.synthesizer.push_frames(feats, self._rest(samples, len(feats))), t0)
+
+    def _rest(self, samples: np.ndarray | None, n: int) -> np.ndarray | None:
+        """Silence weights ``(n,)`` of the ``n`` MFCC frames just analysed (None without a silence model).
+
+        The energy of a frame is complete before its MFCCs (the analysis's resampling filter waits for later
+        samples), so each MFCC frame finds its weight queued; at the end of a stream ``samples`` is None.
+        """
+        if self.silence is None:
+            return None
+        e = self.energy.push(samples) if samples is not None else self.energy.flush()
+        self._weights.extend(self.silence.push(e) if len(e) else [])
+        out = np.array([self._weights.popleft() if self._weights else 0.0 for _ in range(n)])
+        return out
 
     def flush(self) -> list[LiveFrame]:
         """End the stream: the frames still waiting for look-ahead."""
         t0 = self.clock()
         feats = self.mfcc.flush()
         self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(feats))
-        parts = [self.synthesizer.push_frames(feats), self.synthesizer.flush()]
+        parts = [self.synthesizer.push_frames(feats, self._rest(None, len(feats))), self.synthesizer.flush()]
         return self._frames(parts[0], t0) + self._frames(parts[1], t0)
 
     def _frames(self, result, t0: float) -> list[LiveFrame]:

@@ -236,6 +236,9 @@ class FramePipeline:
 
             self._map = RunningMeanMap(np.asarray(model.train_mfcc, dtype=np.float64).mean(0))
         self._speech: deque = deque()    # speech parameters waiting for their context window
+        self._rest: deque = deque()      # and their silence weights (0: speech, 1: at rest on the closed mouth)
+        silence = model.silence
+        self._closed = None if silence is None else {k: np.asarray(silence.closed[k], np.float64) for k in model.nodes}
         self._pending: deque = deque()   # (raw params per node, clusters per node, s) awaiting look-ahead
 
     def reset(self) -> None:
@@ -246,6 +249,7 @@ class FramePipeline:
         if self._map is not None:
             self._map.reset()
         self._speech.clear()
+        self._rest.clear()
         self._pending.clear()
 
     def _collect(self, smoothed: dict) -> SynthesisResult:
@@ -278,7 +282,11 @@ class FramePipeline:
         if m == 0:
             return
         s = np.array([self._speech.popleft() for _ in range(m)])
+        rest = np.array([self._rest.popleft() for _ in range(m)])
         predicted = self._predict(s, windows)
+        if self._closed is not None and rest.any():
+            w = rest[:, None]
+            predicted = {k: ((1 - w) * c + w * self._closed[k], ch) for k, (c, ch) in predicted.items()}
         for t in range(m):
             self._pending.append(({k: predicted[k][0][t] for k in out}, {k: int(predicted[k][1][t]) for k in out},
                                   s[t]))
@@ -287,9 +295,14 @@ class FramePipeline:
                 if y is not None:
                     out[name].append(y)
 
-    def push(self, features: np.ndarray) -> SynthesisResult:
-        """Push MFCC frames ``(B, n_features)``; returns the frames now complete (maybe none)."""
+    def push(self, features: np.ndarray, rest: np.ndarray | None = None) -> SynthesisResult:
+        """Push MFCC frames ``(B, n_features)``; returns the frames now complete (maybe none).
+
+        ``rest`` ``(B,)`` in [0, 1]: how far each frame rests on the speaker's closed mouth (the model's
+        :class:`~hierface_core.speech.silence.SilenceModel` weights; ignored by a model without one).
+        """
         f = np.atleast_2d(np.asarray(features, dtype=np.float64))
+        self._rest.extend(np.zeros(len(f)) if rest is None else np.clip(np.asarray(rest, np.float64), 0, 1))
         if self._map is not None and len(f):
             f = np.stack([self._map(row) for row in f])
         if self._normalise.method != "none":
@@ -318,12 +331,13 @@ def _concatenate(parts: list[SynthesisResult]) -> SynthesisResult:
 
 
 def synthesize(model: HierfaceModel, features: np.ndarray, *, smoothing: int | None = None,
-               projection: str | None = None, choice: str | None = None, method: str | None = None
-               ) -> SynthesisResult:
+               projection: str | None = None, choice: str | None = None, method: str | None = None,
+               rest: np.ndarray | None = None) -> SynthesisResult:
     """Appearance parameters of every node from MFCC features ``(T, n_features)`` (normalised as the model was
-    trained, :func:`speech_features`): the :class:`FramePipeline` with the centred window."""
+    trained, :func:`speech_features`): the :class:`FramePipeline` with the centred window. ``rest`` ``(T,)``:
+    the silence weights (:meth:`FramePipeline.push`)."""
     pipe = FramePipeline(model, smoothing=smoothing, projection=projection, choice=choice, method=method)
-    return _concatenate([pipe.push(features), pipe.flush()])
+    return _concatenate([pipe.push(features, rest), pipe.flush()])
 
 
 @dataclass(frozen=True)
@@ -358,9 +372,10 @@ class StreamingSynthesizer:
     def reset(self) -> None:
         self.pipeline.reset()
 
-    def push_frames(self, features: np.ndarray) -> SynthesisResult:
-        """Push MFCC frames ``(B, n_mfcc)`` (raw: normalised here); returns the frames now complete."""
-        return self.pipeline.push(features)
+    def push_frames(self, features: np.ndarray, rest: np.ndarray | None = None) -> SynthesisResult:
+        """Push MFCC frames ``(B, n_mfcc)`` (raw: normalised here) and their silence weights ``(B,)`` (optional);
+        returns the frames now complete."""
+        return self.pipeline.push(features, rest)
 
     def flush(self) -> SynthesisResult:
         """The frames still waiting for look-ahead (the end of the stream)."""
