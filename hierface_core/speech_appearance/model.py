@@ -20,6 +20,7 @@ from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, check_speaker_n
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
 from hierface_core.appearance.detail import DetailModel
 from hierface_core.speech.silence import SilenceModel
+from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
 from hierface_core.speech_appearance.kernel import METHODS, KernelModel
 from hierface_core.errors import HierfaceError, ModelFileError
 from hierface_core.appearance.hierarchy import ChildPlacement, Hierarchy, NodeSpec
@@ -150,6 +151,9 @@ class HierfaceModel:
         Whether a new recording's cepstral mean is mapped onto the training speaker's before synthesis:
         "off", "on", or "auto" (when its speech distance says it is someone else;
         :data:`~hierface_core.speech.normalisation.AUTO_DISTANCE_RATIO`).
+    temporal : str
+        The temporal model of the cluster choice: "none" (eq 8 frame by frame) or "viterbi" (an HMM over the
+        clusters, :mod:`~hierface_core.speech_appearance.temporal`).
     silence : SilenceModel or None
         Where a recording is silent and the speaker's closed mouth it rests on there (beyond the paper;
         ``--silence``, :mod:`hierface_core.speech.silence`); None when not trained.
@@ -178,6 +182,7 @@ class HierfaceModel:
     interpolation: str = "linear"
     speaker_norm: str = "off"
     silence: SilenceModel | None = None
+    temporal: str = "none"
 
     @property
     def context(self) -> int:
@@ -222,6 +227,7 @@ class HierfaceModel:
             "method": self.method,
             "interpolation": self.interpolation,
             "speaker_norm": self.speaker_norm,
+            "temporal": self.temporal,
             "info": self.info,
             "has_background_video": background_video is not None or self.background_video is not None,
         }
@@ -288,6 +294,10 @@ class HierfaceModel:
         if method == "kernel" and any(n.kernel is None for n in nodes.values()):
             raise ModelFileError(f"{where}: the model says it uses the kernel method but a node has no kernel "
                                  "model; retrain it")
+        temporal = manifest.get("temporal", "none")
+        if temporal not in TEMPORAL_MODELS:
+            raise ModelFileError(f"{where}: unknown temporal model {temporal!r} (this hierface knows "
+                                 f"{', '.join(TEMPORAL_MODELS)})")
         silence = None
         if "silence.threshold" in a:
             silence = SilenceModel.from_arrays(a, "silence")
@@ -302,7 +312,8 @@ class HierfaceModel:
         return cls(hierarchy, nodes, speech_pca, mfcc, norm, cf, a["chroma"], a["background"],
                    a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
                    bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"),
-                   a.get("train_mfcc"), a.get("train_shapes"), method, interpolation, speaker_norm, silence)
+                   a.get("train_mfcc"), a.get("train_shapes"), method, interpolation, speaker_norm, silence,
+                   temporal)
 
     @staticmethod
     def read_info(path: str | os.PathLike) -> dict:

@@ -33,10 +33,11 @@ from hierface_core.appearance.combined import AppearanceModel, normalise_texture
 from hierface_core.files.audio import load_audio
 from hierface_core.speech_appearance.clusters import ClusterConfig, check_fraction, check_int, iter_fit_clustered_model
 from hierface_core.speech_appearance.kernel import METHODS, KernelConfig, fit_kernel_model
+from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
 from hierface_core.speech.context import segments_from_index
 from hierface_core.errors import ConfigError, HierfaceError, LandmarkError, TrainingError, VideoError
 from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
-from hierface_core.files.landmarks import LandmarkSequence, read_landmarks
+from hierface_core.files.landmarks import LandmarkSequence, mouth_opening, read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
 from hierface_core.appearance.detail import FADE_PIXELS as DETAIL_FADE
 from hierface_core.appearance.detail import MARGIN_PIXELS as DETAIL_MARGIN
@@ -78,6 +79,7 @@ class TrainConfig:
     speaker_norm: str = "off"
     detail: bool = False
     silence: bool = False
+    temporal: str = "none"
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
@@ -97,6 +99,9 @@ class TrainConfig:
         for name in ("detail", "silence"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} (--{name}) must be true or false, got {getattr(self, name)!r}")
+        if self.temporal not in TEMPORAL_MODELS:
+            raise ConfigError(f"temporal (--temporal) must be one of {', '.join(TEMPORAL_MODELS)}, "
+                              f"got {self.temporal!r}")
         if self.interpolation not in INTERPOLATIONS:
             raise ConfigError(f"interpolation (--interpolation) must be one of {', '.join(INTERPOLATIONS)}, "
                               f"got {self.interpolation!r}")
@@ -118,6 +123,7 @@ class TrainConfig:
             "smoothing": self.smoothing, "chroma_scale": self.chroma_scale, "seed": self.seed, "fps": self.fps,
             "method": self.method, "kernel": self.kernel.to_dict(), "interpolation": self.interpolation,
             "speaker_norm": self.speaker_norm, "detail": self.detail, "silence": self.silence,
+            "temporal": self.temporal,
         }
 
     @classmethod
@@ -363,7 +369,7 @@ def appearance_settings(config: TrainConfig) -> TrainConfig:
     d = TrainConfig()
     return dataclasses.replace(config, clusters=d.clusters, smoothing=d.smoothing, seed=d.seed, method=d.method,
                                kernel=d.kernel, speaker_norm=d.speaker_norm, detail=d.detail,
-                               silence=d.silence)
+                               silence=d.silence, temporal=d.temporal)
 
 
 @dataclass(frozen=True, eq=False)
@@ -570,11 +576,9 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info,
         train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc,
         train_shapes=np.asarray(corpus.shapes, dtype=np.float32), method=config.method,
-        interpolation=config.interpolation, speaker_norm=config.speaker_norm)
+        interpolation=config.interpolation, speaker_norm=config.speaker_norm, temporal=config.temporal)
     if config.silence:
-        from hierface_core.evaluation.metrics import opening
-
-        silence = fit_silence(corpus.energy, opening(corpus.shapes), c_params,
+        silence = fit_silence(corpus.energy, mouth_opening(corpus.shapes), c_params,
                               segments=segments_from_index(corpus.frame_indices))
         model = dataclasses.replace(model, silence=silence)
         info["silence"] = silence.summary()

@@ -53,7 +53,7 @@ class SynthOptions:
         "still" (training frame nearest the mean shape) or "loop" (the training video
         forwards and backwards).
     smoothing, projection, choice, method : overrides of the model's synthesis settings
-    speaker_norm : override of the model's speaker mapping
+    speaker_norm, temporal : overrides of the model's speaker mapping and temporal model
     silence : bool or None
         False: ignore the model's silence model (no rest on the closed mouth); None: the model's.
     crf, preset : H.264 encoder settings
@@ -68,6 +68,7 @@ class SynthOptions:
     method: str | None = None
     speaker_norm: str | None = None
     silence: bool | None = None
+    temporal: str | None = None
     crf: int = 20
     preset: str = "veryfast"
 
@@ -83,6 +84,10 @@ class SynthOptions:
             if not (isinstance(f, tuple) and len(f) == 2 and all(isinstance(v, int) for v in f)
                     and 0 <= f[0] < f[1]):
                 raise ConfigError(f"--frames must be START:END with 0 <= START < END, got {f!r}")
+        from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
+
+        if self.temporal is not None and self.temporal not in TEMPORAL_MODELS:
+            raise ConfigError(f"--temporal must be one of {', '.join(TEMPORAL_MODELS)}, got {self.temporal!r}")
         if self.silence not in (None, True, False):
             raise ConfigError(f"silence must be true, false or unset, got {self.silence!r}")
         if self.background not in ("still", "loop"):
@@ -185,7 +190,7 @@ def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
     if model.silence is not None and options.silence is not False and energy is not None:
         rest = model.silence.weights(_fit_length(np.asarray(energy, np.float64), len(feats)))
     res = synthesize(model, feats, smoothing=options.smoothing, projection=options.projection,
-                     method=options.method, choice=options.choice, rest=rest)
+                     method=options.method, choice=options.choice, rest=rest, temporal=options.temporal)
     return dataclasses.replace(res, mapping=mapping)
 
 

@@ -194,6 +194,10 @@ class FramePipeline:
         Override the model's cluster options.
     method : str, optional
         Override the model's method ("paper" on a model trained with the kernel method uses its clusters).
+    temporal : str, optional
+        Override the model's temporal model of the cluster choice: "none" (eq 8 frame by frame) or "viterbi"
+        (:mod:`~hierface_core.speech_appearance.temporal`: the whole file decoded at once; live, up to 2 frames
+        of the look-ahead go to the decoding's lag, after the context window's).
     running_normalisation : bool
         Normalise each frame with running statistics (live: the utterance is not known yet).
         False: the caller passes features already normalised as the model was trained
@@ -202,10 +206,11 @@ class FramePipeline:
 
     def __init__(self, model: HierfaceModel, *, smoothing: int | None = None, lag: int | None = None,
                  projection: str | None = None, choice: str | None = None, method: str | None = None,
-                 running_normalisation: bool = False, speaker_norm: str | None = None):
+                 running_normalisation: bool = False, speaker_norm: str | None = None, temporal: str | None = None):
         from hierface_core.errors import ConfigError
         from hierface_core.speech.context import ContextWindow
         from hierface_core.speech_appearance.kernel import METHODS
+        from hierface_core.speech_appearance.temporal import MAX_LAG, TEMPORAL_MODELS, LagViterbi, node_hmm
 
         self.model = model
         self.method = model.method if method is None else method
@@ -218,14 +223,23 @@ class FramePipeline:
         self.clusters = {name: n.clusters.with_options(projection=projection, choice=choice)
                          for name, n in model.nodes.items()}
         self.context = max(n.kernel.context for n in model.nodes.values()) if self.method == "kernel" else 0
-        if lag is None:
-            look, smooth_lag = self.context, None
-        else:
+        self.temporal = model.temporal if temporal is None else temporal
+        if self.temporal not in TEMPORAL_MODELS:
+            raise ConfigError(f"temporal must be one of {', '.join(TEMPORAL_MODELS)}, got {self.temporal!r}")
+        viterbi = self.temporal == "viterbi"
+        if lag is None:   # a file: the whole context, Viterbi over the whole utterance, the centred window
+            look, vlag, smooth_lag = self.context, None, None
+        else:             # live: the look-ahead to the context window first, then to Viterbi, then smoothing
             look = min(self.context, int(lag))
-            smooth_lag = int(lag) - look
+            vlag = min(MAX_LAG, int(lag) - look) if viterbi else 0
+            smooth_lag = int(lag) - look - vlag
         self.window = ContextWindow(self.context, look)
         self.smoothers = {name: FrameSmoother(width, smooth_lag) for name in model.nodes}
-        self.lag = look + next(iter(self.smoothers.values())).lag
+        # The HMM of each node's clusters (its training sequence's transitions), decoded with Viterbi.
+        self._decoders = ({name: LagViterbi(node_hmm(n.clusters, n.train_params, model.train_frames), vlag)
+                           for name, n in model.nodes.items()} if viterbi else None)
+        self._undecided: deque = deque()   # (s, rest, window) of frames whose cluster Viterbi has not decided
+        self.lag = look + (vlag or 0) + next(iter(self.smoothers.values())).lag
         self._normalise = RunningCmvn(model.speaker_normalisation if running_normalisation else "none")
         # Live, "on" and "auto" map with the running mean (a microphone is rarely the training recording;
         # a file is mapped whole by map_speaker before it is pushed).
@@ -251,6 +265,9 @@ class FramePipeline:
         self._speech.clear()
         self._rest.clear()
         self._pending.clear()
+        self._undecided.clear()
+        for dec in (self._decoders or {}).values():
+            dec.reset()
 
     def _collect(self, smoothed: dict) -> SynthesisResult:
         n = len(next(iter(smoothed.values())))
@@ -264,26 +281,48 @@ class FramePipeline:
             {k: np.array([d[1][k] for d in done], dtype=np.int64) for k in names},
             np.array([d[2] for d in done]).reshape(n, n_s))
 
-    def _predict(self, s: np.ndarray, windows: np.ndarray) -> dict:
-        """Per node, ``(c (m, n_c), clusters (m,))`` of ``m`` frames: speech parameters and their windows."""
+    def _predict(self, s: np.ndarray, windows: np.ndarray, clusters: dict | None = None) -> dict:
+        """Per node, ``(c (m, n_c), clusters (m,))`` of ``m`` frames: speech parameters and their windows, and the
+        clusters Viterbi chose (None: eq 8's)."""
         if self.method == "paper":
-            return {name: cm.predict(s) for name, cm in self.clusters.items()}
+            return {name: cm.predict(s, None if clusters is None else clusters[name])
+                    for name, cm in self.clusters.items()}
         n_s, K = s.shape[1], self.context
         out = {}
         for name, node in self.model.nodes.items():
             k = node.kernel.context
             w = windows[:, (K - k) * n_s: (K + k + 1) * n_s]      # the node's own context, centred
-            out[name] = (node.kernel.predict(w), self.clusters[name].choose(s))
+            out[name] = (node.kernel.predict(w), self.clusters[name].choose(s) if clusters is None
+                         else np.asarray(clusters[name]))
         return out
 
     def _advance(self, windows: np.ndarray, out: dict) -> None:
-        """Predict the frames whose windows are complete and push them through the smoothers into ``out``."""
+        """Predict the frames whose windows are complete (and, with Viterbi, whose clusters are decided) and push
+        them through the smoothers into ``out``."""
         m = len(windows)
         if m == 0:
             return
         s = np.array([self._speech.popleft() for _ in range(m)])
         rest = np.array([self._rest.popleft() for _ in range(m)])
-        predicted = self._predict(s, windows)
+        if self._decoders is None:
+            self._emit(s, rest, windows, None, out)
+            return
+        self._undecided.extend(zip(s, rest, windows))
+        self._decided({name: dec.push(-0.5 * self.clusters[name].distances(s))
+                       for name, dec in self._decoders.items()}, out)
+
+    def _decided(self, clusters: dict, out: dict) -> None:
+        """Emit the oldest undecided frames, as many as Viterbi decided, with the clusters it chose."""
+        d = len(next(iter(clusters.values())))
+        if d == 0:
+            return
+        rows = [self._undecided.popleft() for _ in range(d)]
+        self._emit(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
+                   clusters, out)
+
+    def _emit(self, s: np.ndarray, rest: np.ndarray, windows: np.ndarray, clusters: dict | None, out: dict) -> None:
+        m = len(s)
+        predicted = self._predict(s, windows, clusters)
         if self._closed is not None and rest.any():
             w = rest[:, None]
             predicted = {k: ((1 - w) * c + w * self._closed[k], ch) for k, (c, ch) in predicted.items()}
@@ -317,6 +356,8 @@ class FramePipeline:
         """The last frames, without look-ahead (the end of the speech)."""
         out = {name: [] for name in self.model.nodes}
         self._advance(self.window.flush(), out)
+        if self._decoders is not None:
+            self._decided({name: dec.flush() for name, dec in self._decoders.items()}, out)
         for name, sm in self.smoothers.items():
             out[name].extend(sm.flush())
         return self._collect(out)
@@ -332,11 +373,12 @@ def _concatenate(parts: list[SynthesisResult]) -> SynthesisResult:
 
 def synthesize(model: HierfaceModel, features: np.ndarray, *, smoothing: int | None = None,
                projection: str | None = None, choice: str | None = None, method: str | None = None,
-               rest: np.ndarray | None = None) -> SynthesisResult:
+               rest: np.ndarray | None = None, temporal: str | None = None) -> SynthesisResult:
     """Appearance parameters of every node from MFCC features ``(T, n_features)`` (normalised as the model was
     trained, :func:`speech_features`): the :class:`FramePipeline` with the centred window. ``rest`` ``(T,)``:
     the silence weights (:meth:`FramePipeline.push`)."""
-    pipe = FramePipeline(model, smoothing=smoothing, projection=projection, choice=choice, method=method)
+    pipe = FramePipeline(model, smoothing=smoothing, projection=projection, choice=choice, method=method,
+                         temporal=temporal)
     return _concatenate([pipe.push(features, rest), pipe.flush()])
 
 
@@ -360,10 +402,11 @@ class StreamingSynthesizer:
 
     def __init__(self, model: HierfaceModel, *, lag: int = 0, smoothing: int | None = None,
                  projection: str | None = None, choice: str | None = None, method: str | None = None,
-                 speaker_norm: str | None = None):
+                 speaker_norm: str | None = None, temporal: str | None = None):
         self.model = model
         self.pipeline = FramePipeline(model, smoothing=smoothing, lag=lag, projection=projection, choice=choice,
-                                      method=method, running_normalisation=True, speaker_norm=speaker_norm)
+                                      method=method, running_normalisation=True, speaker_norm=speaker_norm,
+                                      temporal=temporal)
 
     @property
     def lag(self) -> int:
