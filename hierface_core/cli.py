@@ -1,7 +1,7 @@
 """The ``hierface`` command line.
 
     hierface train VIDEO --landmarks LANDMARKS.json -o MODEL [--frames START:END] [--seed N]
-    hierface train PROJECT.hfproj -o MODEL
+    hierface train PROJECT.hfproj -o MODEL [--hierarchy paper|jaw|full|NODES.json]
     hierface synth MODEL INPUT -o OUT.mp4 [--landmarks-out L.json] [--params-out P.csv] [--size 256]
                    [--frames START:END] [--background still|loop]
     hierface evaluate MODEL INPUT [--landmarks L.json] [--other-speaker] [--frames START:END] -o REPORT
@@ -138,13 +138,35 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
     tc = {k: v for k, v in (("variance_kept", args.variance), ("smoothing", args.smoothing),
                             ("seed", getattr(args, "seed", None)), ("speaker_normalisation", args.normalisation),
                             ("method", args.method), ("interpolation", args.interpolation),
-                            ("speaker_norm", args.speaker_norm)) if v is not None}
+                            ("speaker_norm", args.speaker_norm), ("detail", args.detail),
+                            ("silence", args.silence), ("temporal", args.temporal)) if v is not None}
     kc = {k: v for k, v in (("context", args.context), ("gain", args.gain)) if v is not None}
     if kc:
         tc["kernel"] = KernelConfig(**kc)
     if args.energy:
         tc["mfcc"] = MfccConfig(c0=True)
+    if getattr(args, "hierarchy", None) is not None:
+        tc["hierarchy"] = args.hierarchy
     return TrainConfig(clusters=ClusterConfig(**cl), **tc)
+
+
+def _hierarchy(text: str):
+    """``--hierarchy``: a preset's name or a JSON file of nodes, as a Hierarchy (its ConfigError as argparse's)."""
+    from hierface_core.appearance.hierarchy import hierarchy_from_argument
+
+    try:
+        return hierarchy_from_argument(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _project_hierarchy(args, video: Path):
+    """``args`` with the project's own hierarchy as the default of ``--hierarchy`` (a given one replaces it)."""
+    if video.suffix != ".hfproj" or getattr(args, "hierarchy", None) is not None:
+        return args
+    from hierface_core.files.project import train_config
+
+    return argparse.Namespace(**{**vars(args), "hierarchy": train_config(video).hierarchy})
 
 
 def cmd_train(args) -> int:
@@ -155,16 +177,15 @@ def cmd_train(args) -> int:
     video = Path(args.video)
     if not video.exists():
         raise InputFileError(f"video not found: {video}")
-    config = _train_config(args)                      # every option checked before any work
+    config = _train_config(_project_hierarchy(args, video))   # every option checked before any work
     inputs = {"video": video, "landmarks": args.landmarks}
-    if video.suffix == ".hfproj":  # a project: its video, landmarks and hierarchy
-        from hierface_core.files.project import project_landmarks_path, train_config, training_input
+    if video.suffix == ".hfproj":  # a project: its video, landmarks and hierarchy (unless --hierarchy)
+        from hierface_core.files.project import project_landmarks_path, training_input
 
         if args.landmarks is not None:
             raise InputFileError("a project holds its own landmarks; drop --landmarks")
         inp = training_input(video, include_automatic=not args.confirmed_only)
         inp = TrainingInput(inp.video, inp.landmarks, args.frames, args.partial)
-        config = train_config(video, config)
         inputs = {"project": video, "video": inp.video, "landmarks": project_landmarks_path(video)}
         video = inp.video
     elif args.landmarks is None:
@@ -200,7 +221,9 @@ def cmd_synth(args) -> int:
     opts = {k: v for k, v in (("size", args.size), ("frames", args.frames), ("background", args.background),
                               ("smoothing", args.smoothing), ("projection", args.projection),
                               ("choice", args.choice), ("method", args.method),
-                              ("speaker_norm", args.speaker_norm), ("preset", args.preset), ("crf", args.crf))
+                              ("speaker_norm", args.speaker_norm), ("silence", args.silence),
+                              ("temporal", args.temporal), ("preset", args.preset),
+                              ("crf", args.crf))
             if v is not None}
     options = SynthOptions(**opts)                    # every option checked before any work
     audio = Path(args.input)  # decoded block by block: memory does not grow with its length
@@ -362,15 +385,15 @@ def cmd_evaluate(args) -> int:
         if args.background == "loop":
             raise ConfigError("--background loop is not available with --cv (the fold models keep no background "
                               "video); evaluate a trained model for it")
-        configs = _compare_sets(args, args.compare or [])       # every option checked before any work
+        # every option checked before any work; a project's hierarchy unless --hierarchy (here or in a set)
+        configs = _compare_sets(_project_hierarchy(args, video), args.compare or [])
         inputs = {"video": video, "--landmarks": landmarks}
         if video.suffix == ".hfproj":
-            from hierface_core.files.project import project_landmarks_path, train_config, training_input
+            from hierface_core.files.project import project_landmarks_path, training_input
 
             if landmarks is not None:
                 raise InputFileError("a project holds its own landmarks; drop --landmarks")
             inp = training_input(video, include_automatic=not args.confirmed_only)
-            configs = {k: train_config(video, c) for k, c in configs.items()}
             inputs = {"project": video, "video": inp.video, "landmarks": project_landmarks_path(video)}
             video, landmarks = inp.video, inp.landmarks
         elif landmarks is None:
@@ -384,7 +407,7 @@ def cmd_evaluate(args) -> int:
         if args.compare or args.seeds:
             raise ConfigError("--compare and --seeds are for --cv (a model per fold and seed)")
         given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation", "context", "energy",
-                             "gain", "interpolation")
+                             "gain", "interpolation", "detail", "hierarchy")
                  if getattr(args, k) is not None]
         if given:
             raise ConfigError(f"--{given[0].replace('_', '-')} is a training option: it applies with --cv; a "
@@ -397,7 +420,8 @@ def cmd_evaluate(args) -> int:
             raise InputFileError(f"input not found: {clip}")
         opts = {k: v for k, v in (("smoothing", args.smoothing), ("projection", args.projection),
                                   ("choice", args.choice), ("method", args.method),
-                                  ("speaker_norm", args.speaker_norm), ("background", args.background))
+                                  ("speaker_norm", args.speaker_norm), ("silence", args.silence),
+                                  ("temporal", args.temporal), ("background", args.background))
                 if v is not None}
         options = SynthOptions(**opts)
         check_outputs({"-o": out}, {"model": model_path, "input": clip, "--landmarks": landmarks},
@@ -482,6 +506,8 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
     from hierface_core.speech_appearance.train import TrainConfig
     from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
     from hierface_core.speech_appearance.kernel import METHODS, KernelConfig
+    from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
+    from hierface_core.appearance.hierarchy import HIERARCHIES, tree_text
 
     tc, cc = TrainConfig, ClusterConfig
     p.add_argument("--variance", type=_number, help="share of the variance kept by each PCA, in (0, 1] "
@@ -524,6 +550,26 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
                    "from the training frames' own held-out predictions")
     p.add_argument("--energy", action="store_const", const=True, default=None,
                    help="add c0, each frame's log energy in the band, to the speech vector (the paper drops it)")
+    p.add_argument("--hierarchy", type=_hierarchy, metavar="NAME_OR_FILE",
+                   help="the tree of nodes (section 5): a preset, " + "; ".join(
+                       f"{name} = {tree_text(h)}" for name, h in HIERARCHIES.items())
+                   + ", or a JSON file with the list of nodes (as a model's info config.hierarchy or a project's "
+                   "hierarchy); with a project (.hfproj) it replaces the project's own (default: paper, or the "
+                   "project's)")
+    p.add_argument("--temporal", choices=TEMPORAL_MODELS,
+                   help="the cluster choice over time: none = eq 8 frame by frame (the paper), viterbi = an HMM over "
+                   "each node's clusters with the training sequence's transitions, decoded with Viterbi (a file "
+                   "whole; live with up to 2 frames of the look-ahead) (beyond the paper; docs/adr/0014) "
+                   f"(default {_default(tc, 'temporal')})")
+    p.add_argument("--silence", action=argparse.BooleanOptionalAction, default=None,
+                   help="learn a silence threshold from the training audio (relative to each recording's own speech "
+                   "level) and the speaker's closed mouth; frames of a new recording under it rest on that mouth, "
+                   "entering and leaving it smoothly (beyond the paper; docs/adr/0014; synth and live follow it, and "
+                   f"--no-silence there ignores it) (default {'on' if _default(tc, 'silence') else 'off'})")
+    p.add_argument("--detail", action=argparse.BooleanOptionalAction, default=None,
+                   help="keep each child node's detail layer, the fine texture its PCA leaves out of every training "
+                   "frame, and add the nearest training frame's when rendering (beyond the paper; docs/adr/0014) "
+                   f"(default {'on' if _default(tc, 'detail') else 'off'})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -591,6 +637,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "(a model trained with --method kernel)")
     s.add_argument("--speaker-norm", choices=SPEAKER_MAPPINGS,
                    help="override the model's mapping of the recording onto the training speaker: off, on or auto")
+    s.add_argument("--temporal", choices=["none", "viterbi"],
+                   help="override the model's temporal model of the cluster choice: none (eq 8) or viterbi")
+    s.add_argument("--silence", action=argparse.BooleanOptionalAction, default=None,
+                   help="--no-silence: ignore the model's silence model (silent frames do not rest on the closed "
+                   "mouth); --silence: insist on it (a model trained without --silence is refused)")
     s.add_argument("--preset", choices=X264_PRESETS, metavar="PRESET",
                    help="libx264 speed preset, ultrafast..veryslow (default veryfast)")
     s.add_argument("--crf", type=_bounded_int(0, 51, "(libx264 quality)"),

@@ -43,7 +43,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, NodeSpec
+from hierface_core.appearance.hierarchy import (DEFAULT_HIERARCHY, HIERARCHIES, HIERARCHY_DESCRIPTIONS, Hierarchy,
+                                                NodeSpec, hierarchy_name, tree_text)
 from hierface_core.errors import ConfigError, HierfaceError, ModelFileError
 from hierface_core.files.landmarks import GROUPS
 from hierface_core.files.project import model_path_for, project_model_path, record_model
@@ -69,6 +70,8 @@ STAGE_WEIGHTS = {"read": 0.06, "align": 0.04, "textures": 0.45, "appearance": 0.
 
 #: The widgets' own bounds, wider than any setting's range: the configuration objects do the checking.
 _WIDE = 2**31 - 1
+#: The Preset box's entry for a tree that is none of the presets.
+CUSTOM = "custom"
 
 
 def stage_text(p: Progress) -> str:
@@ -273,10 +276,23 @@ class HierarchyEditor(QTreeWidget):
 
     # ---- values
     def set_hierarchy(self, hierarchy: Hierarchy) -> None:
+        self.set_rows(hierarchy.nodes)
+
+    def rows(self) -> list[_NewNode]:
+        """The rows as they are, valid or not (for :meth:`set_rows`)."""
+        return [_NewNode(item.text(0), tuple(item.child(j).data(0, Qt.ItemDataRole.UserRole)
+                                             for j in range(item.childCount())
+                                             if item.child(j).checkState(0) == Qt.CheckState.Checked),
+                         item.data(1, Qt.ItemDataRole.UserRole) if i else None, self.spin(item, 2).value(),
+                         self.spin(item, 3).value())
+                for i, item in enumerate(self.nodes())]
+
+    def set_rows(self, rows) -> None:
+        """Show ``rows`` (NodeSpecs, or :meth:`rows` of an earlier tree), root first."""
         self._filling = True
         try:
             self.clear()
-            for spec in hierarchy.nodes:
+            for spec in rows:
                 self._add_row(spec)
             self._refresh_parents()
             self.expandAll()
@@ -327,14 +343,7 @@ class HierarchyEditor(QTreeWidget):
             ConfigError or TrainingError of :class:`~hierface_core.appearance.hierarchy.Hierarchy`, or a
             ConfigError when the root does not cover the whole template.
         """
-        specs = []
-        for i, item in enumerate(self.nodes()):
-            groups = tuple(item.child(j).data(0, Qt.ItemDataRole.UserRole) for j in range(item.childCount())
-                           if item.child(j).checkState(0) == Qt.CheckState.Checked)
-            parent = None if i == 0 else item.data(1, Qt.ItemDataRole.UserRole)
-            specs.append(NodeSpec(item.text(0), groups, parent, self.spin(item, 2).value(),
-                                  self.spin(item, 3).value()))
-        hierarchy = Hierarchy(tuple(specs))
+        hierarchy = Hierarchy(tuple(NodeSpec(*dataclasses.astuple(row)) for row in self.rows()))
         problem = template_problem(hierarchy.to_dict())
         if problem is not None:
             raise ConfigError(f"the hierarchy does not fit the landmark template: {problem}; tick every group "
@@ -394,12 +403,25 @@ FIELDS = (
      "add c0, each frame's log energy in the band, to the speech vector (the paper drops it)"),
     ("Appearance", "", "interpolation", "Interpolation", ("linear", "cubic"),
      "of every warp, at training and in rendering: cubic keeps more of the mouth's detail (slower)"),
+    ("Synthesis", "", "temporal", "Over time", ("none", "viterbi"),
+     "the cluster choice over time: none = eq 8 frame by frame (the paper); viterbi = an HMM over each node's "
+     "clusters with the training sequence's transitions (beyond the paper, docs/adr/0014)"),
+    ("Synthesis", "", "silence", "Rest in silence", "bool",
+     "learn a silence threshold from the training audio and the speaker's closed mouth: silent frames of a new "
+     "recording rest on it, entering and leaving it smoothly (beyond the paper, docs/adr/0014)"),
+    ("Appearance", "", "detail", "Detail layer", "bool",
+     "keep the fine texture the PCA leaves out of every training frame, and add the nearest training frame's "
+     "to each node when rendering: teeth and lip lines as sharp as the video's (beyond the paper, docs/adr/0014)"),
     ("Training", "", "seed", "Seed", "seed", "random seed of the k-means starts"),
 )
 
 
 class TrainForm(QWidget):
     """Every training setting (a :class:`TrainConfig`), its hierarchy included.
+
+    The hierarchy's Preset box shows which of :data:`~hierface_core.appearance.hierarchy.HIERARCHIES`
+    the tree is (or "custom"); choosing a preset replaces the tree, and "custom" then brings back the
+    edited tree it replaced (the form has no undo).
 
     Signals
     -------
@@ -421,6 +443,22 @@ class TrainForm(QWidget):
         self.hierarchy_editor.changed.connect(self.changed)
         bv.addWidget(self.hierarchy_editor)
         row = QHBoxLayout()
+        self._custom: list[_NewNode] | None = None   # the edited tree a preset replaced (Preset: custom)
+        self.preset_box = QComboBox()
+        self.preset_box.setToolTip("replace the tree with a named one (hierface train --hierarchy NAME); custom: "
+                                   "the tree as edited")
+        for name, preset in HIERARCHIES.items():
+            self.preset_box.addItem(name)
+            self.preset_box.setItemData(self.preset_box.count() - 1,
+                                        f"{HIERARCHY_DESCRIPTIONS[name]}: {tree_text(preset)}",
+                                        Qt.ItemDataRole.ToolTipRole)
+        self.preset_box.addItem(CUSTOM)
+        self.preset_box.setItemData(self.preset_box.count() - 1, "the tree as edited: after a preset replaced "
+                                    "it, choose this to have it back", Qt.ItemDataRole.ToolTipRole)
+        self.preset_box.currentIndexChanged.connect(self._preset_chosen)
+        self.hierarchy_editor.changed.connect(self._show_preset)
+        row.addWidget(QLabel("Preset"))
+        row.addWidget(self.preset_box)
         self.add_node_button = QPushButton("Add node")
         self.add_node_button.clicked.connect(self.hierarchy_editor.add_node)
         self.remove_node_button = QPushButton("Remove node")
@@ -475,6 +513,34 @@ class TrainForm(QWidget):
             w.textChanged.connect(self.changed)
         return w
 
+    def _shown_preset(self) -> str | None:
+        """The name of the preset the tree shown is, or None (edited, or not yet valid)."""
+        try:
+            return hierarchy_name(self.hierarchy_editor.hierarchy())
+        except HierfaceError:
+            return None
+
+    def _show_preset(self) -> None:
+        """The Preset box follows the tree: its preset, or custom (selectable when there is a custom tree)."""
+        name = self._shown_preset()
+        box = self.preset_box
+        box.blockSignals(True)
+        box.setCurrentText(name or CUSTOM)
+        box.model().item(box.findText(CUSTOM)).setEnabled(name is None or self._custom is not None)
+        box.blockSignals(False)
+
+    def _preset_chosen(self, index: int) -> None:
+        """Show the preset chosen (the edited tree it replaces is kept as custom), or custom's tree back."""
+        name = self.preset_box.itemText(index)
+        if name == CUSTOM:
+            if self._custom is not None:
+                rows, self._custom = self._custom, None
+                self.hierarchy_editor.set_rows(rows)     # emits changed
+            return
+        if self._shown_preset() is None:
+            self._custom = self.hierarchy_editor.rows()
+        self.hierarchy_editor.set_hierarchy(HIERARCHIES[name])
+
     def _remove_current(self) -> None:
         item = self.hierarchy_editor.currentItem()
         while item is not None and item.parent() is not None:
@@ -486,6 +552,7 @@ class TrainForm(QWidget):
     def set_config(self, config: TrainConfig, options: TrainOptions = TrainOptions()) -> None:
         """Show ``config`` (its mfcc and fps, which the form does not show, are kept as they are)."""
         self._base = config
+        self._custom = None
         for key, w in self.fields.items():
             part, _, name = key.rpartition(".")
             value = getattr(getattr(config, part) if part else config, name)

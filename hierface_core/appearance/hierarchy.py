@@ -19,19 +19,44 @@ Merging (NOTES.md 10-11):
 * texture: the child's texture is warped from its mean shape onto the parent's mean
   shape and pasted over the parent's synthesized texture (both in grey levels), then
   projected through the parent's texture PCA and back.
+
+Named presets (:data:`HIERARCHIES`; ``hierface train --hierarchy NAME`` and the Training tab's
+Preset box; :func:`hierarchy_from_argument` also reads a JSON file holding the list
+:meth:`Hierarchy.to_dict` writes):
+
+* ``"paper"``: :data:`DEFAULT_HIERARCHY`, the paper's face > mouth;
+* ``"jaw"``: face > jaw > mouth, the paper's own example in section 5 (the jaw node models the
+  jaw line and both lip contours, margin 0.1; the mouth under it as in ``"paper"``);
+* ``"full"``: face > jaw > mouth, and face > eyes (both eyes) and face > brows (both brows),
+  margins 0.1.
+
+Siblings may overlap: nothing refuses it. The merge walk
+(:mod:`hierface_core.synthesis.parent_approximation`) takes siblings in the order they are
+listed (:meth:`Hierarchy.leaves_up` sorts by depth only), each against its parent as the
+earlier siblings left it, so where two siblings overlap the later one wins, and the two are
+never blended: its points replace shared points, and its grey levels are what is pasted over
+the overlap (the plain paste overwrites; parent-approximation's rough estimate holds the later
+sibling's grey levels there, and the earlier one survives only through the parent modes its
+own projection moved). The presets have no overlap: in the mean shape of the shared cnn2 clip
+(750 frames, 512x512, the face about 230 pixels wide) the eyes' and the brows' meshes with
+their 0.1 rings are 4.5 pixels apart (6.5 without rings; 0.3 rings would leave 0.75), the
+jaw's and the eyes' 7.3 pixels, the jaw's and the brows' 28 pixels.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import ConvexHull
 
 from hierface_core.errors import ConfigError, TrainingError
-from hierface_core.files.landmarks import GROUPS, group_indices
+from hierface_core.files.landmarks import GROUPS, N_POINTS, group_indices
+from hierface_core.files.store import parse_json_bounded, read_bytes_bounded
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import ReferenceFrame, raster_labels, triangle_affines
 
@@ -156,6 +181,93 @@ DEFAULT_HIERARCHY = Hierarchy((
     NodeSpec("face", ALL_GROUPS, None, margin=0.12),
     NodeSpec("mouth", ("lip_outer", "lip_inner"), "face", margin=0.35),
 ))
+
+
+# -- named presets -------------------------------------------------------------------
+
+def _preset(*children: NodeSpec) -> Hierarchy:
+    return Hierarchy((DEFAULT_HIERARCHY.root, *children))
+
+
+_JAW = NodeSpec("jaw", ("jaw", "lip_outer", "lip_inner"), "face", margin=0.1)
+_MOUTH_IN_JAW = NodeSpec("mouth", ("lip_outer", "lip_inner"), "jaw", margin=DEFAULT_HIERARCHY["mouth"].margin)
+
+#: The named hierarchies (see the module docstring for the overlap of siblings).
+HIERARCHIES: dict[str, Hierarchy] = {
+    "paper": DEFAULT_HIERARCHY,
+    "jaw": _preset(_JAW, _MOUTH_IN_JAW),
+    "full": _preset(_JAW, _MOUTH_IN_JAW, NodeSpec("eyes", ("eye_left", "eye_right"), "face", margin=0.1),
+                    NodeSpec("brows", ("brow_left", "brow_right"), "face", margin=0.1)),
+}
+
+#: What each preset is, one line (``--hierarchy``'s help, the Preset box's tooltips).
+HIERARCHY_DESCRIPTIONS: dict[str, str] = {
+    "paper": "the paper's tree: the whole face, the mouth its child",
+    "jaw": "the mouth under a jaw node under the face (the paper's example, section 5)",
+    "full": "the mouth under a jaw node, and the eyes and the brows, each a node under the face",
+}
+
+#: Largest hierarchy file :func:`hierarchy_from_argument` reads (32 nodes take a few kB).
+MAX_HIERARCHY_BYTES = 1024 * 1024
+
+
+def tree_text(hierarchy: Hierarchy) -> str:
+    """The tree as its root-to-leaf paths: ``"face > jaw > mouth, face > eyes, face > brows"``."""
+    def paths(name: str) -> list[str]:
+        below = [p for child in hierarchy.children(name) for p in paths(child.name)]
+        return [f"{name} > {p}" for p in below] or [name]
+
+    return ", ".join(paths(hierarchy.root.name))
+
+
+def _key(hierarchy: Hierarchy) -> tuple:
+    """What makes two hierarchies the same tree: the nodes in order, their groups in any order."""
+    return tuple((n.name, frozenset(n.groups), n.parent, float(n.margin), float(n.texture_scale))
+                 for n in hierarchy.nodes)
+
+
+def hierarchy_name(hierarchy: Hierarchy) -> str | None:
+    """The name of the preset of :data:`HIERARCHIES` equal to ``hierarchy`` (groups in any order), or None."""
+    key = _key(hierarchy)
+    return next((name for name, preset in HIERARCHIES.items() if _key(preset) == key), None)
+
+
+def hierarchy_from_argument(text: str | os.PathLike) -> Hierarchy:
+    """A preset's name (:data:`HIERARCHIES`) or the path of a JSON file of nodes, as a :class:`Hierarchy`.
+
+    A preset's name wins over a file of that name in the current folder (give ``./jaw`` for the
+    file). The file holds the list :meth:`Hierarchy.to_dict` writes (a model's
+    ``info.config.hierarchy``, a project's ``hierarchy``), at most :data:`MAX_HIERARCHY_BYTES`,
+    and its root must cover the whole landmark template.
+
+    Raises
+    ------
+    ConfigError
+        An unknown name (the message lists the presets), a file that is missing, unreadable,
+        too large or not JSON, or a list that is not a valid hierarchy; naming the file.
+    """
+    text = os.fspath(text)
+    if text in HIERARCHIES:
+        return HIERARCHIES[text]
+    names = ", ".join(HIERARCHIES)
+    path = Path(text)
+    if not path.exists() and not path.suffix and os.sep not in text and "/" not in text:
+        raise ConfigError(f"unknown hierarchy {text[:64]!r}: give one of the presets {names}, or a JSON file "
+                          "of nodes")
+    try:
+        data = read_bytes_bounded(path, MAX_HIERARCHY_BYTES, ConfigError, "hierarchy file")
+        doc = parse_json_bounded(data, path, ConfigError, "hierarchy file")
+    except ConfigError as exc:
+        raise ConfigError(f"{exc}; a hierarchy is one of the presets {names} or a JSON file of nodes") from None
+    try:
+        hierarchy = Hierarchy.from_dict(doc)
+    except (ConfigError, TrainingError) as exc:
+        raise ConfigError(f"{path} is not a valid hierarchy: {exc}") from None
+    n_root = len(hierarchy.root.points)
+    if n_root != N_POINTS:
+        raise ConfigError(f"{path}: the root node {hierarchy.root.name!r} has {n_root} points, not the template's "
+                          f"{N_POINTS}; list every group under it")
+    return hierarchy
 
 
 # -- the margin ring ----------------------------------------------------------------

@@ -9,6 +9,9 @@ from __future__ import annotations
 import json
 import os
 
+from hierface_core.appearance.hierarchy import Hierarchy, hierarchy_name, tree_text
+from hierface_core.errors import HierfaceError
+
 
 class _Info:
     """Read-only access to a manifest's ``info`` record that shows "?" for whatever an edit removed."""
@@ -79,6 +82,20 @@ def grid_edge_note(node_info) -> str | None:
     return None
 
 
+def hierarchy_lines(raw) -> list[str]:
+    """The lines on a model's tree (``Hierarchy.to_dict()``'s list): its preset's name, or every node too."""
+    try:
+        h = Hierarchy.from_dict(raw)
+    except (HierfaceError, TypeError, ValueError, KeyError):
+        return ["  hierarchy     ?"]
+    name = hierarchy_name(h)
+    lines = [f"  hierarchy     {name or 'custom'}: {tree_text(h)}"]
+    if name is None:
+        lines += [f"                {n.name}: {', '.join(n.groups)}; margin {n.margin:g}, texture scale "
+                  f"{n.texture_scale:g}" for n in h.nodes]
+    return lines
+
+
 def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> list[str]:
     """The lines ``hierface info MODEL`` prints for a model's ``manifest`` (``size_bytes`` on disk)."""
     lines: list[str] = []
@@ -105,6 +122,8 @@ def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> l
     else:
         lines.append("  method        paper: the clusters of eqs 8-11")
     lines.append(f"  warps         {manifest.get('interpolation', 'linear')} interpolation")
+    # the manifest's own tree; a model in memory (the Training tab's) has it in its configuration
+    lines += hierarchy_lines(manifest.get("hierarchy", info["config"]["hierarchy"].value))
     for name, n in info["nodes"].items():
         lines.append(f"  node {name:<8} {n['points'].num('d')} points, {n['pixels'].num('d')} pixels; modes: shape "
               f"{n['shape_modes'].num('d')} ({n['shape_variance_kept'].num('.1f', 100)}%), texture "

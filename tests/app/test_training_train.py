@@ -11,6 +11,7 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QCheckBox, QComboBox, QLineEdit
 
+from hierface_core.appearance.hierarchy import HIERARCHIES, HIERARCHY_DESCRIPTIONS, tree_text
 from hierface_core.errors import ConfigError
 from hierface_core.files.project import (
     load_project,
@@ -228,6 +229,46 @@ def test_the_form_starts_at_the_core_defaults_and_shows_the_cores_refusals(windo
         editor.group_item(editor.nodes()[1], group).setCheckState(0, Qt.CheckState.Unchecked)
     assert "groups must be a non-empty list" in panel.error_label.text()
     assert not panel.train_button.isEnabled()
+    assert window.last_error is None
+
+
+def test_the_preset_box_replaces_the_tree_and_gives_the_edited_one_back(window, qtbot, project_file):
+    panel = _open(window, qtbot, project_file)
+    form, editor, box = panel.form, panel.form.hierarchy_editor, panel.form.preset_box
+    names = list(HIERARCHIES)
+    assert [box.itemText(i) for i in range(box.count())] == [*names, "custom"]
+    for i, name in enumerate(names):
+        tip = box.itemData(i, Qt.ItemDataRole.ToolTipRole)
+        assert HIERARCHY_DESCRIPTIONS[name] in tip and tree_text(HIERARCHIES[name]) in tip
+    custom = box.model().item(box.findText("custom"))
+    assert box.currentText() == "paper" and not custom.isEnabled()        # nothing edited to go back to
+
+    box.setCurrentText("full")
+    assert editor.node_names() == ["face", "jaw", "mouth", "eyes", "brows"]
+    assert [editor.parent_box(it).currentText() for it in editor.nodes()[1:]] == ["face", "jaw", "face", "face"]
+    assert form.config().hierarchy == HIERARCHIES["full"]
+    assert panel.error_label.isHidden() and panel.train_button.isEnabled()
+    # An edit makes it custom; another preset replaces it, and custom brings the edited tree back.
+    editor.group_item(editor.nodes()[3], "nose").setCheckState(0, Qt.CheckState.Checked)
+    edited = form.config().hierarchy
+    assert edited["eyes"].groups == ("eye_left", "eye_right", "nose") and box.currentText() == "custom"
+    box.setCurrentText("jaw")
+    assert form.config().hierarchy == HIERARCHIES["jaw"] and custom.isEnabled()
+    box.setCurrentText("custom")
+    assert form.config().hierarchy == edited
+    # A tree not yet valid (a node without groups) is kept as it was, its refusal shown again.
+    editor.add_node()
+    refusal = panel.error_label.text()
+    assert "groups must be a non-empty list" in refusal and box.currentText() == "custom"
+    box.setCurrentText("paper")
+    assert form.config().hierarchy == HIERARCHIES["paper"] and panel.error_label.isHidden()
+    box.setCurrentText("custom")
+    assert editor.node_names() == ["face", "jaw", "mouth", "eyes", "brows", "node1"]
+    assert panel.error_label.text() == refusal and not panel.train_button.isEnabled()
+    # Reset: the project's tree (the paper's), nothing to go back to.
+    qtbot.mouseClick(panel.reset_button, Qt.MouseButton.LeftButton)
+    assert box.currentText() == "paper" and not custom.isEnabled()
+    assert form.config() == TrainConfig()
     assert window.last_error is None
 
 

@@ -248,3 +248,84 @@ def test_train_a_project_file(sample_speaker, tmp_path, capsys):
     code, _, err = _run(capsys, "train", tmp_path / "talk.hfproj", "--landmarks", sample_speaker.landmarks_path,
                         "-o", tmp_path / "m2")
     assert code == 2 and "drop --landmarks" in err
+
+
+# -- --hierarchy ------------------------------------------------------------------------------------
+
+def _flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+def test_the_hierarchy_option_takes_a_preset_or_a_file(tmp_path, capsys):
+    from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
+    from hierface_core.errors import ConfigError
+
+    def config(*extra):
+        return cli._train_config(cli.build_parser().parse_args(["train", "v.mp4", "--landmarks", "l.json", "-o", "m",
+                                                                *extra]))
+
+    assert config().hierarchy == DEFAULT_HIERARCHY
+    for name, h in HIERARCHIES.items():
+        assert config("--hierarchy", name).hierarchy == h
+    custom = Hierarchy((DEFAULT_HIERARCHY.root, NodeSpec("lips", ("lip_outer",), "face", margin=0.5)))
+    (tmp_path / "tree.json").write_text(json.dumps(custom.to_dict()))
+    assert config("--hierarchy", str(tmp_path / "tree.json")).hierarchy == custom
+    # A bad one is a usage error naming the option and the presets, before any work.
+    for bad, says in (("nope", "unknown hierarchy 'nope'"), (str(tmp_path / "none.json"), "not found")):
+        with pytest.raises(SystemExit) as stop:
+            cli.main(["train", "v.mp4", "--landmarks", "l.json", "-o", str(tmp_path / "m"), "--hierarchy", bad])
+        err = capsys.readouterr().err
+        assert stop.value.code == 2 and "argument --hierarchy" in err and says in err
+        assert "paper, jaw, full" in err and "Traceback" not in err
+    assert not (tmp_path / "m").exists()
+    # The help lists the presets and the default.
+    with pytest.raises(SystemExit):
+        cli.main(["train", "--help"])
+    help_text = _flat(capsys.readouterr().out)
+    for needle in ("--hierarchy NAME_OR_FILE", "paper = face > mouth", "jaw = face > jaw > mouth",
+                   "full = face > jaw > mouth, face > eyes, face > brows", "replaces the project's own",
+                   "default: paper"):
+        assert needle in help_text, needle
+    # evaluate --cv: in an option set, and refused as a usage error there too; without --cv a training option.
+    args = cli.build_parser().parse_args(["evaluate", "--cv", "5", "v.mp4", "-o", "r", "--hierarchy", "jaw"])
+    sets = cli._compare_sets(args, ["full: --hierarchy full", "same: --smoothing 3"])
+    assert {k: c.hierarchy for k, c in sets.items()} == {"default": HIERARCHIES["jaw"], "full": HIERARCHIES["full"],
+                                                         "same": HIERARCHIES["jaw"]}
+    with pytest.raises(ConfigError, match="--compare bad: argument --hierarchy: unknown hierarchy 'eyes'"):
+        cli._compare_sets(args, ["bad: --hierarchy eyes"])
+    code, _, err = _run(capsys, "evaluate", "model", "clip.mp4", "-o", tmp_path / "r", "--hierarchy", "full")
+    assert code == 2 and "--hierarchy is a training option" in err
+
+
+def test_the_hierarchy_option_replaces_a_projects_own(sample_speaker, tmp_path, capsys):
+    from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
+    from hierface_core.files.project import new_project, save_project
+    from hierface_core.speech_appearance.summary import hierarchy_lines
+
+    own = Hierarchy((DEFAULT_HIERARCHY.root, NodeSpec("mouth", ("lip_outer", "lip_inner"), "face", margin=0.3)))
+    project = new_project(sample_speaker.video_path, hierarchy=own).with_landmarks(
+        read_landmarks(sample_speaker.landmarks_path))
+    path = tmp_path / "talk.hfproj"
+    save_project(path, project)
+    parser = cli.build_parser()
+    plain = parser.parse_args(["train", str(path), "-o", "m"])
+    assert cli._train_config(cli._project_hierarchy(plain, path)).hierarchy == own       # the project's
+    given = parser.parse_args(["train", str(path), "-o", "m", "--hierarchy", "full"])
+    assert cli._train_config(cli._project_hierarchy(given, path)).hierarchy == HIERARCHIES["full"]
+    cv = parser.parse_args(["evaluate", "--cv", "3", str(path), "-o", "r"])
+    sets = cli._compare_sets(cli._project_hierarchy(cv, path), ["jaw: --hierarchy jaw", "soft: --choice soft"])
+    assert {k: c.hierarchy for k, c in sets.items()} == {"default": own, "jaw": HIERARCHIES["jaw"], "soft": own}
+    # Trained for real: --hierarchy jaw over the project's own tree, and `info` names the preset.
+    code, out, err = _run(capsys, "train", path, "-o", tmp_path / "m", "--frames", "0:300", "--hierarchy", "jaw",
+                          "--k-max", 10, "--starts", 1, "--background-frames", 0)
+    assert code == 0, err
+    assert "  jaw: " in out and "  mouth: " in out
+    assert HierfaceModel.load(tmp_path / "m").hierarchy == HIERARCHIES["jaw"]
+    code, out, _ = _run(capsys, "info", tmp_path / "m")
+    assert code == 0 and "  hierarchy     jaw: face > jaw > mouth\n" in out
+    assert out.index("hierarchy     jaw") < out.index("node face") < out.index("node jaw") < out.index("node mouth")
+    # A tree that is no preset: every node listed.
+    lines = hierarchy_lines(own.to_dict())
+    assert lines[0] == "  hierarchy     custom: face > mouth" and len(lines) == 3
+    assert lines[2].split() == ["mouth:", "lip_outer,", "lip_inner;", "margin", "0.3,", "texture", "scale", "1"]
+    assert hierarchy_lines(None) == hierarchy_lines([{"name": "face", "groups": "jaw"}]) == ["  hierarchy     ?"]

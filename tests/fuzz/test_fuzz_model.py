@@ -39,7 +39,8 @@ TIMEOUT_S = 20
 def small_model(sample_speaker, tmp_path_factory):
     out = tmp_path_factory.mktemp("fuzz-model") / "m"
     code = cli.main(["train", str(sample_speaker.video_path), "--landmarks", str(sample_speaker.landmarks_path),
-                     "-o", str(out), "--frames", "0:200", "--partial", "--background-frames", "0", "--k-max", "10"])
+                     "-o", str(out), "--frames", "0:200", "--partial", "--background-frames", "0", "--k-max", "10",
+                     "--detail"])
     assert code == 0
     return out
 

@@ -1,8 +1,9 @@
 """Known-answer tests of the hierarchy (paper section 5) and of the one merge walk, parent-approximation.
 
-Modules: :mod:`hierface_core.appearance.hierarchy` (NodeSpec, Hierarchy, leaves_up, the margin ring,
-ChildPlacement, place_child) and :mod:`hierface_core.synthesis.parent_approximation`
-(sample_frame_columns, ParentApproximation, merged_shapes).
+Modules: :mod:`hierface_core.appearance.hierarchy` (NodeSpec, Hierarchy, leaves_up, the named presets and
+``--hierarchy``'s argument, the margin ring, ChildPlacement, place_child) and
+:mod:`hierface_core.synthesis.parent_approximation` (sample_frame_columns, ParentApproximation, merged_shapes;
+overlapping siblings).
 
 The merge tests use tiny models built by hand, not trained: every node's mean shape is a subset of
 one integer-coordinate "global" shape (:func:`_global_shape`), so every child's shape-free frame
@@ -15,6 +16,7 @@ rough estimate projected through the parent's texture PCA), never from the modul
 
 from __future__ import annotations
 
+import json
 import types
 
 import numpy as np
@@ -22,8 +24,10 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from hierface_core.appearance.combined import AppearanceModel
-from hierface_core.appearance.hierarchy import (ALL_GROUPS, DEFAULT_HIERARCHY, ChildPlacement, Hierarchy, NodeSpec,
-                                                outline_indices, place_child, with_ring)
+from hierface_core.appearance import hierarchy as hierarchy_module
+from hierface_core.appearance.hierarchy import (ALL_GROUPS, DEFAULT_HIERARCHY, HIERARCHIES, HIERARCHY_DESCRIPTIONS,
+                                                ChildPlacement, Hierarchy, NodeSpec, hierarchy_from_argument,
+                                                hierarchy_name, outline_indices, place_child, tree_text, with_ring)
 from hierface_core.appearance.pca import PCAModel
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import ReferenceFrame, triangulate
@@ -119,6 +123,108 @@ def test_leaves_up_visits_a_grandchild_before_its_parent():
 def test_hierarchy_refuses_inconsistent_trees(nodes):
     with pytest.raises(TrainingError):
         Hierarchy(tuple(nodes))
+
+
+# -- the named presets and --hierarchy's argument ----------------------------------------------------
+
+
+def test_the_presets_are_the_papers_tree_the_jaw_example_and_the_full_face():
+    assert list(HIERARCHIES) == ["paper", "jaw", "full"] and set(HIERARCHY_DESCRIPTIONS) == set(HIERARCHIES)
+    assert HIERARCHIES["paper"] == DEFAULT_HIERARCHY
+    parents = {name: {n.name: n.parent for n in h.nodes} for name, h in HIERARCHIES.items()}
+    assert parents["paper"] == {"face": None, "mouth": "face"}
+    assert parents["jaw"] == {"face": None, "jaw": "face", "mouth": "jaw"}
+    assert parents["full"] == {"face": None, "jaw": "face", "mouth": "jaw", "eyes": "face", "brows": "face"}
+    # Points typed out from the template's ranges (jaw 0-16, brows 17-36, eyes 37-52, lips 62-81).
+    full = HIERARCHIES["full"]
+    assert full["jaw"].points.tolist() == [*range(0, 17), *range(62, 82)]
+    assert full["mouth"].points.tolist() == list(range(62, 82))
+    assert full["eyes"].points.tolist() == list(range(37, 53))
+    assert full["brows"].points.tolist() == list(range(17, 37))
+    for name, h in HIERARCHIES.items():
+        assert_array_equal(h.root.points, np.arange(N_POINTS))            # every root is the whole template
+        assert h.root == DEFAULT_HIERARCHY.root and h["mouth"].margin == DEFAULT_HIERARCHY["mouth"].margin, name
+    assert [n.name for n in full.leaves_up()] == ["mouth", "jaw", "eyes", "brows"]
+    assert (full["jaw"].margin, full["eyes"].margin, full["brows"].margin) == (0.1, 0.1, 0.1)
+    assert HIERARCHIES["jaw"]["jaw"] == full["jaw"] and HIERARCHIES["jaw"]["mouth"] == full["mouth"]
+    assert [tree_text(h) for h in HIERARCHIES.values()] == [
+        "face > mouth", "face > jaw > mouth", "face > jaw > mouth, face > eyes, face > brows"]
+
+
+def test_a_preset_is_named_after_a_round_trip_and_an_edited_tree_is_not():
+    for name, h in HIERARCHIES.items():
+        again = Hierarchy.from_dict(json.loads(json.dumps(h.to_dict())))
+        assert again == h and hierarchy_name(again) == name
+    # The groups of a node in another order are the same node (its points are their sorted union).
+    doc = HIERARCHIES["full"].to_dict()
+    doc[3]["groups"] = ["eye_right", "eye_left"]
+    assert hierarchy_name(Hierarchy.from_dict(doc)) == "full"
+    # Anything else is no preset: a margin, a name, a parent, the root's margin, a node more or less.
+    for change in (dict(margin=0.2), dict(name="eyes2"), dict(texture_scale=0.5)):
+        doc = HIERARCHIES["full"].to_dict()
+        doc[3].update(change)
+        assert hierarchy_name(Hierarchy.from_dict(doc)) is None, change
+    doc = HIERARCHIES["jaw"].to_dict()
+    doc[2]["parent"] = "face"
+    assert hierarchy_name(Hierarchy.from_dict(doc)) is None
+    assert hierarchy_name(Hierarchy(HIERARCHIES["full"].nodes[:3])) == "jaw"
+    assert hierarchy_name(Hierarchy(HIERARCHIES["full"].nodes[:4])) is None
+    assert hierarchy_name(Hierarchy((NodeSpec("face", ALL_GROUPS),))) is None
+
+
+def test_hierarchy_from_argument_takes_a_preset_name_or_a_file_of_nodes(tmp_path, monkeypatch):
+    for name, h in HIERARCHIES.items():
+        assert hierarchy_from_argument(name) is h
+    custom = Hierarchy((NodeSpec("face", ALL_GROUPS, margin=0.2),
+                        NodeSpec("lips", ("lip_outer", "lip_inner"), "face", margin=0.3, texture_scale=2.0)))
+    path = tmp_path / "tree.json"
+    path.write_text(json.dumps(custom.to_dict()))
+    assert hierarchy_from_argument(path) == custom and hierarchy_from_argument(str(path)) == custom
+    (tmp_path / "full.json").write_text(json.dumps(HIERARCHIES["full"].to_dict(), indent=1))
+    assert hierarchy_name(hierarchy_from_argument(tmp_path / "full.json")) == "full"
+    # A preset's name wins over a file of that name in the current folder; ./NAME reads the file.
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "jaw").write_text(json.dumps(custom.to_dict()))
+    assert hierarchy_from_argument("jaw") is HIERARCHIES["jaw"]
+    assert hierarchy_from_argument("./jaw") == custom
+
+
+@pytest.mark.parametrize("content, says", [
+    (None, "hierarchy file not found"),
+    ("[{", "is not a readable hierarchy file"),
+    (b"\xff\xfe", "not UTF-8"),
+    ('{"nodes": []}', "is not a valid hierarchy: a hierarchy must be a list of 1 to 32 nodes"),
+    ("[]", "a hierarchy must be a list of 1 to 32 nodes"),
+    ('[{"name": "face", "groups": ["jaw", "chin"]}]', "unknown landmark group 'chin'"),
+    ('[{"name": "face", "groups": ["jaw"], "margin": 9}]', "margin must be a number in 0..2"),
+    ('[{"name": "face", "groups": ["jaw", "nose"]}, {"name": "m", "groups": ["lip_outer"], "parent": "face"}]',
+     "node 'm' has points its parent 'face' lacks"),
+    ('[{"name": "face", "groups": ["jaw", "lip_outer"]}]', "has 29 points, not the template's 82"),
+])
+def test_hierarchy_from_argument_explains_a_bad_file(tmp_path, content, says):
+    path = tmp_path / "tree.json"
+    if isinstance(content, str):
+        path.write_text(content)
+    elif content is not None:
+        path.write_bytes(content)
+    with pytest.raises(ConfigError, match=says) as refused:
+        hierarchy_from_argument(path)
+    assert str(path) in str(refused.value) and "\n" not in str(refused.value)
+
+
+def test_hierarchy_from_argument_refuses_unknown_names_folders_devices_and_large_files(tmp_path, monkeypatch):
+    for name in ("Full", "eyes", "paper "):
+        with pytest.raises(ConfigError, match=r"unknown hierarchy .*presets paper, jaw, full"):
+            hierarchy_from_argument(name)
+    for path, says in ((tmp_path, "is a folder"), ("/dev/zero", "not a regular file")):
+        with pytest.raises(ConfigError, match=says) as refused:
+            hierarchy_from_argument(path)
+        assert "presets paper, jaw, full" in str(refused.value)
+    big = tmp_path / "big.json"
+    big.write_text(json.dumps(DEFAULT_HIERARCHY.to_dict()))
+    monkeypatch.setattr(hierarchy_module, "MAX_HIERARCHY_BYTES", big.stat().st_size - 1)
+    with pytest.raises(ConfigError, match="a hierarchy file is at most"):
+        hierarchy_from_argument(big)
 
 
 # -- the margin ring -------------------------------------------------------------------------------
@@ -595,3 +701,58 @@ def test_shapes_only_walk_and_merged_shapes_pose_the_root():
     # The shapes-only merge object needs no textures and gives the aligned (unposed) root.
     shapes = {n: node.appearance.shape(params[n]) for n, node in model.nodes.items()}
     assert_allclose(ParentApproximation(model, textures=False).shapes(shapes)[1], moved, atol=1e-9)
+
+
+# -- overlapping siblings -------------------------------------------------------------------------------
+
+
+def _siblings(first: str, second: str) -> Hierarchy:
+    """Two children of ``lips`` over the same points (the inner lips): siblings that overlap everywhere."""
+    return Hierarchy((NodeSpec("lips", ("lip_outer", "lip_inner")), NodeSpec(first, ("lip_inner",), "lips"),
+                      NodeSpec(second, ("lip_inner",), "lips")))
+
+
+@pytest.mark.parametrize("order", [("a", "b"), ("b", "a")])
+def test_where_siblings_overlap_the_one_listed_later_wins(order):
+    """The module's docstring: siblings merge in their listing order, each against the parent as the earlier
+    ones left it, so the later one's points and grey levels are what the overlap gets (nothing is blended).
+    Parent modes: e1 inside the inner lips, e2 and e3 outside (so the projection keeps all of a paste); child
+    ``n`` is the parent plus ``alpha[n] * e1`` in grey levels over the parent's scale, as in the two-level test."""
+    h = _siblings(*order)
+    later = order[1]
+    assert [n.name for n in h.leaves_up()] == list(order)
+    rng = np.random.default_rng(21)
+    pxy, cxy, child_at, inside = _lips_grid()
+    P = np.concatenate([_orthonormal(rng, len(pxy), 1, inside), _orthonormal(rng, len(pxy), 2, ~inside)], 1)
+    b_p, alpha = np.array([[0.9, -1.2, 2.0]]), {"a": 3.0, "b": -2.0}
+    base = _at(_grey_image(), cxy) + S_P * (P[child_at] @ b_p[0])
+    target = {n: base + S_P * alpha[n] * P[child_at, 0] for n in "ab"}
+    image = _grey_image()
+
+    def textures(name, xy):
+        if name == "lips":
+            return (_at(image, xy) - O_P) / S_P, P
+        return (target[name] - O_C) / S_C, np.zeros((len(cxy), 1))
+
+    model = _hand_model(h, textures)
+    shapes = {n: node.appearance.mean_shape[None].copy() for n, node in model.nodes.items()}
+    d = {"a": np.full((8, 2), 1.5), "b": np.full((8, 2), -0.5)}
+    for n in "ab":
+        shapes[n] = shapes[n] + d[n]
+    tex = {"lips": b_p.astype(np.float32), "a": np.zeros((1, 1), np.float32), "b": np.zeros((1, 1), np.float32)}
+    scale = {"lips": np.array([S_P]), "a": np.array([S_C]), "b": np.array([S_C])}
+    offset = {"lips": np.array([O_P]), "a": np.array([O_C]), "b": np.array([O_C])}
+    merged = ParentApproximation(model).merge(shapes, tex, scale, offset)
+    # Shape: the inner-lip points (12-19 of the lips node) carry the later sibling's offsets.
+    expected = model.nodes["lips"].appearance.mean_shape.copy()
+    expected[12:] += d[later]
+    assert_allclose(merged.shape[0], expected, atol=1e-9)
+    # Parent-approximation: the parent's e1 moved by the later sibling's alpha alone.
+    assert_allclose(merged.texture_params, b_p + [[alpha[later], 0.0, 0.0]], atol=2e-4)
+    # The plain paste: both pasted, the later over the earlier, so the overlap shows the later's grey levels.
+    plain = ParentApproximation(model, approximate=False).merge(shapes, tex, scale, offset)
+    app = model.nodes["lips"].appearance
+    grey = _grey(app, b_p, scale["lips"], offset["lips"])
+    for pixels, child_grey in plain.pastes:
+        grey[:, pixels] = child_grey
+    assert_allclose(grey[0, child_at], target[later], atol=2e-3)

@@ -110,3 +110,16 @@ def test_summary_lines_show_damage_as_a_question_mark():
     assert "k=?, W_s" in text
     assert "note:" not in text                      # neither node can be said to sit at an end now
     assert "frames        ? used (?..?)" in text
+
+
+def test_summary_lines_name_the_hierarchy_before_the_nodes():
+    from hierface_core.appearance.hierarchy import HIERARCHIES
+
+    lines = summary_lines({**MANIFEST, "hierarchy": HIERARCHIES["full"].to_dict()}, 0, "model")
+    at = lines.index("  hierarchy     full: face > jaw > mouth, face > eyes, face > brows")
+    assert at < next(i for i, line in enumerate(lines) if line.startswith("  node "))
+    # A model in memory has its tree in its configuration only; a record without one shows "?".
+    m = copy.deepcopy(MANIFEST)
+    m["info"]["config"]["hierarchy"] = HIERARCHIES["jaw"].to_dict()
+    assert "  hierarchy     jaw: face > jaw > mouth" in summary_lines(m, 0, "model")
+    assert "  hierarchy     ?" in summary_lines(MANIFEST, 0, "model")

@@ -7,7 +7,8 @@
 * The configuration's dict form and the seed: the same seed gives the same model, array for array; a
   different seed other k-means starts, hence other clusters.
 * One training on the real shared clip ``cnn2/cnn2_train.mp4`` (skipped without ``../shared``, a
-  failure under CI=true).
+  failure under CI=true), and one of the ``"full"`` preset (eyes, brows, jaw and mouth nodes) on a
+  stretch of it, rendered.
 
 Trainings use a short k grid and a stretch of the sample (frames 0-400) to stay within seconds.
 """
@@ -22,10 +23,11 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from _shared import shared_file
 from hierface_core.errors import ConfigError
-from hierface_core.appearance.hierarchy import ALL_GROUPS, DEFAULT_HIERARCHY, Hierarchy, NodeSpec
+from hierface_core.appearance.hierarchy import ALL_GROUPS, DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
 from hierface_core.evaluation.metrics import r_open
 from hierface_core.files.audio import load_audio
-from hierface_core.files.landmarks import read_landmarks
+from hierface_core.files.landmarks import group_indices, read_landmarks
+from hierface_core.files.video import iter_frames
 from hierface_core.progress import run
 from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.speech_appearance.clusters import ClusterConfig
@@ -134,7 +136,7 @@ def test_train_config_defaults_round_trip_through_their_dict_form():
     assert d["hierarchy"] == DEFAULT_HIERARCHY.to_dict()
     assert set(d) == {"hierarchy", "variance_kept", "speech_variance_kept", "clusters", "mfcc",
                       "speaker_normalisation", "smoothing", "chroma_scale", "seed", "fps", "method", "kernel",
-                      "interpolation", "speaker_norm"}
+                      "interpolation", "speaker_norm", "detail", "silence", "temporal"}
     from hierface_core.speech_appearance.kernel import KernelConfig
 
     parts = {"hierarchy": Hierarchy.from_dict(d["hierarchy"]), "clusters": ClusterConfig.from_dict(d["clusters"]),
@@ -221,3 +223,51 @@ def test_training_on_the_real_cnn2_clip(shared_data, tmp_path):
     assert shapes.shape == (750, 82, 2) and np.isfinite(shapes).all()
     r = r_open(shapes, truth)
     assert r > 0.4, f"in-sample r_open {r:.3f} on cnn2"
+
+
+def test_the_full_preset_on_a_stretch_of_the_real_clip(shared_data):
+    """``--hierarchy full`` (face > jaw > mouth, face > eyes, face > brows) on 250 real frames: every node is
+    trained and synthesized from speech, the siblings' pastes into the face are disjoint, and frames the model
+    was not trained on render close to the video's own (measured: 5-6.5 grey levels, landmarks 3.3 pixels off),
+    each node moving mostly its own part of the face (measured: 67-91% of the change)."""
+    video = shared_file(shared_data, "cnn2/cnn2_train.mp4")
+    landmarks = shared_file(shared_data, "cnn2/cnn2_train.landmarks.json")
+    n = 250
+    m = run(train(TrainingInput(video, landmarks, frames=(0, n)),
+                  TrainConfig(hierarchy=HIERARCHIES["full"], clusters=FAST_CLUSTERS)))
+    assert m.hierarchy == HIERARCHIES["full"] and list(m.nodes) == ["face", "jaw", "mouth", "eyes", "brows"]
+    pasted = {name: set(m.nodes[name].placement.paste_pixels.tolist()) for name in ("jaw", "eyes", "brows")}
+    assert all(pasted.values())
+    for a, b in (("jaw", "eyes"), ("jaw", "brows"), ("eyes", "brows")):
+        assert not pasted[a] & pasted[b], (a, b)
+    truth = read_landmarks(landmarks).points
+    feats = speech_features(m, load_audio(video), n_frames=n + 60)
+    result = synthesize(m, feats)
+    assert set(result.params) == set(m.nodes)
+    for name, node in m.nodes.items():
+        p = result.params[name]
+        assert p.shape == (n + 60, node.appearance.n_params) and node.appearance.n_params >= 1, name
+        assert np.isfinite(p).all() and np.abs(p[n:]).max() > 0, name
+    frames = [n + 10, n + 30, n + 50]
+    renderer = FrameRenderer(m)
+    out = renderer.render({name: p[frames] for name, p in result.params.items()})
+    assert out.frames.shape == (3, 512, 512, 3) and out.frames.dtype == np.uint8
+    assert np.isfinite(out.shapes).all()
+    assert np.abs(out.shapes - truth[frames]).mean() < 8
+    real = np.stack([f for i, f in enumerate(iter_frames(video, 0, n + 60)) if i in frames]).astype(float)
+    assert np.abs(out.frames - real).mean() < 15
+    # Each node's first mode at +2 s.d. (the others at their means) changes mostly its own part of the face.
+    zero = {name: np.zeros((1, node.appearance.n_params)) for name, node in m.nodes.items()}
+    still = renderer.render(zero).frames[0].astype(float)
+    ys, xs = np.mgrid[:512, :512]
+    for name in ("jaw", "mouth", "eyes", "brows"):
+        app = m.nodes[name].appearance
+        moved = dict(zero)
+        moved[name] = np.zeros((1, app.n_params))
+        moved[name][0, 0] = 2 * np.sqrt(app.combined_pca.variances[0])
+        after = renderer.render(moved)
+        change = np.abs(after.frames[0] - still).sum(-1)
+        pts = after.shapes[0][group_indices(m.nodes[name].spec.groups)]
+        lo, hi = pts.min(0) - 15, pts.max(0) + 15
+        near = (xs >= lo[0]) & (xs <= hi[0]) & (ys >= lo[1]) & (ys <= hi[1])
+        assert change.sum() > 0 and change[near].sum() > 0.5 * change.sum(), name
