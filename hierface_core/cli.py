@@ -126,12 +126,10 @@ def _default(cls, name: str):
 # -- train ---------------------------------------------------------------------------------
 
 def _train_config(args) -> "TrainConfig":  # noqa: F821
-    """The configuration objects with the options given on the command line (the rest their defaults)."""
-    from hierface_core.speech.mfcc import MfccConfig
-    from hierface_core.speech_appearance.clusters import ClusterConfig
-    from hierface_core.speech_appearance.kernel import KernelConfig
-    from hierface_core.speech_appearance.train import TrainConfig
+    """hierface's defaults (or the paper's, ``--paper``) with the options given on the command line on top."""
+    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER
 
+    base = PAPER if getattr(args, "paper", None) else DEFAULT_TRAINING
     cl = {k: v for k, v in (("k_min", args.k_min), ("k_max", args.k_max), ("k_step", args.k_step),
                             ("n_starts", args.starts), ("projection", args.projection),
                             ("choice", args.choice)) if v is not None}
@@ -142,12 +140,14 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
                             ("silence", args.silence), ("temporal", args.temporal)) if v is not None}
     kc = {k: v for k, v in (("context", args.context), ("gain", args.gain)) if v is not None}
     if kc:
-        tc["kernel"] = KernelConfig(**kc)
-    if args.energy:
-        tc["mfcc"] = MfccConfig(c0=True)
+        tc["kernel"] = dataclasses.replace(base.kernel, **kc)
+    if args.energy is not None:
+        tc["mfcc"] = dataclasses.replace(base.mfcc, c0=args.energy)
+    if cl:
+        tc["clusters"] = dataclasses.replace(base.clusters, **cl)
     if getattr(args, "hierarchy", None) is not None:
         tc["hierarchy"] = args.hierarchy
-    return TrainConfig(clusters=ClusterConfig(**cl), **tc)
+    return dataclasses.replace(base, **tc)
 
 
 def _hierarchy(text: str):
@@ -407,7 +407,7 @@ def cmd_evaluate(args) -> int:
         if args.compare or args.seeds:
             raise ConfigError("--compare and --seeds are for --cv (a model per fold and seed)")
         given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation", "context", "energy",
-                             "gain", "interpolation", "detail", "hierarchy")
+                             "gain", "interpolation", "detail", "hierarchy", "paper")
                  if getattr(args, k) is not None]
         if given:
             raise ConfigError(f"--{given[0].replace('_', '-')} is a training option: it applies with --cv; a "
@@ -503,15 +503,20 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
     """The modelling options of ``train``, shared by ``evaluate --cv`` and its ``--compare`` sets."""
     from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterConfig
     from hierface_core.speech_appearance.model import MAX_SMOOTHING
-    from hierface_core.speech_appearance.train import TrainConfig
+    from hierface_core.speech_appearance.train import DEFAULT_TRAINING
     from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
-    from hierface_core.speech_appearance.kernel import METHODS, KernelConfig
+    from hierface_core.speech_appearance.kernel import METHODS
     from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
     from hierface_core.appearance.hierarchy import HIERARCHIES, tree_text
 
-    tc, cc = TrainConfig, ClusterConfig
+    tc, cc = DEFAULT_TRAINING, ClusterConfig
+    p.add_argument("--paper", action="store_true", default=None,
+                   help="start from the paper's method and settings exactly (section 4, NOTES.md where it is silent: "
+                   "--method paper, no c0, smoothing 5, linear warps, no speaker mapping, silence, detail or "
+                   "Viterbi) instead of hierface's defaults; the options given after it still apply "
+                   "(docs/adr/0014)")
     p.add_argument("--variance", type=_number, help="share of the variance kept by each PCA, in (0, 1] "
-                   f"(default {_default(tc, 'variance_kept')})")
+                   f"(default {getattr(tc, 'variance_kept')})")
     p.add_argument("--k-min", type=int, help=f"smallest k tried (default {_default(cc, 'k_min')}; docs/adr/0006)")
     p.add_argument("--k-max", type=int, help=f"largest k tried (default {_default(cc, 'k_max')}, and never more "
                    f"than {_default(cc, 'max_k_fraction'):.0%}% of the frames)")
@@ -526,30 +531,32 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
                    "(eq 8), soft = every cluster's estimate weighted by its posterior "
                    f"(default {_default(cc, 'choice')})")
     p.add_argument("--smoothing", type=int, help=f"temporal smoothing window in frames, 1..{MAX_SMOOTHING} "
-                   f"(1: none; default {_default(tc, 'smoothing')})")
+                   f"(1: none; default {getattr(tc, 'smoothing')})")
     p.add_argument("--normalisation", choices=SPEAKER_NORMALISATIONS,
                    help="speaker normalisation of the speech features: none, or cmvn = per-utterance cepstral "
-                   f"mean and variance normalisation (default {_default(tc, 'speaker_normalisation')})")
+                   f"mean and variance normalisation (default {getattr(tc, 'speaker_normalisation')})")
     p.add_argument("--method", choices=METHODS,
                    help="how speech predicts appearance: paper = the clusters of eqs 8-11, kernel = kernel ridge "
                    "regression from a window of speech frames (beyond the paper; docs/adr/0013) "
-                   f"(default {_default(tc, 'method')})")
+                   f"(default {getattr(tc, 'method')})")
     p.add_argument("--speaker-norm", choices=SPEAKER_MAPPINGS,
                    help="map a new recording's cepstral mean onto the training speaker's before synthesis: off, on, "
                    "or auto = when its speech distance to the training speaker is over "
                    f"{AUTO_DISTANCE_RATIO}x the speaker's own (stored in the model; synth and live follow it) "
-                   f"(default {_default(tc, 'speaker_norm')})")
+                   f"(default {getattr(tc, 'speaker_norm')})")
     p.add_argument("--interpolation", choices=["linear", "cubic"],
                    help="of every warp, at training and in rendering: linear (bilinear) or cubic (bicubic, keeps "
-                   f"more of the mouth's detail; slower) (default {_default(tc, 'interpolation')})")
+                   f"more of the mouth's detail; slower) (default {getattr(tc, 'interpolation')})")
     p.add_argument("--context", type=int, metavar="FRAMES",
                    help="with --method kernel: speech frames either side of each frame's window "
-                   f"(default {KernelConfig().context})")
-    p.add_argument("--gain", action="store_const", const=True, default=None,
+                   f"(default {tc.kernel.context})")
+    p.add_argument("--gain", action=argparse.BooleanOptionalAction, default=None,
                    help="with --method kernel: restore each appearance mode's spread, which a regression shrinks, "
-                   "from the training frames' own held-out predictions")
-    p.add_argument("--energy", action="store_const", const=True, default=None,
-                   help="add c0, each frame's log energy in the band, to the speech vector (the paper drops it)")
+                   "from the training frames' own held-out predictions "
+                   f"(default {'on' if DEFAULT_TRAINING.kernel.gain else 'off'})")
+    p.add_argument("--energy", action=argparse.BooleanOptionalAction, default=None,
+                   help="add c0, each frame's log energy in the band, to the speech vector (the paper drops it) "
+                   f"(default {'on' if DEFAULT_TRAINING.mfcc.c0 else 'off'})")
     p.add_argument("--hierarchy", type=_hierarchy, metavar="NAME_OR_FILE",
                    help="the tree of nodes (section 5): a preset, " + "; ".join(
                        f"{name} = {tree_text(h)}" for name, h in HIERARCHIES.items())
@@ -560,16 +567,16 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
                    help="the cluster choice over time: none = eq 8 frame by frame (the paper), viterbi = an HMM over "
                    "each node's clusters with the training sequence's transitions, decoded with Viterbi (a file "
                    "whole; live with up to 2 frames of the look-ahead) (beyond the paper; docs/adr/0014) "
-                   f"(default {_default(tc, 'temporal')})")
+                   f"(default {getattr(tc, 'temporal')})")
     p.add_argument("--silence", action=argparse.BooleanOptionalAction, default=None,
                    help="learn a silence threshold from the training audio (relative to each recording's own speech "
                    "level) and the speaker's closed mouth; frames of a new recording under it rest on that mouth, "
                    "entering and leaving it smoothly (beyond the paper; docs/adr/0014; synth and live follow it, and "
-                   f"--no-silence there ignores it) (default {'on' if _default(tc, 'silence') else 'off'})")
+                   f"--no-silence there ignores it) (default {'on' if getattr(tc, 'silence') else 'off'})")
     p.add_argument("--detail", action=argparse.BooleanOptionalAction, default=None,
                    help="keep each child node's detail layer, the fine texture its PCA leaves out of every training "
                    "frame, and add the nearest training frame's when rendering (beyond the paper; docs/adr/0014) "
-                   f"(default {'on' if _default(tc, 'detail') else 'off'})")
+                   f"(default {'on' if getattr(tc, 'detail') else 'off'})")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -86,10 +86,24 @@ def sample_test_clip(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def trained_sample(sample_speaker, tmp_path_factory):
-    """A model trained (through the CLI) on the whole sample speaker; returns its folder."""
+    """A model trained (through the CLI) on the whole sample speaker with the paper's method and settings
+    (``--paper``: the clusters the cluster views, timelines and most mechanics tests look at); returns its folder.
+    hierface's defaults are trained by ``default_sample``."""
     from hierface_core import cli
 
     out = tmp_path_factory.mktemp("model") / "sample-model"
+    code = cli.main(["train", str(sample_speaker.video_path), "--landmarks", str(sample_speaker.landmarks_path),
+                     "-o", str(out), "--background-frames", "100", "--paper"])
+    assert code == 0
+    return out
+
+
+@pytest.fixture(scope="session")
+def default_sample(sample_speaker, tmp_path_factory):
+    """A model trained (through the CLI, no options: hierface's defaults) on the whole sample speaker; its folder."""
+    from hierface_core import cli
+
+    out = tmp_path_factory.mktemp("model") / "default-model"
     code = cli.main(["train", str(sample_speaker.video_path), "--landmarks", str(sample_speaker.landmarks_path),
                      "-o", str(out), "--background-frames", "100"])
     assert code == 0

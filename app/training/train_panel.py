@@ -2,7 +2,7 @@
 
 The form shows :class:`~hierface_core.speech_appearance.train.TrainConfig` and its
 :class:`~hierface_core.speech_appearance.clusters.ClusterConfig`: each widget starts at the
-value of a configuration object (``TrainConfig()`` with the project's hierarchy, or the
+value of a configuration object (hierface's defaults ``DEFAULT_TRAINING`` with the project's hierarchy, or the
 settings the shown model was trained with), never at a number written here. What the form
 reads is passed to those objects, whose own checks refuse an invalid value; their message
 is shown under the form and Train waits until it is fixed.
@@ -53,7 +53,7 @@ from hierface_core.progress import Progress
 from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
 from hierface_core.speech_appearance.kernel import METHODS
-from hierface_core.speech_appearance.train import TrainConfig
+from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TrainConfig
 
 from ..session import Session
 from ..workers import Worker, WorkerPool
@@ -433,7 +433,7 @@ class TrainForm(QWidget):
 
     def __init__(self, parent: QWidget | None = None):
         super().__init__(parent)
-        self._base = TrainConfig()
+        self._base = DEFAULT_TRAINING
         self.fields: dict[str, QWidget] = {}
         v = QVBoxLayout(self)
         v.setContentsMargins(0, 0, 0, 0)
@@ -648,7 +648,12 @@ class TrainPanel(QWidget):
         self.error_label.setStyleSheet("color: #d55e00;")
         self.error_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.reset_button = QPushButton("Reset to Defaults")
-        self.reset_button.setToolTip("every setting back to the core's defaults, the hierarchy to the project's")
+        self.reset_button.setToolTip("every setting back to hierface's defaults (hierface train), the hierarchy to "
+                                     "the project's")
+        self.paper_button = QPushButton("Paper's Settings")
+        self.paper_button.setToolTip("every setting to the paper's method exactly (hierface train --paper: the "
+                                     "clusters of eqs 8-11, no c0, smoothing 5, linear warps, nothing beyond the "
+                                     "paper), the hierarchy to the project's")
         self.train_button = QPushButton("Train")
         self.train_button.setDefault(True)
         self.cancel_button = QPushButton("Cancel")
@@ -666,6 +671,7 @@ class TrainPanel(QWidget):
         v.addWidget(self.error_label)
         buttons = QHBoxLayout()
         buttons.addWidget(self.reset_button)
+        buttons.addWidget(self.paper_button)
         buttons.addStretch(1)
         buttons.addWidget(self.cancel_button)
         buttons.addWidget(self.train_button)
@@ -678,6 +684,7 @@ class TrainPanel(QWidget):
 
         self.form.changed.connect(self._sync)
         self.reset_button.clicked.connect(self.reset_defaults)
+        self.paper_button.clicked.connect(self.paper_settings)
         self.train_button.clicked.connect(self.train)
         self.cancel_button.clicked.connect(self.cancel)
         session.project_changed.connect(self._project_changed)
@@ -703,14 +710,19 @@ class TrainPanel(QWidget):
         p = self.session.project
         return None if p is None else p.model
 
-    def default_config(self) -> TrainConfig:
-        """``TrainConfig()`` with the open project's hierarchy."""
+    def default_config(self, base: TrainConfig = DEFAULT_TRAINING) -> TrainConfig:
+        """``base`` (hierface's defaults, :data:`~hierface_core.speech_appearance.train.DEFAULT_TRAINING`) with the
+        open project's hierarchy."""
         p = self.session.project
         hierarchy = p.hierarchy if p is not None else DEFAULT_HIERARCHY
-        return dataclasses.replace(TrainConfig(), hierarchy=hierarchy)
+        return dataclasses.replace(base, hierarchy=hierarchy)
 
     def reset_defaults(self) -> None:
         self.form.set_config(self.default_config())
+
+    def paper_settings(self) -> None:
+        """Every setting the paper's (``hierface train --paper``), the hierarchy the project's."""
+        self.form.set_config(self.default_config(PAPER))
 
     def _why_not(self) -> str | None:
         """Why Train cannot start now, or None."""

@@ -44,7 +44,7 @@ from hierface_core.files.video import iter_frames
 from hierface_core.progress import Progress, Work
 from hierface_core.speech.mfcc import frame_log_energy
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import (TrainConfig, TrainingInput, appearance_settings,
+from hierface_core.speech_appearance.train import (DEFAULT_TRAINING, TrainConfig, TrainingInput, appearance_settings,
                                                    iter_landmarked_frames, open_annotated_video, train_appearance,
                                                    train_clusters)
 from hierface_core.synthesis.animate import SynthOptions, synthesize_features
@@ -693,7 +693,7 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
     seeds : sequence of int
         The k-means seeds (``TrainConfig.seed``); each fold's figures are averaged over them.
     configs : mapping of name to TrainConfig
-        The option sets compared in one table (default ``{"default": TrainConfig()}``).
+        The option sets compared in one table (default ``{"default": DEFAULT_TRAINING}``, hierface's defaults).
     options : SynthOptions
         Synthesis overrides used for every model.
     render : bool
@@ -714,7 +714,7 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
     The fold's landmarks are emptied before training, so a model never sees the frames it is
     scored on, and the baselines are fitted on the model's own (training) frames.
     """
-    configs = dict(configs or {"default": TrainConfig()})
+    configs = dict(configs or {"default": DEFAULT_TRAINING})
     if not configs:
         raise ConfigError("give at least one option set to cross-validate")
     seeds = [int(s) for s in seeds]

@@ -995,7 +995,7 @@ def training_input(path: str | os.PathLike, *, include_automatic: bool = True):
 
 def train_config(path: str | os.PathLike, base=None):
     """``base`` (a :class:`~hierface_core.speech_appearance.train.TrainConfig`, default the defaults) with the project's hierarchy."""
-    from hierface_core.speech_appearance.train import TrainConfig, replace_config
+    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, replace_config
 
     project = load_project(path)
-    return replace_config(base if base is not None else TrainConfig(), hierarchy=project.hierarchy)
+    return replace_config(base if base is not None else DEFAULT_TRAINING, hierarchy=project.hierarchy)

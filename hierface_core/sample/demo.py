@@ -26,7 +26,7 @@ from hierface_core.files.store import atomic_write_text, is_model_folder
 from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import speech_features, synthesize
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train
+from hierface_core.speech_appearance.train import DEFAULT_TRAINING, TrainConfig, TrainingInput, train
 
 
 #: The mark a demo leaves in its folder: only such a folder (or an empty one) is written into again.
@@ -74,7 +74,7 @@ def write_demo_project(out_dir: Path, speaker, model_path: Path) -> Path:
     return path
 
 
-def run_demo(out_dir: Path, *, config: TrainConfig = TrainConfig(), stream=sys.stdout) -> int:
+def run_demo(out_dir: Path, *, config: TrainConfig = DEFAULT_TRAINING, stream=sys.stdout) -> int:
     from threadpoolctl import threadpool_limits
 
     out_dir = Path(out_dir)

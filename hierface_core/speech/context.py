@@ -155,3 +155,40 @@ class ContextWindow:
         if self._seen == 0:
             return np.zeros((0, 0))
         return self._emit(self._seen, self._seen - 1)
+
+
+def smoothing_weights(width: int) -> np.ndarray:
+    """Binomial window of ``width`` frames (odd; 1 means no smoothing), summing to 1."""
+    width = max(1, int(width))
+    if width % 2 == 0:
+        width += 1
+    w = np.array([1.0])
+    for _ in range(width - 1):
+        w = np.convolve(w, [0.5, 0.5])
+    return w / w.sum()
+
+
+def smooth_frames(x: np.ndarray, width: int, segments: np.ndarray | None = None) -> np.ndarray:
+    """The centred binomial window of ``width`` frames over ``x`` ``(n, d)``, within each segment: what a file's
+    synthesis does to its parameters (:class:`~hierface_core.synthesis.predict.FrameSmoother` with its default
+    lag), the weights renormalised over the frames that exist at a segment's ends. Returns ``(n, d)`` float64."""
+    x = np.asarray(x, dtype=np.float64)
+    w = smoothing_weights(width)
+    h = len(w) // 2
+    if h == 0 or len(x) == 0:
+        return x.copy()
+    out = np.empty_like(x)
+    for r in runs(np.zeros(len(x), np.int64) if segments is None else segments):
+        seg = x[r]
+        n = len(seg)
+        num = np.zeros_like(seg)
+        den = np.zeros(n)
+        for j, wj in enumerate(w):
+            k = j - h                      # frame t takes frame t + k
+            lo, hi = max(0, -k), min(n, n - k)
+            if lo >= hi:
+                continue
+            num[lo:hi] += wj * seg[lo + k:hi + k]
+            den[lo:hi] += wj
+        out[r] = num / den[:, None]
+    return out

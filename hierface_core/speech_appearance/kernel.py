@@ -24,7 +24,7 @@ import numpy as np
 
 from hierface_core.errors import ConfigError, TrainingError
 from hierface_core.progress import Progress, Work
-from hierface_core.speech.context import stack_context
+from hierface_core.speech.context import smooth_frames, stack_context
 
 __all__ = ["METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "rbf_kernel"]
 
@@ -63,9 +63,10 @@ class KernelConfig:
         Blocked folds of the training frames on which the pair is chosen.
     gain : bool
         Restore the spread a regression loses: each appearance mode's predicted deviation from the mean is
-        scaled by the training frames' s.d. over that of their held-out predictions (from the same folds;
-        at least 1, at most :data:`MAX_GAIN`). A regression predicts the conditional mean, so without it
-        the mouth moves less than the person's.
+        scaled by the training frames' s.d. over that of their held-out predictions (from the same folds)
+        after the model's smoothing window (``fit_kernel_model(smoothing=)``, the spread synthesis outputs;
+        at least 1, at most :data:`MAX_GAIN`). A regression predicts the conditional mean, and the window
+        averages neighbouring frames, so without it the mouth moves less than the person's.
     """
 
     context: int = 2
@@ -170,7 +171,7 @@ def _blocks(n: int, k: int) -> list[np.ndarray]:
 
 
 def fit_kernel_model(c: np.ndarray, s: np.ndarray, segments: np.ndarray | None = None, *,
-                     config: KernelConfig = KernelConfig(), stage: str = "kernel"
+                     config: KernelConfig = KernelConfig(), stage: str = "kernel", smoothing: int = 1
                      ) -> Work[tuple[KernelModel, list[dict]]]:
     """Fit one node's kernel model; choose gamma and alpha by blocked held-out error.
 
@@ -183,6 +184,9 @@ def fit_kernel_model(c: np.ndarray, s: np.ndarray, segments: np.ndarray | None =
     segments : ndarray, shape (n,), optional
         Segment label per frame (:func:`~hierface_core.speech.context.segments_from_index` of the training
         frames): windows do not reach across a gap in the training frames.
+    smoothing : int
+        The model's smoothing window (frames): with ``config.gain``, the spread restored is that of the
+        held-out predictions after it.
 
     Returns
     -------
@@ -229,7 +233,8 @@ def fit_kernel_model(c: np.ndarray, s: np.ndarray, segments: np.ndarray | None =
     dual = np.linalg.solve(K, y)
     gain = np.ones(c.shape[1])
     if config.gain:
-        spread = held_out[best["gamma"], best["alpha"]].std(0)
+        # the spread of what synthesis outputs: the held-out predictions through the model's smoothing window
+        spread = smooth_frames(held_out[best["gamma"], best["alpha"]], smoothing, segments).std(0)
         gain = np.clip(y.std(0) / np.maximum(spread, 1e-12), 1.0, MAX_GAIN)
     yield Progress(stage, steps, steps, f"width {best['gamma']:g}, penalty {best['alpha']:g}")
     return KernelModel(config.context, mean, sd, z, dual, c_mean, gamma, best["alpha"], gain), table

@@ -149,6 +149,15 @@ class TrainConfig:
         return cls(**{**d, **parts})
 
 
+#: The paper's method exactly, with NOTES.md where it is silent: ``TrainConfig()`` (its field defaults) and
+#: ``hierface train --paper``.
+PAPER = TrainConfig()
+#: hierface's defaults (``hierface train``, ``evaluate --cv``, the training workspace): the combination of the
+#: options beyond the paper that measured best (docs/adr/0014).
+DEFAULT_TRAINING = TrainConfig(method="kernel", kernel=KernelConfig(gain=True), mfcc=MfccConfig(c0=True),
+                               smoothing=3, interpolation="cubic", speaker_norm="auto", detail=True)
+
+
 @dataclass(frozen=True)
 class TrainingInput:
     """What to train on.
@@ -515,6 +524,7 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         segments = segments_from_index(corpus.frame_indices)
         for name in nodes:
             km, table = yield from fit_kernel_model(c_params[name], s, segments, config=config.kernel,
+                                                    smoothing=config.smoothing,
                                                     stage=f"kernel ({name})")
             kernels[name] = km
             selection[name]["kernel"] = {"gamma": km.gamma * km.support.shape[1], "alpha": km.alpha,

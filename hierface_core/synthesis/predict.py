@@ -21,18 +21,8 @@ import numpy as np
 
 from hierface_core.files.audio import Audio
 from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.speech.context import smoothing_weights  # noqa: F401  (the window FrameSmoother uses)
 from hierface_core.speech.normalisation import RunningCmvn, normalise
-
-
-def smoothing_weights(width: int) -> np.ndarray:
-    """Binomial window of ``width`` frames (odd; 1 means no smoothing), summing to 1."""
-    width = max(1, int(width))
-    if width % 2 == 0:
-        width += 1
-    w = np.array([1.0])
-    for _ in range(width - 1):
-        w = np.convolve(w, [0.5, 0.5])
-    return w / w.sum()
 
 
 @dataclass(frozen=True)

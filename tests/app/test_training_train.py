@@ -25,7 +25,7 @@ from hierface_core.files.store import TMP_PREFIX, is_model_folder
 from hierface_core.progress import Progress
 from hierface_core.speech_appearance.clusters import ClusterConfig
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig
+from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TrainConfig
 
 #: A short k grid and one start: the whole training then takes a few seconds.
 QUICK = {"clusters.k_min": 5, "clusters.k_max": 10, "clusters.n_starts": 1}
@@ -186,21 +186,30 @@ def _widget_value(w):
 
 def test_the_form_starts_at_the_core_defaults_and_shows_the_cores_refusals(window, qtbot, project_file):
     panel = _open(window, qtbot, project_file)
-    defaults = TrainConfig()
+    defaults = DEFAULT_TRAINING
     assert panel.form.config() == defaults
     for key, w in panel.form.fields.items():
         part, _, name = key.rpartition(".")
         assert _widget_value(w) == getattr(getattr(defaults, part) if part else defaults, name), key
-    # the settings beyond the paper are there too, at the core's defaults, and reach the configuration
-    panel.form.fields["method"].setCurrentText("kernel")
+    # every setting beyond the paper is there and reaches the configuration
+    panel.form.fields["method"].setCurrentText("paper")
     panel.form.fields["kernel.context"].setValue(1)
-    panel.form.fields["kernel.gain"].setChecked(True)
-    panel.form.fields["mfcc.c0"].setChecked(True)
-    panel.form.fields["interpolation"].setCurrentText("cubic")
-    panel.form.fields["speaker_norm"].setCurrentText("auto")
+    panel.form.fields["kernel.gain"].setChecked(False)
+    panel.form.fields["mfcc.c0"].setChecked(False)
+    panel.form.fields["interpolation"].setCurrentText("linear")
+    panel.form.fields["speaker_norm"].setCurrentText("off")
+    panel.form.fields["detail"].setChecked(False)
+    panel.form.fields["silence"].setChecked(True)
+    panel.form.fields["temporal"].setCurrentText("viterbi")
     beyond = panel.form.config()
     assert (beyond.method, beyond.kernel.context, beyond.kernel.gain, beyond.mfcc.c0, beyond.interpolation,
-            beyond.speaker_norm) == ("kernel", 1, True, True, "cubic", "auto")
+            beyond.speaker_norm, beyond.detail, beyond.silence, beyond.temporal) == (
+        "paper", 1, False, False, "linear", "off", False, True, "viterbi")
+    # Paper's Settings: the paper's method exactly; Reset to Defaults: hierface's
+    panel.paper_button.click()
+    assert panel.form.config() == PAPER
+    panel.reset_button.click()
+    assert panel.form.config() == defaults
     panel.form.set_config(defaults)
     editor = panel.form.hierarchy_editor
     assert editor.node_names() == [n.name for n in defaults.hierarchy.nodes]
@@ -268,7 +277,7 @@ def test_the_preset_box_replaces_the_tree_and_gives_the_edited_one_back(window, 
     # Reset: the project's tree (the paper's), nothing to go back to.
     qtbot.mouseClick(panel.reset_button, Qt.MouseButton.LeftButton)
     assert box.currentText() == "paper" and not custom.isEnabled()
-    assert form.config() == TrainConfig()
+    assert form.config() == DEFAULT_TRAINING
     assert window.last_error is None
 
 

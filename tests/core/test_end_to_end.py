@@ -52,3 +52,22 @@ def test_training_report_and_model_sizes(model):
         ks = {r["k"] for r in node["k_selection"]}
         assert node["k"] in ks and max(ks) <= model.n_train // 10
     assert model.chroma.dtype == np.int8
+
+
+def test_hierfaces_defaults_train_and_follow_an_unseen_sentence(default_sample, model, sample_test_clip):
+    """``hierface train`` with no options: DEFAULT_TRAINING, stored in the model; on the unseen sentence it follows
+    the mouth at least as well as the paper's settings."""
+    from hierface_core.speech_appearance.train import DEFAULT_TRAINING
+
+    default = HierfaceModel.load(default_sample)
+    assert default.info["config"] == DEFAULT_TRAINING.to_dict()
+    assert (default.method, default.interpolation, default.speaker_norm, default.smoothing) == (
+        "kernel", "cubic", "auto", 3)
+    assert all(n.detail is not None for n in default.nodes.values() if n.spec.parent is not None)
+    truth = read_landmarks(sample_test_clip.landmarks_path).points
+    audio = load_audio(sample_test_clip.audio_path)
+    r = {}
+    for name, m in (("default", default), ("paper", model)):
+        feats = speech_features(m, audio, n_frames=len(truth))
+        r[name] = metrics.r_open(merged_shapes(m, synthesize(m, feats).params), truth)
+    assert r["default"] >= 0.8 and r["default"] > r["paper"] - 0.02, r

@@ -71,7 +71,7 @@ def _exercise(model_dir: Path) -> None:
             model = HierfaceModel.load(model_dir)
         except HierfaceError:
             return
-        feats = np.random.default_rng(0).normal(size=(3, model.mfcc.n_mfcc))
+        feats = np.random.default_rng(0).normal(size=(3, model.mfcc.n_features))
         result = synthesize(model, feats)
         FrameRenderer(model, output_size=(64, 64)).render(result.params)
 

@@ -52,3 +52,19 @@ def test_short_lookahead_repeats_the_newest_frame_for_the_future():
     np.testing.assert_array_equal(rest, [[0, 1, 2, 2, 2]])     # frame 2 at the end: nothing after it
     with pytest.raises(ValueError):
         ContextWindow(1, lookahead=2)
+
+
+def test_smooth_frames_is_the_files_smoothing_within_each_segment():
+    from hierface_core.speech.context import smooth_frames
+    from hierface_core.synthesis.predict import FrameSmoother
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(23, 3))
+    seg = np.array([0] * 10 + [1] * 13)
+    got = smooth_frames(x, 5, seg)
+    for r in (slice(0, 10), slice(10, 23)):
+        sm = FrameSmoother(5)
+        want = [y for row in x[r] if (y := sm.push(row)) is not None] + sm.flush()
+        np.testing.assert_allclose(got[r], np.array(want), atol=1e-12)
+    np.testing.assert_array_equal(smooth_frames(x, 1), x)
+    assert smooth_frames(x, 5).std(0).max() < x.std(0).min()
