@@ -194,16 +194,33 @@ def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
     return dataclasses.replace(res, mapping=mapping)
 
 
-def _loop_background(model: HierfaceModel) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Training frames forwards then backwards, forever, with their root poses."""
+#: Gaussian smoothing (s.d. in frames) of the background video's poses and landmarks along time, for
+#: ``--background loop``: the background is warped to fit the face (the renderer's ``fit_background``), so
+#: the landmarks' frame-to-frame noise (about 0.5 pixel on the cnn2 clip) would move its neck and collar.
+LOOP_SMOOTHING = 1.5
+
+
+def _loop_background(model: HierfaceModel) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+    """Training frames forwards then backwards, forever, with their root poses and their own landmarks
+    (training-video pixels; None in a model without them), which the renderer fits the face to. Poses and
+    landmarks are smoothed along the video (:data:`LOOP_SMOOTHING`; mirrored at its ends, where the loop
+    turns)."""
+    from scipy.ndimage import gaussian_filter1d
+
     if model.background_video is None:
         raise ModelFileError("this model holds no background video; use --background still")
     frames = list(iter_frames(model.background_video))
-    poses = model.train_poses[: len(frames)]
-    order = list(range(len(frames))) + list(range(len(frames) - 2, 0, -1))
+    n = len(frames)
+    poses = np.asarray(model.train_poses[:n], dtype=np.float64)
+    shapes = np.asarray(model.train_shapes[:n], dtype=np.float64) if model.train_shapes is not None else None
+    if n > 1:
+        poses = gaussian_filter1d(poses, LOOP_SMOOTHING, axis=0, mode="mirror")
+        if shapes is not None:
+            shapes = gaussian_filter1d(shapes, LOOP_SMOOTHING, axis=0, mode="mirror")
+    order = list(range(n)) + list(range(n - 2, 0, -1))
     while True:
         for i in order:
-            yield frames[i], poses[i]
+            yield frames[i], poses[i], (shapes[i] if shapes is not None else None)
 
 
 def render_video(model: HierfaceModel, audio: Audio | Path, out: Path, *, options: SynthOptions = SynthOptions(),

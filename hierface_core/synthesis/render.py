@@ -10,7 +10,11 @@ For a batch of frames' node parameters (from :mod:`hierface_core.synthesis.predi
    training frame whose root appearance parameter is nearest (with hysteresis), which
    also gives I and Q (NOTES.md 12);
 4. Y, I, Q are warped together from the root's mean shape to the synthesized shape in
-   the background frame's pose, and blended into the background with a feathered edge.
+   the background frame's pose, and blended into the background with a feathered edge;
+5. the background frame is first warped so that its own face outline (jaw, cheeks, brows)
+   lies on the synthesized one, and the face is pasted only within that outline (plus
+   :data:`PASTE_MARGIN`), so the neck and collar around it are the background's, not the
+   texture model's: no second jaw line (:mod:`hierface_core.synthesis.background`).
 
 Per frame the cost is what a live stream pays (``bench/bench_live.py``). So steps 1-3
 run as one product of per-frame features with a fixed matrix when parent-approximation
@@ -33,8 +37,13 @@ from hierface_core.appearance.hierarchy import with_ring
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, warp_to_shape
+from hierface_core.synthesis.background import OutlineWarp, face_polygon, paste_mask
 from hierface_core.synthesis.detail import DetailLayer
 from hierface_core.synthesis.parent_approximation import ParentApproximation, sample_frame_columns
+
+#: The pasted face ends at the synthesized outline pushed out by this fraction of each outline point's distance
+#: from the centroid (3-4 pixels at the jaw on the 512x512 cnn2 clip), when the background is fitted to it.
+PASTE_MARGIN = 0.03
 
 # The feathered alpha counts as opaque at or above this, as clear at or below _CLEAR (see _composite).
 _OPAQUE = np.float32(1 - 1e-6)
@@ -86,12 +95,19 @@ class FrameRenderer:
         Weight of the new frame in the exponential smoothing of the photometric scale and
         offset taken from the colour source (1: none); keeps brightness from flickering when
         the nearest training frame changes.
-    background_frames : iterable of (frame (H, W, 3) uint8, pose (3,)), optional
-        A moving background (``--background loop``); default the model's still frame.
+    background_frames : iterable of (frame (H, W, 3) uint8, pose (3,)[, shape (82, 2)]), optional
+        A moving background (``--background loop``); default the model's still frame. ``shape``:
+        the frame's own landmarks in training-video pixels (None or absent: the frame is not fitted).
     parent_approximation : bool
         False pastes each child of the root over the root's texture without the projection
         through the root's texture PCA: section 5's "obvious approach", kept to measure what
         parent-approximation removes (the seam step).
+    fit_background : bool
+        Warp each background frame whose landmarks are known (the still frame's are
+        ``model.train_shapes``) so that its face outline lies on the synthesized one, and paste
+        the face only within it (:class:`~hierface_core.synthesis.background.OutlineWarp`,
+        :func:`~hierface_core.synthesis.background.paste_mask`). False: the face's whole mesh,
+        margin ring included, over the background as it is.
 
     A renderer carries state from batch to batch (colour source hysteresis, photometric
     smoothing) and reuses its per-frame buffers: one renderer per stream, one thread at a time.
@@ -99,7 +115,8 @@ class FrameRenderer:
 
     def __init__(self, model: HierfaceModel, *, output_size: tuple[int, int] | None = None,
                  feather: float = 4.0, hysteresis: float = 0.8, photometric_alpha: float = 0.2,
-                 background_frames=None, parent_approximation: bool = True, detail: bool = True):
+                 background_frames=None, parent_approximation: bool = True, detail: bool = True,
+                 fit_background: bool = True):
         self.model = model
         self._interpolation = INTERPOLATIONS[model.interpolation]
         W, H = model.image_size
@@ -152,6 +169,12 @@ class FrameRenderer:
         self._background_iter = iter(background_frames) if background_frames is not None else None
         self._still = self._scaled_background(model.background)
         self._still_pose = model.background_pose
+        self._still_shape = None
+        self._outline_warp = None
+        if fit_background and model.train_shapes is not None:
+            self._outline_warp = OutlineWarp.for_model(model)
+            k = int(np.argmin(np.abs(model.train_frames - int((model.info or {}).get("background_frame", -1)))))
+            self._still_shape = np.asarray(model.train_shapes[k], dtype=np.float64)
         self._detail = DetailLayer(model, self.render_frame) if detail else None
 
     def _photometric(self, name: str, scale: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -205,14 +228,20 @@ class FrameRenderer:
         if self._detail is not None:
             self._detail.reset()
 
-    def _next_background(self) -> tuple[np.ndarray, np.ndarray]:
+    def _next_background(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The next background frame (output size), its pose (3,) and its landmarks (82, 2) in output
+        pixels, or None when unknown."""
         if self._background_iter is not None:
             try:
-                frame, pose = next(self._background_iter)
-                return self._scaled_background(frame), np.asarray(pose)
+                item = next(self._background_iter)
+                shape = item[2] if len(item) > 2 else None
+                if shape is not None:
+                    shape = np.asarray(shape, dtype=np.float64) * self.scale
+                return self._scaled_background(item[0]), np.asarray(item[1]), shape
             except StopIteration:
                 self._background_iter = None
-        return self._still, self._still_pose
+        shape = self._still_shape * self.scale if self._still_shape is not None else None
+        return self._still, self._still_pose, shape
 
     def merged(self, params: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Merge the hierarchy for a batch.
@@ -271,16 +300,22 @@ class FrameRenderer:
         rf = self.render_frame
         frames = np.empty((T, oh, ow, 3), dtype=np.uint8)
         out_shapes = np.empty((T,) + shapes.shape[1:])
+        n = shapes.shape[1]
         for t in range(T):
-            background, pose_arr = self._next_background()
+            background, pose_arr, bg_shape = self._next_background()
             pose = RigidTransform.from_array(pose_arr)
             mesh = with_ring(shapes[t][None], root.outline, root.spec.margin)[0]
             dest = pose(mesh) * self.scale
-            out_shapes[t] = dest[: shapes.shape[1]]
+            out_shapes[t] = dest[:n]
             ref_bgr = self._reference_bgr(grey[t], int(source[t]))
             warped = warp_to_shape(ref_bgr, rf.shape, dest, rf.triangles, (ow, oh),
                                    interpolation=self._interpolation)
-            frames[t] = background
+            if self._outline_warp is not None and bg_shape is not None:
+                # The background's face outline onto the synthesized one, then the face within it only.
+                self._outline_warp(background, bg_shape, dest[:n], out=frames[t])
+                warped = paste_mask(warped, face_polygon(dest[:n], self._outline_warp.outline, PASTE_MARGIN))
+            else:
+                frames[t] = background
             self._composite(frames[t], warped)
         return RenderedFrames(frames, out_shapes, source)
 

@@ -249,7 +249,10 @@ def test_the_full_preset_on_a_stretch_of_the_real_clip(shared_data):
         assert p.shape == (n + 60, node.appearance.n_params) and node.appearance.n_params >= 1, name
         assert np.isfinite(p).all() and np.abs(p[n:]).max() > 0, name
     frames = [n + 10, n + 30, n + 50]
-    renderer = FrameRenderer(m)
+    # The background as it is: fitted to the face (the default) it follows the face's outline (the brows',
+    # the jaw's) out to the fixed ring of OutlineWarp, which would spread each node's change over the forehead
+    # and neck.
+    renderer = FrameRenderer(m, fit_background=False)
     out = renderer.render({name: p[frames] for name, p in result.params.items()})
     assert out.frames.shape == (3, 512, 512, 3) and out.frames.dtype == np.uint8
     assert np.isfinite(out.shapes).all()

@@ -68,8 +68,9 @@ def test_mean_parameters_give_the_root_mean_shape_in_the_background_pose(model):
 
 
 def test_pixels_outside_the_face_mesh_are_the_background_exactly(model):
-    """The feathered alpha is 0 outside the mesh: the background there is untouched, to the last bit."""
-    out = FrameRenderer(model).render(_zeros(model, 1))
+    """The feathered alpha is 0 outside the mesh: the background there is untouched, to the last bit
+    (the background as it is: not fitted to the face, see the tests of ``fit_background`` below)."""
+    out = FrameRenderer(model, fit_background=False).render(_zeros(model, 1))
     outside = _outside(_posed(_mesh(model), model.background_pose), model.image_size)
     assert outside.sum() > 0.5 * outside.size
     assert_array_equal(out.frames[0][outside], model.background[outside])
@@ -81,8 +82,8 @@ def test_pixels_outside_the_face_mesh_are_the_background_exactly(model):
 def test_the_output_size_scales_frames_and_landmarks(model, size):
     W, H = model.image_size
     ow, oh = size
-    full = FrameRenderer(model).render(_zeros(model, 1))
-    small = FrameRenderer(model, output_size=size).render(_zeros(model, 1))
+    full = FrameRenderer(model, fit_background=False).render(_zeros(model, 1))
+    small = FrameRenderer(model, output_size=size, fit_background=False).render(_zeros(model, 1))
     assert small.frames.shape == (1, oh, ow, 3)
     assert_allclose(small.shapes, full.shapes * [ow / W, oh / H], atol=1e-9)
     if size == (128, 128):
@@ -132,7 +133,7 @@ def test_a_moving_background_gives_each_frame_its_pose_and_pixels_then_the_still
     base = np.asarray(model.background_pose, float)
     poses = [base + [0.05, 6.0, -4.0], base + [-0.08, -10.0, 3.0]]
     backgrounds = [np.full((H, W, 3), 77, np.uint8), np.full((H, W, 3), (10, 200, 30), np.uint8)]
-    r = FrameRenderer(model, background_frames=list(zip(backgrounds, poses)))
+    r = FrameRenderer(model, background_frames=list(zip(backgrounds, poses)), fit_background=False)
     out = r.render(_zeros(model, 3))
     mean = model.root.appearance.mean_shape
     for t in range(2):
@@ -143,6 +144,64 @@ def test_a_moving_background_gives_each_frame_its_pose_and_pixels_then_the_still
     assert_allclose(out.shapes[2], _posed(mean, model.background_pose), atol=1e-6)
     outside = _outside(_posed(_mesh(model), model.background_pose), model.image_size)
     assert_array_equal(out.frames[2][outside], model.background[outside])
+
+
+def _still_shape(model) -> np.ndarray:
+    k = int(np.argmin(np.abs(model.train_frames - int(model.info["background_frame"]))))
+    return np.asarray(model.train_shapes[k], dtype=np.float64)
+
+
+def _fixed_ring(model, bg_shape: np.ndarray) -> np.ndarray:
+    """The fitted background's fixed ring: the root outline of the background frame's own landmarks pushed
+    out by 0.6 of each point's distance from their centroid."""
+    outline = np.asarray(model.root.spec.points)[np.asarray(model.root.outline)]
+    pts = bg_shape[outline]
+    return pts + 0.6 * (pts - pts.mean(0))
+
+
+def test_a_fitted_background_moves_only_near_the_face_and_the_face_ends_at_its_outline(model):
+    """fit_background (the default): the still frame is warped so that its face outline lies on the synthesized
+    one, nothing changes outside the fixed ring, and the face is pasted only within its outline pushed out
+    by PASTE_MARGIN: between that and the end of the root's mesh the pixels are the warped background's."""
+    from hierface_core.synthesis.background import OutlineWarp, face_polygon
+    from hierface_core.synthesis.render import PASTE_MARGIN
+
+    out = FrameRenderer(model).render(_zeros(model, 1))
+    bg_shape = _still_shape(model)
+    synth = out.shapes[0]
+    outside = _outside(_fixed_ring(model, bg_shape), model.image_size)
+    assert outside.sum() > 0.3 * outside.size
+    assert_array_equal(out.frames[0][outside], model.background[outside])
+    warped_bg = OutlineWarp.for_model(model)(model.background, bg_shape, synth)
+    outline = np.asarray(model.root.spec.points)[np.asarray(model.root.outline)]
+    beyond_face = _outside(face_polygon(synth, outline, PASTE_MARGIN), model.image_size, grow=1)
+    band = beyond_face & ~outside
+    assert band.sum() > 500
+    assert_array_equal(out.frames[0][band], warped_bg[band])
+    # the mean face is pasted inside its outline
+    assert (out.frames[0] != warped_bg).any(-1)[~beyond_face].sum() > 100
+
+
+def test_a_background_item_may_carry_its_landmarks_and_is_fitted_to_the_face(model):
+    """(frame, pose, shape) items are fitted; (frame, pose) items and shape None are not."""
+    from hierface_core.synthesis.background import OutlineWarp
+
+    W, H = model.image_size
+    rng = np.random.default_rng(0)
+    image = cv2.GaussianBlur(rng.integers(0, 255, (H, W, 3)).astype(np.uint8), (0, 0), 3)
+    pose = np.asarray(model.background_pose, float)
+    own = _still_shape(model) + [4.0, -3.0]  # the frame's face a few pixels off the synthesized one
+    items = [(image, pose, own), (image, pose), (image, pose, None)]
+    out = FrameRenderer(model, background_frames=items).render(_zeros(model, 3))
+    ring = _outside(_fixed_ring(model, own), model.image_size)
+    assert_array_equal(out.frames[0][ring], image[ring])
+    mesh = _outside(_posed(_mesh(model), pose), model.image_size)
+    fitted = OutlineWarp.for_model(model)(image, own, out.shapes[0])
+    assert_array_equal(out.frames[0][mesh], fitted[mesh])
+    assert (fitted != image)[mesh].any()
+    for t in (1, 2):  # not fitted: the whole mesh is pasted over the frame as it is
+        assert_array_equal(out.frames[t][mesh], image[mesh])
+        assert_array_equal(out.frames[t], out.frames[1])
 
 
 def test_a_training_frame_rendered_in_its_own_pose_matches_that_frame(model, sample_speaker):
