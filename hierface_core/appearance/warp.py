@@ -291,10 +291,12 @@ class WarpMaps:
 
 
 def warp_maps(source_shape: np.ndarray, dest_shape: np.ndarray, triangles: np.ndarray,
-              output_size: tuple[int, int]) -> WarpMaps:
+              output_size: tuple[int, int], *, identity_outside: bool = False) -> WarpMaps:
     """The maps of the piecewise-affine warp from ``source_shape`` onto ``dest_shape`` (see :func:`warp_to_shape`).
 
-    Reuse them while the destination does not change (one ``cv2.remap`` per image then).
+    Reuse them while the destination does not change (one ``cv2.remap`` per image then). The maps
+    cover ``dest_shape``'s bounding box inside the output; a pixel outside every triangle maps off the
+    source, or (``identity_outside``) onto itself, so that a remap leaves it as it was.
     """
     dst = np.asarray(dest_shape, dtype=np.float64) - 0.5
     src = np.asarray(source_shape, dtype=np.float64) - 0.5
@@ -312,7 +314,8 @@ def warp_maps(source_shape: np.ndarray, dest_shape: np.ndarray, triangles: np.nd
     # Per-pixel affine coefficients via a lookup table of triangle index (0 = outside).
     lut = np.zeros((max(m + 1, 256), 6), dtype=np.float32)
     lut[1:m + 1] = A.reshape(-1, 6)
-    lut[0] = (0, 0, -10, 0, 0, -10)  # maps outside pixels off the source
+    # outside the mesh: the pixel itself, or a point off the source
+    lut[0] = (1, 0, 0, 0, 1, 0) if identity_outside else (0, 0, -10, 0, 0, -10)
     xs = np.arange(x0, x0 + w, dtype=np.float32)[None, :]
     ys = np.arange(y0, y0 + h, dtype=np.float32)[:, None]
     if m <= 255:

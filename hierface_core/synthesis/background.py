@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from hierface_core.appearance.warp import WarpResult, raster_labels, triangle_affines
+from hierface_core.appearance.warp import WarpResult, warp_maps
 
 __all__ = ["OutlineWarp", "face_polygon", "paste_mask"]
 
@@ -56,53 +56,13 @@ def _signed_areas(mesh: np.ndarray, triangles: np.ndarray) -> np.ndarray:
 
 def _affine_maps(src: np.ndarray, dst: np.ndarray, triangles: np.ndarray, size: tuple[int, int]
                  ) -> tuple[tuple[int, int], np.ndarray, np.ndarray] | None:
-    """``cv2.remap`` maps of the piecewise-affine warp taking mesh ``src`` (n, 2) onto ``dst`` (n, 2), over
-    ``dst``'s bounding box clipped to ``size`` (w, h), and the identity outside the mesh.
-
-    :func:`~hierface_core.appearance.warp.warp_maps`'s computation (the same float32 operations, so
-    the same maps inside the mesh) with the identity, not a point off the source, for the pixels
-    outside every triangle.
-
-    Returns
-    -------
-    origin : (x0, y0)
-    mx, my : ndarray, shape (h, w) float32
-        Absolute source coordinates (OpenCV pixel centres). None for an empty box.
-    """
-    d = np.asarray(dst, dtype=np.float64) - 0.5
-    sc = np.asarray(src, dtype=np.float64) - 0.5
-    W, H = size
-    x0 = max(int(np.floor(d[:, 0].min())), 0)
-    y0 = max(int(np.floor(d[:, 1].min())), 0)
-    x1 = min(int(np.ceil(d[:, 0].max())) + 1, W)
-    y1 = min(int(np.ceil(d[:, 1].max())) + 1, H)
-    w, h = x1 - x0, y1 - y0
-    if w <= 0 or h <= 0:
+    """``cv2.remap`` maps ``(origin, mx, my)`` of the piecewise-affine warp taking mesh ``src`` (n, 2) onto
+    ``dst`` (n, 2) over ``dst``'s bounding box clipped to ``size`` (w, h), the identity outside the mesh
+    (:func:`~hierface_core.appearance.warp.warp_maps`); None for an empty box."""
+    m = warp_maps(src, dst, triangles, size, identity_outside=True)
+    if m.mx.size == 0:
         return None
-    m = len(triangles)
-    lut = np.zeros((max(m + 1, 256), 6), dtype=np.float32)
-    lut[0] = (1, 0, 0, 0, 1, 0)  # outside the mesh: the pixel itself
-    lut[1:m + 1] = triangle_affines(sc, d, triangles).astype(np.float32).reshape(-1, 6)
-    xs = np.arange(x0, x1, dtype=np.float32)[None, :]
-    ys = np.arange(y0, y1, dtype=np.float32)[:, None]
-    if m <= 255:
-        labels = raster_labels(d, triangles, x0, y0, w, h, dtype=np.uint8)
-        table = np.ascontiguousarray(lut[:256].T)  # (6, 256)
-        scratch = np.empty((h, w), np.float32)
-        maps = []
-        for k in (0, 3):  # x, then y: c0 * x + c1 * y + c2
-            out = cv2.LUT(labels, table[k])
-            out *= xs
-            term = cv2.LUT(labels, table[k + 1], dst=scratch)
-            term *= ys
-            out += term
-            out += cv2.LUT(labels, table[k + 2], dst=scratch)
-            maps.append(out)
-        return (x0, y0), maps[0], maps[1]
-    coef = lut[raster_labels(d, triangles, x0, y0, w, h)]  # (h, w, 6)
-    mx = coef[..., 0] * xs + coef[..., 1] * ys + coef[..., 2]
-    my = coef[..., 3] * xs + coef[..., 4] * ys + coef[..., 5]
-    return (x0, y0), mx, my
+    return m.origin, m.mx, m.my
 
 
 @dataclass(frozen=True, eq=False)
