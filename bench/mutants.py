@@ -51,6 +51,10 @@ T_EVALUATE = "tests/core/evaluation/test_evaluate.py"
 T_KERNEL = "tests/core/speech_appearance/test_kernel.py"
 T_CONTEXT = "tests/core/speech/test_context.py"
 T_SPEAKER = "tests/core/synthesis/test_speaker_map.py"
+T_DETAIL = "tests/core/synthesis/test_detail.py"
+T_TEMPORAL = "tests/core/speech_appearance/test_temporal.py"
+T_SILENCE_SYNTH = "tests/core/synthesis/test_silence_synthesis.py"
+T_BACKGROUND = "tests/core/synthesis/test_background.py"
 
 MUTANTS = (
     # issue 7's four named tests: each is what its name says
@@ -185,6 +189,34 @@ MUTANTS = (
     Mutant("auto maps the same speaker", "hierface_core/synthesis/predict.py",
            "    used = d > threshold\n", "    used = d < threshold\n",
            (f"{T_SPEAKER}::test_modes_on_the_sample_speaker",)),
+    Mutant("detail layer added from the first training frame, not the nearest", "hierface_core/synthesis/detail.py",
+           "        d = self.residuals[np.asarray(sources, np.int64)]",
+           "        d = self.residuals[np.zeros_like(np.asarray(sources, np.int64))]",
+           (f"{T_DETAIL}::test_with_its_own_detail_a_training_frame_is_rebuilt_in_the_roots_frame",)),
+    Mutant("detail region without its fade", "hierface_core/appearance/detail.py",
+           "    weight = np.clip((margin - dist[root_frame.pixels]) / max(fade, 1e-6), 0.0, 1.0)",
+           "    weight = (dist[root_frame.pixels] < margin).astype(np.float64)",
+           (f"{T_DETAIL}::test_the_region_covers_the_paste_pixels_and_fades_outside",)),
+    Mutant("gain measured before the smoothing window", "hierface_core/speech_appearance/kernel.py",
+           "spread = smooth_frames(held_out[best[\"gamma\"], best[\"alpha\"]], smoothing, segments).std(0)",
+           "spread = held_out[best[\"gamma\"], best[\"alpha\"]].std(0)",
+           (f"{T_KERNEL}::test_the_gain_restores_the_spread_after_the_smoothing_window",)),
+    Mutant("Viterbi ignores the emissions after the first frame", "hierface_core/speech_appearance/temporal.py",
+           "                self._delta = scores[b, np.arange(k)] + row",
+           "                self._delta = scores[b, np.arange(k)]",
+           (T_TEMPORAL,)),
+    Mutant("transitions counted across segments", "hierface_core/speech_appearance/temporal.py",
+           "        same = np.ones(labels.size - 1, bool) if segments is None else (np.diff(np.asarray(segments)) == 0)",
+           "        same = np.ones(labels.size - 1, bool)",
+           (f"{T_TEMPORAL}::test_transitions_are_counted_within_segments",)),
+    Mutant("silence weights not applied", "hierface_core/synthesis/predict.py",
+           "        if self._closed is not None and rest.any():",
+           "        if self._closed is not None and rest.any() and False:",
+           (T_SILENCE_SYNTH,)),
+    Mutant("background fitted to the synthesized outline backwards", "hierface_core/synthesis/render.py",
+           "                self._outline_warp(background, bg_shape, dest[:n], out=frames[t])",
+           "                self._outline_warp(background, dest[:n], bg_shape, out=frames[t])",
+           (T_BACKGROUND, T_RENDER)),
 )
 
 

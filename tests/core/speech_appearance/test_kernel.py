@@ -77,3 +77,20 @@ def test_gain_restores_the_spread_a_regression_loses():
     s_new = smooth_speech(300, seed=6)
     spread = lively.predict(s_new).std(0) / c.std(0)
     assert np.all(spread > 0.6) and np.all(spread < 1.6)
+
+
+def test_the_gain_restores_the_spread_after_the_smoothing_window():
+    """With a model's smoothing window the gain is larger: it restores the spread synthesis outputs, after it."""
+    from hierface_core.speech.context import smooth_frames
+
+    s = smooth_speech(400, seed=7)
+    rng = np.random.default_rng(8)
+    c = np.c_[s[:, 0] + 0.5 * rng.normal(size=400), s[:, 2] - s[:, 1] + 0.5 * rng.normal(size=400)]
+    unsmoothed, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gain=True)))
+    smoothed, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gain=True), smoothing=5))
+    assert np.all(smoothed.gain > unsmoothed.gain * 1.02)
+    # new speech through the model and the window: about the training frames' spread
+    s_new = smooth_speech(400, seed=9)
+    out = smooth_frames(smoothed.predict(s_new), 5)
+    spread = out.std(0) / c.std(0)
+    assert np.all(spread > 0.6) and np.all(spread < 1.6)
