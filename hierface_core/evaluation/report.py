@@ -224,6 +224,21 @@ def model_settings(config: dict) -> str:
         bits.append("c0 (log energy) in the speech vector")
     if config.get("detail"):
         bits.append("detail layer")
+    if config.get("silence"):
+        bits.append("silence model")
+    if config.get("temporal", "none") != "none":
+        bits.append(f"temporal {config['temporal']}")
+    tree = config.get("hierarchy")
+    if tree:
+        from hierface_core.appearance.hierarchy import Hierarchy, hierarchy_name
+        from hierface_core.errors import HierfaceError
+
+        try:
+            name = hierarchy_name(Hierarchy.from_dict(tree))
+        except HierfaceError:   # a damaged record: say so rather than fail the report
+            name = "?"
+        if name != "paper":
+            bits.append(f"hierarchy {name or 'custom'}")
     for key, default, text in (("smoothing", 5, "smoothing {} frames"),
                                ("speaker_normalisation", "none", "{} at training"),
                                ("interpolation", "linear", "{} warps"), ("speaker_norm", "off", "speaker mapping {}"),

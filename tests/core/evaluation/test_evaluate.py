@@ -367,3 +367,22 @@ def test_the_shared_appearance_stage_gives_the_models_train_gives(sample_speaker
     assert shared["series"] == full["series"]
     with pytest.raises(ValueError, match="other settings"):
         run(train_clusters(built[0], TrainConfig(variance_kept=0.9)))
+
+
+def test_a_reports_model_settings_name_what_differs_from_the_paper():
+    import dataclasses
+
+    from hierface_core.appearance.hierarchy import HIERARCHIES
+    from hierface_core.evaluation.report import model_settings
+    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER
+
+    assert model_settings(PAPER.to_dict()) == "method paper"
+    d = model_settings(DEFAULT_TRAINING.to_dict())
+    for bit in ("method kernel", "spread restored", "c0", "detail layer", "smoothing 3 frames", "cubic warps",
+                "speaker mapping auto"):
+        assert bit in d
+    other = model_settings(dataclasses.replace(PAPER, silence=True, temporal="viterbi",
+                                               hierarchy=HIERARCHIES["full"]).to_dict())
+    assert other == "method paper, silence model, temporal viterbi, hierarchy full"
+    assert "hierarchy ?" in model_settings({**PAPER.to_dict(), "hierarchy": [{"name": ""}]})
+    assert model_settings({}) == "not recorded"
