@@ -122,6 +122,18 @@ def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> l
     else:
         lines.append("  method        paper: the clusters of eqs 8-11")
     lines.append(f"  warps         {manifest.get('interpolation', 'linear')} interpolation")
+    config = (manifest.get("info") or {}).get("config") or {}
+    lines.append("  detail        " + ("a layer from the training frames on each child of the root"
+                                      if config.get("detail") else "off"))
+    silence = (manifest.get("info") or {}).get("silence")
+    if isinstance(silence, dict):
+        s = _Info(silence)
+        lines.append(f"  silence       under {s['threshold'].num('.2f')} nats below each recording's speech level "
+                     f"({s['threshold_source'].value}), at least {s['min_frames'].num('d')} frames, rests on the "
+                     f"closed mouth of {s['n_closed'].num('d')} training frames")
+    else:
+        lines.append("  silence       off")
+    lines.append(f"  temporal      {manifest.get('temporal', config.get('temporal', 'none'))}")
     # the manifest's own tree; a model in memory (the Training tab's) has it in its configuration
     lines += hierarchy_lines(manifest.get("hierarchy", info["config"]["hierarchy"].value))
     for name, n in info["nodes"].items():

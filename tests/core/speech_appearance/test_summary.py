@@ -123,3 +123,18 @@ def test_summary_lines_name_the_hierarchy_before_the_nodes():
     m["info"]["config"]["hierarchy"] = HIERARCHIES["jaw"].to_dict()
     assert "  hierarchy     jaw: face > jaw > mouth" in summary_lines(m, 0, "model")
     assert "  hierarchy     ?" in summary_lines(MANIFEST, 0, "model")
+
+
+def test_summary_lines_name_the_options_beyond_the_paper():
+    text = "\n".join(summary_lines(MANIFEST, 0, "model"))
+    assert "  detail        off" in text and "  silence       off" in text and "  temporal      none" in text
+    m = copy.deepcopy(MANIFEST)
+    m["info"]["config"].update(detail=True, temporal="viterbi")
+    m["temporal"] = "viterbi"
+    m["info"]["silence"] = {"threshold": -2.72, "threshold_source": "learnt", "min_frames": 4, "n_closed": 14}
+    text = "\n".join(summary_lines(m, 0, "model"))
+    assert "  detail        a layer from the training frames" in text
+    assert "  silence       under -2.72 nats below each recording's speech level (learnt), at least 4 frames" in text
+    assert "  temporal      viterbi" in text
+    m["info"]["silence"] = {"threshold": "damaged"}
+    assert "under ? nats" in "\n".join(summary_lines(m, 0, "model"))
