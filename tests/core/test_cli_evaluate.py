@@ -149,7 +149,10 @@ def test_ctrl_c_leaves_no_half_report(sample_speaker, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "hierface_core.cli", "evaluate", "--cv", "3",
                              str(sample_speaker.video_path), "--landmarks", str(sample_speaker.landmarks_path),
                              "--seeds", "0,1", "-o", str(out)], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            # as from a terminal: a test run started in the background ignores SIGINT (POSIX
+                            # shells do that to background jobs), and the child would inherit it
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     import selectors
 
     sel = selectors.DefaultSelector()
