@@ -33,14 +33,57 @@ _REMAP_COLS = 1024  # cv2.remap needs maps narrower than 32767 columns
 INTERPOLATIONS = {"linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC}
 
 
-def triangulate(points: np.ndarray, *, min_angle_deg: float = 0.5) -> np.ndarray:
+def _segments_cross(p, q, r, s) -> bool:
+    """Whether segments p-q and r-s cross at a point inside both (not at an end)."""
+    def orient(a, b, c):
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    d1, d2, d3, d4 = orient(p, q, r), orient(p, q, s), orient(r, s, p), orient(r, s, q)
+    return d1 * d2 < 0 and d3 * d4 < 0
+
+
+def _insert_edge(tri: list[list[int]], pts: np.ndarray, a: int, b: int) -> None:
+    """Flip edges of ``tri`` (in place) until ``a``-``b`` is an edge of it (Lawson's flips for one constraint)."""
+    for _ in range(4 * len(tri)):
+        if any(a in t and b in t for t in tri):
+            return
+        for i, t in enumerate(tri):
+            for c, d in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0])):
+                if a in (c, d) or b in (c, d) or not _segments_cross(pts[a], pts[b], pts[c], pts[d]):
+                    continue
+                j = next((j for j, u in enumerate(tri) if j != i and c in u and d in u), None)
+                if j is None:
+                    continue
+                e = next(v for v in t if v not in (c, d))
+                f = next(v for v in tri[j] if v not in (c, d))
+                if not _segments_cross(pts[e], pts[f], pts[c], pts[d]):
+                    continue          # the quad is not convex here: try another crossing edge
+                tri[i], tri[j] = [e, f, c], [f, e, d]
+                break
+            else:
+                continue
+            break
+        else:
+            return                    # no flippable crossing edge: leave it
+
+
+def triangulate(points: np.ndarray, *, min_angle_deg: float = 0.5,
+                contours: tuple[tuple[int, ...], ...] = ()) -> np.ndarray:
     """Delaunay triangles of ``points`` (n, 2) as ``(m, 3)`` int indices.
 
     Near-degenerate slivers on the hull (any angle below ``min_angle_deg``) are dropped;
-    triangles are oriented counter-clockwise in image coordinates.
+    triangles are oriented counter-clockwise in image coordinates. Each closed ``contour`` (point
+    indices in order) becomes edges of the triangulation (edge flips), so that no triangle crosses
+    it: the inner lips' contour, whose lens closes to a line when the mouth shuts, must not share a
+    triangle with the lip around it (that triangle, squeezed, samples the lip into the lip line).
     """
     pts = np.asarray(points, dtype=np.float64)
     tri = Delaunay(pts).simplices.astype(np.int64)
+    if contours:
+        lst = tri.tolist()
+        for contour in contours:
+            for a, b in zip(contour, contour[1:] + contour[:1]):
+                _insert_edge(lst, pts, int(a), int(b))
+        tri = np.array(lst, dtype=np.int64)
     a, b, c = pts[tri[:, 0]], pts[tri[:, 1]], pts[tri[:, 2]]
     cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
     tri[cross < 0] = tri[cross < 0][:, [0, 2, 1]]

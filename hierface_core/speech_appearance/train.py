@@ -37,7 +37,7 @@ from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
 from hierface_core.speech.context import segments_from_index
 from hierface_core.errors import ConfigError, HierfaceError, LandmarkError, TrainingError, VideoError
 from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
-from hierface_core.files.landmarks import LandmarkSequence, mouth_opening, read_landmarks
+from hierface_core.files.landmarks import GROUPS, LandmarkSequence, mouth_opening, read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
 from hierface_core.appearance.detail import FADE_PIXELS as DETAIL_FADE
 from hierface_core.appearance.detail import MARGIN_PIXELS as DETAIL_MARGIN
@@ -294,13 +294,21 @@ def _prepare_nodes(corpus: Corpus, config: TrainConfig) -> Work[dict[str, _NodeD
         gpa = align_shapes(corpus.shapes[:, pts])
         outline = outline_indices(gpa.mean_shape) if spec.margin > 0 else np.zeros(0, np.int64)
         mean_mesh = with_ring(gpa.mean_shape[None], outline, spec.margin)[0]
-        tri = triangulate(mean_mesh)
+        tri = triangulate(mean_mesh, contours=lip_contours(pts))
         frame = ReferenceFrame.build(mean_mesh, tri, scale=spec.texture_scale)
         image_shapes = with_ring(corpus.shapes[:, pts], outline, spec.margin)
         nodes[spec.name] = _NodeData(spec, pts, gpa.aligned, gpa.mean_shape, outline, frame, image_shapes,
                                      gpa.poses)
     yield Progress("align", len(specs), len(specs))
     return nodes
+
+
+def lip_contours(points: np.ndarray) -> tuple[tuple[int, ...], ...]:
+    """The inner lips' closed contour as node-local indices of ``points`` (template indices, sorted), if the node
+    has all of them: the triangulation keeps it as edges (:func:`~hierface_core.appearance.warp.triangulate`)."""
+    local = {int(t): i for i, t in enumerate(np.asarray(points).tolist())}
+    inner = GROUPS["lip_inner"].indices.tolist()
+    return (tuple(local[t] for t in inner),) if all(t in local for t in inner) else ()
 
 
 def _sample_textures(corpus: Corpus, nodes: dict[str, _NodeData], chroma_frame: ReferenceFrame,

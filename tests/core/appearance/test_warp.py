@@ -78,3 +78,37 @@ def test_triangulation_is_ccw_and_covers_hull():
     cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
     assert (cross > 0).all()
     assert_allclose(np.abs(cross).sum() / 2, 80 * 80)
+
+
+def test_a_contour_becomes_edges_of_the_triangulation():
+    """A thin lens (an inner lip contour) with points around it: Delaunay alone lets triangles cross its contour;
+    with ``contours`` every contour edge is a triangle edge and the lens is triangulated by its own points."""
+    from hierface_core.appearance.warp import triangulate
+
+    t = np.linspace(0, np.pi, 5)
+    upper = np.c_[50 - 40 * np.cos(t), 50 - 3 * np.sin(t)]          # 74..78: corner, upper lip, corner
+    lower = np.c_[50 - 40 * np.cos(t[1:-1][::-1]), 50 + 3 * np.sin(t[1:-1][::-1])]
+    lens = np.r_[upper, lower]                                        # 8 points in order around the lens
+    around = np.c_[50 - 44 * np.cos(np.linspace(0, 2 * np.pi, 12, endpoint=False)),
+                   50 - 8 * np.sin(np.linspace(0, 2 * np.pi, 12, endpoint=False))]
+    pts = np.r_[lens, around, [[0, 0], [100, 0], [100, 100], [0, 100]]]
+    contour = tuple(range(8))
+    tri = triangulate(pts, contours=(contour,))
+    edges = {frozenset((int(a), int(b))) for t3 in tri for a, b in ((t3[0], t3[1]), (t3[1], t3[2]), (t3[2], t3[0]))}
+    for a, b in zip(contour, contour[1:] + contour[:1]):
+        assert frozenset((a, b)) in edges
+    inside = [t3 for t3 in tri if all(int(v) < 8 for v in t3)]
+    assert len(inside) == 6                                           # an 8-gon: 6 triangles of its own points
+    # every triangle counter-clockwise in image coordinates, and the plane covered as before
+    a, b, c = pts[tri[:, 0]], pts[tri[:, 1]], pts[tri[:, 2]]
+    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    assert (cross > 0).all()
+    plain = triangulate(pts)
+    pa, pb, pc = pts[plain[:, 0]], pts[plain[:, 1]], pts[plain[:, 2]]
+    area = lambda x, y, z: np.abs((y[:, 0] - x[:, 0]) * (z[:, 1] - x[:, 1]) - (y[:, 1] - x[:, 1]) * (z[:, 0] - x[:, 0])).sum()
+    assert np.isclose(area(a, b, c), area(pa, pb, pc))
+    # and without the contour this layout has triangles across it (what the test is about)
+    plain_inside = [t3 for t3 in plain if all(int(v) < 8 for v in t3)]
+    plain_edges = {frozenset((int(a), int(b))) for t3 in plain for a, b in ((t3[0], t3[1]), (t3[1], t3[2]), (t3[2], t3[0]))}
+    assert len(plain_inside) < 6 or not all(frozenset((a, b)) in plain_edges
+                                           for a, b in zip(contour, contour[1:] + contour[:1]))
