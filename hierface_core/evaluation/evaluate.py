@@ -147,10 +147,11 @@ def _model_summary(model: HierfaceModel, model_path: Path | None) -> dict:
             "nodes": [n.name for n in model.hierarchy.nodes], "image_size": list(model.image_size)}
 
 
-def _synthesize(model: HierfaceModel, audio: Audio, raw: np.ndarray, options: SynthOptions) -> SynthesisResult:
-    """Parameters of every frame from raw MFCCs, as ``hierface synth`` makes them (a silent clip: a still face)."""
+def _synthesize(model: HierfaceModel, audio: Audio, raw: np.ndarray, energy: np.ndarray,
+                options: SynthOptions) -> SynthesisResult:
+    """Parameters of every frame from raw MFCCs ``(T, n_features)`` and the same frames' log energies ``(T,)``, as
+    ``hierface synth`` makes them (a silent clip: a still face)."""
     rms = float(np.sqrt(np.mean(np.square(audio.samples, dtype=np.float64)))) if audio.samples.size else 0.0
-    energy = frame_log_energy(audio.samples, audio.rate, fps=model.mfcc.fps, n_frames=len(raw))
     return synthesize_features(model, raw, rms, options, energy=energy)
 
 
@@ -354,7 +355,7 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     yield Progress("read", 1, 2, f"{T} frames, {int((~present).sum())} without landmarks")
 
     yield Progress("synthesis", 0, 1)
-    res = _synthesize(model, audio, raw, options)
+    res = _synthesize(model, audio, raw, energy, options)
     Q = merged_shapes(model, res.params)                               # (T, 82, 2), the background frame's pose
     preds = Baselines(ref).predict(raw[:, int(model.mfcc.c0):])
     yield Progress("synthesis", 1, 1)
@@ -560,7 +561,7 @@ def evaluate_audio(model: HierfaceModel, audio_path: Path, *, options: SynthOpti
     energy = frame_log_energy(audio.samples, audio.rate, fps=model.fps, n_frames=T)
     yield Progress("read", 1, 1, f"{T} frames")
     yield Progress("synthesis", 0, 1)
-    res = _synthesize(model, audio, raw, options)
+    res = _synthesize(model, audio, raw, energy, options)
     Q = merged_shapes(model, res.params)
     yield Progress("synthesis", 1, 1)
     open_q = metrics.opening(Q) / metrics.iod(Q)

@@ -104,6 +104,29 @@ def test_a_range_is_the_same_frames_of_the_whole(model, sample_test_clip):
     assert "mouth_sharpness" not in d["figures"]                  # render=False: no rendered figures
 
 
+def test_a_range_synthesizes_from_its_own_frames_energies(model, sample_test_clip, monkeypatch):
+    """The silence weights of a range come from that range's sound (not from the clip's first frames)."""
+    import hierface_core.evaluation.evaluate as ev
+    from hierface_core.files.audio import load_audio
+    from hierface_core.speech.mfcc import frame_log_energy
+
+    seen = {}
+    real = ev.synthesize_features
+
+    def spy(model_, feats, rms, options, energy=None):
+        seen["feats"], seen["energy"] = feats, energy
+        return real(model_, feats, rms, options, energy=energy)
+
+    monkeypatch.setattr(ev, "synthesize_features", spy)
+    n = sample_test_clip.n_frames
+    run(evaluate_video(model, sample_test_clip.video_path, sample_test_clip.landmarks_path, frames=(10, n - 5),
+                       render=False))
+    audio = load_audio(sample_test_clip.video_path)
+    want = frame_log_energy(audio.samples, audio.rate, n_frames=n)[10: n - 5]
+    assert len(seen["feats"]) == n - 15
+    np.testing.assert_allclose(seen["energy"], want)
+
+
 def test_other_speaker_and_sound_alone(model, sample_test_clip):
     other = run(evaluate_video(model, sample_test_clip.video_path, sample_test_clip.landmarks_path,
                                speaker="other", render=False))
