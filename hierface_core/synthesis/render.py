@@ -173,7 +173,8 @@ class FrameRenderer:
         self._outline_warp = None
         if fit_background and model.train_shapes is not None:
             self._outline_warp = OutlineWarp.for_model(model)
-            k = int(np.argmin(np.abs(model.train_frames - int((model.info or {}).get("background_frame", -1)))))
+            # the still frame is the training frame whose root pose it keeps (from the model's arrays, not its info)
+            k = int(np.argmin(np.abs(np.asarray(model.train_poses) - model.background_pose).sum(1)))
             self._still_shape = np.asarray(model.train_shapes[k], dtype=np.float64)
         self._detail = DetailLayer(model, self.render_frame) if detail else None
 
