@@ -516,7 +516,7 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
                    "Viterbi) instead of hierface's defaults; the options given after it still apply "
                    "(docs/adr/0014)")
     p.add_argument("--variance", type=_number, help="share of the variance kept by each PCA, in (0, 1] "
-                   f"(default {getattr(tc, 'variance_kept')})")
+                   f"(default {tc.variance_kept})")
     p.add_argument("--k-min", type=int, help=f"smallest k tried (default {_default(cc, 'k_min')}; docs/adr/0006)")
     p.add_argument("--k-max", type=int, help=f"largest k tried (default {_default(cc, 'k_max')}, and never more "
                    f"than {_default(cc, 'max_k_fraction'):.0%}% of the frames)")
@@ -531,22 +531,22 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
                    "(eq 8), soft = every cluster's estimate weighted by its posterior "
                    f"(default {_default(cc, 'choice')})")
     p.add_argument("--smoothing", type=int, help=f"temporal smoothing window in frames, 1..{MAX_SMOOTHING} "
-                   f"(1: none; default {getattr(tc, 'smoothing')})")
+                   f"(1: none; default {tc.smoothing})")
     p.add_argument("--normalisation", choices=SPEAKER_NORMALISATIONS,
                    help="speaker normalisation of the speech features: none, or cmvn = per-utterance cepstral "
-                   f"mean and variance normalisation (default {getattr(tc, 'speaker_normalisation')})")
+                   f"mean and variance normalisation (default {tc.speaker_normalisation})")
     p.add_argument("--method", choices=METHODS,
                    help="how speech predicts appearance: paper = the clusters of eqs 8-11, kernel = kernel ridge "
                    "regression from a window of speech frames (beyond the paper; docs/adr/0013) "
-                   f"(default {getattr(tc, 'method')})")
+                   f"(default {tc.method})")
     p.add_argument("--speaker-norm", choices=SPEAKER_MAPPINGS,
                    help="map a new recording's cepstral mean onto the training speaker's before synthesis: off, on, "
                    "or auto = when its speech distance to the training speaker is over "
                    f"{AUTO_DISTANCE_RATIO}x the speaker's own (stored in the model; synth and live follow it) "
-                   f"(default {getattr(tc, 'speaker_norm')})")
+                   f"(default {tc.speaker_norm})")
     p.add_argument("--interpolation", choices=["linear", "cubic"],
                    help="of every warp, at training and in rendering: linear (bilinear) or cubic (bicubic, keeps "
-                   f"more of the mouth's detail; slower) (default {getattr(tc, 'interpolation')})")
+                   f"more of the mouth's detail; slower) (default {tc.interpolation})")
     p.add_argument("--context", type=int, metavar="FRAMES",
                    help="with --method kernel: speech frames either side of each frame's window "
                    f"(default {tc.kernel.context})")
@@ -567,16 +567,16 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
                    help="the cluster choice over time: none = eq 8 frame by frame (the paper), viterbi = an HMM over "
                    "each node's clusters with the training sequence's transitions, decoded with Viterbi (a file "
                    "whole; live with up to 2 frames of the look-ahead) (beyond the paper; docs/adr/0014) "
-                   f"(default {getattr(tc, 'temporal')})")
+                   f"(default {tc.temporal})")
     p.add_argument("--silence", action=argparse.BooleanOptionalAction, default=None,
                    help="learn a silence threshold from the training audio (relative to each recording's own speech "
                    "level) and the speaker's closed mouth; frames of a new recording under it rest on that mouth, "
                    "entering and leaving it smoothly (beyond the paper; docs/adr/0014; synth and live follow it, and "
-                   f"--no-silence there ignores it) (default {'on' if getattr(tc, 'silence') else 'off'})")
+                   f"--no-silence there ignores it) (default {'on' if tc.silence else 'off'})")
     p.add_argument("--detail", action=argparse.BooleanOptionalAction, default=None,
                    help="keep each child node's detail layer, the fine texture its PCA leaves out of every training "
                    "frame, and add the nearest training frame's when rendering (beyond the paper; docs/adr/0014) "
-                   f"(default {'on' if getattr(tc, 'detail') else 'off'})")
+                   f"(default {'on' if tc.detail else 'off'})")
 
 
 def build_parser() -> argparse.ArgumentParser:

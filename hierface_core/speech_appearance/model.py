@@ -280,24 +280,21 @@ class HierfaceModel:
             raise ModelFileError(f"{path} is incomplete or inconsistent ({type(exc).__name__}: {exc}); "
                                  "retrain the model") from None
         check.whole(nodes, hierarchy, cf, speech_pca, image_size)
-        method = manifest.get("method", "paper")
-        if method not in METHODS:
-            raise ModelFileError(f"{where}: unknown method {method!r} (this hierface knows {', '.join(METHODS)}); "
-                                 "the model may be from a newer hierface")
-        interpolation = manifest.get("interpolation", "linear")
-        if interpolation not in INTERPOLATIONS:
-            raise ModelFileError(f"{where}: unknown interpolation {interpolation!r} (this hierface knows "
-                                 f"{', '.join(INTERPOLATIONS)})")
-        speaker_norm = manifest.get("speaker_norm", "off")
-        if speaker_norm not in SPEAKER_MAPPINGS:
-            raise ModelFileError(f"{where}: unknown speaker_norm {speaker_norm!r}")
+        def setting(key: str, default: str, known) -> str:
+            """A named setting of the manifest (``default`` in older models), one of ``known``."""
+            value = manifest.get(key, default)
+            if value not in known:
+                raise ModelFileError(f"{where}: unknown {key} {value!r} (this hierface knows {', '.join(known)}); "
+                                     "the model may be from a newer hierface")
+            return value
+
+        method = setting("method", "paper", METHODS)
+        interpolation = setting("interpolation", "linear", INTERPOLATIONS)
+        speaker_norm = setting("speaker_norm", "off", SPEAKER_MAPPINGS)
+        temporal = setting("temporal", "none", TEMPORAL_MODELS)
         if method == "kernel" and any(n.kernel is None for n in nodes.values()):
             raise ModelFileError(f"{where}: the model says it uses the kernel method but a node has no kernel "
                                  "model; retrain it")
-        temporal = manifest.get("temporal", "none")
-        if temporal not in TEMPORAL_MODELS:
-            raise ModelFileError(f"{where}: unknown temporal model {temporal!r} (this hierface knows "
-                                 f"{', '.join(TEMPORAL_MODELS)})")
         silence = None
         if "silence.threshold" in a:
             silence = SilenceModel.from_arrays(a, "silence")
