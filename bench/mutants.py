@@ -117,12 +117,12 @@ MUTANTS = (
     Mutant("renderer ignores the output scale", "hierface_core/synthesis/render.py",
            "dest = pose(mesh) * self.scale", "dest = pose(mesh)", (T_RENDER,)),
     # the per-frame pipeline
-    Mutant("smoothing not renormalised at the edges", "hierface_core/synthesis/predict.py",
+    Mutant("smoothing not renormalised at the edges", "hierface_core/speech/context.py",
            "return (w / w.sum()) @ frames", "return (w / self.weights.sum()) @ frames", (T_PREDICT,)),
-    Mutant("a flat window instead of the binomial", "hierface_core/synthesis/predict.py",
+    Mutant("a flat window instead of the binomial", "hierface_core/speech/context.py",
            "self.weights = smoothing_weights(width)", "self.weights = np.ones(len(smoothing_weights(width)))",
            (T_PREDICT,)),
-    Mutant("no look-ahead wait", "hierface_core/synthesis/predict.py",
+    Mutant("no look-ahead wait", "hierface_core/speech/context.py",
            "return self._output() if self._seen - 1 - self._done >= self.lag else None",
            "return self._output()", (T_PREDICT,)),
     # issue 9: playback and live

@@ -10,9 +10,12 @@ with full look-ahead give equal windows.
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
-__all__ = ["runs", "segments_from_index", "stack_context", "ContextWindow"]
+__all__ = ["runs", "segments_from_index", "stack_context", "ContextWindow", "smoothing_weights", "FrameSmoother",
+           "smooth_frames"]
 
 
 def _as_features(x, name: str = "features") -> np.ndarray:
@@ -168,27 +171,58 @@ def smoothing_weights(width: int) -> np.ndarray:
     return w / w.sum()
 
 
+class FrameSmoother:
+    """The binomial window of ``width`` frames over a stream of vectors, with ``lag`` frames of look-ahead.
+
+    Frame ``t`` is output once frame ``t + lag`` has arrived (or at :meth:`flush`), as the weighted
+    mean of frames ``t - h .. t + lag`` (``h = width // 2``) with the window's weights, renormalised
+    over the frames that exist. ``lag = h`` is the centred window (a file: each frame
+    waits for the ``h`` after it); ``lag = 0`` is causal (live: no wait, the newer half of the window,
+    so a width of 5 weighs the current and two previous frames 6:4:1); anything between trades
+    latency for smoothness.
+    """
+
+    def __init__(self, width: int, lag: int | None = None):
+        self.weights = smoothing_weights(width)
+        self.half = len(self.weights) // 2
+        self.lag = self.half if lag is None else int(lag)
+        if not 0 <= self.lag <= self.half:
+            raise ValueError(f"lag must be 0..{self.half} frames for a window of {len(self.weights)}, got {lag}")
+        self._buf: deque = deque(maxlen=self.half + self.lag + 1)
+        self._seen = 0      # frames pushed
+        self._done = 0      # frames output
+
+    def reset(self) -> None:
+        self._buf.clear()
+        self._seen = self._done = 0
+
+    def _output(self) -> np.ndarray:
+        t, h = self._done, self.half
+        first = self._seen - len(self._buf)           # frame index of the oldest frame held
+        lo, hi = max(t - h, first, 0), min(t + self.lag, self._seen - 1)
+        w = self.weights[lo - t + h: hi - t + h + 1]
+        frames = np.stack([self._buf[j - first] for j in range(lo, hi + 1)])
+        self._done += 1
+        return (w / w.sum()) @ frames
+
+    def push(self, x: np.ndarray) -> np.ndarray | None:
+        """Add frame ``x`` ``(n,)``; returns the frame now complete ``(n,)``, or None while it waits."""
+        self._buf.append(np.asarray(x, dtype=np.float64))
+        self._seen += 1
+        return self._output() if self._seen - 1 - self._done >= self.lag else None
+
+    def flush(self) -> list[np.ndarray]:
+        """The frames still waiting for look-ahead, without it (the end of a file)."""
+        return [self._output() for _ in range(self._seen - self._done)]
+
+
 def smooth_frames(x: np.ndarray, width: int, segments: np.ndarray | None = None) -> np.ndarray:
-    """The centred binomial window of ``width`` frames over ``x`` ``(n, d)``, within each segment: what a file's
-    synthesis does to its parameters (:class:`~hierface_core.synthesis.predict.FrameSmoother` with its default
-    lag), the weights renormalised over the frames that exist at a segment's ends. Returns ``(n, d)`` float64."""
+    """What a file's synthesis does to its parameters ``x`` ``(n, d)``: :class:`FrameSmoother` with the centred
+    window of ``width`` frames, run over each segment on its own. Returns ``(n, d)`` float64."""
     x = np.asarray(x, dtype=np.float64)
-    w = smoothing_weights(width)
-    h = len(w) // 2
-    if h == 0 or len(x) == 0:
-        return x.copy()
     out = np.empty_like(x)
     for r in runs(np.zeros(len(x), np.int64) if segments is None else segments):
-        seg = x[r]
-        n = len(seg)
-        num = np.zeros_like(seg)
-        den = np.zeros(n)
-        for j, wj in enumerate(w):
-            k = j - h                      # frame t takes frame t + k
-            lo, hi = max(0, -k), min(n, n - k)
-            if lo >= hi:
-                continue
-            num[lo:hi] += wj * seg[lo + k:hi + k]
-            den[lo:hi] += wj
-        out[r] = num / den[:, None]
+        sm = FrameSmoother(width)
+        done = [y for row in x[r] if (y := sm.push(row)) is not None] + sm.flush()
+        out[r] = np.array(done).reshape(-1, x.shape[1])
     return out

@@ -21,7 +21,7 @@ import numpy as np
 
 from hierface_core.files.audio import Audio
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech.context import smoothing_weights  # noqa: F401  (the window FrameSmoother uses)
+from hierface_core.speech.context import FrameSmoother
 from hierface_core.speech.normalisation import RunningCmvn, normalise
 
 
@@ -112,51 +112,6 @@ def map_speaker(model: HierfaceModel, features: np.ndarray, mode: str | None = N
 def speech_features(model: HierfaceModel, audio: Audio, n_frames: int | None = None) -> np.ndarray:
     """MFCCs ``(T, n_mfcc)`` of ``audio`` as the model was trained on them."""
     return normalise(model.mfcc.features(audio, n_frames=n_frames), model.speaker_normalisation)
-
-
-class FrameSmoother:
-    """The binomial window of ``width`` frames over a stream of vectors, with ``lag`` frames of look-ahead.
-
-    Frame ``t`` is output once frame ``t + lag`` has arrived (or at :meth:`flush`), as the weighted
-    mean of frames ``t - h .. t + lag`` (``h = width // 2``) with the window's weights, renormalised
-    over the frames that exist. ``lag = h`` is the centred window (a file: each frame
-    waits for the ``h`` after it); ``lag = 0`` is causal (live: no wait, the newer half of the window,
-    so a width of 5 weighs the current and two previous frames 6:4:1); anything between trades
-    latency for smoothness.
-    """
-
-    def __init__(self, width: int, lag: int | None = None):
-        self.weights = smoothing_weights(width)
-        self.half = len(self.weights) // 2
-        self.lag = self.half if lag is None else int(lag)
-        if not 0 <= self.lag <= self.half:
-            raise ValueError(f"lag must be 0..{self.half} frames for a window of {len(self.weights)}, got {lag}")
-        self._buf: deque = deque(maxlen=self.half + self.lag + 1)
-        self._seen = 0      # frames pushed
-        self._done = 0      # frames output
-
-    def reset(self) -> None:
-        self._buf.clear()
-        self._seen = self._done = 0
-
-    def _output(self) -> np.ndarray:
-        t, h = self._done, self.half
-        first = self._seen - len(self._buf)           # frame index of the oldest frame held
-        lo, hi = max(t - h, first, 0), min(t + self.lag, self._seen - 1)
-        w = self.weights[lo - t + h: hi - t + h + 1]
-        frames = np.stack([self._buf[j - first] for j in range(lo, hi + 1)])
-        self._done += 1
-        return (w / w.sum()) @ frames
-
-    def push(self, x: np.ndarray) -> np.ndarray | None:
-        """Add frame ``x`` ``(n,)``; returns the frame now complete ``(n,)``, or None while it waits."""
-        self._buf.append(np.asarray(x, dtype=np.float64))
-        self._seen += 1
-        return self._output() if self._seen - 1 - self._done >= self.lag else None
-
-    def flush(self) -> list[np.ndarray]:
-        """The frames still waiting for look-ahead, without it (the end of a file)."""
-        return [self._output() for _ in range(self._seen - self._done)]
 
 
 class FramePipeline:

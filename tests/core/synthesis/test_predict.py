@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hierface_core.synthesis.predict import (FramePipeline, FrameSmoother, StreamingSynthesizer, smoothing_weights,
-                                             synthesize)
+from hierface_core.speech.context import smoothing_weights
+from hierface_core.synthesis.predict import FramePipeline, FrameSmoother, StreamingSynthesizer, synthesize
 
 
 def smooth(x: np.ndarray, width: int) -> np.ndarray:
