@@ -143,7 +143,8 @@ def synthesize_audio(model: HierfaceModel, audio: Audio, options: SynthOptions =
 
 def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float, np.ndarray]:
     """MFCCs ``(T, n_mfcc)``, RMS and frame log energies ``(T,)`` of a file's audio, decoded block by block
-    (bounded memory)."""
+    (bounded memory). Both streams count ``floor(duration * fps)`` frames; :func:`synthesize_features` fits the
+    energies to the MFCCs all the same."""
     from hierface_core.files.audio import AudioStream
 
     feats, energy, sq = [], [], 0.0
@@ -158,8 +159,7 @@ def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float
         feats.append(mfcc.flush())
         energy.append(es.flush())
         n = stream.n_samples
-    feats = np.concatenate(feats)
-    return feats, float(np.sqrt(sq / n)), _fit_length(np.concatenate(energy), len(feats))
+    return np.concatenate(feats), float(np.sqrt(sq / n)), np.concatenate(energy)
 
 
 def _fit_length(x: np.ndarray, n: int) -> np.ndarray:
