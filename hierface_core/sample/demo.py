@@ -113,9 +113,11 @@ def run_demo(out_dir: Path, *, config: TrainConfig = DEFAULT_TRAINING, stream=sy
         feats = speech_features(model, audio, n_frames=len(truth))
         Q = merged_shapes(model, synthesize(model, feats).params)
         r = metrics.r_open(Q, truth)
-        soft = metrics.r_open(merged_shapes(model, synthesize(model, feats, choice="soft").params), truth)
+        # the same model's clusters (eqs 8-11), for comparison when it was trained with another method
+        paper = (metrics.r_open(merged_shapes(model, synthesize(model, feats, method="paper").params), truth)
+                 if model.method != "paper" else None)
     say(f"\nwrote {video} ({len(truth)} frames) in {time.perf_counter() - t0:.0f} s")
-    say(f"lip-sync against the sentence's exact mouth: r_open {r:.2f} (paper's cluster choice), "
-        f"{soft:.2f} with --choice soft")
+    say(f"lip-sync against the sentence's exact mouth: r_open {r:.2f} ({model.method} method)"
+        + ("" if paper is None else f", {paper:.2f} from the same model's clusters (synth --method paper)"))
     say(f"  {SYNTHETIC_NOTICE}")
     return 0 if np.isfinite(r) else 1
