@@ -138,7 +138,8 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
                             ("method", args.method), ("interpolation", args.interpolation),
                             ("speaker_norm", args.speaker_norm), ("detail", args.detail),
                             ("silence", args.silence), ("temporal", args.temporal)) if v is not None}
-    kc = {k: v for k, v in (("context", args.context), ("gain", args.gain)) if v is not None}
+    kc = {k: v for k, v in (("context", args.context), ("gain", args.gain), ("gain_mode", args.gain_mode),
+                            ("whiten", args.whiten), ("taper", args.taper)) if v is not None}
     if kc:
         tc["kernel"] = dataclasses.replace(base.kernel, **kc)
     if args.energy is not None:
@@ -407,7 +408,8 @@ def cmd_evaluate(args) -> int:
         if args.compare or args.seeds:
             raise ConfigError("--compare and --seeds are for --cv (a model per fold and seed)")
         given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation", "context", "energy",
-                             "gain", "interpolation", "detail", "hierarchy", "paper")
+                             "gain", "gain_mode", "whiten", "taper", "interpolation", "detail", "hierarchy",
+                             "paper")
                  if getattr(args, k) is not None]
         if given:
             raise ConfigError(f"--{given[0].replace('_', '-')} is a training option: it applies with --cv; a "
@@ -505,7 +507,7 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
     from hierface_core.speech_appearance.model import MAX_SMOOTHING
     from hierface_core.speech_appearance.train import DEFAULT_TRAINING
     from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
-    from hierface_core.speech_appearance.kernel import METHODS
+    from hierface_core.speech_appearance.kernel import GAIN_MODES, METHODS
     from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
     from hierface_core.appearance.hierarchy import HIERARCHIES, tree_text
 
@@ -554,6 +556,17 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
                    help="with --method kernel: restore each appearance mode's spread, which a regression shrinks, "
                    "from the training frames' own held-out predictions "
                    f"(default {'on' if DEFAULT_TRAINING.kernel.gain else 'off'})")
+    p.add_argument("--gain-mode", choices=GAIN_MODES,
+                   help="with --gain: restore each mode's whole spread (full), or in proportion to how well speech "
+                   "predicts that mode (predictable: the held-out correlation) "
+                   f"(default {DEFAULT_TRAINING.kernel.gain_mode})")
+    p.add_argument("--whiten", action=argparse.BooleanOptionalAction, default=None,
+                   help="with --method kernel: z-score each speech parameter of the window before the kernel's "
+                   "distance, rather than keep the speech PCA's own scale "
+                   f"(default {'on' if DEFAULT_TRAINING.kernel.whiten else 'off'})")
+    p.add_argument("--taper", type=float, metavar="FRAMES",
+                   help="with --method kernel: s.d. in frames of the Gaussian weight of the window's frames in the "
+                   f"kernel's distance, 0 = all alike (default {DEFAULT_TRAINING.kernel.taper:g})")
     p.add_argument("--energy", action=argparse.BooleanOptionalAction, default=None,
                    help="add c0, each frame's log energy in the band, to the speech vector (the paper drops it) "
                    f"(default {'on' if DEFAULT_TRAINING.mfcc.c0 else 'off'})")

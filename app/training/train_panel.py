@@ -52,7 +52,7 @@ from hierface_core.files.store import is_model_folder
 from hierface_core.progress import Progress
 from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
-from hierface_core.speech_appearance.kernel import METHODS
+from hierface_core.speech_appearance.kernel import GAIN_MODES, METHODS
 from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TrainConfig
 
 from ..session import Session
@@ -396,6 +396,14 @@ FIELDS = (
      "kernel method: speech frames either side of each frame's window"),
     ("Synthesis", "kernel", "gain", "Restore the spread", "bool",
      "kernel method: scale each appearance mode's predicted deviation back to the training frames' spread"),
+    ("Synthesis", "kernel", "gain_mode", "Spread restored", GAIN_MODES,
+     "kernel method with the spread restored: full = each mode's whole spread; predictable = in proportion to "
+     "how well speech predicts the mode (so the head's and the face's unpredictable modes are not amplified)"),
+    ("Synthesis", "kernel", "whiten", "Whiten speech", "bool",
+     "kernel method: z-score each speech parameter of the window (every speech mode weighs alike) rather than "
+     "keep the speech PCA's own scale"),
+    ("Synthesis", "kernel", "taper", "Context taper (frames)", "number",
+     "kernel method: s.d. in frames of the weight of the window's frames in the kernel's distance (0: all alike)"),
     ("Speech", "", "speaker_norm", "Map new speakers", SPEAKER_MAPPINGS,
      "map a new recording's cepstral mean onto the training speaker's before synthesis: off, on, or auto (when "
      "its speech distance says it is someone else)"),

@@ -219,7 +219,12 @@ def model_settings(config: dict) -> str:
     bits = [f"method {method}"]
     kernel = config.get("kernel") or {}
     if method == "kernel":
-        bits.append(f"context {kernel.get('context')}" + (", spread restored" if kernel.get("gain") else ""))
+        taper = kernel.get("taper")
+        bits.append(f"context {kernel.get('context')}"
+                    + (f" with a {taper:g}-frame taper" if isinstance(taper, (int, float)) and taper > 0 else "")
+                    + (", whitened" if kernel.get("whiten", True) else "")
+                    + ((", predictable spread restored" if kernel.get("gain_mode") == "predictable"
+                        else ", spread restored") if kernel.get("gain") else ""))
     if (config.get("mfcc") or {}).get("c0"):
         bits.append("c0 (log energy) in the speech vector")
     if config.get("detail"):

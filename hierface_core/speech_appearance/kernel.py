@@ -5,14 +5,16 @@ linear model of one cluster (eqs 8-11). Here a node's appearance parameters ``c`
 from the speech parameters of frames ``t - k .. t + k`` (coarticulation: a mouth shape depends on
 the sounds either side) by kernel ridge regression with a Gaussian (RBF) kernel:
 
-    z = (window - mean) / sd                       (each stacked speech parameter z-scored)
+    z = (window - mean) / sd * w                   (one s.d. for all, w a Gaussian weight per frame)
     c(z) = c_mean + sum_j a_j exp(-gamma ||z - z_j||^2)     over the training windows z_j
 
 with ``a = (K + alpha I)^-1 (C - c_mean)``. The width ``gamma`` (in units of 1 / the window's
 dimension) and the penalty ``alpha`` are chosen, like the paper's k, by the held-out error of
 predicting ``c`` on blocked folds of the training frames themselves (no fit to any test clip).
 The appearance model, the hierarchy and parent-approximation are unchanged: only how speech
-predicts appearance differs (docs/adr/0013).
+predicts appearance differs (docs/adr/0013). The speech parameters keep the speech PCA's own scale
+(not each z-scored) and the frames of the window weigh less the farther they lie from the frame
+predicted (``KernelConfig.whiten``, ``taper``; docs/adr/0015).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from hierface_core.errors import ConfigError, TrainingError
 from hierface_core.progress import Progress, Work
 from hierface_core.speech.context import smooth_frames, stack_context
 
-__all__ = ["METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "rbf_kernel"]
+__all__ = ["GAIN_MODES", "METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "frame_weights", "rbf_kernel"]
 
 #: How speech predicts appearance: the paper's clusters (eqs 8-11), or the kernel method of this module.
 METHODS = ("paper", "kernel")
@@ -67,6 +69,18 @@ class KernelConfig:
         after the model's smoothing window (``fit_kernel_model(smoothing=)``, the spread synthesis outputs;
         at least 1, at most :data:`MAX_GAIN`). A regression predicts the conditional mean, and the window
         averages neighbouring frames, so without it the mouth moves less than the person's.
+    gain_mode : {"full", "predictable"}
+        With ``gain``: "full" restores each mode's whole spread; "predictable" restores it in proportion to
+        how well the held-out predictions follow that mode (their correlation r with the training frames':
+        ``1 + (full - 1) r``), so a mode speech hardly predicts (the head's, most of the face's) is not
+        amplified; its mouth is then softer (docs/adr/0015).
+    whiten : bool
+        How the window's speech parameters are scaled before the RBF distance: True z-scores each one (every
+        speech PCA mode, however little variance it holds, weighs alike); False divides them all by one s.d.
+        (the speech PCA's own distances, where the low-variance modes weigh less).
+    taper : float
+        The s.d., in frames, of a Gaussian weight on the window's frames in the distance (0: every frame
+        weighs alike): the frame predicted counts most, its neighbours less with their distance in time.
     """
 
     context: int = 2
@@ -74,6 +88,9 @@ class KernelConfig:
     alphas: tuple[float, ...] = (0.3, 1.0, 3.0)
     folds: int = 5
     gain: bool = False
+    gain_mode: str = "full"
+    whiten: bool = False
+    taper: float = 1.5
 
     def __post_init__(self) -> None:
         if isinstance(self.context, bool) or not isinstance(self.context, int) or not 0 <= self.context <= MAX_CONTEXT:
@@ -85,19 +102,51 @@ class KernelConfig:
             raise ConfigError(f"kernel folds must be a whole number in 2..20, got {self.folds!r}")
         if not isinstance(self.gain, bool):
             raise ConfigError(f"kernel gain must be true or false, got {self.gain!r}")
+        if self.gain_mode not in GAIN_MODES:
+            raise ConfigError(f"kernel gain mode (--gain-mode) must be one of {', '.join(GAIN_MODES)}, "
+                              f"got {self.gain_mode!r}")
+        if not isinstance(self.whiten, bool):
+            raise ConfigError(f"kernel whitening must be true or false, got {self.whiten!r}")
+        try:
+            taper = float(self.taper)
+        except (TypeError, ValueError):
+            taper = math.nan
+        if isinstance(self.taper, bool) or not (math.isfinite(taper) and 0 <= taper <= MAX_CONTEXT):
+            raise ConfigError(f"kernel taper (--taper) must be a number of frames in 0..{MAX_CONTEXT}, "
+                              f"got {self.taper!r}")
+        object.__setattr__(self, "taper", taper)
 
     def to_dict(self) -> dict:
         return {"context": self.context, "gammas": list(self.gammas), "alphas": list(self.alphas),
-                "folds": self.folds, "gain": self.gain}
+                "folds": self.folds, "gain": self.gain, "gain_mode": self.gain_mode, "whiten": self.whiten,
+                "taper": self.taper}
 
     @classmethod
     def from_dict(cls, d: dict) -> "KernelConfig":
+        """The settings of :meth:`to_dict`; those a model written before them lacks are what it was trained with
+        (:data:`LEGACY`)."""
         if not isinstance(d, dict):
             raise ConfigError(f"kernel settings must be a JSON object, got {type(d).__name__}")
-        unknown = set(d) - {"context", "gammas", "alphas", "folds", "gain"}
+        unknown = set(d) - {"context", "gammas", "alphas", "folds", "gain", *LEGACY}
         if unknown:
             raise ConfigError(f"unknown kernel settings: {', '.join(sorted(unknown))}")
-        return cls(**d)
+        return cls(**(LEGACY | d))
+
+
+#: What a gain restores: the whole spread, or the share speech predicts (:attr:`KernelConfig.gain_mode`).
+GAIN_MODES = ("full", "predictable")
+#: Kernel settings added after the first kernel models, at the values those models were trained with.
+LEGACY = {"gain_mode": "full", "whiten": True, "taper": 0.0}
+
+
+def frame_weights(context: int, taper: float) -> np.ndarray:
+    """The Gaussian weight of each frame ``-context .. context`` of a window in the distance, ``(2 context + 1,)``,
+    normalised to a mean square of 1 (``taper`` 0: all 1)."""
+    k = np.arange(-context, context + 1, dtype=np.float64)
+    if taper <= 0:
+        return np.ones_like(k)
+    w = np.exp(-0.5 * (k / taper) ** 2)
+    return w / np.sqrt((w * w).mean())
 
 
 def rbf_kernel(a: np.ndarray, b: np.ndarray, gamma: float) -> np.ndarray:
@@ -166,6 +215,14 @@ class KernelModel:
                    float(a[f"{prefix}.alpha"]), a[f"{prefix}.gain"])
 
 
+def _correlation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per column, the correlation of ``a`` and ``b`` ``(n, m)`` (0 where either is constant), ``(m,)``."""
+    a = a - a.mean(0)
+    b = b - b.mean(0)
+    den = np.sqrt((a * a).sum(0) * (b * b).sum(0))
+    return np.where(den > 1e-24, (a * b).sum(0) / np.maximum(den, 1e-300), 0.0)
+
+
 def _blocks(n: int, k: int) -> list[np.ndarray]:
     return [b for b in np.array_split(np.arange(n), k) if len(b)]
 
@@ -202,7 +259,11 @@ def fit_kernel_model(c: np.ndarray, s: np.ndarray, segments: np.ndarray | None =
                             f"appearance, got {n}")
     x = stack_context(s, config.context, segments)
     mean, sd = x.mean(0), x.std(0)
+    if not config.whiten:
+        sd = np.full_like(sd, math.sqrt(float((sd * sd).mean())))
     sd = np.where(sd > 1e-12, sd, 1.0)
+    # the frame weights divide the scale: z = (x - mean) / sd * w, the form KernelModel.predict applies
+    sd = sd / np.repeat(frame_weights(config.context, config.taper), s.shape[1])
     z = (x - mean) / sd
     D = z.shape[1]
     c_mean = c.mean(0)
@@ -234,7 +295,9 @@ def fit_kernel_model(c: np.ndarray, s: np.ndarray, segments: np.ndarray | None =
     gain = np.ones(c.shape[1])
     if config.gain:
         # the spread of what synthesis outputs: the held-out predictions through the model's smoothing window
-        spread = smooth_frames(held_out[best["gamma"], best["alpha"]], smoothing, segments).std(0)
-        gain = np.clip(y.std(0) / np.maximum(spread, 1e-12), 1.0, MAX_GAIN)
+        p = smooth_frames(held_out[best["gamma"], best["alpha"]], smoothing, segments)
+        gain = np.clip(y.std(0) / np.maximum(p.std(0), 1e-12), 1.0, MAX_GAIN)
+        if config.gain_mode == "predictable":
+            gain = 1.0 + (gain - 1.0) * np.clip(_correlation(p, y), 0.0, 1.0)
     yield Progress(stage, steps, steps, f"width {best['gamma']:g}, penalty {best['alpha']:g}")
     return KernelModel(config.context, mean, sd, z, dual, c_mean, gamma, best["alpha"], gain), table

@@ -116,9 +116,15 @@ def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> l
     method = manifest.get("method", "paper")
     if method == "kernel":
         k = _Info(manifest.get("info", {}))["config"]["kernel"]
-        lines.append(f"  method        kernel: appearance from {k['context'].num('d')} speech frames either side "
-                     f"(kernel ridge regression{', spread restored' if k['gain'].value is True else ''}); "
-                     "clusters kept for display")
+        spread = ""
+        if k["gain"].value is True:
+            spread = (", the predictable spread restored" if k["gain_mode"].value == "predictable"
+                      else ", spread restored")
+        scale = "z-scored" if k["whiten"].value is not False else "at the speech PCA's scale"
+        taper = k["taper"].value
+        taper = (f", weighted by a {taper:g}-frame taper" if isinstance(taper, (int, float)) and taper > 0 else "")
+        lines.append(f"  method        kernel: appearance from {k['context'].num('d')} speech frames either side, "
+                     f"{scale}{taper} (kernel ridge regression{spread}); clusters kept for display")
     else:
         lines.append("  method        paper: the clusters of eqs 8-11")
     lines.append(f"  warps         {manifest.get('interpolation', 'linear')} interpolation")

@@ -401,9 +401,14 @@ def test_a_reports_model_settings_name_what_differs_from_the_paper():
 
     assert model_settings(PAPER.to_dict()) == "method paper"
     d = model_settings(DEFAULT_TRAINING.to_dict())
-    for bit in ("method kernel", "spread restored", "c0", "detail layer", "smoothing 3 frames", "cubic warps",
-                "speaker mapping auto"):
+    for bit in ("method kernel", "context 2 with a 1.5-frame taper, spread restored", "c0",
+                "detail layer", "smoothing 3 frames", "cubic warps", "speaker mapping auto"):
         assert bit in d
+    assert "whitened" not in d
+    # a model trained before the taper, whitening and gain mode were settings: what it was trained with
+    old = DEFAULT_TRAINING.to_dict()
+    old["kernel"] = {k: v for k, v in old["kernel"].items() if k not in ("taper", "whiten", "gain_mode")}
+    assert "context 2, whitened, spread restored" in model_settings(old)
     other = model_settings(dataclasses.replace(PAPER, silence=True, temporal="viterbi",
                                                hierarchy=HIERARCHIES["full"]).to_dict())
     assert other == "method paper, silence model, temporal viterbi, hierarchy full"

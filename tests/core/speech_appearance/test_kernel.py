@@ -62,6 +62,16 @@ def test_round_trip_and_checks():
     with pytest.raises(ConfigError):
         KernelConfig(alphas=(0.0,))
     assert KernelConfig.from_dict(KernelConfig(context=1).to_dict()) == KernelConfig(context=1)
+    with pytest.raises(ConfigError, match="gain mode"):
+        KernelConfig(gain_mode="some")
+    with pytest.raises(ConfigError, match="taper"):
+        KernelConfig(taper=-1)
+    with pytest.raises(ConfigError, match="taper"):
+        KernelConfig(taper="wide")
+    # a model's settings written before whiten, taper and gain_mode read as what it was trained with
+    old = {"context": 2, "gammas": [1.0], "alphas": [1.0], "folds": 5, "gain": True}
+    legacy = KernelConfig.from_dict(old)
+    assert (legacy.whiten, legacy.taper, legacy.gain_mode) == (True, 0.0, "full")
 
 
 def test_gain_restores_the_spread_a_regression_loses():
@@ -69,7 +79,7 @@ def test_gain_restores_the_spread_a_regression_loses():
     rng = np.random.default_rng(5)
     c = np.c_[s[:, 0] + 0.8 * rng.normal(size=300), 2 * s[:, 1] + 0.3 * rng.normal(size=300)]
     plain, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0)))
-    lively, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gain=True)))
+    lively, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gain=True, gain_mode="full")))
     assert np.all(plain.gain == 1.0)
     assert np.all(lively.gain > 1.0) and lively.gain[0] > lively.gain[1]      # the noisier mode shrinks more
     np.testing.assert_allclose(lively.predict(s) - lively.c_mean, (plain.predict(s) - plain.c_mean) * lively.gain)
@@ -86,11 +96,59 @@ def test_the_gain_restores_the_spread_after_the_smoothing_window():
     s = smooth_speech(400, seed=7)
     rng = np.random.default_rng(8)
     c = np.c_[s[:, 0] + 0.5 * rng.normal(size=400), s[:, 2] - s[:, 1] + 0.5 * rng.normal(size=400)]
-    unsmoothed, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gain=True)))
-    smoothed, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gain=True), smoothing=5))
+    full = KernelConfig(context=0, gain=True, gain_mode="full")
+    unsmoothed, _ = run(fit_kernel_model(c, s, config=full))
+    smoothed, _ = run(fit_kernel_model(c, s, config=full, smoothing=5))
     assert np.all(smoothed.gain > unsmoothed.gain * 1.02)
     # new speech through the model and the window: about the training frames' spread
     s_new = smooth_speech(400, seed=9)
     out = smooth_frames(smoothed.predict(s_new), 5)
     spread = out.std(0) / c.std(0)
     assert np.all(spread > 0.6) and np.all(spread < 1.6)
+
+
+def test_the_predictable_gain_leaves_a_mode_speech_does_not_predict():
+    """gain_mode "predictable": a mode speech predicts gets most of its spread back, one it does not gets none."""
+    s = smooth_speech(400, seed=10)
+    rng = np.random.default_rng(11)
+    noise = np.convolve(rng.normal(size=420), np.ones(5) / 5, "same")[10:-10]
+    c = np.c_[s[:, 0] + 0.4 * rng.normal(size=400), noise]            # the second: no relation to speech
+    full, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gain=True, gain_mode="full")))
+    part, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=0, gain=True, gain_mode="predictable")))
+    assert full.gain[1] > 1.5                             # full: the unpredictable mode amplified
+    assert part.gain[1] < 1.0 + 0.2 * (full.gain[1] - 1.0)
+    assert part.gain[0] > 1.0 + 0.6 * (full.gain[0] - 1.0)
+    assert np.all(part.gain >= 1.0) and np.all(part.gain <= full.gain)
+
+
+def test_unwhitened_distances_let_a_quiet_speech_mode_weigh_less():
+    """whiten False keeps the speech PCA's scale: a low-variance noisy parameter does not weigh as much as the
+    one carrying the appearance (z-scoring it would)."""
+    rng = np.random.default_rng(12)
+    s = np.c_[smooth_speech(400, d=1, seed=13)[:, 0], 0.05 * rng.normal(size=(400, 3))]
+    c = np.sin(2 * s[:, :1])
+    train, test = slice(0, 300), slice(300, 400)
+    errors = {}
+    for whiten in (True, False):
+        m, _ = run(fit_kernel_model(c[train], s[train], config=KernelConfig(context=0, whiten=whiten)))
+        errors[whiten] = float(((m.predict(s[test]) - c[test]) ** 2).mean())
+        assert m.x_sd.shape == (4,)
+        if not whiten:
+            np.testing.assert_allclose(m.x_sd, m.x_sd[0])     # one scale for every parameter
+    assert errors[False] < 0.5 * errors[True]
+
+
+def test_the_taper_weighs_the_frames_of_the_window():
+    from hierface_core.speech_appearance.kernel import frame_weights
+
+    w = frame_weights(2, 1.5)
+    np.testing.assert_allclose((w * w).mean(), 1.0)
+    np.testing.assert_allclose(w[0] / w[2], np.exp(-0.5 * (2 / 1.5) ** 2))
+    np.testing.assert_array_equal(frame_weights(2, 0.0), np.ones(5))
+    s = smooth_speech(100, seed=14)
+    c = s[:, :1]
+    flat, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=2, taper=0.0)))
+    tapered, _ = run(fit_kernel_model(c, s, config=KernelConfig(context=2, taper=1.5)))
+    # the weights divide the scale: frame t-2's parameters are scaled w[2] / w[0] times more than frame t's
+    np.testing.assert_allclose(tapered.x_sd[:3] / tapered.x_sd[6:9], w[2] / w[0])
+    np.testing.assert_allclose(flat.x_sd[:3], flat.x_sd[6:9])

@@ -138,3 +138,20 @@ def test_summary_lines_name_the_options_beyond_the_paper():
     assert "  temporal      viterbi" in text
     m["info"]["silence"] = {"threshold": "damaged"}
     assert "under ? nats" in "\n".join(summary_lines(m, 0, "model"))
+
+
+def test_summary_lines_describe_the_kernel_method_as_trained():
+    from hierface_core.speech_appearance.train import DEFAULT_TRAINING
+
+    m = copy.deepcopy(MANIFEST)
+    m["method"] = "kernel"
+    m["info"]["config"] = DEFAULT_TRAINING.to_dict()
+    line = next(x for x in summary_lines(m, 0, "model") if x.startswith("  method"))
+    assert line == ("  method        kernel: appearance from 2 speech frames either side, at the speech PCA's scale, "
+                    "weighted by a 1.5-frame taper (kernel ridge regression, spread restored); "
+                    "clusters kept for display")
+    # a model trained before the taper, whitening and gain mode were settings
+    for key in ("taper", "whiten", "gain_mode"):
+        del m["info"]["config"]["kernel"][key]
+    line = next(x for x in summary_lines(m, 0, "model") if x.startswith("  method"))
+    assert "either side, z-scored (kernel ridge regression, spread restored)" in line

@@ -109,6 +109,14 @@ def test_the_method_is_a_train_and_synth_option(sample_speaker, sample_test_clip
                                           "--context", "1", "--energy"])
     cfg = cli._train_config(args)
     assert cfg.method == "kernel" and cfg.kernel.context == 1 and cfg.mfcc.c0
+    # the kernel's distance and spread: hierface's defaults, and each a train option
+    assert (cfg.kernel.whiten, cfg.kernel.taper, cfg.kernel.gain_mode) == (False, 1.5, "full")
+    args = cli.build_parser().parse_args(["train", "v.mp4", "--landmarks", "l.json", "-o", "m", "--whiten",
+                                          "--taper", "0", "--gain-mode", "predictable"])
+    k = cli._train_config(args).kernel
+    assert (k.whiten, k.taper, k.gain_mode, k.gain) == (True, 0.0, "predictable", True)
+    with pytest.raises(SystemExit):
+        cli.build_parser().parse_args(["train", "v.mp4", "-o", "m", "--gain-mode", "most"])
     assert dataclasses.replace(cfg, method="paper").method == "paper"
     with pytest.raises(ConfigError, match="method"):
         TrainConfig(method="magic")
