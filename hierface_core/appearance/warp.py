@@ -130,7 +130,10 @@ def raster_labels(points_cv: np.ndarray, triangles: np.ndarray, x0: int, y0: int
 
     ``dtype`` int32, or uint8 when there are fewer than 256 triangles (what :func:`warp_maps`
     looks up with ``cv2.LUT``); the labels are the same either way. Where triangles share
-    pixels (their common edges) the later triangle's label wins.
+    pixels (their common edges) the larger triangle's label wins (the triangles are drawn from the
+    smallest up, ties in index order): the fill claims every pixel a triangle touches, and a sliver
+    (a closed mouth's lens) would map the pixels it touches but does not hold far out of its source
+    triangle, specks of skin along the lip line.
     """
     if np.dtype(dtype) == np.uint8 and len(triangles) > 255:
         raise ValueError(f"{len(triangles)} triangles do not fit uint8 labels")
@@ -141,7 +144,10 @@ def raster_labels(points_cv: np.ndarray, triangles: np.ndarray, x0: int, y0: int
     rel = np.clip(np.nan_to_num(np.asarray(points_cv, dtype=np.float64) - [x0, y0], nan=0.0), -reach, reach)
     corners = np.round(rel * (1 << _SHIFT)).astype(np.int32)[np.asarray(triangles, dtype=np.intp)]  # (m, 3, 2)
     fill = cv2.fillConvexPoly
-    for t in range(len(corners)):
+    e1 = (corners[:, 1] - corners[:, 0]).astype(np.float64)
+    e2 = (corners[:, 2] - corners[:, 0]).astype(np.float64)
+    area = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    for t in np.argsort(area, kind="stable").tolist():
         fill(labels, corners[t], t + 1, cv2.LINE_8, _SHIFT)
     return labels
 

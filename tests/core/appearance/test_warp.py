@@ -112,3 +112,23 @@ def test_a_contour_becomes_edges_of_the_triangulation():
     plain_edges = {frozenset((int(a), int(b))) for t3 in plain for a, b in ((t3[0], t3[1]), (t3[1], t3[2]), (t3[2], t3[0]))}
     assert len(plain_inside) < 6 or not all(frozenset((a, b)) in plain_edges
                                            for a, b in zip(contour, contour[1:] + contour[:1]))
+
+
+def test_a_sliver_does_not_claim_the_pixels_its_larger_neighbours_hold():
+    """A closed mouth's lens: two sliver triangles between the lips. The fill claims every pixel a triangle
+    touches, so the lens would own the lip line's pixels and map them far out of its source triangle
+    (specks of skin along the line); the larger triangles win the shared pixels instead."""
+    from hierface_core.appearance.warp import raster_labels, warp_maps
+
+    L, R, U, D = (2.0, 10.0), (38.0, 10.0), (20.0, 9.9), (20.0, 10.1)          # the lens, 0.2 px high
+    TL, TR, BL, BR = (0.0, 0.0), (40.0, 0.0), (0.0, 20.0), (40.0, 20.0)
+    pts = np.array([L, R, U, D, TL, TR, BL, BR])
+    tri = np.array([[0, 2, 3], [2, 1, 3],                                         # the lens first in index order
+                    [4, 5, 2], [4, 2, 0], [5, 1, 2], [6, 7, 3], [6, 0, 3], [7, 3, 1]])
+    labels = raster_labels(pts - 0.5, tri, 0, 0, 41, 21)
+    assert set(np.unique(labels[8:13])) >= {3, 6} and not np.isin(labels, [1, 2]).any()
+    # the warp from an open lens: no pixel of the closed one reads farther than a pixel out of its own lip
+    src = pts.copy()
+    src[2], src[3] = (20.0, 6.0), (20.0, 14.0)
+    maps = warp_maps(src, pts, tri, (41, 21))
+    assert np.abs(maps.my[8:13, 5:36] - 10.0).max() < 5.5
