@@ -71,7 +71,7 @@ MUTANTS = (
            "c_out[rows] = np.clip(c, centre_c - spread, centre_c + spread)", "c_out[rows] = c",
            (f"{T_CLUSTERS}::test_clamps_limit_d_and_c",)),
     Mutant("texture sampled with x and y swapped", "hierface_core/appearance/warp.py",
-           "out = cv2.remap(image, mx, my, cv2.INTER_LINEAR", "out = cv2.remap(image, my, mx, cv2.INTER_LINEAR",
+           "out = cv2.remap(image, mx, my, interpolation", "out = cv2.remap(image, my, mx, interpolation",
            (f"{T_WARP}::test_an_affine_move_of_image_and_landmarks_is_undone_by_sampling",)),
     # the appearance model (eqs 1-3, W_s)
     Mutant("W_s = 1 / r", "hierface_core/appearance/combined.py",
