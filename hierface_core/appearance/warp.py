@@ -33,6 +33,13 @@ _REMAP_COLS = 1024  # cv2.remap needs maps narrower than 32767 columns
 INTERPOLATIONS = {"linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC}
 
 
+def signed_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Twice the signed area of each triangle ``(m,)`` of ``points`` (n, 2): positive when counter-clockwise in
+    image coordinates (x right, y down) as :func:`triangulate` orients them."""
+    a, b, c = points[triangles[:, 0]], points[triangles[:, 1]], points[triangles[:, 2]]
+    return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+
+
 def _segments_cross(p, q, r, s) -> bool:
     """Whether segments p-q and r-s cross at a point inside both (not at an end)."""
     def orient(a, b, c):
@@ -84,8 +91,7 @@ def triangulate(points: np.ndarray, *, min_angle_deg: float = 0.5,
             for a, b in zip(contour, contour[1:] + contour[:1]):
                 _insert_edge(lst, pts, int(a), int(b))
         tri = np.array(lst, dtype=np.int64)
-    a, b, c = pts[tri[:, 0]], pts[tri[:, 1]], pts[tri[:, 2]]
-    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    cross = signed_areas(pts, tri)
     tri[cross < 0] = tri[cross < 0][:, [0, 2, 1]]
 
     def angles(p, q, r):
@@ -142,11 +148,11 @@ def raster_labels(points_cv: np.ndarray, triangles: np.ndarray, x0: int, y0: int
     # once shifted; any point of a sane shape is untouched.
     reach = 4.0 * max(w, h) + 16.0
     rel = np.clip(np.nan_to_num(np.asarray(points_cv, dtype=np.float64) - [x0, y0], nan=0.0), -reach, reach)
-    corners = np.round(rel * (1 << _SHIFT)).astype(np.int32)[np.asarray(triangles, dtype=np.intp)]  # (m, 3, 2)
+    tri = np.asarray(triangles, dtype=np.intp)
+    fixed = np.round(rel * (1 << _SHIFT)).astype(np.int32)
+    corners = fixed[tri]  # (m, 3, 2)
     fill = cv2.fillConvexPoly
-    e1 = (corners[:, 1] - corners[:, 0]).astype(np.float64)
-    e2 = (corners[:, 2] - corners[:, 0]).astype(np.float64)
-    area = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    area = np.abs(signed_areas(fixed.astype(np.float64), tri))
     for t in np.argsort(area, kind="stable").tolist():
         fill(labels, corners[t], t + 1, cv2.LINE_8, _SHIFT)
     return labels

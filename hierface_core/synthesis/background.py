@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from hierface_core.appearance.warp import WarpResult, warp_maps
+from hierface_core.appearance.warp import WarpResult, signed_areas, warp_maps
 
 __all__ = ["OutlineWarp", "face_polygon", "paste_mask"]
 
@@ -46,12 +46,6 @@ __all__ = ["OutlineWarp", "face_polygon", "paste_mask"]
 def _ring(points: np.ndarray, centre: np.ndarray, margin: float) -> np.ndarray:
     """``points`` (k, 2) pushed away from ``centre`` (2,) by ``margin`` times their distance."""
     return points + margin * (points - centre)
-
-
-def _signed_areas(mesh: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Twice the signed area of each triangle ``(m,)`` of a mesh ``(n, 2)``."""
-    a, b, c = mesh[triangles[:, 0]], mesh[triangles[:, 1]], mesh[triangles[:, 2]]
-    return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
 
 
 def _affine_maps(src: np.ndarray, dst: np.ndarray, triangles: np.ndarray, size: tuple[int, int]
@@ -171,13 +165,13 @@ class OutlineWarp:
         # The moving part (centroid, outline, inner ring) of the destination; the outer ring is the source's.
         moved = np.concatenate([cb[None], b, _ring(b, cb, self.inner_margin)])
         n_move = len(moved)
-        area = _signed_areas(src, self.triangles)
+        area = signed_areas(src, self.triangles)
         sign = np.sign(area.sum())
         share = 1.0
         while share >= self.max_fold:
             dst = src.copy()
             dst[:n_move] = src[:n_move] + share * (moved - src[:n_move])
-            if np.all(sign * _signed_areas(dst, self.triangles) > 0):
+            if np.all(sign * signed_areas(dst, self.triangles) > 0):
                 return src, dst, share
             share *= 0.5
         return src, src.copy(), 0.0
