@@ -4,10 +4,12 @@ PROJECT_OR_VIDEO is a project file (``.hfproj``), a video, or a folder of images
 (a new project on it). Without one, an autosaved project that was never saved is
 offered for recovery.
 
-``python -m app --demo [-o DIR] [--headless]`` (what ``./hf demo`` runs): build the sample project
-(the synthetic speaker's video, its landmarks, a trained model and a sentence the model never
-heard, ``hierface demo``'s files) and open the app on it in Playback, ready to press play. With no
-display, or with ``--headless``, it runs the headless demo alone and says so.
+``python -m app --demo [-o DIR] [--headless] [--rebuild]`` (what ``./hf demo`` runs): build the sample
+project (the synthetic speaker's video, its landmarks, a trained model and a sentence the model never
+heard, ``hierface demo``'s files) and open the app on it in Playback, ready to press play. A sample project
+already built is opened as it is, with whatever the user changed and saved; ``--rebuild`` builds it afresh (in
+a new folder beside it when the user changed it). With no display, or with ``--headless``, it runs the
+headless demo alone and says so.
 """
 
 from __future__ import annotations
@@ -35,22 +37,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-o", "--output", default="demo-output",
                         help="(--demo) folder for the demo's files (default demo-output)")
     parser.add_argument("--headless", action="store_true", help="(--demo) run the headless demo only, no window")
+    parser.add_argument("--rebuild", action="store_true",
+                        help="(--demo) build the sample project afresh (in a new folder beside it when you changed "
+                             "it); without it an existing sample project is opened as it is")
     args = parser.parse_args(argv)
     os.environ.setdefault("LANG", "C.UTF-8")
 
+    demo_folder = Path(args.output)
     if args.demo:
         from hierface_core.errors import HierfaceError
         from hierface_core.sample.demo import run_demo
 
         try:
-            code = run_demo(Path(args.output))
+            done = run_demo(demo_folder, rebuild=args.rebuild)
         except HierfaceError as exc:
             print(f"hierface: {exc}", file=sys.stderr)
             return exc.exit_code
+        code, demo_folder = done.code, done.folder
         if args.headless or not display_available():
             why = "--headless" if args.headless else "no display (DISPLAY / WAYLAND_DISPLAY unset)"
-            print(f"\n{why}: ran the headless demo only. On a desktop, `./hf demo` opens the app on "
-                  f"{Path(args.output) / 'sample.hfproj'} in Playback.")
+            print(f"\n{why}: ran the headless demo only. On a desktop, `./hf demo` (or `./hf app "
+                  f"{demo_folder / 'sample.hfproj'}`) opens the app on {demo_folder / 'sample.hfproj'} in Playback.")
             return code
         if code != 0:
             return code
@@ -74,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     win = MainWindow()
     win.show()
     if args.demo:
-        open_demo(win, Path(args.output))
+        open_demo(win, demo_folder)
     elif args.path:
         win.open_path(args.path)
     else:

@@ -269,7 +269,7 @@ def playback_screenshots(out: Path, size: tuple[int, int], *, model: str | None 
         tmp = Path(tmp)
         demo = tmp / "demo"
         with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
-            run_demo(demo, stream=quiet)
+            run_demo(demo, stream=quiet)           # a new folder: always built
         sound_path = Path(sound) if sound else demo / DEMO_SOUND
         speech = load_audio(sound_path)
         mic = resample(speech.samples, speech.rate, 16000).astype(np.float32)

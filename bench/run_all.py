@@ -68,6 +68,7 @@ class Bench:
 SUITE: tuple[Bench, ...] = (
     Bench("bench_warp", ("--repeats", "5"), ("data",)),
     Bench("bench_mfcc", ("--repeats", "5", "--cold-repeats", "2"), ("data",)),
+    Bench("bench_plots", ("--repeats", "3")),
     Bench("bench_train", ("--runs", "1"), ("data",)),
     Bench("bench_synth", ("--runs", "1"), ("data",)),
     Bench("bench_live", ("--minutes", "1"), ("data",)),

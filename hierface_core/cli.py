@@ -8,7 +8,7 @@
     hierface evaluate --cv 5 VIDEO --landmarks L.json [--seeds 0,1,2] [--compare "NAME: OPTIONS"] -o REPORT
     hierface info MODEL
     hierface annotate VIDEO --landmarks SEED.json -o OUT.json [--rounds R]
-    hierface demo [-o DIR]
+    hierface demo [-o DIR] [--rebuild]
 
 Errors a user can cause print one line (no traceback; ``--verbose`` adds the details,
 such as ffmpeg's own output) and exit non-zero. Ctrl-C, SIGTERM and SIGHUP stop cleanly:
@@ -496,7 +496,7 @@ def _report_summary(data: dict) -> list[str]:
 def cmd_demo(args) -> int:
     from hierface_core.sample.demo import run_demo
 
-    return run_demo(Path(args.output))
+    return run_demo(Path(args.output), rebuild=args.rebuild).code
 
 
 # -- parser --------------------------------------------------------------------------------
@@ -738,6 +738,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "model never heard.")
     d.add_argument("-o", "--output", default="demo-output", help="folder for the demo's files (default demo-output; "
                    "an existing folder is reused only if it is empty or an earlier demo's)")
+    d.add_argument("--rebuild", action="store_true",
+                   help="build the demo afresh even when the folder holds a whole demo (in a new folder beside it "
+                        "when you changed its project, landmarks or model)")
     d.set_defaults(func=cmd_demo)
     return p
 

@@ -14,6 +14,8 @@ Clicking or dragging the playhead anywhere asks for a seek (:attr:`Timeline.seek
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, Signal
@@ -42,6 +44,25 @@ def envelope(samples: np.ndarray, rate: int, bins: int = ENVELOPE_BINS) -> tuple
     return t, lo, hi
 
 
+#: The least distance between two labels of a y axis (px): a line of the axis' text and a little air.
+TICK_LABEL_GAP_PX = 22
+
+
+def spaced_ticks(min_value: float, max_value: float, size: float) -> list[tuple[float, float]]:
+    """A y axis' tick spacing (``pyqtgraph.AxisItem.tickSpacing``'s form) whose labels are at least
+    :data:`TICK_LABEL_GAP_PX` apart however short the row: 1, 2 or 5 times a power of ten."""
+    span = abs(max_value - min_value)
+    if not math.isfinite(span) or span <= 0 or size <= 0:
+        return [(1.0, 0.0)]
+    most = max(1, int(size // TICK_LABEL_GAP_PX))
+    step = span / most
+    power = 10.0 ** math.floor(math.log10(step))
+    for m in (1.0, 2.0, 5.0, 10.0):
+        if m * power >= step - 1e-12 * span:
+            return [(m * power, 0.0)]
+    return [(10.0 * power, 0.0)]
+
+
 class Timeline(pg.GraphicsLayoutWidget):
     """The timeline of the clip being played.
 
@@ -66,6 +87,8 @@ class Timeline(pg.GraphicsLayoutWidget):
             p.setLabel("left", title)
             p.getAxis("left").setWidth(62)
             p.getAxis("left").enableAutoSIPrefix(False)
+            # labels no closer than a line of text apart, at any height: a short row shows 0 and 1 only
+            p.getAxis("left").tickSpacing = spaced_ticks
             p.showGrid(x=True, y=False, alpha=0.15)
             if i:
                 p.setXLink(self.plots["wave"])

@@ -27,11 +27,13 @@ from PySide6.QtWidgets import (
     QComboBox,
     QFileDialog,
     QFormLayout,
+    QFrame,
     QGroupBox,
     QHBoxLayout,
     QLabel,
     QProgressBar,
     QPushButton,
+    QScrollArea,
     QSplitter,
     QStyle,
     QVBoxLayout,
@@ -59,6 +61,8 @@ PLAYER_LATENCY_S = 0.2
 #: How often the live timeline and figures are redrawn (ms): often enough to read, rarely enough that the paint
 #: does not delay the frames (at 10 Hz the hierface part of the latency had a p95 of 62 ms, without it 41).
 LIVE_REDRAW_MS = 200
+#: The side panel's width (px, without its scroll bar): the devices' names and the live figures fit in it.
+SIDE_WIDTH = 330
 
 
 def default_backend():
@@ -134,7 +138,7 @@ class PlaybackWorkspace(QWidget):
     # ------------------------------------------------------------------ layout
     def _build(self) -> None:
         side = QWidget()
-        side.setFixedWidth(330)
+        side.setFixedWidth(SIDE_WIDTH)
         col = QVBoxLayout(side)
         col.setContentsMargins(8, 8, 8, 8)
 
@@ -252,18 +256,25 @@ class PlaybackWorkspace(QWidget):
         col.addStretch(1)
 
         self.face = ImageView()
-        self.face.setMinimumSize(320, 320)
+        self.face.setMinimumSize(240, 240)
         self.timeline = Timeline()
         self.timeline.seek_requested.connect(self.seek)
-        self.timeline.setMinimumHeight(260)
+        self.timeline.setMinimumHeight(200)
         right = QSplitter(Qt.Orientation.Vertical)
         right.addWidget(self.face)
         right.addWidget(self.timeline)
         right.setStretchFactor(0, 3)
         right.setStretchFactor(1, 2)
+        # the side panel scrolls when the window is short (a laptop's screen): every box stays whole
+        self.side_scroll = QScrollArea()
+        self.side_scroll.setWidget(side)
+        self.side_scroll.setWidgetResizable(True)
+        self.side_scroll.setFrameShape(QFrame.Shape.NoFrame)
+        self.side_scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        self.side_scroll.setFixedWidth(SIDE_WIDTH + self.style().pixelMetric(QStyle.PixelMetric.PM_ScrollBarExtent))
         lay = QHBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
-        lay.addWidget(side)
+        lay.addWidget(self.side_scroll)
         lay.addWidget(right, 1)
 
         ctx = Qt.ShortcutContext.WidgetWithChildrenShortcut

@@ -69,6 +69,7 @@ from hierface_core.evaluation.report import (TARGETS, Report, met, model_report_
                                              report_matches_model, write_report)
 from hierface_core.progress import Progress, Work
 
+from ..flow_layout import flow_row, group
 from ..workers import Worker, WorkerPool
 from .cluster_view import dark_plot
 from .model_files import throttled
@@ -662,19 +663,11 @@ class ReportView(QWidget):
         self.cancel_button.setToolTip("Stop the evaluation at its next step; nothing is written")
         self.cancel_button.clicked.connect(self.cancel)
 
-        top = QHBoxLayout()
-        top.setSpacing(6)
-        top.addWidget(self.evaluate_button)
-        top.addWidget(self.other_box)
-        top.addWidget(self.render_box)
-        top.addSpacing(14)
-        top.addWidget(self.cv_button)
-        top.addWidget(self.folds_spin)
-        top.addWidget(self.seeds_spin)
-        top.addStretch(1)
-        top.addWidget(self.open_button)
-        top.addWidget(self.save_button)
-        top.addWidget(self.cancel_button)
+        # a toolbar that wraps at a narrow window (a laptop's screen): three groups, each kept whole
+        top = flow_row(group(self.evaluate_button, self.other_box, self.render_box),
+                       group(self.cv_button, self.folds_spin, self.seeds_spin),
+                       group(self.open_button, self.save_button, self.cancel_button), spacing=18)
+        self.toolbar = top
 
         # -- the progress -----------------------------------------------------------------------
         self.stage_label = QLabel("")
@@ -813,7 +806,7 @@ class ReportView(QWidget):
 
         lay = QVBoxLayout(self)
         lay.setContentsMargins(8, 8, 8, 8)
-        lay.addLayout(top)
+        lay.addWidget(top)
         lay.addWidget(self.progress_row)
         lay.addWidget(self.scroll, 1)
         lay.addWidget(self.hint, 1)

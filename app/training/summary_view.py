@@ -1,7 +1,8 @@
-"""The model summary: everything ``hierface info MODEL`` prints, read-only, with a Copy button.
+"""The model summary: everything ``hierface info MODEL`` prints, as a two-column table, with a Copy button.
 
-The lines come from :func:`hierface_core.speech_appearance.summary.summary_lines` (the CLI's own
-function) over the model folder's manifest, so the two never disagree. The folder is the open
+The rows come from :func:`hierface_core.speech_appearance.summary.summary_rows` (the CLI's own
+function) over the model folder's manifest, so the two never disagree: a label column and a text column
+whose long lines wrap at the view's width; Copy puts the CLI's text on the clipboard. The folder is the open
 project's model (``session.project.model``) or one given with :meth:`SummaryView.set_model_path`.
 A model not saved anywhere yet is summarised from the record it carries, without a size on disk.
 """
@@ -12,16 +13,16 @@ import os
 from pathlib import Path
 
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtGui import QFontDatabase
-from PySide6.QtWidgets import QApplication, QHBoxLayout, QLabel, QPlainTextEdit, QPushButton, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (QAbstractItemView, QApplication, QHBoxLayout, QHeaderView, QLabel, QPushButton,
+                               QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
 from hierface_core.errors import HierfaceError
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.summary import summary_lines
+from hierface_core.speech_appearance.summary import format_rows, summary_rows, summary_title
 
 
 def model_manifest(model) -> dict:
-    """The manifest fields :func:`summary_lines` reads, from a model in memory."""
+    """The manifest fields :func:`summary_rows` reads, from a model in memory."""
     return {"info": model.info, "image_size": list(model.image_size), "fps": model.fps,
             "mfcc": model.mfcc.to_dict(), "speaker_normalisation": model.speaker_normalisation,
             "smoothing": model.smoothing}
@@ -44,7 +45,8 @@ class SummaryView(QWidget):
         self.model = None
         self.path: Path | None = None
         self._explicit: Path | None = None
-        self.lines: list[str] = []
+        self.lines: list[str] = []                  # what `hierface info` prints (and Copy copies)
+        self.rows: list[tuple[str, str]] = []        # the table's (label, text) rows
 
         top = QHBoxLayout()
         self.title = QLabel("")
@@ -54,17 +56,24 @@ class SummaryView(QWidget):
         self.copy_button.setToolTip("Copy the summary to the clipboard")
         self.copy_button.clicked.connect(self.copy)
         top.addWidget(self.copy_button)
-        self.text = QPlainTextEdit()
-        self.text.setReadOnly(True)
-        self.text.setLineWrapMode(QPlainTextEdit.LineWrapMode.WidgetWidth)   # nothing hidden off the side
-        font = QFontDatabase.systemFont(QFontDatabase.SystemFont.FixedFont)
-        self.text.setFont(font)
-        self.text.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse
-                                          | Qt.TextInteractionFlag.TextSelectableByKeyboard)
+        self.table = QTableWidget(0, 2)
+        self.table.setHorizontalHeaderLabels(["", ""])
+        self.table.horizontalHeader().hide()
+        self.table.verticalHeader().hide()
+        self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+        self.table.setSelectionMode(QAbstractItemView.SelectionMode.ContiguousSelection)
+        self.table.setWordWrap(True)                 # long text wraps in its cell, under its own start
+        self.table.setShowGrid(False)
+        self.table.setAlternatingRowColors(True)
+        self.table.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        header = self.table.horizontalHeader()
+        header.setSectionResizeMode(0, QHeaderView.ResizeMode.ResizeToContents)
+        header.setSectionResizeMode(1, QHeaderView.ResizeMode.Stretch)
+        self.table.verticalHeader().setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(8, 8, 8, 8)
         lay.addLayout(top)
-        lay.addWidget(self.text, 1)
+        lay.addWidget(self.table, 1)
         self.set_model(None)
 
     def follow(self, session) -> None:
@@ -86,26 +95,35 @@ class SummaryView(QWidget):
         self.model = model
         self.path = Path(path) if path is not None else self._explicit
         if model is None:
-            self.lines = []
-            self.title.setText("No trained model yet.")
-            self.text.setPlainText("")
-            self.copy_button.setEnabled(False)
+            self._show("No trained model yet.", [], [])
             return
         try:
             if self.path is not None:
                 manifest = HierfaceModel.read_info(self.path)
-                self.lines = summary_lines(manifest, HierfaceModel.size_on_disk(self.path), self.path)
-                self.title.setText(f"hierface info {self.path}")
+                rows = summary_rows(manifest, HierfaceModel.size_on_disk(self.path))
+                self._show(f"hierface info {self.path}", rows, [summary_title(self.path)] + format_rows(rows))
             else:
-                self.lines = [line for line in summary_lines(model_manifest(model), 0, "(not saved yet)")
-                              if not line.startswith("  size on disk")]
-                self.title.setText("The model has not been saved yet: its record as trained")
+                rows = [r for r in summary_rows(model_manifest(model), 0) if r[0] != "size on disk"]
+                self._show("The model has not been saved yet: its record as trained", rows,
+                           [summary_title("(not saved yet)")] + format_rows(rows))
         except (HierfaceError, OSError) as exc:
-            self.lines = [f"cannot read the model folder {self.path}: {exc}"]
-            self.title.setText("hierface info")
-        self.text.setPlainText("\n".join(self.lines))
-        self.copy_button.setEnabled(True)
+            message = f"cannot read the model folder {self.path}: {exc}"
+            self._show("hierface info", [("error", message)], [message])
+
+    def _show(self, title: str, rows: list[tuple[str, str]], lines: list[str]) -> None:
+        self.title.setText(title)
+        self.rows, self.lines = rows, lines
+        self.table.setRowCount(len(rows))
+        for i, (label, text) in enumerate(rows):
+            for j, value in enumerate((label, text)):
+                item = QTableWidgetItem(value)
+                item.setTextAlignment(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop)
+                if j == 0:
+                    item.setForeground(Qt.GlobalColor.gray)
+                self.table.setItem(i, j, item)
+        self.table.resizeRowsToContents()
+        self.copy_button.setEnabled(bool(lines))
 
     def copy(self) -> None:
-        QApplication.clipboard().setText(self.text.toPlainText())
+        QApplication.clipboard().setText("\n".join(self.lines))
         self.status.emit("the model summary is on the clipboard")

@@ -28,6 +28,7 @@ from PySide6.QtWidgets import (
     QComboBox,
     QDoubleSpinBox,
     QFormLayout,
+    QGridLayout,
     QGroupBox,
     QHBoxLayout,
     QHeaderView,
@@ -72,6 +73,9 @@ STAGE_WEIGHTS = {"read": 0.06, "align": 0.04, "textures": 0.45, "appearance": 0.
 _WIDE = 2**31 - 1
 #: The Preset box's entry for a tree that is none of the presets.
 CUSTOM = "custom"
+#: The train panel's narrowest width: its form scrolls, so this only keeps a label and its box side by side
+#: (the window must fit a 1280x720 screen beside the views).
+TRAIN_PANEL_MIN_WIDTH = 340
 
 
 def stage_text(p: Progress) -> str:
@@ -677,18 +681,17 @@ class TrainPanel(QWidget):
         v = QVBoxLayout(self)
         v.addWidget(scroll, 1)
         v.addWidget(self.error_label)
-        buttons = QHBoxLayout()
-        buttons.addWidget(self.reset_button)
-        buttons.addWidget(self.paper_button)
-        buttons.addStretch(1)
-        buttons.addWidget(self.cancel_button)
-        buttons.addWidget(self.train_button)
+        buttons = QGridLayout()               # two rows, so that the panel stays narrow beside the views
+        buttons.addWidget(self.reset_button, 0, 0)
+        buttons.addWidget(self.paper_button, 0, 1)
+        buttons.addWidget(self.cancel_button, 1, 0)
+        buttons.addWidget(self.train_button, 1, 1)
         v.addLayout(buttons)
         v.addWidget(self.stage_label)
         v.addWidget(self.progress_bar)
         v.addWidget(self.time_label)
         v.addWidget(self.model_label)
-        self.setMinimumWidth(480)
+        self.setMinimumWidth(TRAIN_PANEL_MIN_WIDTH)
 
         self.form.changed.connect(self._sync)
         self.reset_button.clicked.connect(self.reset_defaults)

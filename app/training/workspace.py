@@ -14,6 +14,10 @@ from PySide6.QtWidgets import QHBoxLayout, QSplitter, QTabWidget, QWidget
 from ..session import Session
 from ..workers import WorkerPool
 
+#: The form's width when the tab opens (px): its widest rows whole; the splitter can narrow it to the panel's
+#: minimum (the form then scrolls).
+TRAIN_PANEL_WIDTH = 440
+
 
 class TrainingWorkspace(QWidget):
     """The Training tab.
@@ -67,6 +71,9 @@ class TrainingWorkspace(QWidget):
             view.follow(session)
         self.cluster_view.jump_to_frame.connect(self.jump_to_frame)
         self.splitter.addWidget(self.views)
+        self.splitter.setStretchFactor(0, 0)          # a wider window widens the views, not the form
+        self.splitter.setStretchFactor(1, 1)
+        self.splitter.setSizes([TRAIN_PANEL_WIDTH, 1280 - TRAIN_PANEL_WIDTH])
         lay = QHBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         lay.addWidget(self.splitter)

@@ -4,12 +4,19 @@
 2. train a model on it;
 3. generate a sentence it never heard, with its exact mouth as ground truth;
 4. synthesize a video from that sentence's audio alone and score its lip-sync (r_open).
+
+A folder that already holds a whole demo is kept as it is (the app opens its project); ``rebuild`` builds it
+afresh, in place only when nobody has changed what the demo wrote (the mark file records the SHA-256 of each
+file a user can edit: the project, its landmarks, the model's manifest), and otherwise in a new folder beside
+it, so that an edited and saved project is never replaced.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +29,7 @@ from hierface_core.files.landmarks import read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.progress import ConsoleProgress, run
 from hierface_core.sample import SYNTHETIC_NOTICE
-from hierface_core.files.store import atomic_write_text, is_model_folder
+from hierface_core.files.store import atomic_write_text, file_sha256, is_model_folder
 from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import speech_features, synthesize
@@ -38,6 +45,76 @@ DEMO_NAMES = frozenset({DEMO_MARK, "training", "model", "test", "demo.mp4", "dem
 DEMO_PROJECT = "sample.hfproj"
 #: The sentence the model never heard, with its exact mouth beside it (``clip.landmarks.json``).
 DEMO_SOUND = Path("test") / "clip.mp4"
+#: The files of a whole demo: when all exist, running the demo again opens them as they are.
+DEMO_OUTPUTS = (DEMO_PROJECT, "sample.landmarks.json", "model/manifest.json", str(DEMO_SOUND), "demo.mp4")
+#: The demo's files a user may change (the editor saves the project and its landmarks, the Training tab
+#: retrains): the mark records their SHA-256 as the demo wrote them.
+USER_EDITABLE = (DEMO_PROJECT, "sample.landmarks.json", "model/manifest.json")
+#: The mark's format name and version (a JSON object; an earlier demo's mark was a line of text).
+MARK_FORMAT, MARK_VERSION = "hierface-demo", 1
+
+
+@dataclass(frozen=True)
+class DemoRun:
+    """What :func:`run_demo` did: its exit ``code``, the ``folder`` that holds the demo, and whether it
+    ``built`` it now (False: an existing demo was kept as it is)."""
+
+    code: int
+    folder: Path
+    built: bool
+
+
+def write_demo_mark(out_dir: Path, *, complete: bool) -> None:
+    """The mark file: the folder is a demo's; when ``complete``, the SHA-256 of each user-editable file."""
+    files = {name: file_sha256(out_dir / name) for name in USER_EDITABLE
+             if complete and (out_dir / name).is_file()}
+    atomic_write_text(out_dir / DEMO_MARK, json.dumps(
+        {"format": MARK_FORMAT, "version": MARK_VERSION,
+         "note": "written by hierface demo: the demo may replace this folder's files while they are as it wrote them",
+         "files": files}, indent=1) + "\n")
+
+
+def _marked_files(out_dir: Path) -> dict[str, str] | None:
+    """The SHA-256 the mark records for each file, or None when it records none (an earlier demo's mark)."""
+    try:
+        doc = json.loads((out_dir / DEMO_MARK).read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    if not isinstance(doc, dict) or doc.get("format") != MARK_FORMAT or not isinstance(doc.get("files"), dict):
+        return None
+    return {k: v for k, v in doc["files"].items() if isinstance(k, str) and isinstance(v, str)}
+
+
+def demo_is_complete(out_dir: Path) -> bool:
+    """Whether ``out_dir`` holds every file of a whole demo."""
+    return all((Path(out_dir) / name).is_file() for name in DEMO_OUTPUTS)
+
+
+def demo_changes(out_dir: Path) -> list[str]:
+    """What in a demo folder is not as the demo wrote it: user-editable files whose content changed (every one
+    that exists, when the mark records no checksums) and names the demo does not write."""
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        return []
+    recorded = _marked_files(out_dir)
+    changed = []
+    for name in USER_EDITABLE:
+        path = out_dir / name
+        if recorded is None:
+            if path.exists():
+                changed.append(name)
+        elif path.exists() != (name in recorded) or (path.is_file() and file_sha256(path) != recorded[name]):
+            changed.append(name)
+    changed += sorted(p.name for p in out_dir.iterdir() if p.name not in DEMO_NAMES)
+    return changed
+
+
+def free_folder_beside(out_dir: Path) -> Path:
+    """``out_dir`` with the first of ``-2``, ``-3``, ... that names nothing yet."""
+    n = 2
+    while (candidate := out_dir.with_name(f"{out_dir.name}-{n}")).exists():
+        n += 1
+    return candidate
 
 
 def check_demo_folder(out_dir: Path) -> None:
@@ -74,16 +151,35 @@ def write_demo_project(out_dir: Path, speaker, model_path: Path) -> Path:
     return path
 
 
-def run_demo(out_dir: Path, *, config: TrainConfig = DEFAULT_TRAINING, stream=sys.stdout) -> int:
+def run_demo(out_dir: Path, *, rebuild: bool = False, config: TrainConfig = DEFAULT_TRAINING,
+             stream=None) -> DemoRun:
+    """Build the demo in ``out_dir`` (see the module's text); a whole demo already there is kept unless
+    ``rebuild``, and a rebuild over files a user changed goes to a new folder beside it."""
+    out_dir = Path(out_dir)
+    stream = sys.stdout if stream is None else stream
+    check_demo_folder(out_dir)
+    say = lambda text: print(text, file=stream, flush=True)  # noqa: E731
+    if demo_is_complete(out_dir) and not rebuild:
+        say(f"hierface demo: the sample project is already built in {out_dir}; kept as it is, with any change "
+            f"you saved (--rebuild builds it afresh, never over your changes)")
+        return DemoRun(0, out_dir, built=False)
+    changes = demo_changes(out_dir)
+    if changes:
+        target = free_folder_beside(out_dir)
+        say(f"hierface demo: {out_dir} holds changes of yours ({', '.join(changes)}), so it is kept as it is; "
+            f"the new sample project goes to {target}")
+        out_dir = target
+    return DemoRun(_build_demo(out_dir, config, stream), out_dir, built=True)
+
+
+def _build_demo(out_dir: Path, config: TrainConfig, stream) -> int:
     from threadpoolctl import threadpool_limits
 
-    out_dir = Path(out_dir)
-    check_demo_folder(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create the demo folder {out_dir}: {exc.strerror or exc}") from None
-    atomic_write_text(out_dir / DEMO_MARK, "written by hierface demo: this folder may be replaced by the next demo\n")
+    write_demo_mark(out_dir, complete=False)
     say = lambda text: print(text, file=stream, flush=True)  # noqa: E731
     say(f"hierface demo\n  {SYNTHETIC_NOTICE}")
     t0 = time.perf_counter()
@@ -98,6 +194,7 @@ def run_demo(out_dir: Path, *, config: TrainConfig = DEFAULT_TRAINING, stream=sy
         model_path = out_dir / "model"
         model.save(model_path)
         write_demo_project(out_dir, speaker, model_path)
+        write_demo_mark(out_dir, complete=True)          # from here on, a change of the user's is told apart
         say(f"    {model_path} ({HierfaceModel.size_on_disk(model_path) / 1e6:.1f} MB): "
             + ", ".join(f"{n} k={v['k']}" for n, v in model.info["nodes"].items()))
         say(f"3/4 a sentence the model never heard: \"{TEST_SENTENCE}\"")

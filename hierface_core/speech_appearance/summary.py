@@ -82,37 +82,59 @@ def grid_edge_note(node_info) -> str | None:
     return None
 
 
-def hierarchy_lines(raw) -> list[str]:
-    """The lines on a model's tree (``Hierarchy.to_dict()``'s list): its preset's name, or every node too."""
+#: The width of a summary line's label column (``hierface info``'s layout: two spaces, the label, a space).
+LABEL_WIDTH = 13
+
+
+def format_rows(rows: list[tuple[str, str]]) -> list[str]:
+    """``(label, text)`` rows as ``hierface info`` prints them: the label in a column, a continuation row
+    (label "") indented under the text above it."""
+    return [f"  {label:<{LABEL_WIDTH}} {text}" for label, text in rows]
+
+
+def hierarchy_rows(raw) -> list[tuple[str, str]]:
+    """The rows on a model's tree (``Hierarchy.to_dict()``'s list): its preset's name, or every node too."""
     try:
         h = Hierarchy.from_dict(raw)
     except (HierfaceError, TypeError, ValueError, KeyError):
-        return ["  hierarchy     ?"]
+        return [("hierarchy", "?")]
     name = hierarchy_name(h)
-    lines = [f"  hierarchy     {name or 'custom'}: {tree_text(h)}"]
+    rows = [("hierarchy", f"{name or 'custom'}: {tree_text(h)}")]
     if name is None:
-        lines += [f"                {n.name}: {', '.join(n.groups)}; margin {n.margin:g}, texture scale "
-                  f"{n.texture_scale:g}" for n in h.nodes]
-    return lines
+        rows += [("", f"{n.name}: {', '.join(n.groups)}; margin {n.margin:g}, texture scale {n.texture_scale:g}")
+                 for n in h.nodes]
+    return rows
 
 
-def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> list[str]:
-    """The lines ``hierface info MODEL`` prints for a model's ``manifest`` (``size_bytes`` on disk)."""
-    lines: list[str] = []
+def hierarchy_lines(raw) -> list[str]:
+    """:func:`hierarchy_rows` as printed lines."""
+    return format_rows(hierarchy_rows(raw))
+
+
+def summary_title(path: str | os.PathLike) -> str:
+    """The first line of ``hierface info MODEL``."""
+    return f"hierface model {path}"
+
+
+def summary_rows(manifest: dict, size_bytes: int) -> list[tuple[str, str]]:
+    """What ``hierface info`` says of a model's ``manifest`` (``size_bytes`` on disk), as ``(label, text)``
+    rows; a row with the label "" continues the one above it."""
+    rows: list[tuple[str, str]] = []
+    row = rows.append
     info = _Info(manifest.get("info", {}))
     inp, fr = info["inputs"], info["frames"]
     w, h = manifest["image_size"]
-    lines.append(f"hierface model {path}")
-    lines.append(f"  created       {info['created']} by hierface {info['hierface_version']}, Python {info['python']}")
-    lines.append(f"  video         {inp['video']}  sha256 {str(inp['video_sha256'])[:16]}...")
-    lines.append(f"  landmarks     {inp['landmarks']}  sha256 {str(inp['landmarks_sha256'])[:16]}...")
-    lines.append(f"  frames        {_frames_text(fr, inp)}")
-    lines.append(f"  image         {w}x{h} at {manifest['fps']:g} frames/s")
-    lines.append(f"  speech        {info['speech']['modes'].num('d')} PCA modes "
-                 f"({info['speech']['variance_kept'].num('.1f', 100)}% variance) of {_Info(manifest.get('mfcc'))['n_mfcc'].num('d')} MFCCs; "
-                 f"normalisation {manifest.get('speaker_normalisation', 'none')}"
-                 + ("; with c0 (log energy)" if (manifest.get("mfcc") or {}).get("c0") else ""))
-    lines.append(f"  smoothing     {manifest['smoothing']} frames")
+    row(("created", f"{info['created']} by hierface {info['hierface_version']}, Python {info['python']}"))
+    row(("video", f"{inp['video']}  sha256 {str(inp['video_sha256'])[:16]}..."))
+    row(("landmarks", f"{inp['landmarks']}  sha256 {str(inp['landmarks_sha256'])[:16]}..."))
+    row(("frames", _frames_text(fr, inp)))
+    row(("image", f"{w}x{h} at {manifest['fps']:g} frames/s"))
+    row(("speech", f"{info['speech']['modes'].num('d')} PCA modes "
+                   f"({info['speech']['variance_kept'].num('.1f', 100)}% variance) of "
+                   f"{_Info(manifest.get('mfcc'))['n_mfcc'].num('d')} MFCCs; "
+                   f"normalisation {manifest.get('speaker_normalisation', 'none')}"
+                   + ("; with c0 (log energy)" if (manifest.get("mfcc") or {}).get("c0") else "")))
+    row(("smoothing", f"{manifest['smoothing']} frames"))
     method = manifest.get("method", "paper")
     if method == "kernel":
         k = _Info(manifest.get("info", {}))["config"]["kernel"]
@@ -123,45 +145,50 @@ def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> l
         scale = "z-scored" if k["whiten"].value is not False else "at the speech PCA's scale"
         taper = k["taper"].value
         taper = (f", weighted by a {taper:g}-frame taper" if isinstance(taper, (int, float)) and taper > 0 else "")
-        lines.append(f"  method        kernel: appearance from {k['context'].num('d')} speech frames either side, "
-                     f"{scale}{taper} (kernel ridge regression{spread}); clusters kept for display")
+        row(("method", f"kernel: appearance from {k['context'].num('d')} speech frames either side, "
+                       f"{scale}{taper} (kernel ridge regression{spread}); clusters kept for display"))
     else:
-        lines.append("  method        paper: the clusters of eqs 8-11")
-    lines.append(f"  warps         {manifest.get('interpolation', 'linear')} interpolation")
+        row(("method", "paper: the clusters of eqs 8-11"))
+    row(("warps", f"{manifest.get('interpolation', 'linear')} interpolation"))
     config = (manifest.get("info") or {}).get("config") or {}
-    lines.append("  detail        " + ("a layer from the training frames on each child of the root"
-                                      if config.get("detail") else "off"))
+    row(("detail", "a layer from the training frames on each child of the root" if config.get("detail") else "off"))
     silence = (manifest.get("info") or {}).get("silence")
     if isinstance(silence, dict):
         s = _Info(silence)
-        lines.append(f"  silence       under {s['threshold'].num('.2f')} nats below each recording's speech level "
-                     f"({s['threshold_source'].value}), at least {s['min_frames'].num('d')} frames, rests on the "
-                     f"closed mouth of {s['n_closed'].num('d')} training frames")
+        row(("silence", f"under {s['threshold'].num('.2f')} nats below each recording's speech level "
+                        f"({s['threshold_source'].value}), at least {s['min_frames'].num('d')} frames, rests on the "
+                        f"closed mouth of {s['n_closed'].num('d')} training frames"))
     else:
-        lines.append("  silence       off")
-    lines.append(f"  temporal      {manifest.get('temporal', config.get('temporal', 'none'))}")
+        row(("silence", "off"))
+    row(("temporal", f"{manifest.get('temporal', config.get('temporal', 'none'))}"))
     # the manifest's own tree; a model in memory (the Training tab's) has it in its configuration
-    lines += hierarchy_lines(manifest.get("hierarchy", info["config"]["hierarchy"].value))
+    rows += hierarchy_rows(manifest.get("hierarchy", info["config"]["hierarchy"].value))
     for name, n in info["nodes"].items():
-        lines.append(f"  node {name:<8} {n['points'].num('d')} points, {n['pixels'].num('d')} pixels; modes: shape "
-              f"{n['shape_modes'].num('d')} ({n['shape_variance_kept'].num('.1f', 100)}%), texture "
-              f"{n['texture_modes'].num('d')} ({n['texture_variance_kept'].num('.1f', 100)}%), appearance "
-              f"{n['appearance_modes'].num('d')} ({n['appearance_variance_kept'].num('.1f', 100)}%)")
-        lines.append(f"                k={n['k'].num('d')}, W_s r={n['shape_weight'].num('.3g')}, W_c={n['w_c'].num('.3g')}")
+        row((f"node {name}", f"{n['points'].num('d')} points, {n['pixels'].num('d')} pixels; modes: shape "
+                             f"{n['shape_modes'].num('d')} ({n['shape_variance_kept'].num('.1f', 100)}%), texture "
+                             f"{n['texture_modes'].num('d')} ({n['texture_variance_kept'].num('.1f', 100)}%), "
+                             f"appearance {n['appearance_modes'].num('d')} "
+                             f"({n['appearance_variance_kept'].num('.1f', 100)}%)"))
+        row(("", f"k={n['k'].num('d')}, W_s r={n['shape_weight'].num('.3g')}, W_c={n['w_c'].num('.3g')}"))
         table: dict[str, list[str]] = {}
         for r in n["k_selection"].list():
             table.setdefault(r["k"].num("d"), []).append(r["error"].num(".3f"))
         if table:
-            lines.append("                k selection (held-out error per start): " + "; ".join(
-                f"k={k}: " + " ".join(errs) for k, errs in table.items()))
+            row(("", "k selection (held-out error per start): " + "; ".join(
+                f"k={k}: " + " ".join(errs) for k, errs in table.items())))
         edge = grid_edge_note(n.value)
         if edge:
-            lines.append(f"                note: {edge}")
+            row(("", f"note: {edge}"))
     cfg = info["config"]
-    lines.append(f"  parameters    variance kept {cfg['variance_kept']}, seed {cfg['seed']}, "
-                 f"clusters {json.dumps(cfg['clusters'].value)}")
-    lines.append("  packages      " + ", ".join(f"{k} {v}" for k, v in info["packages"].items()))
+    row(("parameters", f"variance kept {cfg['variance_kept']}, seed {cfg['seed']}, "
+                       f"clusters {json.dumps(cfg['clusters'].value)}"))
+    row(("packages", ", ".join(f"{k} {v}" for k, v in info["packages"].items())))
     for w_ in info["warnings"].list():
-        lines.append(f"  warning       {w_}")
-    lines.append(f"  size on disk  {size_bytes / 1e6:.1f} MB")
-    return lines
+        row(("warning", f"{w_}"))
+    row(("size on disk", f"{size_bytes / 1e6:.1f} MB"))
+    return rows
+
+
+def summary_lines(manifest: dict, size_bytes: int, path: str | os.PathLike) -> list[str]:
+    """The lines ``hierface info MODEL`` prints for a model's ``manifest`` (``size_bytes`` on disk)."""
+    return [summary_title(path)] + format_rows(summary_rows(manifest, size_bytes))

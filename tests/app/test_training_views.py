@@ -318,9 +318,20 @@ def test_summary_shows_what_hierface_info_prints(training, trained_sample, capsy
     assert cli.main(["info", str(trained_sample)]) == 0
     printed = capsys.readouterr().out.splitlines()
     assert sm.lines == printed
-    assert sm.text.toPlainText().splitlines() == printed
-    assert sm.text.isReadOnly()
-    assert sm.text.font().fixedPitch() or sm.text.fontInfo().fixedPitch()
+    # a table: a label column and a text column, each row one of the CLI's lines without its indentation
+    table = sm.table
+    cells = [(table.item(i, 0).text(), table.item(i, 1).text()) for i in range(table.rowCount())]
+    assert cells == sm.rows and len(cells) == len(printed) - 1
+    assert [f"  {label:<13} {text}" for label, text in cells] == printed[1:]
+    assert any(label.startswith("node ") for label, _ in cells) and any(label == "" for label, _ in cells)
+    assert table.editTriggers() == table.EditTrigger.NoEditTriggers
+    # a long line wraps inside its cell at a narrow width (nothing hidden off the side, nothing elided)
+    table.resize(420, 600)
+    table.resizeRowsToContents()
+    longest = max(range(len(cells)), key=lambda i: len(cells[i][1]))
+    shortest = min(range(len(cells)), key=lambda i: len(cells[i][1]))
+    assert table.rowHeight(longest) >= 2 * table.rowHeight(shortest) - 2
+    assert table.horizontalScrollBar().maximum() == 0
     sm.copy_button.click()
     assert QApplication.clipboard().text().splitlines() == printed
     # a model with no folder: its own record, without a size on disk

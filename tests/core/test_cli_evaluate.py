@@ -110,16 +110,25 @@ def test_cross_validation_of_a_project(sample_speaker, tmp_path, capsys):
     (["--cv", "2", "VIDEO", "--other-speaker"], "not with --cv"),
     (["MODEL", "SOUND", "--other-speaker"], "need the clip's landmarks"),
 ])
-def test_refusals_before_any_work(argv, says, trained_sample, sample_speaker, sample_test_clip, tmp_path, capsys):
+def test_refusals_before_any_work(argv, says, trained_sample, sample_speaker, sample_test_clip, tmp_path, capsys,
+                                  monkeypatch):
+    from hierface_core import progress
+    from hierface_core.evaluation import evaluate
+
+    def work_started(*args, **kwargs):
+        raise AssertionError("the evaluation's work started before the refusal")
+
+    for name in ("cross_validate", "evaluate_audio", "evaluate_video"):
+        monkeypatch.setattr(evaluate, name, work_started)
+    monkeypatch.setattr(progress, "run", work_started)
     sub = {"MODEL": trained_sample, "CLIP": sample_test_clip.video_path, "VIDEO": sample_speaker.video_path,
            "SOUND": sample_test_clip.audio_path}
     argv = [str(sub.get(a, a)) for a in argv]
     if "--cv" in argv and "--landmarks" not in argv:
         argv += ["--landmarks", str(sample_speaker.landmarks_path)]
-    t = time.perf_counter()
     code, _, err = _run(capsys, "evaluate", *argv, "-o", tmp_path / "r")
     assert code == 2 and says in _error(err)
-    assert time.perf_counter() - t < 5 and not (tmp_path / "r").exists()
+    assert not (tmp_path / "r").exists()
 
 
 def test_bad_seeds_are_a_usage_error(sample_speaker, tmp_path, capsys):

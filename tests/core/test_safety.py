@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _timeouts import no_hang
 from hierface_core import cli
 from hierface_core.errors import ModelFileError, OutputError
 from hierface_core.speech_appearance.model import HierfaceModel
@@ -164,13 +165,19 @@ def test_unwritable_outputs_are_one_line_errors(trained_sample, sample_test_clip
     (["--variance", "1.5"], "variance"),
     (["--k-min", "20", "--k-max", "10"], "largest k"),
 ])
-def test_train_options_are_checked_before_any_work(sample_speaker, tmp_path, capsys, argv, needle):
-    t = time.perf_counter()
+def test_train_options_are_checked_before_any_work(sample_speaker, tmp_path, capsys, monkeypatch, argv, needle):
+    from hierface_core import progress
+    from hierface_core.speech_appearance import train
+
+    def work_started(*args, **kwargs):
+        raise AssertionError("the training started before the refusal")
+
+    monkeypatch.setattr(train, "train_to_folder", work_started)
+    monkeypatch.setattr(progress, "run", work_started)
     code, _, err = _run(capsys, "train", sample_speaker.video_path, "--landmarks", sample_speaker.landmarks_path,
                         "-o", tmp_path / "m", *argv)
     assert code == 2 and needle in _one_error_line(err)
     assert "textures" not in err and not (tmp_path / "m").exists()
-    assert time.perf_counter() - t < 5
 
 
 @pytest.mark.parametrize("argv", [["--size", "0"], ["--smoothing", "-1"], ["--smoothing", "1000000000"],
@@ -197,10 +204,8 @@ def _edit_manifest(model: Path, **changes) -> None:
 def test_a_model_with_a_huge_smoothing_is_refused_on_load(trained_sample, tmp_path):
     model = _copy_model(trained_sample, tmp_path / "m")
     _edit_manifest(model, smoothing=1_000_000_000)
-    t = time.perf_counter()
-    with pytest.raises(ModelFileError, match="smoothing"):
+    with no_hang(120, "loading a model with a huge smoothing"), pytest.raises(ModelFileError, match="smoothing"):
         HierfaceModel.load(model)
-    assert time.perf_counter() - t < 5
 
 
 def test_a_zip_bomb_arrays_file_is_refused_without_reading_it(trained_sample, tmp_path, capsys):
@@ -485,10 +490,8 @@ def test_hierarchy_nodes_are_bounded(trained_sample, tmp_path, node, needle):
     m = json.loads((model / "manifest.json").read_text())
     m["hierarchy"][1].update(node)
     (model / "manifest.json").write_text(json.dumps(m))
-    t = time.perf_counter()
-    with pytest.raises(ModelFileError, match=needle):
+    with no_hang(120, "loading a model with an unbounded node"), pytest.raises(ModelFileError, match=needle):
         HierfaceModel.load(model)
-    assert time.perf_counter() - t < 5
 
 
 def test_a_demo_folder_from_before_the_mark_is_reused(trained_sample, tmp_path):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import time
 
 import cv2
 import numpy as np
@@ -133,14 +132,15 @@ def test_ylim_clips_at_the_frame():
     assert rows.min() >= top and rows.max() <= bottom
 
 
-def test_ten_thousand_points_are_fast():
+def test_ten_thousand_points_with_gaps_draw_every_style():
+    """The long series of a report (its speed: bench/bench_plots.py)."""
     rng = np.random.default_rng(0)
     y = np.cumsum(rng.normal(size=10_000))
     y[::50] = NAN
-    t0 = time.perf_counter()
     img = line_plot([Series("a", y), Series("b", y + 5, style="dashed"), Series("c", y - 5, style="points")])
-    assert time.perf_counter() - t0 < 2.0
     assert img.shape == (320, 960, 3)
+    for colour in PALETTE[:3]:
+        assert near(img, colour, 10).sum() > 100
 
 
 def test_colours_come_from_the_palette_in_order():

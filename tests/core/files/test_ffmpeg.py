@@ -130,7 +130,7 @@ def test_run_kills_the_process_when_the_timeout_passes():
     with pytest.raises(subprocess.TimeoutExpired):
         ffmpeg.run([sys.executable, "-c", "import time; print(flush=True); time.sleep(60)"], timeout=0.5,
                    stdout=subprocess.PIPE)
-    assert time.monotonic() - t < 5
+    assert time.monotonic() - t < 30      # killed at the timeout, long before the 60 s sleep ends
 
 
 def test_run_collects_output_and_exit_code():

@@ -14,6 +14,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy import signal
 
+from _numeric import assert_close
 from _shared import shared_file
 from hierface_core.speech import mfcc as S
 from hierface_core.files.audio import Audio, load_audio
@@ -95,9 +96,11 @@ def test_n_frames_pads_with_silence_and_truncates():
     full = mfcc(x, 16000)
     longer = mfcc(x, 16000, n_frames=9)
     assert longer.shape == (9, 12)
-    assert_allclose(longer[:5], full, atol=1e-5)
-    assert_allclose(longer[5:], 0.0, atol=1e-4)  # every filter at the floor: flat log spectrum
-    assert_allclose(mfcc(x, 16000, n_frames=3), full[:3], atol=1e-5)
+    assert_close(longer[:5], full)
+    # every filter at the floor: a flat log spectrum, whose c1..c12 cancel to rounding of the floor's log
+    floor_log = abs(np.log(MfccConfig().energy_floor)) * MfccConfig().n_filters
+    assert_close(longer[5:], 0.0, scale=floor_log)
+    assert_close(mfcc(x, 16000, n_frames=3), full[:3])
     assert mfcc(x, 16000, n_frames=0).shape == (0, 12)
 
 
