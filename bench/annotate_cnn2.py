@@ -1,4 +1,4 @@
-"""Landmark annotation from a few seed frames (issue 3, "What must be shown" 1).
+"""Landmark annotation from a few seed frames (against the annotation targets).
 
 On ``../shared/data/cnn2/`` the 10 frames round(i*749/9), i = 0..9, are seeded from the reference landmarks
 and ``hierface annotate`` labels the other 740; the point error (overall and lips, METRICS.md), the r_open of
@@ -10,7 +10,7 @@ with 3 seeds each (frames 0, 37, 74).
 
     .venv/bin/python bench/annotate_cnn2.py [--rounds R] [--profile-search] [--only cnn2|offset|grid] [--json F]
 
-Targets (issue 3): <= 0.015 overall, <= 0.02 lips, r_open >= 0.8, <= 100 ms per frame; menpofit 0.7.1's
+Annotation targets: <= 0.015 overall, <= 0.02 lips, r_open >= 0.8, <= 100 ms per frame; menpofit 0.7.1's
 holistic AAM (POIC, 2 scales) reached 0.013 / 0.017 / r_open 0.72 at about 280 ms per frame on the first task.
 """
 
@@ -30,7 +30,7 @@ from _common import Row, require_data
 from threadpoolctl import threadpool_limits
 
 BENCH = Path(__file__).stem
-#: Issue 3's targets, for hierface annotate on the first task (cnn2, seeds round(i*749/9)).
+#: The annotation targets, for hierface annotate on the first task (cnn2, seeds round(i*749/9)).
 TARGETS = {"overall": "<= 0.015", "lips": "<= 0.02", "r_open": ">= 0.8", "ms_per_frame": "<= 100"}
 
 

@@ -6,7 +6,7 @@ card), opens the Playback tab offscreen on it, loads ``--seconds`` of speech, pl
 follower's log. Prints the drift histogram, the worst drift, frames never shown, underruns, and how the
 stream's clock advanced against the wall clock over the run.
 
-Target (issue 9): within +-1 frame on every frame shown over 60 s of audio.
+Target (playback sync): within +-1 frame on every frame shown over 60 s of audio.
 
     .venv/bin/python bench/av_drift.py [--model MODEL] [--seconds 60] [--sound FILE]
 """

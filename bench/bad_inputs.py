@@ -1,4 +1,4 @@
-"""Every bad input of issue 6 through the real command line: what each gets now, and how fast.
+"""Every bad input of the robustness review through the real command line: what each gets now, and how fast.
 
 Builds a small sample-speaker model and damaged copies of the shared clip in a temporary
 folder, runs ``python -m hierface_core.cli ...`` on each case in a child process (60 s

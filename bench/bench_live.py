@@ -10,7 +10,7 @@ To read the tail on a shared machine, two more figures: the garbage collections 
 pushes, and a fixed reference workload (about 2 ms of single-threaded numpy) timed between the pushes, whose
 p99 over its median is the machine's own noise in the same minute.
 
-Targets (issue 9): processing p99 <= 10 ms per frame at 512x512; memory growth <= 20 MB over 5 minutes.
+Targets (live mode): processing p99 <= 10 ms per frame at 512x512; memory growth <= 20 MB over 5 minutes.
 
     .venv/bin/python bench/bench_live.py [--model MODEL] [--minutes 5] [--lag 0]
 """

@@ -2,7 +2,7 @@
 
 5 blocked folds of 150 frames x 3 seeds, a model per fold and seed trained on the other 600 frames, scored on
 its own fold, with the baselines fitted on the same frames (hierface_core.evaluation.evaluate.cross_validate,
-the command's own call). Prints the table and returns the headline figures with issue 11's targets.
+the command's own call). Prints the table and returns the headline figures with the lip-sync targets.
 
     .venv/bin/python bench/eval_cnn2.py [--seeds 0,1,2] [--folds 5] [--no-render]
         [--compare "NAME: TRAIN OPTIONS" ...] [-o REPORT_DIR]

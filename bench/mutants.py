@@ -57,7 +57,7 @@ T_SILENCE_SYNTH = "tests/core/synthesis/test_silence_synthesis.py"
 T_BACKGROUND = "tests/core/synthesis/test_background.py"
 
 MUTANTS = (
-    # issue 7's four named tests: each is what its name says
+    # the four named tests: each is what its name says
     Mutant("eq 11 d twice as large", "hierface_core/speech_appearance/clusters.py",
            "d = ds @ Rs  # eq 11", "d = 2 * (ds @ Rs)  # eq 11",
            (f"{T_CLUSTERS}::test_paper_projection_exact_when_speech_rows_orthonormal",)),
@@ -125,7 +125,7 @@ MUTANTS = (
     Mutant("no look-ahead wait", "hierface_core/speech/context.py",
            "return self._output() if self._seen - 1 - self._done >= self.lag else None",
            "return self._output()", (T_PREDICT,)),
-    # issue 9: playback and live
+    # playback and live
     Mutant("the picture runs on its own: one frame per poll", "app/playback/follow.py",
            "return None if f == self.current else f",
            "return f if self.current is None else min(self.current + 1, self.n_frames - 1)",
@@ -144,7 +144,7 @@ MUTANTS = (
     Mutant("the position ignores the output latency", "app/audio/player.py",
            "dac = float(time.outputBufferDacTime)", "dac = float(time.currentTime)",
            (f"{T_PLAYBACK}::test_latency_delays_the_picture_with_the_sound",)),
-    # issue 10: the evaluation's figures and its folds
+    # the evaluation's figures and its folds
     Mutant("opening amplitude without the IOD", "hierface_core/evaluation/metrics.py",
            "    v = opening(s) / iod(s)\n", "    v = opening(s)\n",
            (f"{T_METRICS}::test_opening_amplitude_known_answers",)),
@@ -170,7 +170,7 @@ MUTANTS = (
            "n_frames=info.n_frames)[start:end]", "n_frames=info.n_frames)[:end - start]",
            (f"{T_EVALUATE}::test_a_video_whose_sound_is_late_shows_it_as_the_persons_av_offset",
             f"{T_EVALUATE}::test_a_range_is_the_same_frames_of_the_whole")),
-    # issue 11: beyond the paper
+    # beyond the paper
     Mutant("kernel gain ignored", "hierface_core/speech_appearance/kernel.py",
            "(rbf_kernel(z, self.support, self.gamma) @ self.dual) * self.gain",
            "(rbf_kernel(z, self.support, self.gamma) @ self.dual)",

@@ -90,7 +90,7 @@ NOT_RUN: dict[str, str] = {
                "no measured figure",
     "fuzz_readers": "runs the readers' fuzz tests with 10,000 examples each: failures found, not a figure "
                     "with a target",
-    "bad_inputs": "the command line's answers to the bad inputs of issue 6: a behaviour table to read, "
+    "bad_inputs": "the command line's answers to the bad inputs of the robustness review: a behaviour table to read, "
                   "not a figure with a target",
     "kill_while_saving": "SIGKILLs processes while they save, hundreds of times: a robustness check, "
                          "not a measured figure",

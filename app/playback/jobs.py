@@ -45,6 +45,11 @@ class ClipTruth:
     r_open : float or None
         Pearson correlation of synthesized and real opening over ``frames``.
     landmarks : Path
+    same_face : bool or None
+        Whether the video shows the model's own speaker: its shapes fit the model's
+        (:func:`hierface_core.evaluation.speaker_check.check_speaker`) and its mouth's texture modes lie within
+        :data:`TRUTH_FAR_SD` of the model's (None: not measured). ``r_open`` against another face's mouth is
+        a figure of another speaker (``hierface evaluate --other-speaker``), not the model's own.
     """
 
     frames: np.ndarray
@@ -52,6 +57,22 @@ class ClipTruth:
     texture_params: np.ndarray | None
     r_open: float | None
     landmarks: Path
+    same_face: bool | None = None
+
+    @property
+    def whose(self) -> str:
+        """Whose mouth the opening is: ``"the person's"`` or ``"another face's"`` (or ``"the landmarks'"``)."""
+        return {True: "the person's", False: "another face's"}.get(self.same_face, "the landmarks'")
+
+
+def truth_text(truth: ClipTruth | None) -> str:
+    """The line under a clip's name on its lip-sync against the landmarks beside it ("" without them)."""
+    if truth is None or truth.r_open is None:
+        return ""
+    if truth.same_face is False:
+        return (f"\n{truth.landmarks.name} is another face than the model's: r_open {truth.r_open:.2f} against "
+                "that face's mouth (another speaker's figure)")
+    return f"\nr_open {truth.r_open:.2f} against {truth.whose} mouth"
 
 
 def landmarks_beside(source: Path) -> Path | None:
@@ -98,6 +119,7 @@ def clip_truth(model, clip: SynthesizedClip, video: Path, landmarks: Path, *, wi
     A landmarks file that does not fit the video gives None (the clip still plays); its error is not
     the user's concern here.
     """
+    from hierface_core.evaluation.speaker_check import check_speaker
     from hierface_core.files.landmarks import read_landmarks
 
     yield Progress("ground truth", 0, 1, landmarks.name)
@@ -111,7 +133,7 @@ def clip_truth(model, clip: SynthesizedClip, video: Path, landmarks: Path, *, wi
         return None
     opening = normalised_opening(pts[have])
     r = metrics.r_open(clip.shapes[have], pts[have])
-    tex = None
+    tex, same_face = None, None
     if with_params:
         try:
             from hierface_core.evaluation.truth import ground_truth
@@ -121,14 +143,19 @@ def clip_truth(model, clip: SynthesizedClip, video: Path, landmarks: Path, *, wi
             keep = np.isin(gt.frames, have)
             frames, tex = np.asarray(gt.frames)[keep], np.asarray(gt.texture_params[node])[keep]
             sd = model.nodes[node].appearance.texture_pca.std[: tex.shape[1]]
-            if len(tex) and np.median(np.abs(tex[:, :3]) / sd[:3]) > TRUTH_FAR_SD:
+            if len(tex):
+                same_face = bool(np.median(np.abs(tex[:, :3]) / sd[:3]) <= TRUTH_FAR_SD)
+            if same_face is False:
                 tex = None   # another person's face lies far outside this model: its modes say nothing
             elif len(frames) != len(have):
                 have, opening = frames, normalised_opening(pts[frames])
         except (HierfaceError, ImportError):
             tex = None
+    check = check_speaker(model, pts[have])
+    if check is not None:
+        same_face = check.same_face and same_face is not False
     yield Progress("ground truth", 1, 1)
-    return ClipTruth(have, opening, tex, None if np.isnan(r) else float(r), landmarks)
+    return ClipTruth(have, opening, tex, None if np.isnan(r) else float(r), landmarks, same_face)
 
 
 @dataclass(frozen=True)

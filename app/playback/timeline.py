@@ -154,9 +154,10 @@ class Timeline(pg.GraphicsLayoutWidget):
         if truth is not None:
             tt = (truth.frames + 0.5) / fps
             op.plot(tt, truth.opening, pen=pg.mkPen(TRUTH_COLOUR, width=1.5, style=Qt.PenStyle.DashLine))
-            r = f" &nbsp;<b>r_open {truth.r_open:.2f}</b> over {len(truth.frames)} frames" \
-                if truth.r_open is not None else ""
-            op.setTitle(_legend([(SYNTH_COLOUR, "synthesized"), (TRUTH_COLOUR, "the person (dashed)")]) + r, size="8pt")
+            r = (f" &nbsp;<b>r_open {truth.r_open:.2f}</b> over {len(truth.frames)} frames"
+                 + (" against another face" if truth.same_face is False else "")) if truth.r_open is not None else ""
+            person = "another face (dashed)" if truth.same_face is False else "the person (dashed)"
+            op.setTitle(_legend([(SYNTH_COLOUR, "synthesized"), (TRUTH_COLOUR, person)]) + r, size="8pt")
             self.r_open = truth.r_open
             if truth.texture_params is not None:
                 for j in range(min(N_MODES, truth.texture_params.shape[1])):

@@ -48,7 +48,7 @@ from ..session import Session
 from ..training.mode_view import ImageView
 from ..workers import Worker, WorkerPool
 from .follow import FrameFollower
-from .jobs import ExportPaths, check_export, clip_job, export_job
+from .jobs import ExportPaths, check_export, clip_job, export_job, truth_text
 from .timeline import Timeline
 
 SOUND_FILTER = ("Sound or video (*.wav *.flac *.ogg *.mp3 *.m4a *.aac *.opus *.mp4 *.m4v *.mov *.mkv *.avi *.mpg "
@@ -112,7 +112,9 @@ class PlaybackWorkspace(QWidget):
         self.model_folder: Path | None = None
         self.clip = None
         self.truth = None
-        self.source: Path | None = None
+        self.source: Path | None = None             # the sound of the clip shown
+        self._pending_source: Path | None = None    # the sound being synthesized (shown when it is ready)
+        self._clip_text = ""                         # the sound label of the clip shown
         self.player = None
         self.follower: FrameFollower | None = None
         self.live = None
@@ -340,18 +342,17 @@ class PlaybackWorkspace(QWidget):
         return None
 
     def load_sound(self, source: Path) -> Worker | None:
-        """Synthesize and render ``source`` in a worker; Play is enabled when it is ready."""
+        """Synthesize and render ``source`` in a worker; Play is enabled when it is ready.
+
+        The clip shown stays, paused, until the new one is ready: a failed or cancelled load leaves it as it was.
+        """
         if self.model is None:
             self.status.emit("Open or train a model first (Training tab, or Open model…)")
             return None
         self.stop()
         self.cancel()
         source = Path(source)
-        self.source = source
-        self._close_player()
-        self.clip = self.truth = None
-        self.timeline.clear_clip()
-        self.face.clear()
+        self._pending_source = source
         self._job_gen += 1
         gen = self._job_gen
         model = self.model
@@ -364,7 +365,8 @@ class PlaybackWorkspace(QWidget):
         w.signals.cancelled.connect(lambda g=gen: self._clip_cancelled(g))
         w.signals.done.connect(lambda g=gen: self._job_done(g))
         self._job = w
-        self.sound_label.setText(f"{source.name}: synthesizing…")
+        keeping = f"\n{self.source.name} stays until it is ready" if self.clip is not None else ""
+        self.sound_label.setText(f"{source.name}: synthesizing…{keeping}")
         self.progress.setValue(0)
         self.progress.setVisible(True)
         self.cancel_button.setVisible(True)
@@ -384,12 +386,16 @@ class PlaybackWorkspace(QWidget):
     def _clip_ready(self, result, gen: int) -> None:
         if gen != self._job_gen:
             return
+        self._close_player()                               # the clip shown until now makes way
+        self.timeline.clear_clip()
+        self.face.clear()
+        self.source, self._pending_source = self._pending_source, None
         self.clip, self.truth = result
         clip = self.clip
         self.timeline.set_clip(clip, self.model, self.truth)
         text = f"{self.source.name}: {clip.duration_s:.2f} s, {clip.n_frames} frames at {clip.size[0]}x{clip.size[1]}"
-        if self.truth is not None and self.truth.r_open is not None:
-            text += f"\nr_open {self.truth.r_open:.2f} against the person's mouth"
+        text += truth_text(self.truth)
+        self._clip_text = text
         self.sound_label.setText(text)
         self.follower = None
         self._open_player()
@@ -397,17 +403,23 @@ class PlaybackWorkspace(QWidget):
         self._update_time(0.0)
         self.status.emit(f"Synthesized {clip.n_frames} frames of {self.source.name}: press Space to play")
 
+    def _restore_sound_label(self, note: str) -> None:
+        """The label of the clip still shown (or none), with ``note`` on what became of the load."""
+        self.sound_label.setText(f"{self._clip_text}\n{note}" if self.clip is not None else note)
+
     def _clip_failed(self, exc, gen: int) -> None:
         if gen != self._job_gen:
             return
-        self.sound_label.setText(f"{self.source.name if self.source else 'sound'}: failed")
-        self.source = None
+        failed = self._pending_source.name if self._pending_source is not None else "sound"
+        self._pending_source = None
+        self._restore_sound_label(f"{failed}: could not be loaded" + (" (the clip above is kept)"
+                                                                      if self.clip is not None else ""))
         self.error.emit(exc)
 
     def _clip_cancelled(self, gen: int) -> None:
         if gen == self._job_gen:
-            self.sound_label.setText("Cancelled")
-            self.source = None
+            self._pending_source = None
+            self._restore_sound_label("Cancelled")
 
     def _job_done(self, gen: int) -> None:
         if gen == self._job_gen:

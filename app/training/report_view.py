@@ -153,6 +153,25 @@ COLUMN_TIPS = {
 }
 
 
+#: Which way each figure is better: "higher", "lower", or "one" (nearest 1: as the person's).
+BETTER = {"r_open": "higher", "lip_error": "lower", "point_error": "lower", "lip_point_error": "lower",
+          "jitter": "lower", "opening_amplitude": "one", "mouth_sharpness": "one", "seam_step_mouth": "one",
+          "seam_step_face": "one"}
+
+
+def best_rows(rows: list["Row"], col: int, figure: str) -> set[int]:
+    """The rows holding the best value of column ``col`` (ties all count), by :data:`BETTER`; none when the
+    figure has no direction or fewer than two rows have a value."""
+    way = BETTER.get(figure)
+    values = [(i, r.cells[col].value) for i, r in enumerate(rows)
+              if r.cells[col].value is not None and math.isfinite(r.cells[col].value)]
+    if way is None or len(values) < 2:
+        return set()
+    score = {"higher": lambda v: -v, "lower": lambda v: v, "one": lambda v: abs(v - 1.0)}[way]
+    top = min(score(v) for _, v in values)
+    return {i for i, v in values if score(v) <= top + 1e-12}
+
+
 def _d(value, digits: int) -> str:
     """``value`` to ``digits`` decimals ("-" for null)."""
     v = _num(value)
@@ -1191,15 +1210,15 @@ class ReportView(QWidget):
                 tgt = target_key(kind, fig, keys[j - 1].split(":")[1] if ":" in keys[j - 1] else "mean")
                 tip = COLUMN_TIPS.get(fig, "")
                 if tgt:
-                    tip += f"\ntarget {TARGETS[tgt]} (issue 11)"
+                    tip += f"\ntarget {TARGETS[tgt]}"
                 item.setToolTip(tip)
             t.setHorizontalHeaderItem(j, item)
         bold = QFont(t.font())
         bold.setBold(True)
+        best = [best_rows(rows, j, keys[j].split(":")[0]) for j in range(len(keys))]
         for i, row in enumerate(rows):
             label = QTableWidgetItem(row.label if row.main else f"{row.label} (baseline)")
             if row.main:
-                label.setFont(bold)
                 label.setForeground(QBrush(QColor(*HIERFACE)))
             else:
                 label.setForeground(QBrush(QColor("#bdc1c6")))
@@ -1209,7 +1228,7 @@ class ReportView(QWidget):
                 item.setTextAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
                 item.setToolTip(c.tip)
                 item.setData(Qt.ItemDataRole.UserRole, c.met)
-                if row.main:
+                if i in best[j - 1]:                     # bold: the best of its column, whichever row it is
                     item.setFont(bold)
                 if c.met is not None:
                     bg, fg = (MET_BG, MET_FG) if c.met else (MISSED_BG, MISSED_FG)
@@ -1229,11 +1248,11 @@ class ReportView(QWidget):
         targets = [k for k in TARGET_NAMES if any(c.target == k for r in rows for c in r.cells)]
         self.key_label.setText(
             "<span style='background: #1e5434; color: #b7efc5;'>&nbsp;met&nbsp;</span> "
-            "<span style='background: #6e2424; color: #ffc4bf;'>&nbsp;missed&nbsp;</span> &nbsp;targets (issue 11): "
+            "<span style='background: #6e2424; color: #ffc4bf;'>&nbsp;missed&nbsp;</span> &nbsp;targets: "
             + ", ".join(f"{'r_open' if k == 'r_open' and kind != 'cross-validation' else TARGET_NAMES[k]} "
                         f"{html.escape(TARGETS[k])}" for k in targets)
             + (". Errors are over the inter-ocular distance" if any("error" in k for k in keys) else "")
-            + "; hover a cell for its target"
+            + "; <b>bold</b>: the best of its column; hover a cell for its target"
             + (" and its value on each fold" if kind == "cross-validation" else "") + ".")
         self.key_label.show()
 

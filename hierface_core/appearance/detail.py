@@ -1,6 +1,6 @@
 """A child node's detail layer: the fine texture of every training frame that the root's texture PCA cannot hold.
 
-Beyond the paper (issue 11; docs/adr/0014). Parent-approximation (section 5) projects the merged
+Beyond the paper (docs/adr/0014). Parent-approximation (section 5) projects the merged
 texture through the root's texture PCA, which keeps ``variance_kept`` of the variance: what it drops
 of a training frame ``g`` (centred, photometrically normalised) is ``g - P P^T g``, mostly the
 finest texture (teeth edges, lip lines, skin). :func:`fit_detail` keeps it, in grey levels, over

@@ -38,11 +38,11 @@ __all__ = ["REPORT_VERSION", "TARGETS", "Report", "write_report", "read_report",
 
 REPORT_VERSION = 1
 
-#: The targets a report prints beside its figures (issue 11 and METRICS.md), as (text, test).
+#: The targets a report prints beside its figures (hierface's own; the figures are METRICS.md's), as (text, test).
 TARGETS = {
-    "r_open": ">= 0.65",                 # cross-validated mean on the same speaker (issue 11)
+    "r_open": ">= 0.65",                 # cross-validated mean on the same speaker
     "r_open_worst": ">= 0.55",
-    "r_open_other": ">= 0.55",           # other speakers' clips (issue 11)
+    "r_open_other": ">= 0.55",           # other speakers' clips
     "opening_amplitude": "0.8-1.2",
     "mouth_sharpness": ">= 0.8",
     "seam_step": "<= 1.5",
@@ -282,7 +282,7 @@ def report_markdown(data: dict) -> str:
             label = f"**{row}**" if row in data.get("option_sets", []) else f"{row} (baseline)"
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines.append("")
-        lines.append("Targets (issue 11): r_open mean >= 0.65, worst fold >= 0.55, opening amplitude 0.8-1.2, "
+        lines.append("Targets: r_open mean >= 0.65, worst fold >= 0.55, opening amplitude 0.8-1.2, "
                      "mouth sharpness >= 0.8, seam step <= 1.5.")
         lines.append("")
         for name in data.get("option_sets", []):

@@ -1,6 +1,6 @@
 """A temporal model of the cluster sequence: an HMM over a node's clusters, decoded with Viterbi.
 
-Beyond the paper (issue 11; docs/adr/0014). Eq 8 picks each frame's cluster on its own, so the
+Beyond the paper (docs/adr/0014). Eq 8 picks each frame's cluster on its own, so the
 choice can flip between clusters from one frame to the next (the paper's section 7: it ignores
 coarticulation). Here a node's clusters are the states of a hidden Markov model:
 

@@ -1,6 +1,6 @@
 """The detail layer: the fine texture a node's PCA leaves out, taken from its nearest training frame.
 
-Beyond the paper (issue 11; docs/adr/0014). Eq 2 keeps the texture modes that hold
+Beyond the paper (docs/adr/0014). Eq 2 keeps the texture modes that hold
 ``variance_kept`` of the variance, and the synthesized parameters are a regression's, so the
 mouth comes out softer than the person's (mouth sharpness about half the training video's,
 ``hierface evaluate``). The lost part of every training frame is known: its texture minus eq 2

@@ -7,6 +7,7 @@ the same tab through real PortAudio on a PulseAudio null sink (tests/audio_serve
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 
@@ -443,3 +444,80 @@ def test_cancel_an_export_leaves_no_file(make_window, qtbot, model, trained_samp
     assert not any(p.exists() for p in (paths.video, paths.params, paths.landmarks))
     assert [p.name for p in tmp_path.iterdir()] == []      # no temporary left either
     assert pb.export_button.text().startswith("Export")
+
+
+def test_a_failed_open_sound_keeps_the_clip_that_was_loaded(make_window, qtbot, model, trained_sample,
+                                                            sample_test_clip, tmp_path):
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend())
+    errors = []
+    pb.error.disconnect()
+    pb.error.connect(errors.append)
+    clip = _load(qtbot, pb, sample_test_clip.video_path)
+    pb.seek(1.0)
+    shown, time_text = pb._shown_frame, pb.time_label.text()
+    not_sound = tmp_path / "notes.wav"
+    not_sound.write_text("this is a text file, not a sound")
+    pb.load_sound(not_sound)
+    # while the new one is synthesized, the clip loaded stays on screen and in the timeline
+    assert pb.clip is clip and pb.source == sample_test_clip.video_path and pb.timeline.duration_s == clip.duration_s
+    qtbot.waitUntil(lambda: pb._job is None, timeout=60000)
+    assert len(errors) == 1
+    assert pb.clip is clip and pb.source == sample_test_clip.video_path and pb.player is not None
+    assert pb._shown_frame == shown and pb.time_label.text() == time_text
+    assert pb.face.image.image is not None and pb.timeline.duration_s == clip.duration_s
+    assert "notes.wav: could not be loaded" in pb.sound_label.text()
+    assert sample_test_clip.video_path.name in pb.sound_label.text()
+    assert pb.play_button.isEnabled() and pb.export_button.isEnabled()
+    assert pb.play()
+
+
+def test_a_new_sound_replaces_the_clip_only_when_it_is_ready(make_window, qtbot, model, trained_sample,
+                                                            sample_test_clip, sample_speaker):
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend())
+    first = _load(qtbot, pb, sample_test_clip.video_path)
+    pb.load_sound(sample_speaker.audio_path)
+    assert pb.clip is first and "stays until it is ready" in pb.sound_label.text()
+    pb.cancel()
+    qtbot.waitUntil(lambda: pb._job is None, timeout=60000)
+    assert pb.clip is first and pb.source == sample_test_clip.video_path and "Cancelled" in pb.sound_label.text()
+    second = _load(qtbot, pb, sample_speaker.audio_path)
+    assert second is not first and pb.source == sample_speaker.audio_path
+    assert pb.timeline.duration_s == second.duration_s
+
+
+def test_r_open_is_named_as_another_faces_when_the_clip_is_not_the_models_speaker(
+        make_window, qtbot, model, trained_sample, sample_test_clip, tmp_path):
+    """The same sentence with the face stretched 30 % wider: other proportions, another face than the model's."""
+    from hierface_core.files.landmarks import read_landmarks
+
+    other = _stretched_clip(sample_test_clip, tmp_path / "other.mp4")
+    assert other.with_suffix(".landmarks.json").exists() and read_landmarks(other.with_suffix(".landmarks.json"))
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend())
+    _load(qtbot, pb, other)
+    assert pb.truth is not None and pb.truth.same_face is False
+    assert "another face than the model's" in pb.sound_label.text()
+    assert "against the person's mouth" not in pb.sound_label.text()
+    assert "another face" in pb.timeline.plots["opening"].titleLabel.text
+    _load(qtbot, pb, sample_test_clip.video_path)
+    assert pb.truth.same_face is True and "against the person's mouth" in pb.sound_label.text()
+
+
+def _stretched_clip(clip, out, factor: float = 1.3):
+    """``clip``'s video and landmarks stretched ``factor`` times wider about the image centre (same sound)."""
+    import cv2
+
+    from hierface_core.files.landmarks import read_landmarks, write_landmarks_json
+    from hierface_core.files.video import VideoWriter, iter_frames, probe_video
+
+    info = probe_video(clip.video_path)
+    w, h = info.size
+    sound = load_audio(clip.video_path)
+    M = np.array([[factor, 0.0, (1 - factor) * w / 2], [0.0, 1.0, 0.0]])
+    with VideoWriter(out, fps=info.fps, size=info.size, audio=(sound.samples, sound.rate)) as vw:
+        for frame in iter_frames(clip.video_path):
+            vw.write(cv2.warpAffine(frame, M, (w, h), borderMode=cv2.BORDER_REPLICATE))
+    seq = read_landmarks(clip.landmarks_path)
+    pts = seq.points.copy()
+    pts[..., 0] = factor * pts[..., 0] + (1 - factor) * w / 2
+    write_landmarks_json(out.with_suffix(".landmarks.json"), dataclasses.replace(seq, points=pts))
+    return out

@@ -117,8 +117,9 @@ def test_evaluate_on_a_clip_fills_the_table_and_draws_the_opening(training, samp
     doc = rv.doc
     assert doc is not None and doc["kind"] == "video" and rv.scroll.isVisible() and not rv.hint.isVisible()
     t = rv.table
-    # hierface first and bold, the baselines after it
-    assert t.item(0, 0).text() == "hierface" and t.item(0, 0).font().bold()
+    # hierface first, the baselines after it; bold marks each column's best value, whichever row holds it
+    assert t.item(0, 0).text() == "hierface"
+    _assert_bold_is_each_columns_best(t, doc)
     labels = [t.item(i, 0).text() for i in range(t.rowCount())]
     assert labels[1:] == [f"{m} (baseline)" for m in doc["methods"] if m != "hierface"]
     assert "ridge (baseline)" in labels
@@ -241,9 +242,9 @@ def test_cross_validation_draws_a_bar_per_fold_and_row(project_window, sample_sp
     assert sum(len(b.opts["height"]) for b in rv.bar_items.values()) == 2 * len(rows)
     for r in rows:
         np.testing.assert_allclose(rv.bar_items[r].opts["height"], table[r]["r_open"]["per_fold"])
-    # the table: option set first (bold), then every baseline
+    # the table: option set first, then every baseline
     t = rv.table
-    assert t.item(0, 0).text() == "hierface" and t.item(0, 0).font().bold()
+    assert t.item(0, 0).text() == "hierface"
     assert [t.item(i, 0).text() for i in range(1, t.rowCount())] == [f"{b} (baseline)" for b in doc["baselines"]]
     c = _column(t, "r_open mean")
     mean = table["hierface"]["r_open"]["mean"]
@@ -384,3 +385,38 @@ def test_table_targets_follow_the_kind_of_report():
     assert figures_table(doc)[2][0].cells[0].met is False          # the same speaker's target is 0.65
     assert fmt(None) == "-" and fmt(float("nan")) == "-" and fmt(0.80123, "r_open") == "0.801"
     assert fmt(0.02412, "lip_error") == "0.0241" and fmt(1) == "+1" and fmt(0) == "0"
+
+
+def _assert_bold_is_each_columns_best(t, doc) -> None:
+    """In every column with a direction, the bold cells are exactly those with its best value."""
+    from app.training.report_view import BETTER, CLIP_COLUMNS
+
+    names = [t.item(i, 0).text().removesuffix(" (baseline)") for i in range(t.rowCount())]
+    header_key = {h: k for k, h in CLIP_COLUMNS}
+    checked = 0
+    for j in range(1, t.columnCount()):
+        key = header_key[t.horizontalHeaderItem(j).text()]
+        values = {i: (doc["methods"][n] or {}).get(key) for i, n in enumerate(names)}
+        values = {i: v for i, v in values.items() if isinstance(v, (int, float))}
+        if key not in BETTER or len(values) < 2:
+            continue
+        score = {"higher": lambda v: -v, "lower": lambda v: v, "one": lambda v: abs(v - 1)}[BETTER[key]]
+        top = min(score(v) for v in values.values())
+        best = {i for i, v in values.items() if score(v) <= top + 1e-12}
+        assert {i for i in range(t.rowCount()) if t.item(i, j).font().bold()} == best, key
+        checked += 1
+    assert checked >= 3
+
+
+def test_bold_goes_to_the_best_value_not_to_hierfaces_row():
+    from app.training.report_view import Cell, Row, best_rows
+
+    def row(name, *values):
+        return Row(name, name == "hierface", tuple(Cell(f"{v}", v) for v in values))
+
+    rows = [row("hierface", 0.5, 0.0626, 0.7), row("ridge", 0.6, 0.05, 1.1), row("mean shape", None, 0.07, 0.0)]
+    assert best_rows(rows, 0, "r_open") == {1}                 # higher is better
+    assert best_rows(rows, 1, "point_error") == {1}            # lower is better: not hierface's 0.0626
+    assert best_rows(rows, 2, "opening_amplitude") == {1}      # nearest 1 (1.1 beats 0.7)
+    assert best_rows(rows[:1], 0, "r_open") == set()           # one value: nothing to compare
+    assert best_rows(rows, 0, "av_offset") == set()            # no direction

@@ -1,4 +1,4 @@
-"""Training from the GUI (issue 8): the form, Train and Cancel, and the project's model when it is opened."""
+"""Training from the GUI: the form, Train and Cancel, and the project's model when it is opened."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The Training tab's views with real widgets (issue 8): modes (Fig 4), clusters (Fig 3), speech (Fig 11), summary."""
+"""The Training tab's views with real widgets : modes (Fig 4), clusters (Fig 3), speech (Fig 11), summary."""
 
 from __future__ import annotations
 

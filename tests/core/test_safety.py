@@ -1,4 +1,4 @@
-"""Nothing a user has is destroyed, nothing hangs, every bad input is one typed line (issue 6).
+"""Nothing a user has is destroyed, nothing hangs, every bad input is one typed line .
 
 Each test reproduces one finding of the issue on the real command line (``cli.main`` in
 process, or ``python -m hierface_core.cli`` in a child process where signals are sent).

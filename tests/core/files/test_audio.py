@@ -310,7 +310,7 @@ def bogus_adpcm(path: Path, n_bytes: int = 1 << 20) -> Path:
 
 @pytest.mark.parametrize("name", ["bogus.mp3", "bogus.wav"])
 def test_ffmpeg_error_flood_does_not_hang_the_stream(tmp_path, name):
-    """Issue 1: stderr was a pipe read only on failure; ffmpeg filled it and both processes waited for ever.
+    """Stderr was a pipe read only on failure; ffmpeg filled it and both processes waited for ever.
 
     ``.mp3`` goes to ffmpeg directly; ``.wav`` is refused by libsndfile first and falls through to ffmpeg.
     """
@@ -369,7 +369,7 @@ def float_stream_header(*, channels: int = 1, rate: int = 16000, fmt_size: int =
     (b"RIFX\xff\xff\xff\xffWAVE", "not a WAV stream"),
 ], ids=["0-channels", "65-channels", "4-khz", "4-gb-fmt", "no-fmt", "short-fmt", "not-riff"])
 def test_ffmpeg_wav_header_values_are_checked(tmp_path, monkeypatch, header, message):
-    """Issue 1: channels, rate and chunk sizes from ffmpeg's WAV header are bounded (0 channels was a reshape error)."""
+    """Channels, rate and chunk sizes from ffmpeg's WAV header are bounded (0 channels was a reshape error)."""
     src = fake_ffmpeg(tmp_path, monkeypatch, header + b"\0" * 4000)
     for read in (load_audio, lambda p: list(A.AudioStream(p).__enter__().blocks())):
         with pytest.raises(AudioError, match=message):
@@ -377,7 +377,7 @@ def test_ffmpeg_wav_header_values_are_checked(tmp_path, monkeypatch, header, mes
 
 
 def test_ffmpeg_wav_header_chunk_sizes_never_allocate_them(tmp_path):
-    """Issue 1: a chunk claiming ~4 GB was read in one piece (a 4 GB allocation); now skipped in 64 KB pieces.
+    """A chunk claiming ~4 GB was read in one piece (a 4 GB allocation); now skipped in 64 KB pieces.
 
     Run under an address-space limit of 1 GB above the interpreter's size: reading the chunk whole is a
     MemoryError there, skipping it ends in the AudioError for a stream that stops inside its header.
@@ -410,7 +410,7 @@ except AudioError as exc:
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 @pytest.mark.parametrize("suffix, channels", [(".wav", 1), (".wav", 2), (".mkv", 1)])
 def test_nan_or_inf_samples_are_refused(tmp_path, bad, suffix, channels):
-    """Issue 3: NaN/inf were silently replaced by 0/±1 (and synth failed later at muxing)."""
+    """NaN/inf were silently replaced by 0/±1 (and synth failed later at muxing)."""
     x = np.tile(tone(440, 2.0, 16000)[:, None], (1, channels))
     x[19680, channels - 1] = bad           # 1.23 s
     wav = tmp_path / "float.wav"
@@ -446,7 +446,7 @@ def test_finite_samples_beyond_full_scale_are_clipped_even_when_their_mean_overf
 
 
 def test_truncated_wav_warns(tmp_path):
-    """Issue 4: a WAV whose header promises 3.6 s but holds 0.4 s was silently shortened."""
+    """A WAV whose header promises 3.6 s but holds 0.4 s was silently shortened."""
     full = tmp_path / "full.wav"
     sf.write(full, tone(440, 3.6, 16000), 16000, subtype="PCM_16")
     data = full.read_bytes()
@@ -491,7 +491,7 @@ def test_whole_files_do_not_warn(tmp_path):
 
 @pytest.mark.parametrize("fmt", ["flac", "mp3", "mkv", "m4a"])
 def test_truncated_compressed_files_warn(tmp_path, fmt):
-    """Issue 4, other formats: FLAC's STREAMINFO and MP3's Xing count, or ffmpeg's own complaint."""
+    """other formats: FLAC's STREAMINFO and MP3's Xing count, or ffmpeg's own complaint."""
     wav = tmp_path / "full.wav"
     sf.write(wav, tone(440, 3.6, 16000), 16000)
     full = tmp_path / f"full.{fmt}"

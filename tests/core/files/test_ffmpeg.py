@@ -92,7 +92,7 @@ def test_ffmpeg_exe_raises_the_callers_error(monkeypatch):
 
 
 def test_audio_and_video_start_ffmpeg_only_through_this_module(tmp_path, monkeypatch):
-    """Issue 2: one module; every ffmpeg hierface starts goes through popen (and so dies with its parent)."""
+    """One module; every ffmpeg hierface starts goes through popen (and so dies with its parent)."""
     started = []
     real_popen = ffmpeg.popen
 
@@ -189,7 +189,7 @@ def test_popen_child_dies_with_its_parent(tmp_path):
 
 @pytest.mark.skipif(not LINUX, reason="PR_SET_PDEATHSIG is Linux's")
 def test_video_writers_ffmpeg_dies_with_a_killed_hierface(tmp_path):
-    """Issue 2: a SIGKILLed hierface left ffmpeg encoding its backlog (7 s here for 40 frames at 640x360
+    """A SIGKILLed hierface left ffmpeg encoding its backlog (7 s here for 40 frames at 640x360
     "veryslow"; tens of seconds for real videos). Now ffmpeg gets SIGKILL from the kernel with its parent."""
     code = f"""
 import numpy as np

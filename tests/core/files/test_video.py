@@ -142,7 +142,7 @@ def test_ffmpeg_failure_is_a_one_line_video_error(tmp_path):
     ({"audio_bitrate": "lots"}, "bit rate"), ({"audio_bitrate": "-1k"}, "bit rate"),
 ])
 def test_writer_refuses_bad_options(tmp_path, kw, message):
-    """Issue 6: sizes, rates and encoder settings are bounded before ffmpeg starts (an unknown preset
+    """Sizes, rates and encoder settings are bounded before ffmpeg starts (an unknown preset
     was an ffmpeg failure after the first frames; a 0x0 or 100000-pixel size reached ffmpeg)."""
     args = {"fps": 25, "size": (W, H), **kw}
     with pytest.raises(ConfigError, match=message) as info:
@@ -158,7 +158,7 @@ def test_writer_accepts_edge_options(tmp_path):
 
 
 def test_temporary_wav_is_a_store_temporary(tmp_path):
-    """Issue 6: the muxed WAV is named .hierface-tmp-PID-*, so a later run clears it if this one is killed."""
+    """The muxed WAV is named .hierface-tmp-PID-*, so a later run clears it if this one is killed."""
     seen = []
     with VideoWriter(tmp_path / "clip.mp4", fps=25, size=(W, H), audio=_tone(0.4)) as vw:
         seen = sorted(p.name for p in tmp_path.iterdir())
@@ -207,7 +207,7 @@ def test_clean_videos_probe_without_warnings(clean_videos):
 
 @pytest.mark.parametrize("kind, n_bytes", [("mpg", 2000), ("mkv", 500)])
 def test_corrupt_middle_of_an_unindexed_video_warns(clean_videos, tmp_path, kind, n_bytes):
-    """Issue 5: a file without an index is decoded to count its frames; a damaged middle silently gave fewer."""
+    """A file without an index is decoded to count its frames; a damaged middle silently gave fewer."""
     bad = _corrupt_middle(clean_videos[kind], tmp_path / f"bad.{kind}", n_bytes)
     pattern = (r"bad\.%s decoded (\d+) of the 250 frames its header promises; frames from (\d+) on "
                r"are missing or damaged" % kind)
@@ -226,7 +226,7 @@ def test_corrupt_middle_of_an_unindexed_video_warns(clean_videos, tmp_path, kind
 
 
 def test_corrupt_middle_of_an_indexed_video_is_an_error_at_that_frame(clean_videos, tmp_path):
-    """Issue 5, mp4: the index gives the count; the first frame that fails to decode is a VideoError naming it."""
+    """mp4: the index gives the count; the first frame that fails to decode is a VideoError naming it."""
     bad = _corrupt_middle(clean_videos["mp4"], tmp_path / "bad.mp4", 2000)
     assert probe_video(bad).n_frames == 250
     with pytest.raises(VideoError, match=r"frame \d+ of .*bad\.mp4 could not be decoded") as info:
