@@ -267,6 +267,7 @@ class MainWindow(QMainWindow):
         self.training.status.connect(lambda m: self.statusBar().showMessage(m, 6000))
         self.training.error.connect(lambda exc: self.show_error(exc, "Training"))
         self.training.jump_to_frame.connect(self._show_frame_in_editor)
+        self.training.train_panel.save_and_train_requested.connect(self.save_and_train)
         self.playback.status.connect(lambda m: self.statusBar().showMessage(m, 6000))
         self.playback.error.connect(lambda exc: self.show_error(exc, "Playback"))
 
@@ -463,6 +464,10 @@ class MainWindow(QMainWindow):
         if s.path is None:
             return self._menu_save_as()
         return self.save_as(s.path)
+
+    def save_and_train(self) -> bool:
+        """Save the project (as Ctrl+S, a new one asks where) and train its model when the save succeeded."""
+        return self.save() and self.training.train_panel.train()
 
     def save_as(self, path: str | os.PathLike) -> bool:
         s = self.session

@@ -206,8 +206,13 @@ def cmd_train(args) -> int:
     for w in model.info.get("warnings", []):
         print(f"warning: {w}", file=sys.stderr)
     print(f"trained on {model.n_train} frames in {time.perf_counter() - t:.1f} s: {out}")
+    from hierface_core.speech_appearance.summary import grid_edge_note
+
     for name, node in model.info["nodes"].items():
         print(f"  {name}: {node['appearance_modes']} appearance modes, k={node['k']}")
+        note = grid_edge_note(node)
+        if note:                            # the Clusters view says the same under its k curve
+            print(f"    note: {note}")
     return 0
 
 

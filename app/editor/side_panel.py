@@ -19,6 +19,7 @@ from PySide6.QtWidgets import (
 
 from hierface_core.files.landmarks import GROUP_COLOURS, GROUPS
 
+from ..numbering import NUMBERING_TIP
 from .timeline import STATE_COLOURS
 
 _GROUP_TITLES = {
@@ -171,7 +172,9 @@ class SidePanel(QWidget):
 
     # ------------------------------------------------------------------ updates
     def show_frame(self, index: int, n_frames: int, state: str) -> None:
-        self.frame_label.setText(f"Frame {index}  <span style='font-weight:400; font-size:12px;'>of {n_frames}</span>")
+        last = f" / {max(n_frames - 1, 0)}"          # app/numbering.py: from 0, the last index beside it
+        self.frame_label.setText(f"Frame {index}<span style='font-weight:400; font-size:12px;'>{last}</span>")
+        self.frame_label.setToolTip(NUMBERING_TIP)
         self.frame_label.setTextFormat(Qt.TextFormat.RichText)
         self.state_pill.setText(STATE_TITLES[state])
         self.state_pill.setStyleSheet(state_pill_style(state))

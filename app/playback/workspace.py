@@ -44,6 +44,7 @@ from hierface_core.errors import HierfaceError
 from hierface_core.progress import Progress
 from hierface_core.synthesis.animate import SynthOptions
 
+from ..numbering import index_text
 from ..session import Session
 from ..training.mode_view import ImageView
 from ..workers import Worker, WorkerPool
@@ -640,7 +641,8 @@ class PlaybackWorkspace(QWidget):
             return
         self.timeline.set_position(t_s)
         f = self._shown_frame if self._shown_frame is not None else 0
-        self.time_label.setText(f"{t_s:6.2f} / {self.clip.duration_s:.2f} s   frame {f + 1}/{self.clip.n_frames}")
+        self.time_label.setText(f"{t_s:6.2f} / {self.clip.duration_s:.2f} s   "
+                                f"frame {index_text(f, self.clip.n_frames)}")
         if self.follower is not None and self.follower.log:
             d = self.follower.drifts()
             under = f", {self.player.underruns} underruns" if self.player is not None and self.player.underruns else ""

@@ -38,8 +38,9 @@ from PySide6.QtWidgets import (
 from hierface_core.errors import HierfaceError
 from hierface_core.files.video import read_frame
 from hierface_core.progress import Progress
-from hierface_core.speech_appearance.summary import grid_edge_note, k_selection
+from hierface_core.speech_appearance.summary import grid_cap_note, grid_edge_note, k_selection
 
+from ..numbering import index_text
 from ..workers import Worker, WorkerPool
 from .mode_view import BACKGROUND, ImageView
 
@@ -115,6 +116,8 @@ class ClusterView(QWidget):
     def __init__(self, parent: QWidget | None = None):
         super().__init__(parent)
         self.model = None
+        self._edge: str | None = None           # the notes under the k curve (summary.py's words)
+        self._cap: str | None = None
         self.labels: np.ndarray | None = None
         self.selected: int | None = None
         self.shown_frame: int | None = None
@@ -393,15 +396,22 @@ class ClusterView(QWidget):
             # room for the legend above the curves and for the chosen k's label beside its line
             self.k_plot.setRange(xRange=(ks[0] - 0.04 * step, ks[-1] + 0.04 * step),
                                  yRange=(lo - pad, hi + 6 * pad), padding=0)
-        note = grid_edge_note(info)
-        if note:
-            self.k_note.setText(f"\u26a0 {note}")
+        config = ((self.model.info or {}).get("config") or {}).get("clusters") if self.model is not None else None
+        self._edge, self._cap = grid_edge_note(info), grid_cap_note(info, config)
+        notes = [n for n in (self._edge, self._cap) if n]
+        if notes:
+            self.k_note.setText("\n".join(f"\u26a0 {n}" for n in notes))
             self.k_note.show()
 
     @property
     def edge_note(self) -> str | None:
-        """The grid-edge note on screen (None when hidden)."""
-        return self.k_note.text() if not self.k_note.isHidden() else None
+        """The grid-edge note on screen (None when not shown)."""
+        return self._edge if not self.k_note.isHidden() else None
+
+    @property
+    def cap_note(self) -> str | None:
+        """The note on screen on why the grid stops below the largest k asked for (None when not shown)."""
+        return self._cap if not self.k_note.isHidden() else None
 
     # ------------------------------------------------------------------ points and frames
     def _clicked(self, _item, points, _ev) -> None:
@@ -428,8 +438,9 @@ class ClusterView(QWidget):
         vf = self.selected_video_frame()
         cluster = int(self.labels[i])
         size = int(np.sum(self.labels == cluster))
-        self.frame_text.setText(f"Video frame {vf} (training frame {i + 1} of {len(self.labels)})\n"
-                                f"Cluster {cluster + 1} of {len(np.unique(self.labels))}, {size} frames")
+        k = self.node.clusters.k
+        self.frame_text.setText(f"Video frame {vf}; training frame {index_text(i, len(self.labels))}\n"
+                                f"Cluster {index_text(cluster, k)}, {size} frames")
         self.editor_button.setEnabled(True)
         self.frame_box.setTitle(f"Training frame: video frame {vf}")
         if self._video is None:

@@ -633,11 +633,15 @@ class TrainPanel(QWidget):
         A status bar message.
     progress(object)
         Each :class:`~hierface_core.progress.Progress` of a running training.
+    save_and_train_requested()
+        The user pressed "Save and Train": the window saves the project (as Ctrl+S) and, when the save
+        succeeded, calls :meth:`train`.
     """
 
     error = Signal(object)
     status = Signal(str)
     progress = Signal(object)
+    save_and_train_requested = Signal()
 
     def __init__(self, session: Session, pool: WorkerPool, parent: QWidget | None = None):
         super().__init__(parent)
@@ -670,6 +674,12 @@ class TrainPanel(QWidget):
         self.train_button.setDefault(True)
         self.cancel_button = QPushButton("Cancel")
         self.cancel_button.setToolTip("stop training; the model folder and the model shown stay as they were")
+        self.why_label = QLabel("")
+        self.why_label.setWordWrap(True)
+        self.why_label.setStyleSheet("color: #fdd663;")
+        self.save_train_button = QPushButton("Save and Train")
+        self.save_train_button.setToolTip("save the project (Ctrl+S), then train its model from the saved file")
+        self.save_train_button.clicked.connect(self.save_and_train_requested)
         self.stage_label = QLabel("")
         self.progress_bar = QProgressBar()
         self.progress_bar.setRange(0, 1000)
@@ -686,6 +696,8 @@ class TrainPanel(QWidget):
         buttons.addWidget(self.paper_button, 0, 1)
         buttons.addWidget(self.cancel_button, 1, 0)
         buttons.addWidget(self.train_button, 1, 1)
+        v.addWidget(self.why_label)
+        v.addWidget(self.save_train_button)
         v.addLayout(buttons)
         v.addWidget(self.stage_label)
         v.addWidget(self.progress_bar)
@@ -735,6 +747,11 @@ class TrainPanel(QWidget):
         """Every setting the paper's (``hierface train --paper``), the hierarchy the project's."""
         self.form.set_config(self.default_config(PAPER))
 
+    def _needs_save(self) -> bool:
+        """Train waits only for a save: the project is new or edited since it was saved."""
+        s = self.session
+        return s.project is not None and (s.path is None or s.modified) and not s.busy and not self.running
+
     def _why_not(self) -> str | None:
         """Why Train cannot start now, or None."""
         s = self.session
@@ -762,6 +779,12 @@ class TrainPanel(QWidget):
         reason = self._why_not() or (f"fix the settings first: {problem}" if problem else None)
         self.train_button.setEnabled(reason is None)
         self.train_button.setToolTip(reason or "train the project's model (saved beside the project file)")
+        # the reason in the panel itself, not only in a disabled button's tooltip; a save is one click away
+        self.why_label.setText(f"Train is off: {reason}." if reason and not self.running else "")
+        self.why_label.setVisible(bool(reason) and not self.running)
+        save_first = self._needs_save() and problem is None
+        self.save_train_button.setVisible(save_first)
+        self.save_train_button.setEnabled(save_first)
         self.cancel_button.setEnabled(self.running)
         self.form.setEnabled(not self.running)
         self.reset_button.setEnabled(not self.running)

@@ -92,6 +92,19 @@ def format_rows(rows: list[tuple[str, str]]) -> list[str]:
     return [f"  {label:<{LABEL_WIDTH}} {text}" for label, text in rows]
 
 
+def grid_cap_note(node_info, clusters_config) -> str | None:
+    """Why the k grid tried stops below the largest k asked for (``clusters_config``: the training record's
+    ``config["clusters"]``), or None when it does not."""
+    ks, _ = k_selection(node_info)
+    cfg = clusters_config if isinstance(clusters_config, dict) else {}
+    k_max, fraction = cfg.get("k_max"), cfg.get("max_k_fraction")
+    if not ks or not isinstance(k_max, int) or isinstance(k_max, bool) or ks[-1] >= k_max:
+        return None
+    share = f"{fraction:g} of " if isinstance(fraction, (int, float)) and not isinstance(fraction, bool) else "a share of "
+    return (f"the grid stops at k={ks[-1]}, below the largest k {k_max}: k is at most {share}the frames the "
+            "clusters are fitted on (the held-out blocks left out; max_k_fraction)")
+
+
 def hierarchy_rows(raw) -> list[tuple[str, str]]:
     """The rows on a model's tree (``Hierarchy.to_dict()``'s list): its preset's name, or every node too."""
     try:
@@ -179,6 +192,9 @@ def summary_rows(manifest: dict, size_bytes: int) -> list[tuple[str, str]]:
         edge = grid_edge_note(n.value)
         if edge:
             row(("", f"note: {edge}"))
+        cap = grid_cap_note(n.value, info["config"]["clusters"].value)
+        if cap:
+            row(("", f"note: {cap}"))
     cfg = info["config"]
     row(("parameters", f"variance kept {cfg['variance_kept']}, seed {cfg['seed']}, "
                        f"clusters {json.dumps(cfg['clusters'].value)}"))

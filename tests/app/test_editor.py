@@ -307,3 +307,15 @@ def test_side_panel_buttons_are_off_until_a_video_is_open(window, sample_speaker
     assert buttons["Template"].isEnabled()
     qtbot.waitUntil(lambda: not s.busy and buttons["Fit this frame"].isEnabled(), timeout=60000)
     assert buttons["Label next"].isEnabled() and window.last_error is None
+
+
+def test_frames_are_numbered_from_0_with_the_last_index_beside(editor, qtbot):
+    """One convention with the files and the command line: "Frame 1 / N-1" beside the frame box's " / N-1"."""
+    win, s = editor, editor.session
+    win.actions["next_frame"].trigger()
+    wait_frame(qtbot, win, 1)
+    last = s.project.n_frames - 1
+    label = win.editor.side.frame_label.text()
+    assert "Frame 1<" in label and f"/ {last}<" in label and " of " not in label
+    assert win.editor.frame_total.text().strip() == f"/ {last}"
+    assert "numbered from 0" in win.editor.side.frame_label.toolTip()

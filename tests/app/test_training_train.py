@@ -406,3 +406,36 @@ def test_train_waits_for_a_saved_project(window, qtbot, sample_speaker, sample_t
     assert not panel.train_button.isEnabled() and "Ctrl+S" in panel.train_button.toolTip()
     assert window.save()
     assert panel.train_button.isEnabled()
+
+
+def test_the_panel_says_why_train_is_off_and_save_and_train_does_both(make_window, qtbot, project_file,
+                                                                      sample_truth):
+    win = make_window()
+    panel = _open(win, qtbot, project_file)
+    win.tabs.setCurrentWidget(win.training)
+    assert panel.train_button.isEnabled() and not panel.why_label.isVisible()
+    assert not panel.save_train_button.isVisible()
+    # an edit: Train waits for a save, and the panel says so in words, with the save one click away
+    assert win.session.edit_points(5, sample_truth.points[5] + 2.0, "Move")
+    assert not panel.train_button.isEnabled()
+    assert panel.why_label.isVisible() and "save the project first" in panel.why_label.text()
+    assert panel.save_train_button.isVisible() and panel.save_train_button.isEnabled()
+    _quick(panel)
+    before = project_file.read_bytes()
+    panel.save_train_button.click()
+    assert not win.session.modified and project_file.read_bytes() != before        # saved...
+    assert panel.running                                                           # ...and training
+    qtbot.waitUntil(lambda: not panel.running, timeout=120000)
+    assert win.session.model is not None and not panel.save_train_button.isVisible()
+    assert not panel.why_label.isVisible()
+
+
+def test_save_and_train_trains_nothing_when_the_save_is_refused(make_window, qtbot, sample_speaker, sample_truth):
+    win = make_window()
+    assert win.new_project_from(sample_speaker.video_path)
+    panel = win.training.train_panel
+    win.tabs.setCurrentWidget(win.training)
+    assert panel.save_train_button.isVisible() and "save the project first" in panel.why_label.text()
+    win._menu_save_as = lambda: False                           # the user cancels the Save As dialog
+    panel.save_train_button.click()
+    assert not panel.running and win.session.path is None and panel.save_train_button.isVisible()

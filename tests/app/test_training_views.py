@@ -201,7 +201,10 @@ def test_click_a_scatter_point_shows_its_frame_and_cluster(training, sample_mode
     assert thumb.shape == frame.shape                            # 256x256: no downscale needed
     np.testing.assert_array_equal(thumb, frame[..., ::-1])
     assert f"Video frame {vf}" in cv.frame_text.text()
-    assert f"Cluster {labels[i] + 1} of {node.clusters.k}" in cv.frame_text.text()
+    # one numbering, from 0 with the last index beside it (app/numbering.py), for frames and clusters alike
+    assert f"training frame {i} / {len(labels) - 1}" in cv.frame_text.text()
+    assert f"Cluster {labels[i]} / {node.clusters.k - 1}," in cv.frame_text.text()
+    assert " of " not in cv.frame_text.text()
     # another pair of modes moves the points and the marker
     cv.set_axes(2, 0)
     np.testing.assert_allclose(cv.scatter.data["x"], node.train_params[:, 2])
@@ -248,9 +251,14 @@ def test_grid_edge_note_shown_only_when_k_is_at_an_end(training, sample_model):
         _show(training, cv)
         cv.set_node("mouth")
         if word is None:
-            assert cv.edge_note is None and not cv.k_note.isVisible()
+            assert cv.edge_note is None and "smallest" not in cv.k_note.text() and "largest k tried" \
+                not in cv.k_note.text()
         else:
             assert cv.k_note.isVisible() and word in cv.edge_note and f"k={k}" in cv.edge_note
+        # the sample's grid stops below --k-max 80: the clusters are fitted on fewer frames; the view says why
+        grid_max = sample_model.info["config"]["clusters"]["k_max"]
+        if ks[-1] < grid_max:
+            assert cv.cap_note is not None and f"stops at k={ks[-1]}" in cv.cap_note and str(grid_max) in cv.cap_note
     # a damaged record: no table, no note, no curves, no failure
     info = copy.deepcopy(sample_model.info)
     info["nodes"]["mouth"]["k_selection"] = "damaged"

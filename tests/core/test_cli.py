@@ -329,3 +329,19 @@ def test_the_hierarchy_option_replaces_a_projects_own(sample_speaker, tmp_path, 
     assert lines[0] == "  hierarchy     custom: face > mouth" and len(lines) == 3
     assert lines[2].split() == ["mouth:", "lip_outer,", "lip_inner;", "margin", "0.3,", "texture", "scale", "1"]
     assert hierarchy_lines(None) == hierarchy_lines([{"name": "face", "groups": "jaw"}]) == ["  hierarchy     ?"]
+
+
+def test_train_notes_a_k_at_an_end_of_its_grid(sample_speaker, tmp_path, capsys):
+    """As the Clusters view does: the chosen k at the grid's smallest or largest may mean the best k lies beyond."""
+    from hierface_core.speech_appearance.summary import grid_edge_note
+
+    out = tmp_path / "m"
+    code = cli.main(["train", str(sample_speaker.video_path), "--landmarks", str(sample_speaker.landmarks_path),
+                     "-o", str(out), "--paper", "--k-min", "2", "--k-max", "3", "--k-step", "1", "--starts", "1"])
+    printed = capsys.readouterr().out
+    assert code == 0
+    nodes = json.loads((out / "manifest.json").read_text())["info"]["nodes"]
+    for name, node in nodes.items():
+        note = grid_edge_note(node)
+        assert note is not None                      # a two-k grid: every choice is at an end
+        assert f"    note: {note}" in printed.splitlines()

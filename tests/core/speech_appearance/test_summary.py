@@ -155,3 +155,13 @@ def test_summary_lines_describe_the_kernel_method_as_trained():
         del m["info"]["config"]["kernel"][key]
     line = next(x for x in summary_lines(m, 0, "model") if x.startswith("  method"))
     assert "either side, z-scored (kernel ridge regression, spread restored)" in line
+
+
+def test_the_grid_cap_note_says_why_the_curve_stops_below_k_max():
+    from hierface_core.speech_appearance.summary import grid_cap_note
+
+    node = {"k": 30, "k_selection": [{"k": k, "error": 1.0} for k in (5, 30, 60)]}
+    note = grid_cap_note(node, {"k_max": 80, "max_k_fraction": 0.1})
+    assert "stops at k=60, below the largest k 80" in note and "0.1 of the frames" in note
+    assert grid_cap_note(node, {"k_max": 60, "max_k_fraction": 0.1}) is None
+    assert grid_cap_note(node, None) is None and grid_cap_note({}, {"k_max": 80}) is None
