@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from _numeric import assert_close
 from hierface_core.appearance.colour import bgr_to_yiq
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
 from hierface_core.appearance.warp import ReferenceFrame, triangulate
@@ -99,8 +100,7 @@ def test_normalise_textures_known_rows():
     assert out.dtype == np.float32
     assert_allclose(offset, [3.0, 10.8, 7.0], rtol=1e-12)
     assert_allclose(scale, [np.sqrt(2), 1.6, 1e-6], rtol=1e-6)
-    assert_allclose(out, [np.arange(-2, 3) / np.sqrt(2), [-0.5, -0.5, -0.5, -0.5, 2.0], np.zeros(5)],
-                    atol=1e-6)
+    assert_close(out, [np.arange(-2, 3) / np.sqrt(2), [-0.5, -0.5, -0.5, -0.5, 2.0], np.zeros(5)])
 
 
 def test_normalise_textures_gives_zero_mean_unit_variance_and_inverts():
@@ -113,7 +113,7 @@ def test_normalise_textures_gives_zero_mean_unit_variance_and_inverts():
     assert_allclose(out.mean(axis=1), 0.0, atol=1e-5)
     assert_allclose(out.var(axis=1), 1.0, rtol=1e-5)
     assert_allclose(out * scale[:, None] + offset[:, None], g, rtol=1e-5)
-    assert_allclose(offset, g.mean(axis=1), rtol=1e-6)
+    assert_close(offset, g.mean(axis=1))
     np.testing.assert_array_equal(g, before)
     assert out is not g
 
@@ -124,7 +124,7 @@ def test_normalise_textures_overwrite_works_in_place():
     ref, _, _ = normalise_textures(g)
     out, _, _ = normalise_textures(g, overwrite=True)
     assert out is g
-    assert_allclose(g, ref, atol=1e-6)
+    assert_close(g, ref)
 
 
 # -- shape weight r, b and c ------------------------------------------------------------------------

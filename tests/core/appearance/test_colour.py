@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from _numeric import assert_close
 from hierface_core.appearance.colour import (NearestSource, bgr_to_luma, bgr_to_yiq, yiq_planes_to_bgr,
                                              yiq_to_bgr)
 
@@ -36,24 +37,24 @@ def test_primaries_give_the_ntsc_coefficients(name, bgr):
     """Pure blue, green and red (in BGR order) give 255 times the NTSC column of that primary."""
     yiq = bgr_to_yiq(np.array(bgr, dtype=np.uint8))
     assert yiq.dtype == np.float32
-    assert_allclose(yiq, 255.0 * np.array(NTSC[name]), atol=1e-3)
+    assert_close(yiq, 255.0 * np.array(NTSC[name]))
 
 
 def test_white_is_y_255_with_no_chroma_and_black_is_zero():
     """White has Y = 255 and I = Q = 0 (each chroma row sums to zero); black is all zero; a grey
     level v has Y = v and no chroma."""
-    assert_allclose(bgr_to_yiq(np.array([255, 255, 255], np.uint8)), [255.0, 0.0, 0.0], atol=1e-3)
+    assert_close(bgr_to_yiq(np.array([255, 255, 255], np.uint8)), [255.0, 0.0, 0.0])
     assert_allclose(bgr_to_yiq(np.array([0, 0, 0], np.uint8)), [0.0, 0.0, 0.0], atol=0)
     grey = np.array([[v, v, v] for v in (1, 77, 128, 200)], np.uint8)
-    assert_allclose(bgr_to_yiq(grey), [[1, 0, 0], [77, 0, 0], [128, 0, 0], [200, 0, 0]], atol=1e-3)
+    assert_close(bgr_to_yiq(grey), [[1, 0, 0], [77, 0, 0], [128, 0, 0], [200, 0, 0]])
 
 
 def test_a_mixed_colour_by_hand():
     """BGR (10, 20, 30), i.e. R=30 G=20 B=10: Y = 8.97 + 11.74 + 1.14 = 21.85,
     I = 17.87148 - 5.48906 - 3.21263 = 9.16979, Q = 6.34368 - 10.45182 + 3.11135 = -0.99679."""
     yiq = bgr_to_yiq(np.array([10, 20, 30], np.uint8))
-    assert_allclose(yiq, [21.85, 9.16979, -0.99679], atol=1e-4)
-    assert_allclose(bgr_to_luma(np.array([[[10, 20, 30]]], np.uint8)), [[21.85]], atol=1e-4)
+    assert_close(yiq, [21.85, 9.16979, -0.99679])
+    assert_close(bgr_to_luma(np.array([[[10, 20, 30]]], np.uint8)), [[21.85]])
 
 
 def test_yiq_to_bgr_of_known_values_rounds_and_clips():
@@ -91,7 +92,7 @@ def test_corners_map_to_the_sums_of_their_primaries():
         for ch, name in zip(bgr, "BGR"):
             if ch:
                 want += 255.0 * np.array(NTSC[name])
-        assert_allclose(bgr_to_yiq(bgr), want, atol=1e-3)
+        assert_close(bgr_to_yiq(bgr), want)
 
 
 def test_yiq_planes_to_bgr_agrees_with_yiq_to_bgr_on_real_colours():
@@ -128,8 +129,8 @@ def test_bgr_to_luma_is_the_y_of_bgr_to_yiq():
     img = _random_bgr(seed=3)
     luma = bgr_to_luma(img)
     assert luma.dtype == np.float32 and luma.shape == img.shape[:2]
-    assert_allclose(luma, bgr_to_yiq(img)[..., 0], rtol=1e-6, atol=1e-4)
-    assert_allclose(bgr_to_luma(CUBE[None]), bgr_to_yiq(CUBE)[None, :, 0], atol=1e-4)
+    assert_close(luma, bgr_to_yiq(img)[..., 0])
+    assert_close(bgr_to_luma(CUBE[None]), bgr_to_yiq(CUBE)[None, :, 0])
 
 
 # -- NearestSource ---------------------------------------------------------------------------------

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
+from _numeric import assert_close
 from hierface_core.appearance.combined import AppearanceModel
 from hierface_core.appearance import hierarchy as hierarchy_module
 from hierface_core.appearance.hierarchy import (ALL_GROUPS, DEFAULT_HIERARCHY, HIERARCHIES, HIERARCHY_DESCRIPTIONS,
@@ -415,7 +416,7 @@ def test_place_child_on_whole_pixel_shifts_maps_each_parent_pixel_to_the_same_gl
         assert_array_equal(pl.paste_pixels, expected)     # exactly the child's pixels, placed on the parent
         # The source of each pasted pixel: the same global pixel in the child's frame (pixel-centre coords).
         lo = pc.appearance.mean_shape.min(0) - FRAME_MARGIN
-        assert_allclose(pl.paste_source, parent_xy[pl.paste_pixels] - lo, atol=1e-4)
+        assert_close(pl.paste_source, parent_xy[pl.paste_pixels] - lo)
 
 
 def test_place_child_finds_the_rotation_between_child_and_parent_frames():
@@ -472,8 +473,8 @@ def test_sample_frame_columns_half_a_pixel_off_gives_the_mean_of_two_neighbours(
     coords = xy[here].astype(np.float32)
     out_x = sample_frame_columns(f, vectors, coords + np.float32([0.5, 0.0]))
     out_y = sample_frame_columns(f, vectors, coords + np.float32([0.0, 0.5]))
-    assert_allclose(out_x, (vectors[here] + vectors[right]) / 2, atol=1e-4)
-    assert_allclose(out_y, (vectors[here] + vectors[below]) / 2, atol=1e-4)
+    assert_close(out_x, (vectors[here] + vectors[right]) / 2)
+    assert_close(out_y, (vectors[here] + vectors[below]) / 2)
 
 
 def test_sample_frame_columns_blur_keeps_a_constant_constant_away_from_the_edge(square_frame):

@@ -1,6 +1,7 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
+from _numeric import assert_close
 from hierface_core.appearance.warp import ReferenceFrame, triangulate, warp_image, warp_to_shape
 
 
@@ -43,7 +44,7 @@ def test_reference_frame_sample_and_scatter_roundtrip():
     # landmarks are the frame's own shape returns the frame pixels themselves.
     ref = frame.to_image(np.arange(frame.n_pixels, dtype=np.float32))
     tex = frame.sample(ref, frame.shape)
-    assert_allclose(tex, np.arange(frame.n_pixels), atol=1e-3)
+    assert_close(tex, np.arange(frame.n_pixels))
     assert frame.mask.sum() == frame.n_pixels
 
 

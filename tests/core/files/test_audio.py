@@ -17,6 +17,7 @@ import soundfile as sf
 from numpy.testing import assert_allclose
 
 from _shared import shared_file
+from _numeric import assert_close, tolerance
 from hierface_core.files import audio as A
 from hierface_core.files.audio import Audio, load_audio, write_wav
 from hierface_core.errors import AudioError, InputFileError, InputWarning
@@ -78,7 +79,7 @@ def test_load_lossless_formats_exactly(tmp_path, fmt, subtype, suffix, tol):
     sf.write(path, x, 16000, format=fmt, subtype=subtype)
     a = load_audio(path)
     assert a.rate == 16000
-    assert_allclose(a.samples, x, atol=tol + 1e-7)
+    assert_allclose(a.samples, x, rtol=0, atol=tol + tolerance(np.float32, 1.0, ulps=4))   # quantisation + rounding
 
 
 def test_load_ogg_vorbis(tmp_path):
@@ -115,7 +116,7 @@ def test_stereo_wav_mixes_down_to_the_mean(tmp_path):
     left, right = tone(440, 0.5, 16000, 0.6), tone(1000, 0.5, 16000, 0.3)
     path = tmp_path / "stereo.wav"
     sf.write(path, np.stack([left, right], axis=1), 16000, subtype="FLOAT")
-    assert_allclose(load_audio(path).samples, (left + right) / 2, atol=1e-7)
+    assert_close(load_audio(path).samples, (left + right) / 2)
 
 
 def test_multichannel_through_ffmpeg_mixes_down_to_the_mean(tmp_path):
@@ -128,7 +129,7 @@ def test_multichannel_through_ffmpeg_mixes_down_to_the_mean(tmp_path):
     for path in (wav, mkv):
         a = load_audio(path)
         assert a.rate == 16000
-        assert_allclose(a.samples, channels.mean(axis=1), atol=1e-6)
+        assert_close(a.samples, channels.mean(axis=1))
 
 
 def test_stereo_through_ffmpeg_is_not_boosted(tmp_path):
@@ -138,7 +139,7 @@ def test_stereo_through_ffmpeg_is_not_boosted(tmp_path):
     sf.write(wav, np.stack([x, x], axis=1), 16000, subtype="FLOAT")
     mkv = tmp_path / "same.mkv"
     ffmpeg("-i", str(wav), "-c:a", "pcm_f32le", str(mkv))
-    assert_allclose(load_audio(mkv).samples, x, atol=1e-6)
+    assert_close(load_audio(mkv).samples, x)
 
 
 def test_audio_track_of_a_video(tmp_path):
@@ -442,7 +443,7 @@ def test_finite_samples_beyond_full_scale_are_clipped_even_when_their_mean_overf
         a = load_audio(path)
     assert np.isfinite(a.samples).all()
     assert_allclose(a.samples[:800], 0.0, atol=1e-6)
-    assert_allclose(a.samples[800:], 0.5, atol=1e-7)
+    assert_close(a.samples[800:], 0.5)
 
 
 def test_truncated_wav_warns(tmp_path):

@@ -7,6 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from _shared import shared_file
+from _numeric import assert_close
 from hierface_core.files.audio import load_audio
 from hierface_core.speech import resample as R
 from hierface_core.speech.resample import (default_resample_fir, kaiser_lowpass, kaiser_order, polyphase_resample,
@@ -132,7 +133,7 @@ def test_default_fir_is_resample_polys_design(up, down):
     want = firwin(2 * 10 * max_rate + 1, 1.0 / max_rate, window=("kaiser", 5.0)).astype(np.float32)
     h = default_resample_fir(up, down)
     assert h.dtype == np.float32 and not h.flags.writeable
-    assert_allclose(h, want, rtol=0, atol=1e-9)
+    assert_close(h, want)
     assert default_resample_fir(up, down) is h
 
 

@@ -121,7 +121,7 @@ def test_frame_k_is_the_window_from_k_to_k_plus_1_over_fps():
 
 def test_stereo_input_is_mixed_down():
     left, right = tone(300, 0.4, 16000, 0.4), tone(1200, 0.4, 16000, 0.2)
-    assert_allclose(mfcc(np.stack([left, right], 1), 16000), mfcc((left + right) / 2, 16000), atol=1e-5)
+    assert_close(mfcc(np.stack([left, right], 1), 16000), mfcc((left + right) / 2, 16000))
 
 
 def test_errors_a_user_can_cause():
@@ -152,7 +152,7 @@ def test_silence_is_finite():
     zeros = np.zeros(16000, np.float32)
     m = mfcc(zeros, 16000)
     assert np.isfinite(m).all()
-    assert_allclose(m, 0.0, atol=1e-4)
+    assert_close(m, 0.0, scale=abs(np.log(MfccConfig().energy_floor)) * MfccConfig().n_filters)
     assert_allclose(log_mel_energies(zeros, 16000), np.log(np.float32(1e-10)), rtol=1e-6)
     loud = frame_log_energy(zeros, 16000)
     assert_allclose(loud, 0.5 * np.log(1e-10))
@@ -205,7 +205,7 @@ def test_analysis_fir_is_kaiserord_and_firwin(rate):
     want = signal.firwin(numtaps | 1, 0.5 * (3800 + f_stop), window=("kaiser", beta), fs=fs_up)
     h = S.analysis_fir(rate)
     assert h.shape == want.shape and h.dtype == np.float32 and not h.flags.writeable
-    assert_allclose(h, want.astype(np.float32), rtol=0, atol=1e-9)
+    assert_close(h, want.astype(np.float32))
 
 
 # ----------------------------------------------------------------------------- independent reference
@@ -317,8 +317,8 @@ def test_stream_flush_reset_and_channels():
     assert stream.flush().shape == (0, 12)
     stream.reset()
     second = np.concatenate([stream.push(x), stream.flush()])
-    assert_allclose(first, second, atol=1e-6)
-    assert_allclose(second, mfcc(x, 16000), atol=1e-4)
+    assert_close(first, second)
+    assert_close(second, mfcc(x, 16000))
     short = MfccStream(16000)
     short.push(np.zeros(100, np.float32))
     assert short.flush().shape == (0, 12)
@@ -360,7 +360,7 @@ def test_config_features_and_settings_take_effect():
     assert_allclose(feats, mfcc(x, 16000, fps=30.0, n_mfcc=8, window_s=0.025, n_frames=12))
     assert cfg.features(audio).shape == (45, 8)  # floor(1.5 s * 30)
     stream = cfg.stream(16000)
-    assert_allclose(np.concatenate([stream.push(x), stream.flush()]), cfg.features(audio), atol=1e-4)
+    assert_close(np.concatenate([stream.push(x), stream.flush()]), cfg.features(audio))
 
 
 @pytest.mark.parametrize("cfg, rate", [

@@ -8,6 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
+from _numeric import assert_close
 from hierface_core.appearance.colour import bgr_to_yiq
 from hierface_core.errors import ModelFileError
 from hierface_core.files.store import load_model_files
@@ -175,8 +176,8 @@ def test_a_change_of_source_cross_fades(detail_model):
     layer.add(grey, {"mouth": np.array([3, 3, 9, 9])})
     a, b = nd.values(np.array([3]))[0], nd.values(np.array([9]))[0]
     g = grey[:, nd.targets]
-    np.testing.assert_allclose(g[1], a, atol=1e-4)
-    np.testing.assert_allclose(g[2], a + 0.5 * (b - a), atol=1e-4)
+    assert_close(g[1], a)
+    assert_close(g[2], a + 0.5 * (b - a))
     np.testing.assert_allclose(g[3], a + 0.75 * (b - a), atol=1e-4)
     # carried into the next batch, and forgotten on reset
     grey2 = np.zeros((1, grey.shape[1]), np.float32)
@@ -185,7 +186,7 @@ def test_a_change_of_source_cross_fades(detail_model):
     layer.reset()
     grey3 = np.zeros((1, grey.shape[1]), np.float32)
     layer.add(grey3, {"mouth": np.array([9])})
-    np.testing.assert_allclose(grey3[0, nd.targets], b, atol=1e-4)
+    assert_close(grey3[0, nd.targets], b)
 
 
 def test_a_smaller_render_frame_takes_the_layer_too(detail_model):

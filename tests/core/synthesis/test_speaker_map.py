@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from _numeric import assert_close
 from hierface_core.errors import ConfigError
 from hierface_core.files.audio import load_audio
 from hierface_core.speech.distance import self_distance, speech_distance
@@ -51,7 +52,7 @@ def test_modes_on_the_sample_speaker(model, sample_test_clip):
     shifted = feats + np.r_[8.0, np.zeros(feats.shape[1] - 1)] * 3   # another channel: c1 offset
     mapped, m = map_speaker(model, shifted, "auto")
     assert m.used and m.distance > m.threshold
-    np.testing.assert_allclose(mapped.mean(0), model.train_mfcc.mean(0), atol=1e-5)
+    assert_close(mapped.mean(0), model.train_mfcc.mean(0))
     np.testing.assert_allclose(mapped - mapped.mean(0), shifted - shifted.mean(0), atol=1e-9)
     on, m = map_speaker(model, feats, "on")
     assert m.used
