@@ -6,6 +6,12 @@ built from the confirmed frames and reused while they do not change. The next N
 frames are labelled in small chunks so that each chunk's frames appear in the
 timeline as soon as they are done, and a cancel keeps what was finished; the whole
 run is one undo step, pushed when it ends.
+
+The ASM learns from at most :data:`TRACKER_MAX_FRAMES` confirmed frames spread evenly over them (a project
+whose every frame is confirmed would otherwise read and learn from all of them before each fit: 15-20 s on the
+shared clip), and a built one is reused while no more than :data:`TRACKER_STALE_SHARE` of the frames it
+learnt from have changed or left the confirmed ones (fitting a confirmed frame makes it automatic; one edit
+among a hundred frames changes nothing the models would learn). See docs/adr/0007.
 """
 
 from __future__ import annotations
@@ -59,16 +65,47 @@ def read_frames(video: Path, indices: list[int]) -> Iterator[tuple[int, np.ndarr
         i = j + 1
 
 
-def tracker_key(seq: LandmarkSequence) -> str:
-    """Fingerprint of the confirmed frames a tracker is built from."""
+#: The most confirmed frames the editor's ASM learns from (evenly spread over them): about a second of reading
+#: and building at 256x256; more add little to its shape and profile models.
+TRACKER_MAX_FRAMES = 120
+#: A built ASM is reused while at most this share of the frames it learnt from have changed (edited, or no
+#: longer confirmed) and no more frames have been confirmed than this share of them; past it, it is rebuilt.
+TRACKER_STALE_SHARE = 0.1
+
+
+def training_frames(seq: LandmarkSequence, most: int = TRACKER_MAX_FRAMES) -> list[int]:
+    """The confirmed frames the ASM learns from: all of them, or ``most`` spread evenly over them."""
     conf = [k for k, s in enumerate(seq.states) if s == "confirmed"]
-    h = hashlib.sha1(np.asarray(conf, np.int64).tobytes())
-    h.update(np.ascontiguousarray(seq.points[conf]).tobytes())
-    return h.hexdigest()
+    if len(conf) <= most:
+        return conf
+    picks = np.round(np.linspace(0, len(conf) - 1, most)).astype(int)
+    return [conf[i] for i in sorted(set(picks.tolist()))]
+
+
+def tracker_key(seq: LandmarkSequence) -> dict[int, str]:
+    """Fingerprint of the frames a tracker would be built from: frame -> digest of its points."""
+    return {k: hashlib.sha1(np.ascontiguousarray(seq.points[k]).tobytes()).hexdigest()
+            for k in training_frames(seq)}
+
+
+def tracker_still_fits(built: dict[int, str], seq: LandmarkSequence) -> bool:
+    """Whether a tracker built from the frames ``built`` (:func:`tracker_key`) may serve ``seq``: at most
+    :data:`TRACKER_STALE_SHARE` of them changed or left the confirmed frames, and the confirmed frames have not
+    grown by more than that share (a handful of frames: any change rebuilds, which is quick then)."""
+    if not built:
+        return False
+    states, n = seq.states, len(built)
+    changed = sum(1 for k, digest in built.items()
+                  if k >= len(states) or states[k] != "confirmed"
+                  or hashlib.sha1(np.ascontiguousarray(seq.points[k]).tobytes()).hexdigest() != digest)
+    confirmed = sum(1 for s in states if s == "confirmed")
+    grown = max(0, min(confirmed, TRACKER_MAX_FRAMES) - (n - changed))
+    allowed = int(TRACKER_STALE_SHARE * n)
+    return changed <= allowed and grown <= allowed
 
 
 def _build_tracker(video: Path, seq: LandmarkSequence, config):
-    conf = [k for k, s in enumerate(seq.states) if s == "confirmed"]
+    conf = training_frames(seq)
     if not conf:
         raise TrainingError("the ASM learns from confirmed frames: place the template on a frame, "
                             "correct it and confirm it (Enter) first")
@@ -83,7 +120,7 @@ def _build_tracker(video: Path, seq: LandmarkSequence, config):
 
 
 def fit_frame_job(video: Path, seq: LandmarkSequence, frame: int, init: np.ndarray, fixed: np.ndarray | None,
-                  previous: int | None, tracker, key: str, config=None):
+                  previous: int | None, tracker, key: dict[int, str], config=None):
     """Generator: fit the ASM to one frame; yields ``Partial(("frames", {frame: points}))``."""
     if tracker is None:
         tracker = yield from _build_tracker(video, seq, config)
@@ -99,7 +136,7 @@ def fit_frame_job(video: Path, seq: LandmarkSequence, frame: int, init: np.ndarr
 
 
 def label_next_job(video: Path, seq: LandmarkSequence, frames: list[int], fixed: dict[int, np.ndarray],
-                   tracker, key: str, config=None):
+                   tracker, key: dict[int, str], config=None):
     """Generator: label ``frames`` in chunks with ``annotate.label_frames``; partial results per chunk."""
     if tracker is None:
         tracker = yield from _build_tracker(video, seq, config)
@@ -154,7 +191,7 @@ class AsmController(QObject):
         self.pool = pool if pool is not None else WorkerPool(1, self)
         self.config = None
         self._worker: Worker | None = None
-        self._tracker: tuple[str, object] | None = None
+        self._tracker: tuple[dict[int, str], object] | None = None
         self._before: dict[int, FrameData] = {}
         self._after: dict[int, FrameData] = {}
         self._text = ""
@@ -172,8 +209,11 @@ class AsmController(QObject):
     def _forget_tracker(self) -> None:
         self._tracker = None
 
-    def _cached_tracker(self, key: str):
-        return self._tracker[1] if self._tracker is not None and self._tracker[0] == key else None
+    def _cached_tracker(self, seq: LandmarkSequence):
+        """The tracker built before, while it still fits ``seq`` (:func:`tracker_still_fits`), else None."""
+        if self._tracker is not None and tracker_still_fits(self._tracker[0], seq):
+            return self._tracker[1]
+        return None
 
     def _can_start(self) -> bool:
         s = self.session
@@ -210,7 +250,7 @@ class AsmController(QObject):
             previous = f - 1
         seq = proj.landmarks
         key = tracker_key(seq)
-        tracker = self._cached_tracker(key)
+        tracker = self._cached_tracker(seq)
         self._start(lambda: fit_frame_job(proj.video, seq, f, init, fixed, previous, tracker, key, self.config),
                     [f], f"ASM fit frame {f}")
         return True
@@ -230,7 +270,7 @@ class AsmController(QObject):
         seq = proj.landmarks
         fixed = {k: proj.fixed[k].copy() for k in frames if proj.fixed[k].any()}
         key = tracker_key(seq)
-        tracker = self._cached_tracker(key)
+        tracker = self._cached_tracker(seq)
         self._start(lambda: label_next_job(proj.video, seq, frames, fixed, tracker, key, self.config),
                     frames, f"ASM label frames {frames[0]}-{frames[-1]}")
         return True

@@ -93,9 +93,8 @@ class AsmPanel(QGroupBox):
     def show_progress(self, p: Progress) -> None:
         self.progress.setRange(0, max(p.total, 1))
         self.progress.setValue(min(p.done, max(p.total, 1)))
-        self.progress.setFormat(f"{p.stage} %v/%m")
-        if p.message:
-            self.status.setText(p.message)
+        self.progress.setFormat("%v / %m")           # short: the bar is narrow beside Cancel
+        self.status.setText(f"{p.stage}: {p.message}" if p.message else p.stage)   # the words wrap below it
 
     def show_status(self, text: str) -> None:
         self.status.setText(text)

@@ -200,3 +200,66 @@ def test_the_asm_explains_that_it_needs_a_confirmed_frame(window, sample_speaker
     window.actions["place_template"].trigger()
     window.actions["asm_frame"].trigger()                 # still nothing confirmed
     assert not window.session.busy and window.session.states[0] == "automatic"
+
+
+def test_fit_this_frame_reuses_the_asm_until_the_confirmed_frames_change(make_window, sample_speaker, sample_truth,
+                                                                         qtbot, tmp_path):
+    """Every frame confirmed (the demo project): the first fit learns from a sample of them; the next fits, each
+    of which turns a confirmed frame automatic, reuse it; the progress words sit under the bar, whole."""
+    from app.editor import asm_jobs
+    from hierface_core.files.project import new_project, save_project
+
+    path = tmp_path / "all.hfproj"
+    save_project(path, new_project(sample_speaker.video_path).with_landmarks(sample_truth))
+    win = make_window()
+    win.open_project(path)
+    wait_frame(qtbot, win, 0)
+    builds = []
+    real = asm_jobs.annotate.LandmarkTracker.build
+    stages = []
+    win.editor.asm.progress.connect(lambda p: stages.append(p.stage))
+
+    def counted(images, shapes, **kw):
+        builds.append(len(images))
+        return real(images, shapes, **kw)
+
+    asm_jobs.annotate.LandmarkTracker.build = counted
+    try:
+        for frame in (40, 41, 300, 770):
+            win.session.set_current_frame(frame)
+            wait_frame(qtbot, win, frame)
+            win.actions["asm_frame"].trigger()
+            wait_idle(qtbot, win)
+            assert win.session.states[frame] == "automatic"
+    finally:
+        asm_jobs.annotate.LandmarkTracker.build = real
+    assert builds == [asm_jobs.TRACKER_MAX_FRAMES]          # one build, from the sample, for all four fits
+    assert "reading confirmed frames" in stages and stages.count("building the ASM") == 2   # its start and end
+    panel = win.editor.asm_panel
+    from hierface_core.progress import Progress
+
+    panel.show_progress(Progress("reading confirmed frames", 77, 120, "frame 770"))
+    assert panel.progress.format() == "%v / %m"                          # the bar: numbers only
+    assert panel.status.text() == "reading confirmed frames: frame 770" and panel.status.wordWrap()
+
+
+def test_the_asm_is_rebuilt_once_enough_frames_change():
+    from app.editor.asm_jobs import TRACKER_STALE_SHARE, tracker_key, tracker_still_fits
+    from hierface_core.files.landmarks import LandmarkSequence
+
+    pts = np.random.default_rng(0).normal(size=(40, 82, 2))
+    seq = LandmarkSequence(pts, ("confirmed",) * 20 + ("empty",) * 20)
+    built = tracker_key(seq)
+    assert tracker_still_fits(built, seq) and len(built) == 20
+    one = seq.with_frame(3, pts[3] + 1.0, "confirmed")                  # one edit of twenty: reused
+    assert tracker_still_fits(built, one) == (int(TRACKER_STALE_SHARE * 20) >= 1)
+    many = seq
+    for k in range(5):                                                  # a quarter of them: rebuilt
+        many = many.with_frame(k, pts[k] + 1.0, "confirmed")
+    assert not tracker_still_fits(built, many)
+    grown = seq
+    for k in range(20, 25):                                             # five more confirmed: rebuilt
+        grown = grown.with_frame(k, pts[k], "confirmed")
+    assert not tracker_still_fits(built, grown)
+    small = LandmarkSequence(pts[:3], ("confirmed", "empty", "empty"))  # a handful: any change rebuilds
+    assert not tracker_still_fits(tracker_key(small), small.with_frame(1, pts[1], "confirmed"))
