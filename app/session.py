@@ -222,6 +222,17 @@ class Session(QObject):
             return int(idx[idx < index][-1])
         return int(idx[np.argmin(np.abs(idx - index))])
 
+    # ------------------------------------------------------------------ undo
+    def undo(self) -> None:
+        """Undo the last edit. The point selection is cleared: it (and its box) belonged to the shape undone."""
+        self.set_selection(np.zeros(N_POINTS, bool))
+        self.undo_stack.undo()
+
+    def redo(self) -> None:
+        """Redo the edit undone last; the selection is cleared as by :meth:`undo`."""
+        self.set_selection(np.zeros(N_POINTS, bool))
+        self.undo_stack.redo()
+
     # ------------------------------------------------------------------ selection
     def set_selection(self, mask: np.ndarray) -> None:
         mask = np.asarray(mask, dtype=bool).reshape(N_POINTS)

@@ -19,6 +19,8 @@ STATE_COLOURS = {
 }
 STATE_LABELS = {"empty": "empty", "confirmed": "confirmed", "automatic": "to review (automatic)"}
 # Priority when frames share a pixel column.
+#: The narrowest mark of a frame that is not empty on the strip (px).
+MIN_MARK_PX = 3
 _PRIORITY = {"empty": 0, "confirmed": 1, "automatic": 2}
 _BY_PRIORITY = ["empty", "confirmed", "automatic"]
 _TICK_STEPS = (1, 2, 5, 10, 25, 50, 100, 250, 500, 1000, 2500, 5000, 10000)
@@ -107,6 +109,11 @@ class FrameTimeline(QWidget):
         else:
             starts = (np.arange(width) * n) // width
             cols = np.maximum.reduceat(self._codes, starts)
+        if n and width / n < MIN_MARK_PX:
+            # a lone frame to review (or a lone seed) is drawn MIN_MARK_PX wide, never a 1-pixel line
+            from scipy.ndimage import maximum_filter1d
+
+            cols = maximum_filter1d(cols, MIN_MARK_PX, mode="nearest")
         rgb = np.ascontiguousarray(self._palette[cols][None, :, :])
         img = QImage(rgb.data, width, 1, 3 * width, QImage.Format.Format_RGB888).copy()
         return img

@@ -319,3 +319,42 @@ def test_frames_are_numbered_from_0_with_the_last_index_beside(editor, qtbot):
     assert "Frame 1<" in label and f"/ {last}<" in label and " of " not in label
     assert win.editor.frame_total.text().strip() == f"/ {last}"
     assert "numbered from 0" in win.editor.side.frame_label.toolTip()
+
+
+def test_a_single_frame_to_review_is_a_visible_mark_on_the_timeline(qtbot):
+    from app.editor.timeline import MIN_MARK_PX, STATE_COLOURS, FrameTimeline
+
+    tl = FrameTimeline()
+    qtbot.addWidget(tl)
+    tl.resize(400, tl.sizeHint().height())
+    states = ["confirmed"] * 883
+    states[500] = "automatic"
+    tl.set_states(states)
+    tl.show()
+    qtbot.waitExposed(tl)
+    img = tl.grab().toImage()
+    r = tl._strip_rect()
+    y = r.top() + r.height() // 2
+    want = STATE_COLOURS["automatic"]
+    row = [img.pixelColor(x, y) for x in range(r.left(), r.right() + 1)]
+    marked = [x for x, c in enumerate(row) if (c.red(), c.green(), c.blue()) == (want.red(), want.green(), want.blue())]
+    assert len(marked) >= MIN_MARK_PX and max(marked) - min(marked) == len(marked) - 1     # one solid mark
+
+
+def test_undo_and_redo_clear_the_selection_and_its_box(editor, qtbot):
+    win, s = editor, editor.session
+    item = win.editor.canvas.shape
+    win.actions["place_template"].trigger()
+    win.actions["select_none"].trigger()
+    p0 = _points(win)
+    mouth = np.r_[GROUPS["lip_outer"].indices, GROUPS["lip_inner"].indices]
+    mouse_drag(win.editor.canvas, p0[mouth].min(0) - 2, p0[mouth].max(0) + 2)
+    mouse_drag(win.editor.canvas, p0[71], p0[71] + (0.0, 12.0))
+    assert s.selection.any() and item.selection_box() is not None and item.handles()
+    win.actions["undo"].trigger()
+    np.testing.assert_array_equal(_points(win), p0)
+    assert not s.selection.any() and item.selection_box() is None and item.handles() == {}
+    s.set_selection(np.isin(np.arange(N_POINTS), mouth))
+    win.actions["redo"].trigger()
+    assert not s.selection.any() and item.selection_box() is None
+    assert not np.array_equal(_points(win), p0)
