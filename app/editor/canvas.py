@@ -117,6 +117,7 @@ class LandmarkCanvas(pg.GraphicsView):
         self.view.addItem(self.shape, ignoreBounds=True)
         self._size: tuple[int, int] | None = None
         self.shown_frame: int | None = None
+        self.shown_image: np.ndarray | None = None     # the frame shown, BGR (the template is placed on it)
         self.hint = QLabel(self)
         self.hint.setObjectName("canvasHint")
         self.hint.setStyleSheet(
@@ -136,10 +137,12 @@ class LandmarkCanvas(pg.GraphicsView):
             self.shape.set_image_size(w, h)
             self.fit()
         self.shown_frame = index
+        self.shown_image = bgr
 
     def clear_image(self) -> None:
         self.image.clear()
         self.shown_frame = None
+        self.shown_image = None
 
     @property
     def image_size(self) -> tuple[int, int] | None:

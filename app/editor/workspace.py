@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from hierface_core.annotation.face_detect import detect_face, template_on_face
 from hierface_core.files.landmarks import N_POINTS, point_group
 from hierface_core.files.project import ViewState
 
@@ -389,13 +390,21 @@ class EditorWorkspace(QWidget):
             self.position_label.setText(f"x {x:7.1f}   y {y:7.1f}   zoom {self.canvas.zoom_percent():.0f}%")
 
     def place_template(self) -> None:
+        """The template on the face found in the frame shown, scaled to it; in the view's centre when no face
+        is found (and the status bar says so)."""
         s = self.session
         if s.project is None:
             return
-        if s.edit_points(s.current_frame, template_points(self.canvas.view_rect()), "Place template"):
+        pts, where = template_points(self.canvas.view_rect()), "in the middle of the view: no face was found here"
+        image = self.canvas.shown_image if self.canvas.shown_frame == s.current_frame else None
+        if image is not None:
+            face = detect_face(image)
+            if face is not None:
+                pts, where = template_on_face(pts, face), "on the face found in the frame"
+        if s.edit_points(s.current_frame, pts, "Place template"):
             s.set_selection(np.ones(N_POINTS, bool))
-            self.status.emit("template placed: drag it, scale it with the corner handles, rotate it with the "
-                             "round handle; double-click a point to work on its group")
+            self.status.emit(f"template placed {where}: drag it, scale it with the corner handles, rotate it "
+                             "with the round handle; double-click a point to work on its group")
 
     def copy_previous(self) -> None:
         s = self.session

@@ -358,3 +358,27 @@ def test_undo_and_redo_clear_the_selection_and_its_box(editor, qtbot):
     win.actions["redo"].trigger()
     assert not s.selection.any() and item.selection_box() is None
     assert not np.array_equal(_points(win), p0)
+
+
+def test_t_places_the_template_on_the_face_found_in_the_frame(editor, sample_truth, qtbot):
+    win, s = editor, editor.session
+    statuses = []
+    win.editor.status.connect(statuses.append)
+    win.actions["place_template"].trigger()
+    placed, truth = _points(win), sample_truth.points[0]
+    iod = np.linalg.norm(truth[GROUPS["eye_left"].indices].mean(0) - truth[GROUPS["eye_right"].indices].mean(0))
+    assert np.linalg.norm(placed - truth, axis=1).mean() / iod < 0.25
+    assert "on the face found" in statuses[-1]
+
+
+def test_t_falls_back_to_the_centre_of_the_view_with_a_message(editor, qtbot, monkeypatch):
+    from app.editor import workspace
+    from app.editor.workspace import template_points
+
+    win, s = editor, editor.session
+    statuses = []
+    win.editor.status.connect(statuses.append)
+    monkeypatch.setattr(workspace, "detect_face", lambda image: None)
+    win.actions["place_template"].trigger()
+    np.testing.assert_allclose(_points(win), template_points(win.editor.canvas.view_rect()))
+    assert "no face was found" in statuses[-1]
