@@ -60,6 +60,11 @@ class FrameFollower:
         self.log.append((self.current, playing, t, time.perf_counter() - self._polled))
         return self.current - playing
 
+    def moved_to(self, frame: int) -> None:
+        """Record that ``frame`` is on screen while paused (a seek, a step): not a frame of playback, so it
+        is not in the drift log."""
+        self.current = int(frame)
+
     def forget(self) -> None:
         """Forget what is on screen (after a seek or a new clip: the next poll answers a frame)."""
         self.current = None

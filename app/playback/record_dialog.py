@@ -28,6 +28,10 @@ from hierface_core.errors import HierfaceError
 METER_FLOOR_DB = -60.0
 
 
+#: The dialog's heading while it records, and once it stopped.
+RECORDING_TEXT = "Recording… speak, then press Stop."
+STOPPED_TEXT = "Stopped. Keep the recording to synthesize it, or Discard it."
+
 class RecordDialog(QDialog):
     """Records from input device ``device`` of ``backend`` into a WAV.
 
@@ -73,7 +77,8 @@ class RecordDialog(QDialog):
         self.keep_button.clicked.connect(self._ask_keep)
         self.discard_button.clicked.connect(self.reject)
         lay = QVBoxLayout(self)
-        lay.addWidget(QLabel("Recording… speak, then press Stop."))
+        self.heading = QLabel(RECORDING_TEXT)
+        lay.addWidget(self.heading)
         row = QHBoxLayout()
         row.addWidget(self.level, 1)
         row.addWidget(self.time_label)
@@ -133,6 +138,7 @@ class RecordDialog(QDialog):
         peak = self.recorder.peak_dbfs
         quiet = " (very quiet: is the right microphone chosen?)" if peak < -40 else ""
         self.message.setText(f"{self.recorder.duration_s:.1f} s recorded, peak {peak:.0f} dBFS{quiet}")
+        self.heading.setText(STOPPED_TEXT)
         return path
 
     def _ask_keep(self) -> None:

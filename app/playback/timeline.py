@@ -9,7 +9,8 @@ Four plots on one time axis (seconds), each with the playhead:
   paper's Figs 9 and 10;
 - the cluster chosen for each frame (eq 8) at the mouth node.
 
-Clicking or dragging the playhead anywhere asks for a seek (:attr:`Timeline.seek_requested`).
+A press anywhere on a plot, or a drag from there or from the playhead, asks for a seek
+(:attr:`Timeline.seek_requested`).
 """
 
 from __future__ import annotations
@@ -104,7 +105,8 @@ class Timeline(pg.GraphicsLayoutWidget):
             line.sigDragged.connect(self._dragged)
             p.addItem(line)
             self.playheads.append(line)
-            p.scene().sigMouseClicked.connect(self._clicked)
+        self._live_curves = None
+        self._scrubbing = False                 # a left-button drag that began on a plot: it seeks as it moves
         self.r_open: float | None = None
         self.duration_s = 0.0
 
@@ -238,14 +240,32 @@ class Timeline(pg.GraphicsLayoutWidget):
     def _dragged(self, line) -> None:
         self.seek_requested.emit(float(min(max(line.value(), 0.0), self.duration_s)))
 
-    def _clicked(self, event) -> None:
-        if event.button() != Qt.MouseButton.LeftButton or self.duration_s <= 0:
-            return
+    # a press anywhere on a plot seeks there, and a drag from it seeks as it goes (not only a drag that grabs
+    # the playhead); live mode has no clip to seek in
+    def mousePressEvent(self, ev) -> None:  # noqa: N802 (Qt's name)
+        super().mousePressEvent(ev)
+        self._scrubbing = ev.button() == Qt.MouseButton.LeftButton and self._seek_at(ev.position())
+
+    def mouseMoveEvent(self, ev) -> None:  # noqa: N802
+        super().mouseMoveEvent(ev)
+        if self._scrubbing and ev.buttons() & Qt.MouseButton.LeftButton:
+            self._seek_at(ev.position())
+
+    def mouseReleaseEvent(self, ev) -> None:  # noqa: N802
+        super().mouseReleaseEvent(ev)
+        self._scrubbing = False
+
+    def _seek_at(self, pos) -> bool:
+        """Ask for a seek to the time under widget position ``pos``; False when it is on no plot."""
+        if self.duration_s <= 0 or self._live_curves is not None:
+            return False
+        scene = self.mapToScene(pos.toPoint())
         for p in self.plots.values():
-            if p.sceneBoundingRect().contains(event.scenePos()):
-                x = p.vb.mapSceneToView(event.scenePos()).x()
+            if p.vb.sceneBoundingRect().contains(scene):
+                x = p.vb.mapSceneToView(scene).x()
                 self.seek_requested.emit(float(min(max(x, 0.0), self.duration_s)))
-                return
+                return True
+        return False
 
 
 def _legend(items) -> str:

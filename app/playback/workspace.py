@@ -21,7 +21,7 @@ from pathlib import Path
 
 import cv2
 from PySide6.QtCore import QObject, Qt, QTimer, Signal
-from PySide6.QtGui import QKeySequence, QShortcut
+from PySide6.QtGui import QFont, QFontMetrics, QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -62,6 +62,8 @@ PLAYER_LATENCY_S = 0.2
 #: How often the live timeline and figures are redrawn (ms): often enough to read, rarely enough that the paint
 #: does not delay the frames (at 10 Hz the hierface part of the latency had a p95 of 62 ms, without it 41).
 LIVE_REDRAW_MS = 200
+#: Lines of the live figures (LiveStats.text()); the label keeps room for them.
+LIVE_TEXT_LINES = 4
 #: The side panel's width (px, without its scroll bar): the devices' names and the live figures fit in it.
 SIDE_WIDTH = 330
 
@@ -139,6 +141,12 @@ class PlaybackWorkspace(QWidget):
         self._model_changed()
 
     # ------------------------------------------------------------------ layout
+    def _small_font(self):
+        """The live figures' font (11 px)."""
+        f = QFont(self.font())
+        f.setPixelSize(11)
+        return f
+
     def _build(self) -> None:
         side = QWidget()
         side.setFixedWidth(SIDE_WIDTH)
@@ -220,6 +228,8 @@ class PlaybackWorkspace(QWidget):
         self.live_label = QLabel("")
         self.live_label.setWordWrap(True)
         self.live_label.setStyleSheet("font-size: 11px")
+        # room for the three lines of the figures from the start: the panel does not jump as they arrive
+        self.live_label.setMinimumHeight(LIVE_TEXT_LINES * QFontMetrics(self._small_font()).lineSpacing() + 4)
         lay.addWidget(self.live_button)
         lay.addWidget(self.live_label)
         col.addWidget(g)
@@ -399,6 +409,7 @@ class PlaybackWorkspace(QWidget):
         self._clip_text = text
         self.sound_label.setText(text)
         self.follower = None
+        self.sync_label.setText("")                        # the drift of the clip before is not this one's
         self._open_player()
         self.show_frame(0)
         self._update_time(0.0)
@@ -613,7 +624,10 @@ class PlaybackWorkspace(QWidget):
         frame = f.poll()
         if frame is not None:
             self.show_frame(frame)
-            f.shown(frame)
+            if p.playing:
+                f.shown(frame)          # a frame of playback: its drift counts
+            else:
+                f.moved_to(frame)       # a seek or a step while paused: no drift to measure
         t = p.position_s()
         self._update_time(t)
         if p.error:

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QApplication
 
 from app.audio.backend import FakeBackend
 from app.playback.jobs import ExportPaths
@@ -176,7 +177,11 @@ def test_record_keep_and_play(make_window, qtbot, model, trained_sample, sample_
         backend.clock.advance(0.08)
         dlg.poll()
     assert dlg.level.value() > -60
+    from app.playback.record_dialog import RECORDING_TEXT, STOPPED_TEXT
+
+    assert dlg.heading.text() == RECORDING_TEXT
     dlg.stop()
+    assert dlg.heading.text() == STOPPED_TEXT and "Recording" not in dlg.heading.text()   # it says it stopped
     kept = dlg.keep(tmp_path / "take1")
     assert kept == tmp_path / "take1.wav"
     data, rate = sf.read(kept, dtype="float32")
@@ -218,6 +223,12 @@ def test_live_on_the_fake_microphone_gives_frames_with_their_latency(make_window
     assert s.input_ms == pytest.approx(20.0)
     assert s.window_ms == pytest.approx(40.0)
     assert pb.face.image.image is not None
+    # every figure with its unit, in lines the panel keeps room for from the start (it does not jump)
+    text = s.text()
+    assert "processing" in text and f"processing {s.processing_ms:.1f} ms a frame" in text
+    assert all(line.split()[-1] in ("ms", "frame", "overruns") for line in text.splitlines())
+    fm = pb.live_label.fontMetrics()
+    assert pb.live_label.minimumHeight() >= 3 * fm.lineSpacing()
     pb.stop_live()
     assert pb.live is None and "frames" in pb.live_label.text()
 
@@ -521,3 +532,59 @@ def _stretched_clip(clip, out, factor: float = 1.3):
     pts[..., 0] = factor * pts[..., 0] + (1 - factor) * w / 2
     write_landmarks_json(out.with_suffix(".landmarks.json"), dataclasses.replace(seq, points=pts))
     return out
+
+
+def test_a_press_or_drag_anywhere_on_the_timeline_seeks(make_window, qtbot, model, trained_sample, sample_test_clip):
+    from PySide6.QtCore import QPoint, QPointF
+    from PySide6.QtTest import QTest
+
+    win, pb = _playback(make_window, model, trained_sample, FakeBackend())
+    clip = _load(qtbot, pb, sample_test_clip.video_path)
+    tl = pb.timeline
+    seeks = []
+    tl.seek_requested.connect(seeks.append)
+    plot = tl.plots["opening"]
+
+    def widget_x(t):
+        scene = plot.vb.mapViewToScene(QPointF(t, 0.0))
+        return tl.mapFromScene(scene).x()
+
+    y = tl.mapFromScene(plot.vb.sceneBoundingRect().center()).y()
+    a, b = QPoint(widget_x(0.2 * clip.duration_s), y), QPoint(widget_x(0.7 * clip.duration_s), y)
+    QTest.mousePress(tl.viewport(), Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, a)
+    for i in range(1, 6):                      # away from the playhead (at 0): a drag from anywhere seeks
+        p = QPoint(a.x() + (b.x() - a.x()) * i // 5, y)
+        ev_move(tl.viewport(), p)
+    QTest.mouseRelease(tl.viewport(), Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, b)
+    assert seeks and abs(seeks[0] - 0.2 * clip.duration_s) < 0.1 and abs(seeks[-1] - 0.7 * clip.duration_s) < 0.1
+    assert all(b >= a - 1e-9 for a, b in zip(seeks, seeks[1:])) and len(seeks) >= 5
+    assert abs(pb._shown_frame - clip.frame_at(seeks[-1])) <= 1
+
+
+def ev_move(widget, pos):
+    from PySide6.QtCore import QEvent, QPointF
+    from PySide6.QtGui import QMouseEvent
+
+    ev = QMouseEvent(QEvent.Type.MouseMove, QPointF(pos), QPointF(widget.mapToGlobal(pos)), Qt.MouseButton.NoButton,
+                     Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier)
+    QApplication.sendEvent(widget, ev)
+
+
+def test_the_drift_counter_starts_afresh_per_clip_and_ignores_stepped_frames(make_window, qtbot, model,
+                                                                             trained_sample, sample_test_clip,
+                                                                             sample_speaker):
+    backend = FakeBackend()
+    win, pb = _playback(make_window, model, trained_sample, backend)
+    _load(qtbot, pb, sample_test_clip.video_path)
+    for _ in range(5):                          # stepping while paused: frames shown, but not played
+        pb.step(1)
+    assert len(pb.follower.log) == 0
+    assert pb.play()
+    pb._timer.stop()
+    for _ in range(60):
+        backend.clock.advance(0.01)
+        pb.tick()
+    pb.toggle_play()
+    assert len(pb.follower.log) > 0 and "A/V drift" in pb.sync_label.text()
+    _load(qtbot, pb, sample_speaker.audio_path)   # another clip: its own counter, from nothing
+    assert len(pb.follower.log) == 0 and pb.sync_label.text() == ""
