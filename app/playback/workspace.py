@@ -137,6 +137,7 @@ class PlaybackWorkspace(QWidget):
         self._live_timer.setInterval(LIVE_REDRAW_MS)
         self._live_timer.timeout.connect(self._update_live_stats)
         session.model_changed.connect(self._model_changed)
+        session.project_changed.connect(self._show_model_label)
         self.refresh_devices()
         self._model_changed()
 
@@ -307,18 +308,40 @@ class PlaybackWorkspace(QWidget):
             self.set_model(model, self.session.project.model if self.session.project is not None else None)
         elif model is None and self.model is None:
             self._update_controls()
+        else:
+            self._show_model_label()             # the project's model changed: say again whose this one is
 
     def set_model(self, model, folder: Path | None = None) -> None:
         """Play ``model`` from now on (a loaded clip is synthesized again with it)."""
         self.stop_live()
         self.model, self.model_folder = model, Path(folder) if folder is not None else None
         name = self.model_folder.name if self.model_folder is not None else "the project's model"
-        W, H = model.image_size
-        self.model_label.setText(f"{name}: {len(model.nodes)} nodes ({', '.join(model.nodes)}), "
-                                 f"{model.n_train} training frames, {W}x{H}")
+        self._show_model_label()
         if self.source is not None:
             self.load_sound(self.source)
         self._update_controls()
+
+    @property
+    def plays_the_projects_model(self) -> bool:
+        """Whether the model played is the one the Training tab shows (the open project's)."""
+        return self.model is not None and self.model is self.session.model
+
+    def _show_model_label(self) -> None:
+        """Which model this tab plays, and, when it is not the project's, that the other tabs show another."""
+        model = self.model
+        if model is None:
+            return
+        name = self.model_folder.name if self.model_folder is not None else "the project's model"
+        W, H = model.image_size
+        text = (f"{name}: {len(model.nodes)} nodes ({', '.join(model.nodes)}), "
+                f"{model.n_train} training frames, {W}x{H}")
+        project = self.session.project
+        if not self.plays_the_projects_model and project is not None:
+            theirs = project.model.name if project.model is not None else "no model yet"
+            path = self.session.path.name if self.session.path is not None else "the open project"
+            text += (f"\nopened here: the Editor and Training tabs show {path} and its model "
+                     f"({theirs})")
+        self.model_label.setText(text)
 
     def _ask_model(self) -> None:
         folder = QFileDialog.getExistingDirectory(self, "Open a trained model (NAME.model)")

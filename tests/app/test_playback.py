@@ -8,6 +8,7 @@ the same tab through real PortAudio on a PulseAudio null sink (tests/audio_serve
 from __future__ import annotations
 
 import dataclasses
+import shutil
 import json
 import subprocess
 
@@ -588,3 +589,22 @@ def test_the_drift_counter_starts_afresh_per_clip_and_ignores_stepped_frames(mak
     assert len(pb.follower.log) > 0 and "A/V drift" in pb.sync_label.text()
     _load(qtbot, pb, sample_speaker.audio_path)   # another clip: its own counter, from nothing
     assert len(pb.follower.log) == 0 and pb.sync_label.text() == ""
+
+
+def test_a_model_opened_in_playback_says_it_is_not_the_projects(make_window, qtbot, model, trained_sample,
+                                                                sample_speaker, sample_truth, tmp_path):
+    from hierface_core.files.project import new_project, save_project
+
+    path = tmp_path / "talk.hfproj"
+    save_project(path, new_project(sample_speaker.video_path).with_landmarks(sample_truth))
+    win = make_window()
+    assert win.open_project(path)
+    win.session.set_model(model)                   # the project's model: Training and Playback show the same
+    pb = win.playback
+    assert pb.plays_the_projects_model and "opened here" not in pb.model_label.text()
+    other = shutil.copytree(trained_sample, tmp_path / "other.model")
+    w = pb.open_model(other)
+    qtbot.waitUntil(lambda: pb.model_folder == other, timeout=60000)
+    assert not pb.plays_the_projects_model and win.session.model is model        # the other tabs keep theirs
+    assert "other.model" in pb.model_label.text() and "opened here" in pb.model_label.text()
+    assert "talk.hfproj" in pb.model_label.text()
