@@ -77,6 +77,17 @@ def sample_speaker(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def small_speaker(tmp_path_factory):
+    """A third of the sample speaker's phrases at 128x128 (about 270 frames): for the tests of mechanics that
+    train many models (cross-validation's folds, seeds and option sets), where the size of the data is not what
+    is tested. About a tenth of the sample speaker's cost per model."""
+    from hierface_core.sample import make_sample_speaker
+    from hierface_core.sample.speaker import TRAINING_SENTENCES
+
+    return make_sample_speaker(tmp_path_factory.mktemp("small"), sentences=TRAINING_SENTENCES[:5], size=(128, 128))
+
+
+@pytest.fixture(scope="session")
 def sample_test_clip(tmp_path_factory):
     """A sentence the sample speaker's model is never trained on, with its exact landmarks."""
     from hierface_core.sample import TEST_SENTENCE, make_sample_clip

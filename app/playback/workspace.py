@@ -651,8 +651,9 @@ class PlaybackWorkspace(QWidget):
                 f.shown(frame)          # a frame of playback: its drift counts
             else:
                 f.moved_to(frame)       # a seek or a step while paused: no drift to measure
-        t = p.position_s()
-        self._update_time(t)
+            # the playhead, time and drift text move with the picture, once a frame: redrawn at every poll
+            # (250 Hz) they cost the GUI thread a core
+            self._update_time(p.position_s())
         if p.error:
             self._timer.stop()
             self.device_label.setText(p.error)

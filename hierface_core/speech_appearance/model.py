@@ -283,7 +283,7 @@ class HierfaceModel:
         def setting(key: str, default: str, known) -> str:
             """A named setting of the manifest (``default`` in older models), one of ``known``."""
             value = manifest.get(key, default)
-            if value not in known:
+            if not isinstance(value, str) or value not in known:      # a list or a dict is no name (nor hashable)
                 raise ModelFileError(f"{where}: unknown {key} {value!r} (this hierface knows {', '.join(known)}); "
                                      "the model may be from a newer hierface")
             return value

@@ -424,10 +424,10 @@ def test_the_panel_says_why_train_is_off_and_save_and_train_does_both(make_windo
     before = project_file.read_bytes()
     panel.save_train_button.click()
     assert not win.session.modified and project_file.read_bytes() != before        # saved...
-    assert panel.running                                                           # ...and training
+    assert panel.running and not panel.why_label.isVisible()                       # ...and training
+    assert not panel.save_train_button.isVisible()
+    panel.cancel()                  # a whole training from the GUI is tested above; this one only had to start
     qtbot.waitUntil(lambda: not panel.running, timeout=120000)
-    assert win.session.model is not None and not panel.save_train_button.isVisible()
-    assert not panel.why_label.isVisible()
 
 
 def test_save_and_train_trains_nothing_when_the_save_is_refused(make_window, qtbot, sample_speaker, sample_truth):

@@ -67,10 +67,10 @@ def test_evaluate_sound_alone_and_another_speaker(trained_sample, sample_test_cl
     assert doc["kind"] == "other-speaker" and "lip_error" not in doc["methods"]["hierface"]
 
 
-def test_cross_validation_with_option_sets(sample_speaker, tmp_path, capsys):
+def test_cross_validation_with_option_sets(small_speaker, tmp_path, capsys):
     out = tmp_path / "cv"
-    code, stdout, err = _run(capsys, "evaluate", "--cv", "2", sample_speaker.video_path, "--landmarks",
-                             sample_speaker.landmarks_path, "--seeds", "0", "--no-render", "--smoothing", "3",
+    code, stdout, err = _run(capsys, "evaluate", "--cv", "2", small_speaker.video_path, "--landmarks",
+                             small_speaker.landmarks_path, "--seeds", "0", "--no-render", "--smoothing", "3",
                              "--compare", "soft: --choice soft", "--compare", "rough: --smoothing 1", "-o", out)
     assert code == 0, err
     doc = json.loads((out / "report.json").read_text())
@@ -84,15 +84,15 @@ def test_cross_validation_with_option_sets(sample_speaker, tmp_path, capsys):
     assert {"folds.png", "opening.png"} <= set(os.listdir(out))
 
 
-def test_cross_validation_of_a_project(sample_speaker, tmp_path, capsys):
+def test_cross_validation_of_a_project(small_speaker, tmp_path, capsys):
     from hierface_core.files.landmarks import read_landmarks
     from hierface_core.files.project import new_project, save_project
 
     proj = tmp_path / "p.hfproj"
-    save_project(proj, new_project(sample_speaker.video_path).with_landmarks(read_landmarks(sample_speaker.landmarks_path)))
+    save_project(proj, new_project(small_speaker.video_path).with_landmarks(read_landmarks(small_speaker.landmarks_path)))
     code, _, err = _run(capsys, "evaluate", "--cv", "2", proj, "--seeds", "0", "--no-render", "-o", tmp_path / "r")
     assert code == 0, err
-    code, _, err = _run(capsys, "evaluate", "--cv", "2", proj, "--landmarks", sample_speaker.landmarks_path,
+    code, _, err = _run(capsys, "evaluate", "--cv", "2", proj, "--landmarks", small_speaker.landmarks_path,
                         "--seeds", "0", "-o", tmp_path / "r2")
     assert code == 2 and "drop --landmarks" in _error(err)
 
@@ -152,11 +152,11 @@ def test_never_writes_over_what_it_did_not_make(trained_sample, sample_test_clip
     assert code == 2 and "not a folder" in _error(err) and afile.read_text() == "x"
 
 
-def test_ctrl_c_leaves_no_half_report(sample_speaker, tmp_path):
+def test_ctrl_c_leaves_no_half_report(small_speaker, tmp_path):
     out = tmp_path / "cv"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen([sys.executable, "-m", "hierface_core.cli", "evaluate", "--cv", "3",
-                             str(sample_speaker.video_path), "--landmarks", str(sample_speaker.landmarks_path),
+                             str(small_speaker.video_path), "--landmarks", str(small_speaker.landmarks_path),
                              "--seeds", "0,1", "-o", str(out)], cwd=REPO, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             # as from a terminal: a test run started in the background ignores SIGINT (POSIX

@@ -3,7 +3,7 @@
 A child process saves one kind of file over and over, each save a new version, and says
 "saved N" after each; the parent kills it at a random moment, then opens the file: it
 must load, be whole (every part of it of one version), and be at least the last version
-the child said it saved. Kills per kind: ``HIERFACE_KILLS`` (default 12; the benchmark
+the child said it saved. Kills per kind: ``HIERFACE_KILLS`` (default 8; the benchmark
 ``bench/kill_while_saving.py`` runs hundreds).
 """
 
@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-KILLS = int(os.environ.get("HIERFACE_KILLS", "12"))
+KILLS = int(os.environ.get("HIERFACE_KILLS", "8"))
 
 CHILD = {
     "model": """

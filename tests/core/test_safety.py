@@ -213,12 +213,14 @@ def test_a_zip_bomb_arrays_file_is_refused_without_reading_it(trained_sample, tm
 
     model = _copy_model(trained_sample, tmp_path / "m")
     npz = model / "arrays.npz"
-    with zipfile.ZipFile(npz, "a", compression=zipfile.ZIP_DEFLATED) as zf:   # 3 GB of zeros in ~3 MB
+    # 512 MB of zeros in ~0.5 MB: read, it would raise the memory by far more than the bound below (3 GB took
+    # 16 s to deflate and proves nothing more)
+    with zipfile.ZipFile(npz, "a", compression=zipfile.ZIP_DEFLATED) as zf:
         with zf.open("node.face.bomb.npy", "w", force_zip64=True) as fh:
-            header = b"\x93NUMPY\x01\x00" + b"v\x00{'descr': '<f8', 'fortran_order': False, 'shape': (375000000,), }"
+            header = b"\x93NUMPY\x01\x00" + b"v\x00{'descr': '<f8', 'fortran_order': False, 'shape': (67108864,), }"
             fh.write(header.ljust(128 - 2, b" ")[:118] + b"\n")
             block = bytes(1 << 24)
-            for _ in range(3 * 1024 // 16):
+            for _ in range(512 // 16):
                 fh.write(block)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     with pytest.raises(ModelFileError, match="compressed"):
@@ -520,3 +522,13 @@ def test_speech_settings_in_a_model_are_bounded(trained_sample, tmp_path, key, v
     with pytest.raises(ModelFileError, match="speech") as exc:
         HierfaceModel.load(model)
     assert str(model / "manifest.json") in str(exc.value)
+
+
+@pytest.mark.parametrize("key", ["method", "interpolation", "speaker_norm", "temporal"])
+@pytest.mark.parametrize("value", [[], {}, ["linear"], 3, None])
+def test_a_named_setting_that_is_no_name_is_one_line(trained_sample, tmp_path, key, value):
+    """Found by the model fuzz test: "interpolation": [] raised TypeError (unhashable) instead of the file's error."""
+    model = _copy_model(trained_sample, tmp_path / "m")
+    _edit_manifest(model, **{key: value})
+    with pytest.raises(ModelFileError, match=f"unknown {key}"):
+        HierfaceModel.load(model)

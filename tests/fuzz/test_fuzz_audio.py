@@ -40,9 +40,9 @@ from hierface_core.errors import HierfaceError, InputWarning
 
 TIMEOUT_S = 20
 _PROFILES = Path(__file__).with_name("conftest.py").exists()
-#: Examples for the libsndfile seeds: the profile's count (200 in "default"), or 200 without a conftest.
+#: Examples for the libsndfile seeds: the profile's count (100 in "default"), or 200 without a conftest.
 N_EXAMPLES = settings.default.max_examples if _PROFILES else 200
-#: Examples for the MP3 seed (every one runs ffmpeg twice: about 7 s for 200).
+#: Examples for the MP3 seed (every one runs ffmpeg twice).
 N_FFMPEG_EXAMPLES = N_EXAMPLES
 
 

@@ -154,7 +154,7 @@ def test_bad_options(model, sample_test_clip):
 
 # ----------------------------------------------------------------------------- cross-validation
 
-def test_cross_validation_never_trains_on_the_fold_it_scores(sample_speaker):
+def test_cross_validation_never_trains_on_the_fold_it_scores(small_speaker):
     """A spy on training: every model's training frames, and the baselines' (the model's stored frames), lie
     outside the fold that model is scored on; and every fold is scored."""
     seen = []
@@ -175,11 +175,11 @@ def test_cross_validation_never_trains_on_the_fold_it_scores(sample_speaker):
 
     E.evaluate_video = score_spy
     try:
-        rep = run(cross_validate(sample_speaker.video_path, sample_speaker.landmarks_path, n_folds=3, seeds=[0, 1],
+        rep = run(cross_validate(small_speaker.video_path, small_speaker.landmarks_path, n_folds=3, seeds=[0, 1],
                                  render=False, trainer=spy))
     finally:
         E.evaluate_video = real
-    n = sample_speaker.n_frames
+    n = small_speaker.n_frames
     folds = metrics.blocked_folds(n, 3)
     assert len(seen) == len(scored) == 6
     for (present, trained, seed), (frames, model_frames, ref_frames), job in zip(seen, scored, range(6)):
@@ -201,12 +201,12 @@ def test_cross_validation_never_trains_on_the_fold_it_scores(sample_speaker):
     assert all(v is not None for v in d["series"]["opening"]["default"])
 
 
-def test_cross_validation_would_catch_a_leak(sample_speaker):
+def test_cross_validation_would_catch_a_leak(small_speaker):
     """The same run with a trainer that ignores the mask (trains on every frame) is seen by the spy check:
     its models hold the fold's frames. (Guards the guard: the check above can fail.)"""
     from hierface_core.speech_appearance.train import TrainingInput
 
-    whole = read_landmarks(sample_speaker.landmarks_path)
+    whole = read_landmarks(small_speaker.landmarks_path)
     leaked = []
 
     def leaky(inp, cfg):
@@ -214,16 +214,16 @@ def test_cross_validation_would_catch_a_leak(sample_speaker):
         leaked.append(model.train_frames)
         return model
 
-    run(cross_validate(sample_speaker.video_path, sample_speaker.landmarks_path, n_folds=2, seeds=[0],
+    run(cross_validate(small_speaker.video_path, small_speaker.landmarks_path, n_folds=2, seeds=[0],
                        render=False, trainer=leaky))
-    test_idx = metrics.blocked_folds(sample_speaker.n_frames, 2)[0][1]
+    test_idx = metrics.blocked_folds(small_speaker.n_frames, 2)[0][1]
     assert np.intersect1d(leaked[0], test_idx).size == len(test_idx)
 
 
-def test_compare_option_sets_in_one_table(sample_speaker):
+def test_compare_option_sets_in_one_table(small_speaker):
     configs = {"default": TrainConfig(), "no smoothing": TrainConfig(smoothing=1)}
     reports = []
-    rep = run(cross_validate(sample_speaker.video_path, sample_speaker.landmarks_path, n_folds=2, seeds=[0],
+    rep = run(cross_validate(small_speaker.video_path, small_speaker.landmarks_path, n_folds=2, seeds=[0],
                              configs=configs, render=False), reports.append)
     # one overall stage whose count only grows (the time estimate is read from it) and ends at its total
     done = [p.done for p in reports if p.stage == "cross-validation"]
@@ -365,7 +365,7 @@ def test_a_video_whose_sound_is_late_shows_it_as_the_persons_av_offset(model, sa
     assert shifted["methods"]["hierface"]["r_open"] < orig["methods"]["hierface"]["r_open"]
 
 
-def test_the_shared_appearance_stage_gives_the_models_train_gives(sample_speaker, monkeypatch):
+def test_the_shared_appearance_stage_gives_the_models_train_gives(small_speaker, monkeypatch):
     """By default a fold's appearance stage is built once per appearance setting and shared by its seeds and
     cluster options: the table is the one a full training per job gives."""
     import hierface_core.evaluation.evaluate as E
@@ -383,9 +383,9 @@ def test_the_shared_appearance_stage_gives_the_models_train_gives(sample_speaker
         return stage
 
     monkeypatch.setattr(E, "train_appearance", counting)
-    shared = run(cross_validate(sample_speaker.video_path, sample_speaker.landmarks_path, **kw)).data
+    shared = run(cross_validate(small_speaker.video_path, small_speaker.landmarks_path, **kw)).data
     assert len(built) == 2 * 2            # per fold: one for default and soft, one for v90
-    full = run(cross_validate(sample_speaker.video_path, sample_speaker.landmarks_path, trainer=train, **kw)).data
+    full = run(cross_validate(small_speaker.video_path, small_speaker.landmarks_path, trainer=train, **kw)).data
     assert shared["table"] == full["table"]
     assert shared["series"] == full["series"]
     with pytest.raises(ValueError, match="other settings"):
