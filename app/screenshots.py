@@ -41,10 +41,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--audio", help="(--training) this second recording instead of a synthetic one")
     parser.add_argument("--playback", action="store_true",
                         help="the Playback tab (a sentence the sample model never heard) and its live view")
+    parser.add_argument("--laptop", action="store_true",
+                        help="every tab and view at a laptop's 1280x720 (or --size) on the demo project: "
+                             "laptop-*.png")
     args = parser.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("LANG", "C.UTF-8")
+    if args.laptop and args.size == parser.get_default("size"):
+        args.size = "1280x720"
     width, height = (int(v) for v in args.size.lower().split("x"))
+    if args.laptop:
+        return laptop_screenshots(Path(args.out), (width, height))
     if args.playback:
         return playback_screenshots(Path(args.out), (width, height), model=args.model, sound=args.audio)
     if args.training:
@@ -319,6 +326,85 @@ def playback_screenshots(out: Path, size: tuple[int, int], *, model: str | None 
         win.pool.shutdown(10000)
         win.editor.shutdown()
     print(f"wrote {out / 'playback.png'}, {out / 'playback-live.png'}")
+    return 0
+
+
+def laptop_screenshots(out: Path, size: tuple[int, int]) -> int:
+    """Every tab, and every view of the Training tab, at ``size`` (a laptop's 1280x720) on the demo project:
+    its sentence synthesized in Playback, its model evaluated on that sentence in Report. ``out/laptop-*.png``."""
+    import contextlib
+
+    from PySide6.QtCore import QSettings
+    from PySide6.QtWidgets import QApplication
+    from threadpoolctl import threadpool_limits
+
+    from hierface_core.evaluation.evaluate import evaluate_video
+    from hierface_core.progress import run
+    from hierface_core.sample.demo import DEMO_PROJECT, DEMO_SOUND, run_demo
+
+    from .audio.backend import FakeBackend
+    from .main_window import MainWindow
+    from .theme import apply_theme
+
+    threadpool_limits(1)
+    out.mkdir(parents=True, exist_ok=True)
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    apply_theme(app)
+    written = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        demo = tmp / "demo"
+        with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
+            run_demo(demo, stream=quiet)
+        backend = FakeBackend()
+        settings = QSettings(str(tmp / "settings.ini"), QSettings.Format.IniFormat)
+        win = MainWindow(settings=settings, recovery_dir=tmp / "recovery", audio_backend=backend)
+        win.confirm_discard = lambda: True
+        win.show()
+        win.resize(*size)
+        win.open_path(demo / DEMO_PROJECT)
+        end = time.monotonic() + 60
+        while win.session.model is None and time.monotonic() < end:
+            _spin(app, 0.05)
+        pb, tr = win.playback, win.training
+        sound = demo / DEMO_SOUND
+        pb.load_sound(sound)
+        end = time.monotonic() + 300
+        while (pb.clip is None or pb._job is not None) and time.monotonic() < end:
+            _spin(app, 0.05)
+        pb.play()
+        pb._timer.stop()
+        for _ in range(240):
+            backend.clock.advance(0.005)
+            pb.tick()
+        pb.pause()
+        report = run(evaluate_video(win.session.model, sound, sound.with_name("clip.landmarks.json"), render=True,
+                                    model_path=demo / "model"))
+        tr.report_view.show_report(report.data, report=report)
+        tr.cluster_view.select(120)
+        win.session.set_current_frame(120)
+
+        def shot(name: str) -> None:
+            _spin(app, 0.6)
+            assert win.size().toTuple() == size, (name, win.size().toTuple())
+            path = out / f"laptop-{name}.png"
+            win.grab().save(str(path))
+            written.append(path.name)
+
+        win.tabs.setCurrentWidget(win.editor)
+        shot("editor")
+        win.tabs.setCurrentWidget(tr)
+        for i in range(tr.views.count()):
+            tr.views.setCurrentIndex(i)
+            shot(f"training-{tr.views.tabText(i).lower()}")
+        win.tabs.setCurrentWidget(pb)
+        shot("playback")
+        win.session.set_project(None)
+        win.close()
+        win.pool.shutdown(10000)
+        win.editor.shutdown()
+        win.playback.shutdown()
+    print(f"wrote {', '.join(written)} in {out}")
     return 0
 
 
