@@ -21,6 +21,7 @@ from hierface_core.files.project import (
     record_model,
     save_project,
 )
+from hierface_core.files.landmarks import read_landmarks_json
 from hierface_core.files.store import TMP_PREFIX, is_model_folder
 from hierface_core.progress import Progress
 from hierface_core.speech_appearance.clusters import ClusterConfig
@@ -40,6 +41,16 @@ def project_file(sample_speaker, sample_truth, tmp_path):
     path = tmp_path / "talk.hfproj"
     save_project(path, new_project(sample_speaker.video_path).with_landmarks(sample_truth))
     return path
+
+
+@pytest.fixture
+def small_project(small_speaker, tmp_path):
+    """``(project file, its landmarks)`` on the small sample speaker (every frame labelled, no model): for the
+    tests that train from the GUI (what they test does not grow with the clip)."""
+    truth = read_landmarks_json(small_speaker.landmarks_path)
+    path = tmp_path / "talk.hfproj"
+    save_project(path, new_project(small_speaker.video_path).with_landmarks(truth))
+    return path, truth
 
 
 @pytest.fixture
@@ -72,7 +83,9 @@ def _leftovers(folder: Path) -> list[str]:
     return [p.name for p in folder.iterdir() if p.name.startswith(TMP_PREFIX)]
 
 
-def test_train_the_sample_speaker_from_the_gui(make_window, qtbot, project_file, sample_speaker, sample_truth):
+def test_train_the_sample_speaker_from_the_gui(make_window, qtbot, small_project, small_speaker):
+    project_file, sample_truth = small_project
+    sample_speaker = small_speaker
     win = make_window()
     panel = _open(win, qtbot, project_file)
     win.tabs.setCurrentWidget(win.training)
@@ -114,8 +127,8 @@ def test_train_the_sample_speaker_from_the_gui(make_window, qtbot, project_file,
     assert win.last_error is None
 
 
-def test_edits_while_training_stay_unsaved_and_the_next_save_names_the_model(make_window, qtbot, project_file,
-                                                                              sample_truth):
+def test_edits_while_training_stay_unsaved_and_the_next_save_names_the_model(make_window, qtbot, small_project):
+    project_file, sample_truth = small_project
     side = project_file.with_name("talk.landmarks.json")
     document, landmarks = project_file.read_bytes(), side.read_bytes()
     win = make_window()

@@ -372,13 +372,14 @@ def test_the_views_follow_the_model_a_project_opens_with(make_window, sample_spe
     assert ws.summary_view.lines == [] and ws.mode_view.shown is None and ws.cluster_view.labels is None
 
 
-def test_after_training_from_the_gui_the_views_show_the_new_model(make_window, sample_speaker, sample_truth, tmp_path,
-                                                                   qtbot, capsys):
+def test_after_training_from_the_gui_the_views_show_the_new_model(make_window, small_speaker, tmp_path, qtbot, capsys):
     from hierface_core import cli
+    from hierface_core.files.landmarks import read_landmarks_json
     from hierface_core.files.project import model_path_for, new_project, save_project
 
     path = tmp_path / "talk.hfproj"
-    save_project(path, new_project(sample_speaker.video_path).with_landmarks(sample_truth))
+    truth = read_landmarks_json(small_speaker.landmarks_path)
+    save_project(path, new_project(small_speaker.video_path).with_landmarks(truth))
     win = make_window()
     assert win.open_project(path)
     panel, ws = win.training.train_panel, win.training

@@ -67,10 +67,10 @@ def test_info_reports_what_the_model_was_built_from(trained_sample, capsys):
     assert doc["nodes"]["mouth"]["k_selection"] and doc["size_bytes"] > 0
 
 
-def test_same_seed_same_model(sample_speaker, tmp_path, capsys):
+def test_same_seed_same_model(small_speaker, tmp_path, capsys):
     for name in ("a", "b"):
-        code, _, _ = _run(capsys, "train", sample_speaker.video_path, "--landmarks", sample_speaker.landmarks_path,
-                          "-o", tmp_path / name, "--frames", "0:400", "--seed", 7, "--background-frames", 0)
+        code, _, _ = _run(capsys, "train", small_speaker.video_path, "--landmarks", small_speaker.landmarks_path,
+                          "-o", tmp_path / name, "--frames", "0:200", "--seed", 7, "--background-frames", 0)
         assert code == 0
     with np.load(tmp_path / "a" / "arrays.npz") as a, np.load(tmp_path / "b" / "arrays.npz") as b:
         assert a.files == b.files
@@ -331,12 +331,12 @@ def test_the_hierarchy_option_replaces_a_projects_own(sample_speaker, tmp_path, 
     assert hierarchy_lines(None) == hierarchy_lines([{"name": "face", "groups": "jaw"}]) == ["  hierarchy     ?"]
 
 
-def test_train_notes_a_k_at_an_end_of_its_grid(sample_speaker, tmp_path, capsys):
+def test_train_notes_a_k_at_an_end_of_its_grid(small_speaker, tmp_path, capsys):
     """As the Clusters view does: the chosen k at the grid's smallest or largest may mean the best k lies beyond."""
     from hierface_core.speech_appearance.summary import grid_edge_note
 
     out = tmp_path / "m"
-    code = cli.main(["train", str(sample_speaker.video_path), "--landmarks", str(sample_speaker.landmarks_path),
+    code = cli.main(["train", str(small_speaker.video_path), "--landmarks", str(small_speaker.landmarks_path),
                      "-o", str(out), "--paper", "--k-min", "2", "--k-max", "3", "--k-step", "1", "--starts", "1"])
     printed = capsys.readouterr().out
     assert code == 0

@@ -43,7 +43,7 @@ _PROFILES = Path(__file__).with_name("conftest.py").exists()
 #: Examples for the libsndfile seeds: the profile's count (100 in "default"), or 200 without a conftest.
 N_EXAMPLES = settings.default.max_examples if _PROFILES else 200
 #: Examples for the MP3 seed (every one runs ffmpeg twice).
-N_FFMPEG_EXAMPLES = N_EXAMPLES
+N_FFMPEG_EXAMPLES = max(20, N_EXAMPLES // 2)
 
 
 def _settings(n: int) -> settings:
