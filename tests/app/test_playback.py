@@ -484,16 +484,17 @@ def test_a_failed_open_sound_keeps_the_clip_that_was_loaded(make_window, qtbot, 
 
 
 def test_a_new_sound_replaces_the_clip_only_when_it_is_ready(make_window, qtbot, model, trained_sample,
-                                                            sample_test_clip, sample_speaker):
+                                                            sample_test_clip, tmp_path):
     win, pb = _playback(make_window, model, trained_sample, FakeBackend())
     first = _load(qtbot, pb, sample_test_clip.video_path)
-    pb.load_sound(sample_speaker.audio_path)
+    again = shutil.copy(sample_test_clip.audio_path, tmp_path / "again.wav")     # another sound file, as short
+    pb.load_sound(again)
     assert pb.clip is first and "stays until it is ready" in pb.sound_label.text()
     pb.cancel()
     qtbot.waitUntil(lambda: pb._job is None, timeout=60000)
     assert pb.clip is first and pb.source == sample_test_clip.video_path and "Cancelled" in pb.sound_label.text()
-    second = _load(qtbot, pb, sample_speaker.audio_path)
-    assert second is not first and pb.source == sample_speaker.audio_path
+    second = _load(qtbot, pb, again)
+    assert second is not first and pb.source == again
     assert pb.timeline.duration_s == second.duration_s
 
 
@@ -573,7 +574,7 @@ def ev_move(widget, pos):
 
 def test_the_drift_counter_starts_afresh_per_clip_and_ignores_stepped_frames(make_window, qtbot, model,
                                                                              trained_sample, sample_test_clip,
-                                                                             sample_speaker):
+                                                                             tmp_path):
     backend = FakeBackend()
     win, pb = _playback(make_window, model, trained_sample, backend)
     _load(qtbot, pb, sample_test_clip.video_path)
@@ -587,7 +588,8 @@ def test_the_drift_counter_starts_afresh_per_clip_and_ignores_stepped_frames(mak
         pb.tick()
     pb.toggle_play()
     assert len(pb.follower.log) > 0 and "A/V drift" in pb.sync_label.text()
-    _load(qtbot, pb, sample_speaker.audio_path)   # another clip: its own counter, from nothing
+    _load(qtbot, pb, shutil.copy(sample_test_clip.audio_path, tmp_path / "next.wav"))   # another clip: its own
+    # counter, from nothing
     assert len(pb.follower.log) == 0 and pb.sync_label.text() == ""
 
 
