@@ -31,6 +31,21 @@ def _spin(app, seconds: float) -> None:
         time.sleep(0.01)
 
 
+def _load_and_play(app, pb, backend, sound: Path) -> None:
+    """Synthesize ``sound`` in the Playback tab ``pb``, play 1.2 s of it on the fake device ``backend`` and
+    pause: the drift line and the playhead are real."""
+    pb.load_sound(sound)
+    end = time.monotonic() + 300
+    while (pb.clip is None or pb._job is not None) and time.monotonic() < end:
+        _spin(app, 0.05)
+    pb.play()
+    pb._timer.stop()
+    for _ in range(240):
+        backend.clock.advance(0.005)
+        pb.tick()
+    pb.pause()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m app.screenshots")
     parser.add_argument("out", nargs="?", default="docs", help="folder for editor.png and editor-help.png")
@@ -297,17 +312,7 @@ def playback_screenshots(out: Path, size: tuple[int, int], *, model: str | None 
         while pb.model is None and time.monotonic() < end:
             _spin(app, 0.05)
         win.tabs.setCurrentWidget(pb)
-        pb.load_sound(sound_path)
-        end = time.monotonic() + 300
-        while (pb.clip is None or pb._job is not None) and time.monotonic() < end:
-            _spin(app, 0.05)
-        # play 1.2 s on the fake device, then pause: the drift line and the playhead are real
-        pb.play()
-        pb._timer.stop()
-        for _ in range(240):
-            backend.clock.advance(0.005)
-            pb.tick()
-        pb.pause()
+        _load_and_play(app, pb, backend, sound_path)
         win.statusBar().showMessage("Space plays and pauses; click or drag the timeline to seek")
         _spin(app, 0.5)
         win.grab().save(str(out / "playback.png"))
@@ -368,16 +373,7 @@ def laptop_screenshots(out: Path, size: tuple[int, int]) -> int:
             _spin(app, 0.05)
         pb, tr = win.playback, win.training
         sound = demo / DEMO_SOUND
-        pb.load_sound(sound)
-        end = time.monotonic() + 300
-        while (pb.clip is None or pb._job is not None) and time.monotonic() < end:
-            _spin(app, 0.05)
-        pb.play()
-        pb._timer.stop()
-        for _ in range(240):
-            backend.clock.advance(0.005)
-            pb.tick()
-        pb.pause()
+        _load_and_play(app, pb, backend, sound)
         report = run(evaluate_video(win.session.model, sound, sound.with_name("clip.landmarks.json"), render=True,
                                     model_path=demo / "model"))
         tr.report_view.show_report(report.data, report=report)
