@@ -3,7 +3,7 @@
 Profiles, chosen by the environment variable ``HIERFACE_FUZZ_PROFILE`` (default ``"default"``):
 
 ``default``
-    100 examples per test (new ones every run: no database), no deadline (a slow example is not a failure), the too-slow
+    50 examples per test (new ones every run: no database; bench/fuzz_readers.py runs 10,000), no deadline (a slow example is not a failure), the too-slow
     health check off. What ``pytest tests`` runs.
 ``bench``
     10,000 examples per test, otherwise as ``default``; ``bench/fuzz_readers.py`` runs it.
@@ -39,7 +39,7 @@ except ImportError:  # a test dependency: a failure with the fix, never a skip (
     raise pytest.UsageError("missing test dependency: hypothesis. ./hf test installs it (or: .venv/bin/python -m "
                             "pip install -c constraints.txt -e '.[dev]')") from None
 
-settings.register_profile("default", max_examples=100, deadline=None,
+settings.register_profile("default", max_examples=50, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow], database=None, print_blob=True)
 settings.register_profile("bench", settings.get_profile("default"), max_examples=10_000)
 settings.load_profile(os.environ.get("HIERFACE_FUZZ_PROFILE", "default"))

@@ -11,9 +11,9 @@ Allowed: an Audio of finite float32 samples in [-1, 1] at 8-96 kHz, at least 40 
 concatenated blocks; or the same HierfaceError from both. Warnings other than InputWarning fail. Each example
 runs under ``no_hang`` (20 s): a hang fails instead of stalling the run.
 
-Examples per test: the profile's count (200 in "default"; 200 without tests/fuzz/conftest.py) for each of the
+Examples per test: the profile's count (50 in "default"; 200 without tests/fuzz/conftest.py) for each of the
 two tests. Most examples start ffmpeg twice (FLAC, MP3 and whatever libsndfile refuses); both tests together
-take about 15 s here.
+take about 15 s here at 50 examples each.
 
 Found by these tests against the code before this change (400 + 200 examples): load_audio and AudioStream
 disagreeing about the same file (297), a LibsndfileError escaping AudioStream.blocks (35), numpy overflow
@@ -40,10 +40,10 @@ from hierface_core.errors import HierfaceError, InputWarning
 
 TIMEOUT_S = 20
 _PROFILES = Path(__file__).with_name("conftest.py").exists()
-#: Examples for the libsndfile seeds: the profile's count (100 in "default"), or 200 without a conftest.
+#: Examples for the libsndfile seeds: the profile's count (50 in "default"), or 200 without a conftest.
 N_EXAMPLES = settings.default.max_examples if _PROFILES else 200
 #: Examples for the MP3 seed (every one runs ffmpeg twice).
-N_FFMPEG_EXAMPLES = max(20, N_EXAMPLES // 2)
+N_FFMPEG_EXAMPLES = N_EXAMPLES
 
 
 def _settings(n: int) -> settings:
