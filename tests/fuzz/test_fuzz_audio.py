@@ -12,8 +12,7 @@ concatenated blocks; or the same HierfaceError from both. Warnings other than In
 runs under ``no_hang`` (20 s): a hang fails instead of stalling the run.
 
 Examples per test: the profile's count (50 in "default"; 200 without tests/fuzz/conftest.py) for each of the
-two tests. Most examples start ffmpeg twice (FLAC, MP3 and whatever libsndfile refuses); both tests together
-take about 15 s here at 50 examples each.
+two tests. Most examples start ffmpeg twice (FLAC, MP3 and whatever libsndfile refuses).
 
 Found by these tests against the code before this change (400 + 200 examples): load_audio and AudioStream
 disagreeing about the same file (297), a LibsndfileError escaping AudioStream.blocks (35), numpy overflow
