@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -155,9 +156,9 @@ def test_never_writes_over_what_it_did_not_make(trained_sample, sample_test_clip
 def test_ctrl_c_leaves_no_half_report(small_speaker, tmp_path):
     out = tmp_path / "cv"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen([sys.executable, "-m", "hierface_core.cli", "evaluate", "--cv", "3",
+    proc = subprocess.Popen([sys.executable, "-m", "hierface_core.cli", "evaluate", "--cv", "5",
                              str(small_speaker.video_path), "--landmarks", str(small_speaker.landmarks_path),
-                             "--seeds", "0,1", "-o", str(out)], cwd=REPO, env=env,
+                             "--seeds", "0,1,2", "-o", str(out)], cwd=REPO, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             # as from a terminal: a test run started in the background ignores SIGINT (POSIX
                             # shells do that to background jobs), and the child would inherit it
@@ -167,7 +168,9 @@ def test_ctrl_c_leaves_no_half_report(small_speaker, tmp_path):
     sel = selectors.DefaultSelector()
     sel.register(proc.stderr, selectors.EVENT_READ)
     got, t = b"", time.monotonic()
-    while b"fold 2/3" not in got:                          # a model or two in: mid-run
+    # the first report of work done (the reports are thinned to one every few seconds: which fold it names
+    # depends on the machine's speed): mid-run, with 15 models to go through
+    while not re.search(rb"cross-validation: [1-9][0-9]*/[0-9]+", got):
         assert proc.poll() is None and time.monotonic() - t < 120, got.decode(errors="replace")
         if sel.select(0.2):
             got += os.read(proc.stderr.fileno(), 65536)
