@@ -82,10 +82,13 @@ def training_frames(seq: LandmarkSequence, most: int = TRACKER_MAX_FRAMES) -> li
     return [conf[i] for i in sorted(set(picks.tolist()))]
 
 
+def _points_digest(seq: LandmarkSequence, k: int) -> str:
+    return hashlib.sha1(np.ascontiguousarray(seq.points[k]).tobytes()).hexdigest()
+
+
 def tracker_key(seq: LandmarkSequence) -> dict[int, str]:
     """Fingerprint of the frames a tracker would be built from: frame -> digest of its points."""
-    return {k: hashlib.sha1(np.ascontiguousarray(seq.points[k]).tobytes()).hexdigest()
-            for k in training_frames(seq)}
+    return {k: _points_digest(seq, k) for k in training_frames(seq)}
 
 
 def tracker_still_fits(built: dict[int, str], seq: LandmarkSequence) -> bool:
@@ -96,8 +99,7 @@ def tracker_still_fits(built: dict[int, str], seq: LandmarkSequence) -> bool:
         return False
     states, n = seq.states, len(built)
     changed = sum(1 for k, digest in built.items()
-                  if k >= len(states) or states[k] != "confirmed"
-                  or hashlib.sha1(np.ascontiguousarray(seq.points[k]).tobytes()).hexdigest() != digest)
+                  if k >= len(states) or states[k] != "confirmed" or _points_digest(seq, k) != digest)
     confirmed = sum(1 for s in states if s == "confirmed")
     grown = max(0, min(confirmed, TRACKER_MAX_FRAMES) - (n - changed))
     allowed = int(TRACKER_STALE_SHARE * n)

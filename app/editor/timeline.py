@@ -18,9 +18,9 @@ STATE_COLOURS = {
     "automatic": QColor(242, 164, 58),
 }
 STATE_LABELS = {"empty": "empty", "confirmed": "confirmed", "automatic": "to review (automatic)"}
-# Priority when frames share a pixel column.
 #: The narrowest mark of a frame that is not empty on the strip (px).
 MIN_MARK_PX = 3
+# Priority when frames share a pixel column.
 _PRIORITY = {"empty": 0, "confirmed": 1, "automatic": 2}
 _BY_PRIORITY = ["empty", "confirmed", "automatic"]
 _TICK_STEPS = (1, 2, 5, 10, 25, 50, 100, 250, 500, 1000, 2500, 5000, 10000)

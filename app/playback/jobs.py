@@ -59,11 +59,6 @@ class ClipTruth:
     landmarks: Path
     same_face: bool | None = None
 
-    @property
-    def whose(self) -> str:
-        """Whose mouth the opening is: ``"the person's"`` or ``"another face's"`` (or ``"the landmarks'"``)."""
-        return {True: "the person's", False: "another face's"}.get(self.same_face, "the landmarks'")
-
 
 def truth_text(truth: ClipTruth | None) -> str:
     """The line under a clip's name on its lip-sync against the landmarks beside it ("" without them)."""
@@ -72,7 +67,8 @@ def truth_text(truth: ClipTruth | None) -> str:
     if truth.same_face is False:
         return (f"\n{truth.landmarks.name} is another face than the model's: r_open {truth.r_open:.2f} against "
                 "that face's mouth (another speaker's figure)")
-    return f"\nr_open {truth.r_open:.2f} against {truth.whose} mouth"
+    whose = "the person's" if truth.same_face else "the landmarks'"      # None: not measured
+    return f"\nr_open {truth.r_open:.2f} against {whose} mouth"
 
 
 def landmarks_beside(source: Path) -> Path | None:

@@ -94,7 +94,7 @@ class LiveStats:
     total_ms: float
 
     def text(self) -> str:
-        """Three short lines, every figure with its unit (the side panel keeps room for exactly three)."""
+        """Three lines, every figure with its unit (the Playback panel keeps room for them wrapped)."""
         return (f"latency ≈ {self.total_ms:.0f} ms = input {self.input_ms:.0f} + window {self.window_ms:.0f} "
                 f"+ look-ahead {self.lookahead_ms:.0f} + hierface {self.controlled_ms:.0f} ms\n"
                 f"hierface p95 {self.controlled_p95_ms:.0f} ms; processing {self.processing_ms:.1f} ms a frame\n"

@@ -32,6 +32,7 @@ METER_FLOOR_DB = -60.0
 RECORDING_TEXT = "Recording… speak, then press Stop."
 STOPPED_TEXT = "Stopped. Keep the recording to synthesize it, or Discard it."
 
+
 class RecordDialog(QDialog):
     """Records from input device ``device`` of ``backend`` into a WAV.
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import cv2
 from PySide6.QtCore import QObject, Qt, QTimer, Signal
-from PySide6.QtGui import QFont, QFontMetrics, QKeySequence, QShortcut
+from PySide6.QtGui import QFont, QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -62,7 +62,7 @@ PLAYER_LATENCY_S = 0.2
 #: How often the live timeline and figures are redrawn (ms): often enough to read, rarely enough that the paint
 #: does not delay the frames (at 10 Hz the hierface part of the latency had a p95 of 62 ms, without it 41).
 LIVE_REDRAW_MS = 200
-#: Lines of the live figures (LiveStats.text()); the label keeps room for them.
+#: Lines of the live figures (LiveStats.text()'s three, its first wrapped); the label keeps room for them.
 LIVE_TEXT_LINES = 4
 #: The side panel's width (px, without its scroll bar): the devices' names and the live figures fit in it.
 SIDE_WIDTH = 330
@@ -142,12 +142,6 @@ class PlaybackWorkspace(QWidget):
         self._model_changed()
 
     # ------------------------------------------------------------------ layout
-    def _small_font(self):
-        """The live figures' font (11 px)."""
-        f = QFont(self.font())
-        f.setPixelSize(11)
-        return f
-
     def _build(self) -> None:
         side = QWidget()
         side.setFixedWidth(SIDE_WIDTH)
@@ -228,9 +222,11 @@ class PlaybackWorkspace(QWidget):
         self.live_button.toggled.connect(self._live_toggled)
         self.live_label = QLabel("")
         self.live_label.setWordWrap(True)
-        self.live_label.setStyleSheet("font-size: 11px")
-        # room for the three lines of the figures from the start: the panel does not jump as they arrive
-        self.live_label.setMinimumHeight(LIVE_TEXT_LINES * QFontMetrics(self._small_font()).lineSpacing() + 4)
+        small = QFont(self.live_label.font())
+        small.setPixelSize(11)
+        self.live_label.setFont(small)
+        # room for the figures' lines from the start: the panel does not jump as they arrive
+        self.live_label.setMinimumHeight(LIVE_TEXT_LINES * self.live_label.fontMetrics().lineSpacing() + 4)
         lay.addWidget(self.live_button)
         lay.addWidget(self.live_label)
         col.addWidget(g)

@@ -75,7 +75,8 @@ def write_demo_mark(out_dir: Path, *, complete: bool) -> None:
 
 
 def _marked_files(out_dir: Path) -> dict[str, str] | None:
-    """The SHA-256 the mark records for each file, or None when it records none (an earlier demo's mark)."""
+    """The SHA-256 the mark records for each file ({} for a build that had not written them yet), or None
+    for a mark of another form (an earlier demo's line of text) or none."""
     try:
         doc = json.loads((out_dir / DEMO_MARK).read_text(encoding="utf-8"))
     except (OSError, ValueError, UnicodeDecodeError):
