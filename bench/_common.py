@@ -100,6 +100,22 @@ def trained_model(folder: Path, data: Path) -> Path:
     return path
 
 
+def sample_model(folder: Path) -> Path:
+    """The sample speaker's model (trained quietly into ``folder``)."""
+    import contextlib
+    import os
+
+    from hierface_core import cli
+    from hierface_core.sample import make_sample_speaker
+
+    sp = make_sample_speaker(folder / "sample")
+    out = folder / "sample.model"
+    with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
+        if cli.main(["train", str(sp.video_path), "--landmarks", str(sp.landmarks_path), "-o", str(out)]):
+            raise SystemExit("training the sample model failed")
+    return out
+
+
 def rss_mb() -> float:
     """This process's resident memory, MB."""
     with open("/proc/self/status") as f:

@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from _common import ROOT, Row, close_window, playback_on_pulse, scheduler_stalls, shared_speech, stall_text
+from _common import (ROOT, Row, close_window, playback_on_pulse, sample_model, scheduler_stalls, shared_speech,
+                     stall_text)
 
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -44,21 +45,6 @@ def speech(seconds: float, rate: int = 16000) -> np.ndarray:
     x = np.concatenate(parts).astype(np.float32)
     reps = int(np.ceil(seconds * rate / len(x)))
     return np.tile(x, reps)[: int(seconds * rate)]
-
-
-def sample_model(folder: Path) -> Path:
-    """The sample speaker's model (trained quietly into ``folder``)."""
-    import contextlib
-
-    from hierface_core import cli
-    from hierface_core.sample import make_sample_speaker
-
-    sp = make_sample_speaker(folder / "sample")
-    out = folder / "sample.model"
-    with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
-        if cli.main(["train", str(sp.video_path), "--landmarks", str(sp.landmarks_path), "-o", str(out)]):
-            raise SystemExit("training the sample model failed")
-    return out
 
 
 def play_and_log(pb, app, timeout_s: float) -> None:

@@ -75,6 +75,7 @@ SUITE: tuple[Bench, ...] = (
     Bench("annotate_cnn2", ("--only", "cnn2"), ("data",)),
     Bench("bench_train_gui", ("--runs", "1"), ("qt",)),
     Bench("gui_heartbeat", ("--runs", "2"), ("qt",)),
+    Bench("bench_timeline", ("--repeats", "3", "--seconds", "30"), ("qt",)),
     Bench("av_drift", ("--seconds", "20"), ("qt", "pulseaudio")),
     Bench("live_latency", ("--minutes", "0.5"), ("data", "qt", "pulseaudio")),
     Bench("bench_mode_slider", ("--steps", "40"), ("qt",)),

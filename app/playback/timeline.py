@@ -171,6 +171,13 @@ class Timeline(pg.GraphicsLayoutWidget):
         cl.plot(np.r_[np.arange(T), T] / fps, k, stepMode="center", pen=pg.mkPen("#c58af9", width=1.5))
         cl.setTitle(f"cluster chosen at the {mouth} node (eq 8)", size="8pt")
         self.duration_s = clip.duration_s
+        # a clip's plots do not change while it plays: their ranges are set once. Left on autorange, every move
+        # of the playhead re-ranged the plots and repainted each curve whole (29 ms a frame against 5,
+        # bench/bench_plots.py)
+        for key, p in self.plots.items():
+            if key != "wave":
+                p.getViewBox().autoRange(items=p.listDataItems())
+            p.disableAutoRange()
         wave.setXRange(0, max(clip.duration_s, 1 / fps), padding=0.01)
 
     # ------------------------------------------------------------------ live
