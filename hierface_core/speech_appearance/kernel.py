@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from hierface_core.errors import ConfigError, TrainingError
 from hierface_core.progress import Progress, Work
 from hierface_core.speech.context import smooth_frames, stack_context
 
-__all__ = ["GAIN_MODES", "METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "frame_weights", "rbf_kernel"]
+__all__ = ["GAIN_MODES", "METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "fit_kernel_models", "frame_weights", "rbf_kernel"]
 
 #: How speech predicts appearance: the paper's clusters (eqs 8-11), or the kernel method of this module.
 METHODS = ("paper", "kernel")
@@ -251,10 +252,27 @@ def fit_kernel_model(c: np.ndarray, s: np.ndarray, segments: np.ndarray | None =
         The model fitted on every frame, and one ``{"gamma", "alpha", "error"}`` row per pair tried
         (the held-out squared error over the total variance; the smallest wins).
     """
-    c = np.asarray(c, dtype=np.float64)
+    fitted = yield from fit_kernel_models({"": c}, s, segments, config=config, stage=stage, smoothing=smoothing)
+    return fitted[""]
+
+
+def fit_kernel_models(cs: Mapping[str, np.ndarray], s: np.ndarray, segments: np.ndarray | None = None, *,
+                      config: KernelConfig = KernelConfig(), stage: str = "kernel", smoothing: int = 1
+                      ) -> Work[dict[str, tuple[KernelModel, list[dict]]]]:
+    """:func:`fit_kernel_model` of several nodes on the same speech: ``cs`` maps a node's name to its
+    appearance parameters ``(n, n_c)``. Each node chooses its own gamma and alpha, and gets the model and
+    table it would get alone, number for number; the kernel matrices and their eigendecompositions, which
+    depend on the speech only, are computed once for all (the costly part: one per width and fold)."""
     s = np.asarray(s, dtype=np.float64)
-    n = len(c)
-    if n < 2 * config.folds or len(s) != n:
+    n = len(s)
+    ys = {}
+    for name, c in cs.items():
+        c = np.asarray(c, dtype=np.float64)
+        if len(c) != n:
+            raise TrainingError(f"the kernel method needs speech and appearance for every frame, got {len(c)} "
+                                f"frames of appearance and {n} of speech")
+        ys[name] = c
+    if n < 2 * config.folds:
         raise TrainingError(f"the kernel method needs at least {2 * config.folds} frames with speech and "
                             f"appearance, got {n}")
     x = stack_context(s, config.context, segments)
@@ -266,38 +284,47 @@ def fit_kernel_model(c: np.ndarray, s: np.ndarray, segments: np.ndarray | None =
     sd = sd / np.repeat(frame_weights(config.context, config.taper), s.shape[1])
     z = (x - mean) / sd
     D = z.shape[1]
-    c_mean = c.mean(0)
-    y = c - c_mean
+    c_means = {name: c.mean(0) for name, c in ys.items()}
+    ys = {name: c - c_means[name] for name, c in ys.items()}
     blocks = _blocks(n, config.folds)
-    total = float(((y - y.mean(0)) ** 2).sum()) or 1.0
-    table = []
-    held_out = {}                       # (gamma, alpha) -> every frame's prediction by the model without its block
+    totals = {name: float(((y - y.mean(0)) ** 2).sum()) or 1.0 for name, y in ys.items()}
+    tables: dict[str, list[dict]] = {name: [] for name in ys}
+    # (gamma, alpha) -> every frame's prediction by the model without its block, per node
+    held_out: dict[str, dict] = {name: {} for name in ys}
     steps = len(config.gammas)
     for gi, g in enumerate(config.gammas):
         yield Progress(stage, gi, steps, f"kernel width {g:g}")
         K = rbf_kernel(z, z, g / D)
-        preds = {a: np.empty_like(y) for a in config.alphas}
+        preds = {name: {a: np.empty_like(y) for a in config.alphas} for name, y in ys.items()}
         for b in blocks:
             tr = np.setdiff1d(np.arange(n), b)
             w, V = np.linalg.eigh(K[np.ix_(tr, tr)])
-            proj = V.T @ (y[tr] - y[tr].mean(0))
             cross = K[np.ix_(b, tr)] @ V
+            for name, y in ys.items():
+                proj = V.T @ (y[tr] - y[tr].mean(0))
+                for a in config.alphas:
+                    preds[name][a][b] = y[tr].mean(0) + cross @ (proj / (w + a)[:, None])
+        for name, y in ys.items():
             for a in config.alphas:
-                preds[a][b] = y[tr].mean(0) + cross @ (proj / (w + a)[:, None])
-        for a in config.alphas:
-            held_out[g, a] = preds[a]
-            table.append({"gamma": g, "alpha": a, "error": float(((preds[a] - y) ** 2).sum()) / total})
-    best = min(table, key=lambda r: r["error"])
-    gamma = best["gamma"] / D
-    K = rbf_kernel(z, z, gamma)
-    K[np.diag_indices(n)] += best["alpha"]
-    dual = np.linalg.solve(K, y)
-    gain = np.ones(c.shape[1])
-    if config.gain:
-        # the spread of what synthesis outputs: the held-out predictions through the model's smoothing window
-        p = smooth_frames(held_out[best["gamma"], best["alpha"]], smoothing, segments)
-        gain = np.clip(y.std(0) / np.maximum(p.std(0), 1e-12), 1.0, MAX_GAIN)
-        if config.gain_mode == "predictable":
-            gain = 1.0 + (gain - 1.0) * np.clip(_correlation(p, y), 0.0, 1.0)
-    yield Progress(stage, steps, steps, f"width {best['gamma']:g}, penalty {best['alpha']:g}")
-    return KernelModel(config.context, mean, sd, z, dual, c_mean, gamma, best["alpha"], gain), table
+                held_out[name][g, a] = preds[name][a]
+                tables[name].append({"gamma": g, "alpha": a,
+                                     "error": float(((preds[name][a] - y) ** 2).sum()) / totals[name]})
+    fitted, chosen = {}, []
+    for name, y in ys.items():
+        best = min(tables[name], key=lambda r: r["error"])
+        chosen.append(f"{name + ': ' if name else ''}width {best['gamma']:g}, penalty {best['alpha']:g}")
+        gamma = best["gamma"] / D
+        K = rbf_kernel(z, z, gamma)
+        K[np.diag_indices(n)] += best["alpha"]
+        dual = np.linalg.solve(K, y)
+        gain = np.ones(y.shape[1])
+        if config.gain:
+            # the spread of what synthesis outputs: the held-out predictions through the model's smoothing window
+            p = smooth_frames(held_out[name][best["gamma"], best["alpha"]], smoothing, segments)
+            gain = np.clip(y.std(0) / np.maximum(p.std(0), 1e-12), 1.0, MAX_GAIN)
+            if config.gain_mode == "predictable":
+                gain = 1.0 + (gain - 1.0) * np.clip(_correlation(p, y), 0.0, 1.0)
+        fitted[name] = (KernelModel(config.context, mean, sd, z, dual, c_means[name], gamma, best["alpha"], gain),
+                        tables[name])
+    yield Progress(stage, steps, steps, "; ".join(chosen))
+    return fitted

@@ -32,7 +32,7 @@ from hierface_core import __version__
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
 from hierface_core.files.audio import load_audio
 from hierface_core.speech_appearance.clusters import ClusterConfig, check_fraction, check_int, iter_fit_clustered_model
-from hierface_core.speech_appearance.kernel import METHODS, KernelConfig, fit_kernel_model
+from hierface_core.speech_appearance.kernel import METHODS, KernelConfig, fit_kernel_models
 from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
 from hierface_core.speech.context import segments_from_index
 from hierface_core.errors import ConfigError, HierfaceError, LandmarkError, TrainingError, VideoError
@@ -530,10 +530,9 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
     if config.method == "kernel":
         t = time.perf_counter()
         segments = segments_from_index(corpus.frame_indices)
-        for name in nodes:
-            km, table = yield from fit_kernel_model(c_params[name], s, segments, config=config.kernel,
-                                                    smoothing=config.smoothing,
-                                                    stage=f"kernel ({name})")
+        fitted = yield from fit_kernel_models({name: c_params[name] for name in nodes}, s, segments,
+                                              config=config.kernel, smoothing=config.smoothing, stage="kernel")
+        for name, (km, table) in fitted.items():
             kernels[name] = km
             selection[name]["kernel"] = {"gamma": km.gamma * km.support.shape[1], "alpha": km.alpha,
                                          "context": km.context, "table": table}

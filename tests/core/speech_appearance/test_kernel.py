@@ -8,7 +8,8 @@ import pytest
 from hierface_core.errors import ConfigError, TrainingError
 from hierface_core.progress import run
 from hierface_core.speech.context import stack_context
-from hierface_core.speech_appearance.kernel import KernelConfig, KernelModel, fit_kernel_model, rbf_kernel
+from hierface_core.speech_appearance.kernel import (KernelConfig, KernelModel, fit_kernel_model, fit_kernel_models,
+                                                   rbf_kernel)
 
 
 def smooth_speech(n, d=3, seed=0):
@@ -34,6 +35,28 @@ def test_recovers_a_smooth_function_of_the_window():
     alone, _ = run(fit_kernel_model(c[train], s[train], config=KernelConfig(context=0)))
     p0 = alone.predict(s[test])[1:-1]
     assert ((p0 - truth) ** 2).sum() > 1.5 * ((pred - truth) ** 2).sum()
+
+
+def test_nodes_fitted_together_get_the_models_they_get_alone():
+    """Training fits every node's kernel model on the same speech at once (one eigendecomposition per width and
+    fold for all): each node still chooses its own width and penalty, and its model is the one it gets alone."""
+    s = smooth_speech(200)
+    w = stack_context(s, 2)
+    nodes = {"face": np.c_[np.sin(3 * w[:, 4]), 0.1 * w[:, 7]],            # a sharp function: a narrow kernel
+             "mouth": np.c_[w[:, 3] + 0.2 * w[:, 9], w[:, 5], -w[:, 6]]}     # a smooth one: a wide kernel
+    config = KernelConfig(gain=True)
+    together = run(fit_kernel_models(nodes, s, config=config, smoothing=3))
+    assert list(together) == ["face", "mouth"]
+    for name, c in nodes.items():
+        alone, table = run(fit_kernel_model(c, s, config=config, smoothing=3))
+        model, joint_table = together[name]
+        assert joint_table == table
+        for field in ("x_mean", "x_sd", "support", "dual", "c_mean", "gain"):
+            np.testing.assert_array_equal(getattr(model, field), getattr(alone, field))
+        assert (model.gamma, model.alpha) == (alone.gamma, alone.alpha)
+    assert together["face"][0].gamma != together["mouth"][0].gamma       # the choice is each node's own
+    with pytest.raises(TrainingError, match="every frame"):
+        run(fit_kernel_models({"face": nodes["face"][:-1]}, s))
 
 
 def test_exact_at_the_training_frames_as_the_penalty_vanishes():
