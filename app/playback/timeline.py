@@ -81,8 +81,7 @@ class Timeline(pg.GraphicsLayoutWidget):
         self.plots: dict[str, pg.PlotItem] = {}
         titles = (("wave", "sound"), ("opening", "opening"), ("modes", "modes"), ("cluster", "cluster"))
         for i, (key, title) in enumerate(titles):
-            p = self.addPlot(row=i, col=0)
-            p.setMenuEnabled(False)
+            p = self.addPlot(row=i, col=0, enableMenu=False)
             p.setMouseEnabled(x=False, y=False)
             p.hideButtons()
             p.setLabel("left", title)

@@ -79,8 +79,7 @@ def _read_thumbnail(video: Path, frame: int):
 
 def dark_plot(title: str) -> pg.PlotWidget:
     """A PlotWidget in the application's dark colours (no context menu, a faint grid)."""
-    w = pg.PlotWidget(background=BACKGROUND)
-    w.setMenuEnabled(False)
+    w = pg.PlotWidget(background=BACKGROUND, enableMenu=False)    # no menu built (a window has a dozen plots)
     w.showGrid(x=True, y=True, alpha=0.15)
     w.setTitle(title, color="#e8eaed", size="10pt")
     for ax in ("left", "bottom"):

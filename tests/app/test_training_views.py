@@ -57,6 +57,35 @@ def _move(widget, pos: QPoint, buttons) -> None:
     QApplication.sendEvent(widget, ev)
 
 
+def test_a_view_is_built_when_first_shown_and_shows_the_model_set_before(make_window, sample_model, qtbot):
+    """The Training tab's views cost a window nothing until they are looked at; a view built late shows the
+    model the session had before, and from then on follows it."""
+    from app.training.cluster_view import ClusterView
+    from app.training.mode_view import ModeView
+    from app.training.workspace import VIEWS
+
+    win = make_window()
+    tr = win.training
+    classes = [type(tr.views.widget(i)).__name__ for i in range(tr.views.count())]
+    assert classes == ["QWidget"] * len(VIEWS)                   # placeholders: nothing built yet
+    assert [tr.views.tabText(i) for i in range(tr.views.count())] == [v[1] for v in VIEWS]
+    win.session.set_model(sample_model)
+    win.tabs.setCurrentWidget(tr)                                 # the tab opens on its first view
+    QApplication.processEvents()
+    top = tr.views.widget(0)
+    assert isinstance(top, ModeView) and top.model is sample_model and top.isVisible()
+    assert type(tr.views.widget(1)).__name__ == "QWidget"
+    tr.views.setCurrentIndex(1)                                   # a click on the Clusters tab
+    QApplication.processEvents()
+    clusters = tr.views.widget(1)
+    assert isinstance(clusters, ClusterView) and clusters.isVisible() and tr.views.currentIndex() == 1
+    assert clusters.model is sample_model and tr.cluster_view is clusters     # built once
+    win.session.set_model(None)
+    assert top.model is None and clusters.model is None          # built views follow the session
+    assert type(tr.views.widget(4)).__name__ == "QWidget"         # the Report view was never needed
+    assert tr.shutdown(1000)
+
+
 # ---------------------------------------------------------------------------------------------- modes
 def test_mode_slider_drag_redraws_while_it_moves_and_reset_restores_the_mean(training, sample_model, qtbot):
     mv = training.training.mode_view
