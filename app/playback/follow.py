@@ -40,6 +40,10 @@ class FrameFollower:
         #: (frame shown, frame playing when it was on screen, clip time, wall seconds from the poll that chose it
         #: to its being on screen) per shown frame, newest last.
         self.log: deque[tuple[int, int, float, float]] = deque(maxlen=DRIFT_HISTORY)
+        #: Frames shown during playback, and the largest drift among them in absolute value (kept as they are
+        #: shown: the view prints them once a frame, and the log holds minutes)
+        self.n_shown = 0
+        self.worst_drift = 0
         self._polled = time.perf_counter()
 
     def frame_now(self) -> int:
@@ -58,7 +62,11 @@ class FrameFollower:
         t = self.player.position_s()
         playing = frame_at(t, self.fps, self.n_frames)
         self.log.append((self.current, playing, t, time.perf_counter() - self._polled))
-        return self.current - playing
+        drift = self.current - playing
+        self.n_shown += 1
+        if abs(drift) > abs(self.worst_drift):
+            self.worst_drift = drift
+        return drift
 
     def moved_to(self, frame: int) -> None:
         """Record that ``frame`` is on screen while paused (a seek, a step): not a frame of playback, so it
@@ -72,12 +80,6 @@ class FrameFollower:
     def drifts(self) -> list[int]:
         """Drift of every frame shown (oldest first), in frames."""
         return [s - p for s, p, *_ in self.log]
-
-    @property
-    def worst_drift(self) -> int:
-        """Largest drift in absolute value (0 before anything was shown)."""
-        d = self.drifts()
-        return max(d, key=abs) if d else 0
 
 
 def drift_summary(log, n_frames: int | None = None) -> dict:

@@ -677,10 +677,11 @@ class PlaybackWorkspace(QWidget):
         f = self._shown_frame if self._shown_frame is not None else 0
         self.time_label.setText(f"{t_s:6.2f} / {self.clip.duration_s:.2f} s   "
                                 f"frame {index_text(f, self.clip.n_frames)}")
-        if self.follower is not None and self.follower.log:
-            d = self.follower.drifts()
+        follower = self.follower
+        if follower is not None and follower.n_shown:
             under = f", {self.player.underruns} underruns" if self.player is not None and self.player.underruns else ""
-            self.sync_label.setText(f"A/V drift: worst {max(d, key=abs):+d} frames over {len(d)} shown{under}")
+            self.sync_label.setText(f"A/V drift: worst {follower.worst_drift:+d} frames over {follower.n_shown} "
+                                    f"shown{under}")
 
     # ------------------------------------------------------------------ record
     def open_recorder(self) -> None:

@@ -46,9 +46,12 @@ def test_follower_drift_is_shown_minus_playing_after_drawing():
     p.t = 0.125                             # ... and this one took 44 ms
     assert f.shown(frame) == -1
     assert f.drifts() == [0, -1]
-    assert f.worst_drift == -1
+    assert f.worst_drift == -1 and f.n_shown == 2
     f.forget()
     assert f.poll() == 3
+    p.t = 0.2
+    assert f.shown(f.poll()) == 0             # a later frame on time: the worst stays the worst
+    assert f.worst_drift == -1 and f.n_shown == 3
 
 
 def test_preview_size_keeps_the_training_size_unless_the_frames_do_not_fit():
