@@ -16,22 +16,18 @@ from hierface_core.evaluation import metrics
 from hierface_core.files.video import iter_frames
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train, train_to_folder
+from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train
 from hierface_core.appearance.detail import detail_region, fit_detail
 from hierface_core.appearance.hierarchy import with_ring
 from hierface_core.speech_appearance.train import sample_luminance
 from hierface_core.synthesis.detail import DetailLayer
 from hierface_core.synthesis.render import FrameRenderer
 
-DETAIL = TrainConfig(detail=True)
-
 
 @pytest.fixture(scope="module")
-def detail_model_path(sample_speaker, tmp_path_factory):
-    out = tmp_path_factory.mktemp("detail") / "model"
-    run(train_to_folder(TrainingInput(sample_speaker.video_path, sample_speaker.landmarks_path), DETAIL, out,
-                        background_frames=0))
-    return out
+def detail_model_path(default_sample):
+    """hierface's defaults keep a detail layer: the session's model of them (tests/conftest.py)."""
+    return default_sample
 
 
 @pytest.fixture(scope="module")

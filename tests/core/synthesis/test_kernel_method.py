@@ -13,21 +13,16 @@ from hierface_core.evaluation import metrics
 from hierface_core.files.audio import load_audio
 from hierface_core.files.landmarks import read_landmarks
 from hierface_core.progress import run
-from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train_to_folder
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import FramePipeline, StreamingSynthesizer, speech_features, synthesize
 
-KERNEL = TrainConfig(method="kernel", mfcc=MfccConfig(c0=True), smoothing=3)
-
 
 @pytest.fixture(scope="module")
-def kernel_model_path(sample_speaker, tmp_path_factory):
-    out = tmp_path_factory.mktemp("kernel") / "model"
-    run(train_to_folder(TrainingInput(sample_speaker.video_path, sample_speaker.landmarks_path), KERNEL, out,
-                        background_frames=0))
-    return out
+def kernel_model_path(default_sample):
+    """hierface's defaults are the kernel method: the session's model of them (tests/conftest.py)."""
+    return default_sample
 
 
 @pytest.fixture(scope="module")
