@@ -52,7 +52,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from hierface_core.errors import ConfigError, TrainingError
 from hierface_core.files.landmarks import GROUPS, N_POINTS, group_indices
@@ -274,6 +273,9 @@ def hierarchy_from_argument(text: str | os.PathLike) -> Hierarchy:
 
 def outline_indices(mean_shape: np.ndarray) -> np.ndarray:
     """Node-local indices of the convex-hull vertices of a mean shape, in hull order."""
+    from scipy.spatial import ConvexHull     # here: scipy.spatial costs 0.3 s to import, and opening a project
+                                             # (the app, a saver) needs the hierarchy but never a hull
+
     return ConvexHull(np.asarray(mean_shape)).vertices.astype(np.int64)
 
 

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial import Delaunay
 
 _SHIFT = 4  # sub-pixel bits for rasterisation
 _REMAP_COLS = 1024  # cv2.remap needs maps narrower than 32767 columns
@@ -83,6 +82,9 @@ def triangulate(points: np.ndarray, *, min_angle_deg: float = 0.5,
     it: the inner lips' contour, whose lens closes to a line when the mouth shuts, must not share a
     triangle with the lip around it (that triangle, squeezed, samples the lip into the lip line).
     """
+    from scipy.spatial import Delaunay       # here: scipy.spatial costs 0.3 s to import, which a project's
+                                             # readers (the app, a saver) would pay for no triangle
+
     pts = np.asarray(points, dtype=np.float64)
     tri = Delaunay(pts).simplices.astype(np.int64)
     if contours:
