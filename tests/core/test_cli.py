@@ -155,16 +155,16 @@ def test_bad_landmarks(sample_speaker, tmp_path, capsys, case, needle):
     assert not (tmp_path / "m").exists()
 
 
-def test_null_frames_are_skipped_and_counted(sample_speaker, tmp_path, capsys):
+def test_null_frames_are_skipped_and_counted(small_speaker, tmp_path, capsys):
     def edit(doc):
         for f in doc["frames"][100:110]:
             f["points"] = None
-    lm = _edited_landmarks(sample_speaker.landmarks_path, tmp_path / "holes.json", edit)
-    code, _, _ = _run(capsys, "train", sample_speaker.video_path, "--landmarks", lm, "-o", tmp_path / "m",
-                      "--frames", "0:400", "--background-frames", 0)
+    lm = _edited_landmarks(small_speaker.landmarks_path, tmp_path / "holes.json", edit)
+    code, _, _ = _run(capsys, "train", small_speaker.video_path, "--landmarks", lm, "-o", tmp_path / "m",
+                      "--frames", "0:200", "--background-frames", 0)
     assert code == 0
     info = HierfaceModel.load(tmp_path / "m").info
-    assert info["frames"] == {"used": 390, "skipped_without_landmarks": 10, "first": 0, "last": 399}
+    assert info["frames"] == {"used": 190, "skipped_without_landmarks": 10, "first": 0, "last": 199}
 
 
 def test_audio_shorter_than_one_frame(trained_sample, tmp_path, capsys):
@@ -218,11 +218,11 @@ def test_interrupt_leaves_no_partial_output(trained_sample, sample_test_clip, tm
     assert _names(tmp_path, "o") == ["o.mp4"]
 
 
-def test_non_25_fps_video_is_refused(sample_speaker, tmp_path, capsys):
+def test_non_25_fps_video_is_refused(small_speaker, tmp_path, capsys):
     v30 = tmp_path / "v30.mp4"
-    subprocess.run([ffmpeg_exe(), "-loglevel", "error", "-i", str(sample_speaker.video_path), "-r", "30",
+    subprocess.run([ffmpeg_exe(), "-loglevel", "error", "-i", str(small_speaker.video_path), "-r", "30",
                     str(v30)], check=True)
-    code, _, err = _run(capsys, "train", v30, "--landmarks", sample_speaker.landmarks_path, "-o", tmp_path / "m")
+    code, _, err = _run(capsys, "train", v30, "--landmarks", small_speaker.landmarks_path, "-o", tmp_path / "m")
     assert code == 2 and "frames/s" in err
 
 
@@ -235,17 +235,17 @@ def test_output_frames_show_the_face(trained_sample, sample_test_clip, tmp_path,
     assert np.abs(frames.astype(float) - truth.astype(float)).mean() < 20
 
 
-def test_train_a_project_file(sample_speaker, tmp_path, capsys):
+def test_train_a_project_file(small_speaker, tmp_path, capsys):
     from hierface_core.files.project import new_project, save_project
 
-    project = new_project(sample_speaker.video_path).with_landmarks(read_landmarks(sample_speaker.landmarks_path))
+    project = new_project(small_speaker.video_path).with_landmarks(read_landmarks(small_speaker.landmarks_path))
     save_project(tmp_path / "talk.hfproj", project)
-    code, out, err = _run(capsys, "train", tmp_path / "talk.hfproj", "-o", tmp_path / "m", "--frames", "0:300",
+    code, out, err = _run(capsys, "train", tmp_path / "talk.hfproj", "-o", tmp_path / "m", "--frames", "0:200",
                           "--background-frames", 0)
     assert code == 0, err
     info = HierfaceModel.load(tmp_path / "m").info
-    assert info["frames"]["used"] == 300
-    code, _, err = _run(capsys, "train", tmp_path / "talk.hfproj", "--landmarks", sample_speaker.landmarks_path,
+    assert info["frames"]["used"] == 200
+    code, _, err = _run(capsys, "train", tmp_path / "talk.hfproj", "--landmarks", small_speaker.landmarks_path,
                         "-o", tmp_path / "m2")
     assert code == 2 and "drop --landmarks" in err
 
@@ -297,14 +297,14 @@ def test_the_hierarchy_option_takes_a_preset_or_a_file(tmp_path, capsys):
     assert code == 2 and "--hierarchy is a training option" in err
 
 
-def test_the_hierarchy_option_replaces_a_projects_own(sample_speaker, tmp_path, capsys):
+def test_the_hierarchy_option_replaces_a_projects_own(small_speaker, tmp_path, capsys):
     from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
     from hierface_core.files.project import new_project, save_project
     from hierface_core.speech_appearance.summary import hierarchy_lines
 
     own = Hierarchy((DEFAULT_HIERARCHY.root, NodeSpec("mouth", ("lip_outer", "lip_inner"), "face", margin=0.3)))
-    project = new_project(sample_speaker.video_path, hierarchy=own).with_landmarks(
-        read_landmarks(sample_speaker.landmarks_path))
+    project = new_project(small_speaker.video_path, hierarchy=own).with_landmarks(
+        read_landmarks(small_speaker.landmarks_path))
     path = tmp_path / "talk.hfproj"
     save_project(path, project)
     parser = cli.build_parser()
@@ -316,7 +316,7 @@ def test_the_hierarchy_option_replaces_a_projects_own(sample_speaker, tmp_path, 
     sets = cli._compare_sets(cli._project_hierarchy(cv, path), ["jaw: --hierarchy jaw", "soft: --choice soft"])
     assert {k: c.hierarchy for k, c in sets.items()} == {"default": own, "jaw": HIERARCHIES["jaw"], "soft": own}
     # Trained for real: --hierarchy jaw over the project's own tree, and `info` names the preset.
-    code, out, err = _run(capsys, "train", path, "-o", tmp_path / "m", "--frames", "0:300", "--hierarchy", "jaw",
+    code, out, err = _run(capsys, "train", path, "-o", tmp_path / "m", "--frames", "0:200", "--hierarchy", "jaw",
                           "--k-max", 10, "--starts", 1, "--background-frames", 0)
     assert code == 0, err
     assert "  jaw: " in out and "  mouth: " in out

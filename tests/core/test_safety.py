@@ -88,16 +88,16 @@ def test_a_model_folder_with_a_users_file_in_it_is_not_replaced(trained_sample, 
     assert (model / "my-notes.txt").read_text() == "mine"
 
 
-def test_train_replaces_its_own_model_and_an_empty_folder(sample_speaker, trained_sample, tmp_path, capsys):
+def test_train_replaces_its_own_model_and_an_empty_folder(small_speaker, trained_sample, tmp_path, capsys):
     empty = tmp_path / "empty"
     empty.mkdir()
     mine = _copy_model(trained_sample, tmp_path / "mine")
     for out in (empty, mine):
-        code, _, err = _run(capsys, "train", sample_speaker.video_path, "--landmarks",
-                            sample_speaker.landmarks_path, "-o", out, "--frames", "0:300", "--background-frames", 0,
+        code, _, err = _run(capsys, "train", small_speaker.video_path, "--landmarks",
+                            small_speaker.landmarks_path, "-o", out, "--frames", "0:200", "--background-frames", 0,
                             "--k-max", 10)
         assert code == 0, err
-        assert HierfaceModel.load(out).n_train == 300
+        assert HierfaceModel.load(out).n_train == 200
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(TMP_PREFIX)]
 
 
