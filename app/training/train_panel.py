@@ -747,26 +747,27 @@ class TrainPanel(QWidget):
         """Every setting the paper's (``hierface train --paper``), the hierarchy the project's."""
         self.form.set_config(self.default_config(PAPER))
 
-    def _needs_save(self) -> bool:
-        """Train waits only for a save: the project is new or edited since it was saved."""
-        s = self.session
-        return s.project is not None and (s.path is None or s.modified) and not s.busy and not self.running
-
     def _why_not(self) -> str | None:
         """Why Train cannot start now, or None."""
+        return self._blocked()[0]
+
+    def _needs_save(self) -> bool:
+        """Train waits only for a save: the project is new or edited since it was saved."""
+        return self._blocked()[1]
+
+    def _blocked(self) -> tuple[str | None, bool]:
+        """Why Train cannot start now (or None), and whether a save is all it waits for."""
         s = self.session
         if s.project is None:
-            return "open a project first"
+            return "open a project first", False
+        waiting = ("the ASM is running: wait for it or cancel it (Esc)" if s.busy else
+                   "training is running" if self.running else None)
         if s.path is None:
-            return "save the project first (Ctrl+S): its model is saved beside it"
+            return "save the project first (Ctrl+S): its model is saved beside it", waiting is None
         if s.modified:
             return ("save the project first (Ctrl+S): training reads the project as saved, as hierface train "
-                    "does")
-        if s.busy:
-            return "the ASM is running: wait for it or cancel it (Esc)"
-        if self.running:
-            return "training is running"
-        return None
+                    "does"), waiting is None
+        return waiting, False
 
     def _sync(self) -> None:
         try:

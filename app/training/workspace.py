@@ -71,7 +71,7 @@ class TrainingWorkspace(QWidget):
         self.splitter.addWidget(self.views)
         self.splitter.setStretchFactor(0, 0)          # a wider window widens the views, not the form
         self.splitter.setStretchFactor(1, 1)
-        self.splitter.setSizes([TRAIN_PANEL_WIDTH, 1280 - TRAIN_PANEL_WIDTH])
+        self._sized = False              # the form is given its width when the tab is first shown
         lay = QHBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         lay.addWidget(self.splitter)
@@ -110,6 +110,12 @@ class TrainingWorkspace(QWidget):
 
     def showEvent(self, event) -> None:  # noqa: N802 (Qt's name)
         self.view(VIEWS[self.views.currentIndex()][0])    # the view on top when the tab first opens
+        if not self._sized:
+            # the form at its width and the views the rest, once the splitter has the window's width (sizes set
+            # before are shared out in proportion)
+            self._sized = True
+            width = self.splitter.width()
+            self.splitter.setSizes([TRAIN_PANEL_WIDTH, max(1, width - TRAIN_PANEL_WIDTH)])
         super().showEvent(event)
 
     def shutdown(self, timeout_ms: int = 10000) -> bool:
