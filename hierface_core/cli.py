@@ -195,7 +195,7 @@ def cmd_train(args) -> int:
     else:
         inp = TrainingInput(video, Path(args.landmarks), args.frames, args.partial)
     out = Path(args.output)
-    check_outputs({"-o": out}, inputs, folders=frozenset({"-o"}))
+    check_outputs({"-o": (out, "model")}, inputs)
     progress = _progress()
     t = time.perf_counter()
     with _thread_limits():
@@ -233,7 +233,8 @@ def cmd_synth(args) -> int:
             if v is not None}
     options = SynthOptions(**opts)                    # every option checked before any work
     audio = Path(args.input)  # decoded block by block: memory does not grow with its length
-    check_outputs({"-o": args.output, "--landmarks-out": args.landmarks_out, "--params-out": args.params_out},
+    check_outputs({"-o": (args.output, "video"), "--landmarks-out": (args.landmarks_out, "landmarks"),
+                   "--params-out": (args.params_out, "params")},
                   {"model": args.model, "input": audio})
     model = HierfaceModel.load(args.model)
     if options.background == "loop" and model.background_video is None:
@@ -295,7 +296,7 @@ def cmd_annotate(args) -> int:
     video = Path(args.video)
     if not video.exists():
         raise InputFileError(f"video not found: {video}")
-    check_outputs({"-o": args.output}, {"video": video, "--landmarks": args.landmarks})
+    check_outputs({"-o": (args.output, "landmarks")}, {"video": video, "--landmarks": args.landmarks})
     seed = read_landmarks_json(args.landmarks)
     config = AnnotateConfig(profile_search="on" if args.profile_search else "auto")
     progress = _progress()
@@ -306,7 +307,7 @@ def cmd_annotate(args) -> int:
         finally:
             progress.close()
     dt = time.perf_counter() - t
-    write_landmarks_json(args.output, out)
+    write_landmarks_json(args.output, out, output_of="annotate")
     n_auto = sum(1 for s in out.states if s == "automatic")
     n_conf = sum(1 for s in out.states if s == "confirmed")
     per = f" ({1e3 * dt / n_auto:.0f} ms per frame)" if n_auto else ""
@@ -405,7 +406,7 @@ def cmd_evaluate(args) -> int:
         elif landmarks is None:
             raise InputFileError("evaluate --cv needs the video's landmarks: give --landmarks FILE.json, "
                                  "or a project (.hfproj)")
-        check_outputs({"-o": out}, inputs, report_folders=frozenset({"-o"}))
+        check_outputs({"-o": (out, "report")}, inputs)
         options = SynthOptions(background="still")
         work = cross_validate(video, landmarks, n_folds=args.cv, seeds=args.seeds or [0, 1, 2], configs=configs,
                               options=options, render=not args.no_render)
@@ -431,8 +432,7 @@ def cmd_evaluate(args) -> int:
                                   ("temporal", args.temporal), ("background", args.background))
                 if v is not None}
         options = SynthOptions(**opts)
-        check_outputs({"-o": out}, {"model": model_path, "input": clip, "--landmarks": landmarks},
-                      report_folders=frozenset({"-o"}))
+        check_outputs({"-o": (out, "report")}, {"model": model_path, "input": clip, "--landmarks": landmarks})
         model = HierfaceModel.load(model_path)
         if options.background == "loop" and model.background_video is None:
             raise InputFileError("this model holds no background video; use --background still "

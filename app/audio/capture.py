@@ -358,7 +358,7 @@ class Recorder:
         """
         path = Path(path)
         tmp = self.stop()
-        check_outputs({"recording": path}, {})
+        check_outputs({"recording": (path, "recording")}, {})
         folder = path.parent
         try:
             folder.mkdir(parents=True, exist_ok=True)

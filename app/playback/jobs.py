@@ -172,7 +172,8 @@ class ExportPaths:
 
 def check_export(paths: ExportPaths, model_folder: Path | None, source: Path) -> None:
     """Refuse outputs that are inputs or hold files hierface did not write (OutputError), before any work."""
-    check_outputs({"video": paths.video, "parameters": paths.params, "landmarks": paths.landmarks},
+    check_outputs({"video": (paths.video, "video"), "parameters": (paths.params, "params"),
+                   "landmarks": (paths.landmarks, "landmarks")},
                   {"model": model_folder, "sound": source})
 
 

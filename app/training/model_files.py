@@ -150,8 +150,7 @@ def train_project_job(project: Path, config: TrainConfig, options: TrainOptions 
     yield Progress("read", 0, 3, "reading the project")
     inp = training_input(project, include_automatic=not options.confirmed_only)
     inp = dataclasses.replace(inp, partial=options.partial)
-    check_outputs({"the model folder": folder},
-                  {"project": project, "video": inp.video, "landmarks": project_landmarks_path(project)},
-                  folders=frozenset({"the model folder"}))
+    check_outputs({"the model folder": (folder, "model")},
+                  {"project": project, "video": inp.video, "landmarks": project_landmarks_path(project)})
     model = yield from throttled(train_to_folder(inp, config, folder))
     return TrainResult(model, folder)

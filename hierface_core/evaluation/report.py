@@ -404,7 +404,7 @@ def write_report(report: Report, folder: str | Path) -> Path:
     from hierface_core.evaluation.plots import encode_png
 
     folder = Path(folder)
-    check_outputs({"the report folder": folder}, {}, report_folders=frozenset({"the report folder"}))
+    check_outputs({"the report folder": (folder, "report")}, {})
     data = dict(report.data)
     images = dict(report_plots(data))
     images |= report.images

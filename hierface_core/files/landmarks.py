@@ -41,7 +41,8 @@ import numpy as np
 
 from hierface_core import __version__
 from hierface_core.errors import LandmarkError
-from hierface_core.files.store import MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded
+from hierface_core.files.store import (MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded,
+                                      sealed_json)
 
 N_POINTS = 82
 SCHEME_NAME = "landmarks82.json"
@@ -525,7 +526,11 @@ def read_landmarks_json(path: str | os.PathLike) -> LandmarkSequence:
         raise LandmarkError(f"{path}: {exc}") from None
 
 
-def landmarks_to_json(seq: LandmarkSequence) -> str:
+def landmarks_to_json(seq: LandmarkSequence, *, output_of: str | None = None) -> str:
+    """``seq`` as landmark JSON; with ``output_of`` (a command: ``"synth"``, ``"annotate"``) sealed as that
+    command's output (:func:`~hierface_core.files.store.sealed_json`), which a later run of a command writing
+    landmarks may replace while nobody has edited it. Without it (a project's landmarks, the editor's export,
+    reference landmarks) the file is the user's: no command replaces it."""
     frames = []
     present = seq.present
     rounded = np.round(seq.points, 3).tolist()  # one vectorised rounding: ~2x faster than per coordinate
@@ -549,12 +554,12 @@ def landmarks_to_json(seq: LandmarkSequence) -> str:
         "provenance": seq.provenance,
         "frames": frames,
     }
-    return json.dumps(doc, separators=(",", ":"))
+    return json.dumps(doc, separators=(",", ":")) if output_of is None else sealed_json(doc, output_of)
 
 
-def write_landmarks_json(path: str | os.PathLike, seq: LandmarkSequence) -> None:
-    """Write ``seq`` as landmark JSON, atomically."""
-    atomic_write_text(path, landmarks_to_json(seq))
+def write_landmarks_json(path: str | os.PathLike, seq: LandmarkSequence, *, output_of: str | None = None) -> None:
+    """Write ``seq`` as landmark JSON, atomically (``output_of``: see :func:`landmarks_to_json`)."""
+    atomic_write_text(path, landmarks_to_json(seq, output_of=output_of))
 
 
 def read_landmarks(path: str | os.PathLike) -> LandmarkSequence:

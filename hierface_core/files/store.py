@@ -405,17 +405,99 @@ REPORT_FILES = frozenset({"report.json", "report.md"})
 
 def is_report_folder(path: str | os.PathLike) -> bool:
     """Whether ``path`` is a folder hierface wrote as an evaluation report (report.json says so; it holds only
-    report.json, report.md and PNG plots)."""
+    report.json, report.md and the PNG plots report.json lists)."""
     path = Path(path)
     try:
         names = {n for n in os.listdir(path) if not n.startswith(TMP_PREFIX)}
     except OSError:
         return False
-    if "report.json" not in names or not all(n in REPORT_FILES or n.endswith(".png") for n in names):
+    if "report.json" not in names or any((path / n).is_dir() for n in names):
         return False
-    if any((path / n).is_dir() for n in names):
+    try:
+        doc = json.loads(read_bytes_bounded(path / "report.json", MAX_JSON_BYTES).decode("utf-8"))
+    except (HierfaceError, ValueError, RecursionError):
         return False
-    return _json_format(path / "report.json", MAX_JSON_BYTES) == REPORT_FORMAT
+    if not isinstance(doc, dict) or doc.get("format") != REPORT_FORMAT:
+        return False
+    plots = doc.get("plots")
+    plots = set(plots) if isinstance(plots, list) and all(isinstance(p, str) for p in plots) else set()
+    # a PNG the report does not list is somebody else's: a rewrite would delete it
+    return names <= REPORT_FILES | plots
+
+
+#: The outputs hierface's commands and exports write, by kind: what each is called in a refusal.
+OUTPUT_KINDS = {"video": "a video", "landmarks": "a landmark file", "params": "a parameter file",
+                "recording": "a recording", "model": "a model folder", "report": "a report folder"}
+#: The field of a JSON output that names the command that wrote it (``"hierface synth"``), and the one that holds
+#: the SHA-256 of the rest of the document: together they say the file is still what the command wrote.
+OUTPUT_OF = "output_of"
+CONTENT_SHA256 = "content_sha256"
+
+
+def _digest(doc: dict) -> str:
+    body = {k: v for k, v in doc.items() if k != CONTENT_SHA256}
+    return hashlib.sha256(json.dumps(body, separators=(",", ":")).encode("utf-8")).hexdigest()
+
+
+def sealed_json(doc: dict, command: str) -> str:
+    """``doc`` as compact JSON, marked as the output of hierface's ``command`` and sealed with the SHA-256 of its
+    content: :func:`existing_output` then knows it for an output nobody has edited since."""
+    doc = {**doc, OUTPUT_OF: f"hierface {command}"}
+    doc[CONTENT_SHA256] = _digest(doc)
+    return json.dumps(doc, separators=(",", ":"))
+
+
+def _is_sealed(doc: dict) -> bool:
+    return isinstance(doc.get(OUTPUT_OF), str) and doc.get(CONTENT_SHA256) == _digest(doc)
+
+
+def existing_output(path: str | os.PathLike) -> tuple[str | None, str]:
+    """What is at ``path``, as the rule on outputs sees it: ``(kind, what)``.
+
+    ``kind`` is a key of :data:`OUTPUT_KINDS` when ``path`` is an output of that kind that a hierface command wrote
+    and nobody has edited since (which a command of that kind may replace), else None; ``what`` says what it is, in
+    words for a refusal. A project and the landmarks saved with it are the user's work: never an output.
+    Landmark JSON is an output only when sealed (:func:`sealed_json`); a video, a parameter file and a recording
+    when they carry hierface's mark.
+    """
+    path = Path(path)
+    if path.is_dir():
+        if is_model_folder(path):
+            return "model", "a model folder hierface wrote"
+        if is_report_folder(path):
+            return "report", "a report folder hierface wrote"
+        return None, "a folder that is not a hierface model or report"
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4 << 20)
+    except OSError:
+        return None, "a file hierface cannot read"
+    if path.suffix.lower() == ".csv":
+        ours = head.startswith(b"frame,time_s,")
+        return ("params", "a parameter file hierface wrote") if ours else (None, "a file that was not written by hierface")
+    if head.lstrip()[:1] == b"{":
+        try:
+            doc = json.loads(read_bytes_bounded(path, MAX_JSON_BYTES).decode("utf-8"))
+        except (HierfaceError, ValueError, RecursionError):
+            return None, "a file that was not written by hierface"
+        if not isinstance(doc, dict) or not str(doc.get("written_by", "")).startswith("hierface"):
+            return None, "a file that was not written by hierface"
+        if doc.get("format") == "hierface-project":
+            return None, "a hierface project, the user's work"
+        if doc.get("format") == REPORT_FORMAT:
+            return None, "a report's own file"
+        if "scheme" in doc and "frames" in doc:
+            if _is_sealed(doc):
+                return "landmarks", f"landmarks {doc[OUTPUT_OF]} wrote"
+            if OUTPUT_OF in doc:
+                return None, f"landmarks {doc[OUTPUT_OF]} wrote, edited since"
+            return None, "landmarks saved with a project or by the editor, the user's work"
+        return None, "a hierface file of another kind"
+    if WRITTEN_BY.encode() in head:
+        if head[:4] == b"RIFF":
+            return "recording", "a recording hierface made"
+        return "video", "a video hierface wrote"
+    return None, "a file that was not written by hierface"
 
 
 def is_hierface_file(path: Path) -> bool:
@@ -442,32 +524,34 @@ def _inside(child: Path, parent: Path) -> bool:
     return child == parent or parent in child.parents
 
 
-def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: dict[str, str | os.PathLike | None],
-                  *, folders: frozenset[str] = frozenset(), report_folders: frozenset[str] = frozenset()) -> None:
-    """Refuse outputs that would destroy what the user has; call before any work.
+def check_outputs(outputs: dict[str, tuple[str | os.PathLike | None, str]],
+                  inputs: dict[str, str | os.PathLike | None]) -> None:
+    """Refuse outputs that would destroy what the user has; call before any work (docs/adr/0008).
 
     Parameters
     ----------
-    outputs : dict of str to path or None
-        What each output is called in messages (``"-o"``, ``"--landmarks-out"``) and its path.
+    outputs : dict of str to (path or None, kind)
+        What each output is called in messages (``"-o"``, ``"--landmarks-out"``), its path, and the kind of output
+        it is (a key of :data:`OUTPUT_KINDS`).
     inputs : dict of str to path or None
         The same for the inputs (a model folder, an audio file, ...).
-    folders : set of str
-        The outputs that are model folders (replaced only if :func:`is_model_folder`).
-    report_folders : set of str
-        The outputs that are report folders (replaced only if :func:`is_report_folder`).
 
     Raises
     ------
     OutputError
-        An output is an input, lies inside one (or holds one), two outputs are the same
-        path, an output is a folder where a file goes, or something at an output path was
-        not written by hierface.
+        An output is an input, lies inside one (or holds one), two outputs are the same path, an output is a
+        folder where a file goes, or something is at an output path that is not an output of the same kind a
+        hierface command wrote and nobody edited since (see :func:`existing_output`). An empty folder may
+        receive a model or a report.
     """
-    outs = {k: Path(v) for k, v in outputs.items() if v is not None}
+    outs = {k: (Path(v), kind) for k, (v, kind) in outputs.items() if v is not None}
+    for name, (_, kind) in outs.items():
+        if kind not in OUTPUT_KINDS:
+            raise ValueError(f"unknown kind of output {kind!r} for {name}")
     ins = {k: Path(v) for k, v in inputs.items() if v is not None}
     seen: dict[str, str] = {}
-    for name, out in outs.items():
+    for name, (out, kind) in outs.items():
+        folder = kind in ("model", "report")
         real = os.path.realpath(out)
         if real in seen:
             raise OutputError(f"{name} and {seen[real]} are the same file {out}; give them different names")
@@ -478,29 +562,27 @@ def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: dict[str
                                   "Give another output name")
             if inp.is_dir() and _inside(out, inp):
                 raise OutputError(f"{name} {out} lies inside the {iname} {inp}; give an output outside it")
-            if (name in folders or name in report_folders) and _inside(inp, out):
+            if folder and _inside(inp, out):
                 raise OutputError(f"the {iname} {inp} lies inside {name} {out}, which would be replaced; "
                                   "give another output folder")
         if not (out.exists() or out.is_symlink()):
             continue
-        kind = "report" if name in report_folders else "model" if name in folders else None
-        if kind is not None:
-            ours = is_report_folder if kind == "report" else is_model_folder
+        if folder:
             if not out.is_dir():
                 raise OutputError(f"{name} {out} exists and is not a folder; choose another name for the {kind}")
-            if any(True for _ in out.iterdir()) and not ours(out):
-                raise OutputError(
-                    f"{name} {out} is a folder that is not a hierface {kind}; hierface replaces only a {kind} "
-                    f"folder it wrote. Choose a new name (e.g. {out / kind})")
-            continue
-        if out.is_dir():
+            if not any(True for _ in out.iterdir()):
+                continue                                  # an empty folder receives it
+        elif out.is_dir():
             raise OutputError(f"{name} {out} is a folder; give a file name for the output")
-        if not out.is_file():
+        elif not out.is_file():
             raise OutputError(f"{name} {out} is not a regular file (a device or pipe); give another output name")
-        if not is_hierface_file(out):
-            raise OutputError(
-                f"{name} {out} exists and was not written by hierface; hierface replaces only files it wrote. "
-                "Move it away or choose another name")
+        there, what = existing_output(out)
+        if folder and there is None:
+            what = f"a folder that is not a hierface {kind}"
+        if there != kind:
+            example = f" (e.g. {out / kind})" if folder else ""
+            raise OutputError(f"{name} {out} is {what}; hierface replaces only {OUTPUT_KINDS[kind]} it wrote, "
+                              f"unedited. Move it away or choose another name{example}")
 
 
 def atomic_write_bytes(target: str | os.PathLike, data: bytes) -> None:

@@ -267,7 +267,7 @@ def render_video(model: HierfaceModel, audio: Audio | Path, out: Path, *, option
         seq = LandmarkSequence(shapes, ("automatic",) * len(shapes), image_size=size, fps=fps,
                                video=Path(out).name,
                                provenance=f"synthesized by hierface from {source_name or 'audio'}")
-        write_landmarks_json(landmarks_out, seq)
+        write_landmarks_json(landmarks_out, seq, output_of="synth")
     if params_out is not None:
         atomic_write_text(params_out, params_csv(model, result, start, end))
     return {"frames": end - start, "size": size, "duration_s": (end - start) / fps}

@@ -138,12 +138,14 @@ def test_synth_refuses_to_replace_a_file_it_did_not_write(trained_sample, sample
 def test_check_outputs_refuses_folders_devices_and_duplicates(tmp_path):
     (tmp_path / "d").mkdir()
     with pytest.raises(OutputError, match="is a folder"):
-        check_outputs({"-o": tmp_path / "d"}, {})
+        check_outputs({"-o": (tmp_path / "d", "video")}, {})
     with pytest.raises(OutputError, match="not a regular file"):
-        check_outputs({"-o": "/dev/null"}, {})
+        check_outputs({"-o": ("/dev/null", "video")}, {})
     with pytest.raises(OutputError, match="the same file"):
-        check_outputs({"-o": tmp_path / "a.mp4", "--x": tmp_path / "." / "a.mp4"}, {})
-    check_outputs({"-o": tmp_path / "new.mp4"}, {"input": tmp_path / "in.wav"})
+        check_outputs({"-o": (tmp_path / "a.mp4", "video"), "--x": (tmp_path / "." / "a.mp4", "params")}, {})
+    check_outputs({"-o": (tmp_path / "new.mp4", "video")}, {"input": tmp_path / "in.wav"})
+    with pytest.raises(ValueError, match="kind of output"):
+        check_outputs({"-o": (tmp_path / "new.mp4", "movie")}, {})
 
 
 @pytest.mark.parametrize("target", ["/proc/hierface.mp4", "/proc/self/nope/o.mp4", "dir"])
