@@ -40,7 +40,7 @@ import numpy as np
 
 from hierface_core.files import ffmpeg as _ffmpeg
 from hierface_core.errors import ConfigError, InputFileError, InputWarning, VideoError
-from hierface_core.files.store import WRITTEN_BY, atomic_path, new_temp_file
+from hierface_core.files.store import WRITTEN_BY, atomic_path, new_temp_file, regular_file_stat
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -286,6 +286,7 @@ def _decode_count(path: Path) -> int:
 
 
 def _open_capture(path: Path) -> cv2.VideoCapture:
+    regular_file_stat(path, VideoError, "video")   # a FIFO would block the open, a device never end
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         cap.release()
@@ -382,7 +383,7 @@ def _probe(path: str | os.PathLike) -> tuple[VideoInfo, str | None]:
         raise InputFileError(f"video not found: {p}")
     if p.is_dir():
         return _folder_info(p)[0], None
-    st = p.stat()
+    st = regular_file_stat(p, VideoError, "video")   # before anything opens it: a FIFO would block for ever
     return _probe_cached(str(p.resolve()), st.st_mtime_ns, st.st_size)
 
 

@@ -534,3 +534,27 @@ def test_a_named_setting_that_is_no_name_is_one_line(trained_sample, tmp_path, k
     _edit_manifest(model, **{key: value})
     with pytest.raises(ModelFileError, match=f"unknown {key}"):
         HierfaceModel.load(model)
+
+
+def test_a_fifo_as_the_video_or_the_background_is_refused_without_opening_it(small_speaker, trained_sample,
+                                                                               sample_test_clip, tmp_path, capsys):
+    """Opening a FIFO blocks until a writer appears (and Ctrl-C cannot stop a blocked open): every command that
+    reads a video refuses what is not a regular file before it opens it."""
+    fifo = tmp_path / "f.mp4"
+    os.mkfifo(fifo)
+    lm = small_speaker.landmarks_path
+    for argv in (["train", fifo, "--landmarks", lm, "-o", tmp_path / "m"],
+                 ["annotate", fifo, "--landmarks", lm, "-o", tmp_path / "o.json"],
+                 ["evaluate", "--cv", "2", fifo, "--landmarks", lm, "-o", tmp_path / "cv"],
+                 ["evaluate", trained_sample, fifo, "--landmarks", lm, "-o", tmp_path / "r"]):
+        with no_hang(20, f"hierface {argv[0]} on a FIFO"):
+            code, _, err = _run(capsys, *argv)
+        assert code == 2 and "not a regular file" in _one_error_line(err), (argv, err)
+    model = _copy_model(trained_sample, tmp_path / "model")
+    (model / "background.mp4").unlink()
+    os.mkfifo(model / "background.mp4")
+    with no_hang(20, "synth with a FIFO as the model's background"):
+        code, _, err = _run(capsys, "synth", model, sample_test_clip.audio_path, "-o", tmp_path / "o.mp4",
+                            "--background", "loop", "--frames", "0:3")
+    assert code == 2 and "not a regular file" in _one_error_line(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mp4", "model"]
