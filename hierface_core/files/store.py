@@ -565,8 +565,18 @@ def check_outputs(outputs: dict[str, tuple[str | os.PathLike | None, str]],
             if folder and _inside(inp, out):
                 raise OutputError(f"the {iname} {inp} lies inside {name} {out}, which would be replaced; "
                                   "give another output folder")
-        if not (out.exists() or out.is_symlink()):
+        parent = Path(os.path.abspath(out)).parent
+        if parent.is_dir() and not os.access(parent, os.W_OK | os.X_OK):
+            raise OutputError(f"{name} {out}: hierface cannot write in {parent} (read-only or not yours); "
+                              "choose an output in a folder you can write to")
+        if out.is_symlink():
+            raise OutputError(f"{name} {out} is a symbolic link (to {os.readlink(out)}); hierface would replace the "
+                              "link, not what it names. Give the path itself, or another name")
+        if not out.exists():
             continue
+        if not out.lstat().st_mode & stat.S_IWUSR:
+            raise OutputError(f"{name} {out} is read-only; hierface does not replace what is write-protected "
+                              f"(make it writable, chmod u+w, or choose another name)")
         if folder:
             if not out.is_dir():
                 raise OutputError(f"{name} {out} exists and is not a folder; choose another name for the {kind}")

@@ -558,3 +558,38 @@ def test_a_fifo_as_the_video_or_the_background_is_refused_without_opening_it(sma
                             "--background", "loop", "--frames", "0:3")
     assert code == 2 and "not a regular file" in _one_error_line(err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mp4", "model"]
+
+
+def test_a_link_or_a_write_protected_output_is_refused_before_any_work(trained_sample, small_speaker, tmp_path,
+                                                                        capsys, monkeypatch):
+    """A read-only model or report folder is the user saying "keep this": it is not replaced (it was, leaving a
+    hidden temporary nobody could remove); a symbolic link as -o would have replaced the link and left the model
+    it names as it was. Both are refused before the training starts."""
+    from hierface_core import progress
+    from hierface_core.speech_appearance import train
+
+    def work_started(*args, **kwargs):
+        raise AssertionError("the work started before the refusal")
+
+    model = _copy_model(trained_sample, tmp_path / "model")
+    link = tmp_path / "link"
+    link.symlink_to(model)
+    frozen = _copy_model(trained_sample, tmp_path / "frozen")
+    frozen.chmod(0o555)
+    monkeypatch.setattr(train, "train_to_folder", work_started)
+    monkeypatch.setattr(progress, "run", work_started)
+    try:
+        before = _tree(model), _tree(frozen)
+        for out, needle in ((link, "symbolic link"), (frozen, "read-only")):
+            code, _, err = _run(capsys, "train", small_speaker.video_path, "--landmarks", small_speaker.landmarks_path,
+                                "-o", out)
+            assert code == 2 and needle in _one_error_line(err), err
+        assert (_tree(model), _tree(frozen)) == before and link.is_symlink()
+        assert not [p for p in tmp_path.iterdir() if p.name.startswith(TMP_PREFIX)]
+    finally:
+        frozen.chmod(0o755)
+    # a folder the process cannot write in is named before the work (here: write access refused by the system)
+    monkeypatch.setattr(os, "access", lambda path, mode, **kw: Path(path) != tmp_path)
+    code, _, err = _run(capsys, "train", small_speaker.video_path, "--landmarks", small_speaker.landmarks_path,
+                        "-o", tmp_path / "new-model")
+    assert code == 2 and "cannot write in" in _one_error_line(err)
