@@ -23,6 +23,8 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import math
+import os
 import signal
 import sys
 import textwrap
@@ -271,6 +273,17 @@ def _print_warnings(caught) -> None:
 
 # -- info ----------------------------------------------------------------------------------
 
+def _finite_json(value):
+    """``value`` (parsed JSON) with every NaN or infinite number replaced by None."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_json(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite_json(v) for v in value]
+    return value
+
+
 def cmd_info(args) -> int:
     from hierface_core.speech_appearance.model import HierfaceModel
     from hierface_core.speech_appearance.summary import summary_lines
@@ -278,7 +291,9 @@ def cmd_info(args) -> int:
     manifest = HierfaceModel.read_info(args.model)   # the manifest alone: no array is read
     size = HierfaceModel.size_on_disk(args.model)
     if args.json:
-        print(json.dumps({**manifest.get("info", {}), "size_bytes": size}, indent=1))
+        # strict JSON: a figure that is not a number (NaN) is null, as in a report
+        print(json.dumps(_finite_json({**manifest.get("info", {}), "size_bytes": size}), indent=1,
+                         allow_nan=False))
         return 0
     for line in summary_lines(manifest, size, args.model):
         print(line)
@@ -770,6 +785,7 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             code = int(args.func(args) or 0)
+            sys.stdout.flush()       # here, where a reader gone away (a closed pipe) is caught, not at exit
             flush_warnings()
             return code
         except Interrupted as exc:
@@ -798,6 +814,10 @@ def main(argv: list[str] | None = None) -> int:
             flush_warnings()
             _error("out of memory; train on fewer frames (--frames) or a smaller video")
             return 3
+        except BrokenPipeError:  # the reader of the output went away (hierface info | head): stop quietly
+            with contextlib.suppress(OSError):
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 128 + signal.SIGPIPE
         except OSError as exc:   # a file system refusal not caught nearer its cause
             flush_warnings()
             where = f" {exc.filename}" if exc.filename else ""

@@ -45,8 +45,8 @@ jaw's and the eyes' 7.3 pixels, the jaw's and the brows' 28 pixels.
 
 from __future__ import annotations
 
-import math
 import os
+import re
 
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,6 +64,10 @@ from hierface_core.appearance.warp import ReferenceFrame, raster_labels, triangl
 MAX_MARGIN = 2.0
 #: Largest texture scale (frame pixels per image pixel).
 MAX_TEXTURE_SCALE = 4.0
+
+
+#: A node's name: it names the node's arrays in a model file and its plots, so it is a plain word.
+NODE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
 
 
 @dataclass(frozen=True)
@@ -91,17 +95,20 @@ class NodeSpec:
 
     def __post_init__(self) -> None:
         """Names, groups and sizes checked: a node read from a file can never ask for an unbounded frame."""
-        if not (isinstance(self.name, str) and 0 < len(self.name) <= 64 and self.name.isprintable()):
-            raise ConfigError(f"a hierarchy node's name must be 1-64 printable characters, got {self.name!r}")
+        if not (isinstance(self.name, str) and NODE_NAME.fullmatch(self.name)):
+            raise ConfigError("a hierarchy node's name must be 1-64 letters, digits, _ or - (not first), got "
+                              f"{self.name!r:.80}")
         if not (isinstance(self.groups, tuple) and self.groups and all(isinstance(g, str) for g in self.groups)):
             raise ConfigError(f"node {self.name!r}: groups must be a non-empty list of group names")
         if self.parent is not None and not isinstance(self.parent, str):
             raise ConfigError(f"node {self.name!r}: parent must be a node name or null, got {self.parent!r}")
         for what, value, low, high in (("margin", self.margin, 0.0, MAX_MARGIN),
                                        ("texture_scale", self.texture_scale, 1e-3, MAX_TEXTURE_SCALE)):
-            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-                    and low <= value <= high):
-                raise ConfigError(f"node {self.name!r}: {what} must be a number in {low:g}..{high:g}, got {value!r}")
+            # compared before any conversion: a 400-digit integer is out of range, not an OverflowError; NaN
+            # fails every comparison
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and low <= value <= high):
+                raise ConfigError(f"node {self.name!r}: {what} must be a number in {low:g}..{high:g}, "
+                                  f"got {value!r:.40}")
 
     @property
     def points(self) -> np.ndarray:
@@ -134,6 +141,8 @@ class Hierarchy:
             raise TrainingError("the first hierarchy node must be the root (no parent)")
         seen = set()
         for n in self.nodes:
+            if n.parent is None and n is not self.nodes[0]:
+                raise TrainingError(f"node {n.name!r} has no parent: only the first node is the root")
             if n.parent is not None and n.parent not in seen:
                 raise TrainingError(f"node {n.name!r}: parent {n.parent!r} must come before it")
             for g in n.groups:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -345,3 +346,27 @@ def test_train_notes_a_k_at_an_end_of_its_grid(small_speaker, tmp_path, capsys):
         note = grid_edge_note(node)
         assert note is not None                      # a two-k grid: every choice is at an end
         assert f"    note: {note}" in printed.splitlines()
+
+
+def test_info_json_is_strict_json_and_a_closed_pipe_ends_it_quietly(trained_sample, tmp_path, capsys):
+    """A figure that is not a number is null in ``info --json`` (NaN is not JSON); ``hierface info | head``
+    stops without an error when head has read enough."""
+    import shutil
+
+    model = tmp_path / "m"
+    shutil.copytree(trained_sample, model)
+    manifest = json.loads((model / "manifest.json").read_text())
+    manifest["info"]["nodes"]["mouth"]["k_selection"][0]["error"] = float("nan")
+    (model / "manifest.json").write_text(json.dumps(manifest))
+    code, out, _ = _run(capsys, "info", "--json", model)
+
+    def refuse(name):
+        raise AssertionError(f"{name} in info --json")
+
+    doc = json.loads(out, parse_constant=refuse)
+    assert code == 0 and doc["nodes"]["mouth"]["k_selection"][0]["error"] is None
+    proc = subprocess.Popen([sys.executable, "-m", "hierface_core.cli", "info", str(model)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()                           # the reader is gone before anything is written
+    err = proc.stderr.read().decode()
+    assert proc.wait(60) == 141 and err == ""

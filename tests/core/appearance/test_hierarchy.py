@@ -757,3 +757,27 @@ def test_where_siblings_overlap_the_one_listed_later_wins(order):
     for pixels, child_grey in plain.pastes:
         grey[:, pixels] = child_grey
     assert_allclose(grey[0, child_at], target[later], atol=2e-3)
+
+
+@pytest.mark.parametrize("change,needle", [
+    (lambda nodes: nodes[1].update(parent=None), "only the first node is the root"),
+    (lambda nodes: nodes[1].update(margin=10 ** 400), "margin must be a number"),
+    (lambda nodes: nodes[1].update(texture_scale=-10 ** 400), "texture_scale must be a number"),
+    (lambda nodes: nodes[1].update(margin=float("nan")), "margin must be a number"),
+    (lambda nodes: nodes[1].update(name="../mouth"), "letters, digits"),
+    (lambda nodes: nodes[1].update(name="mouth\\n"), "letters, digits"),
+    (lambda nodes: nodes[1].update(name="x" * 65), "letters, digits"),
+])
+def test_a_damaged_hierarchy_file_is_one_config_error(tmp_path, change, needle):
+    """A second root, a 400-digit margin, a NaN, a name that is a path: one line, never a KeyError or an
+    OverflowError."""
+    from hierface_core.appearance.hierarchy import HIERARCHIES, hierarchy_from_argument
+    from hierface_core.errors import ConfigError
+
+    nodes = HIERARCHIES["paper"].to_dict()
+    change(nodes)
+    path = tmp_path / "tree.json"
+    path.write_text(json.dumps(nodes))
+    with pytest.raises(ConfigError, match=needle) as info:
+        hierarchy_from_argument(path)
+    assert "\n" not in str(info.value)
