@@ -262,11 +262,14 @@ class HierfaceModel:
         except (KeyError, ValueError, TypeError, AttributeError, OverflowError) as exc:
             raise ModelFileError(f"{where}: its speech settings are damaged ({exc})") from None
         image_size, fps, smoothing = _checked_settings(manifest, where)
+        if abs(mfcc.fps - fps) > 1e-9 * fps:
+            # the video's frames and the speech's frames are the same frames: 1 s of sound would be another
+            # length of video
+            raise ModelFileError(f"{where}: its frame rate ({fps:g} frames/s) and its speech analysis' "
+                                 f"({mfcc.fps:g}) differ; the manifest is damaged, retrain the model")
         norm = manifest.get("speaker_normalisation", "none")
         check_speaker_normalisation(norm, ModelFileError, f"{where}: speaker_normalisation")
-        info = manifest.get("info", {})
-        if not isinstance(info, dict):
-            raise ModelFileError(f"{where}: its 'info' record is damaged (not an object)")
+        info = _checked_info(manifest, where)
         check = _ArrayCheck(Path(path) / "arrays.npz", a)
         for spec in hierarchy.nodes:
             check.node(spec, hierarchy)
@@ -280,6 +283,11 @@ class HierfaceModel:
             raise ModelFileError(f"{path} is incomplete or inconsistent ({type(exc).__name__}: {exc}); "
                                  "retrain the model") from None
         check.whole(nodes, hierarchy, cf, speech_pca, image_size)
+        if speech_pca.mean.shape[0] != mfcc.n_features:
+            raise ModelFileError(f"{where}: its speech settings give {mfcc.n_features} features a frame but its "
+                                 f"speech model takes {speech_pca.mean.shape[0]}; the manifest's mfcc settings are "
+                                 "damaged, retrain the model")
+
         def setting(key: str, default: str, known) -> str:
             """A named setting of the manifest (``default`` in older models), one of ``known``."""
             value = manifest.get(key, default)
@@ -323,13 +331,29 @@ class HierfaceModel:
         manifest = read_manifest(path)
         where = Path(path) / "manifest.json"
         _checked_settings(manifest, where)
-        if not isinstance(manifest.get("info", {}), dict):
-            raise ModelFileError(f"{where}: its 'info' record is damaged (not an object)")
+        _checked_info(manifest, where)
         return manifest
 
     @staticmethod
     def size_on_disk(path: str | os.PathLike) -> int:
         return folder_size(path)
+
+
+#: The sections of a manifest's ``info`` record (what ``hierface info`` prints) and the JSON type of each.
+INFO_SECTIONS = {"config": dict, "inputs": dict, "frames": dict, "nodes": dict, "speech": dict,
+                 "timings_s": dict, "packages": dict, "warnings": list}
+
+
+def _checked_info(manifest: dict, where: Path) -> dict:
+    """The manifest's ``info`` record, its sections of the types :data:`INFO_SECTIONS` gives (ModelFileError)."""
+    info = manifest.get("info", {})
+    if not isinstance(info, dict):
+        raise ModelFileError(f"{where}: its 'info' record is damaged (not an object)")
+    for key, kind in INFO_SECTIONS.items():
+        if key in info and not isinstance(info[key], kind):
+            raise ModelFileError(f"{where}: its 'info.{key}' is damaged (not a JSON "
+                                 f"{'object' if kind is dict else 'list'}); retrain the model")
+    return info
 
 
 #: Largest image side a model may describe, in pixels.

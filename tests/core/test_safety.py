@@ -593,3 +593,27 @@ def test_a_link_or_a_write_protected_output_is_refused_before_any_work(trained_s
     code, _, err = _run(capsys, "train", small_speaker.video_path, "--landmarks", small_speaker.landmarks_path,
                         "-o", tmp_path / "new-model")
     assert code == 2 and "cannot write in" in _one_error_line(err)
+
+
+@pytest.mark.parametrize("damage,needle", [
+    (lambda m: m["mfcc"].__setitem__("c0", not m["mfcc"]["c0"]), "features a frame"),
+    (lambda m: m.__setitem__("fps", 1000), "frame rate"),
+    (lambda m: m["mfcc"].__setitem__("fps", 1000), "frame rate"),
+    (lambda m: m["info"].__setitem__("config", 5), "info.config"),
+    (lambda m: m["info"].__setitem__("frames", "x"), "info.frames"),
+    (lambda m: m["info"].__setitem__("warnings", {}), "info.warnings"),
+])
+def test_a_manifest_whose_fields_disagree_is_one_line(trained_sample, tmp_path, damage, needle):
+    """Fields of a manifest checked against each other when it is read: speech settings that do not give the
+    speech model's features (exit 70 at synthesis), a frame rate other than the speech analysis' (1 s of sound
+    became 0.025 s of video), an info record whose sections are of another type (info's exit 70)."""
+    model = _copy_model(trained_sample, tmp_path / "m")
+    manifest = json.loads((model / "manifest.json").read_text())
+    damage(manifest)
+    (model / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ModelFileError, match=needle) as info:
+        HierfaceModel.load(model)
+    assert "\n" not in str(info.value)
+    if needle.startswith("info."):
+        with pytest.raises(ModelFileError, match=needle):
+            HierfaceModel.read_info(model)
