@@ -331,8 +331,7 @@ class HierfaceModel:
         manifest = read_manifest(path)
         where = Path(path) / "manifest.json"
         _checked_settings(manifest, where)
-        _checked_info(manifest, where)
-        return manifest
+        return {**manifest, "info": _checked_info(manifest, where)}
 
     @staticmethod
     def size_on_disk(path: str | os.PathLike) -> int:
@@ -345,15 +344,13 @@ INFO_SECTIONS = {"config": dict, "inputs": dict, "frames": dict, "nodes": dict, 
 
 
 def _checked_info(manifest: dict, where: Path) -> dict:
-    """The manifest's ``info`` record, its sections of the types :data:`INFO_SECTIONS` gives (ModelFileError)."""
+    """The manifest's ``info`` record (ModelFileError when it is no object), without the sections that are not of
+    the type :data:`INFO_SECTIONS` gives: the record only describes the model, so an edited section is left out
+    (``hierface info`` prints ``?`` for it) rather than read as what it is not."""
     info = manifest.get("info", {})
     if not isinstance(info, dict):
         raise ModelFileError(f"{where}: its 'info' record is damaged (not an object)")
-    for key, kind in INFO_SECTIONS.items():
-        if key in info and not isinstance(info[key], kind):
-            raise ModelFileError(f"{where}: its 'info.{key}' is damaged (not a JSON "
-                                 f"{'object' if kind is dict else 'list'}); retrain the model")
-    return info
+    return {k: v for k, v in info.items() if k not in INFO_SECTIONS or isinstance(v, INFO_SECTIONS[k])}
 
 
 #: Largest image side a model may describe, in pixels.

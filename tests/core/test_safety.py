@@ -599,9 +599,6 @@ def test_a_link_or_a_write_protected_output_is_refused_before_any_work(trained_s
     (lambda m: m["mfcc"].__setitem__("c0", not m["mfcc"]["c0"]), "features a frame"),
     (lambda m: m.__setitem__("fps", 1000), "frame rate"),
     (lambda m: m["mfcc"].__setitem__("fps", 1000), "frame rate"),
-    (lambda m: m["info"].__setitem__("config", 5), "info.config"),
-    (lambda m: m["info"].__setitem__("frames", "x"), "info.frames"),
-    (lambda m: m["info"].__setitem__("warnings", {}), "info.warnings"),
 ])
 def test_a_manifest_whose_fields_disagree_is_one_line(trained_sample, tmp_path, damage, needle):
     """Fields of a manifest checked against each other when it is read: speech settings that do not give the
@@ -614,6 +611,16 @@ def test_a_manifest_whose_fields_disagree_is_one_line(trained_sample, tmp_path, 
     with pytest.raises(ModelFileError, match=needle) as info:
         HierfaceModel.load(model)
     assert "\n" not in str(info.value)
-    if needle.startswith("info."):
-        with pytest.raises(ModelFileError, match=needle):
-            HierfaceModel.read_info(model)
+
+
+def test_info_sections_of_another_type_are_left_out(trained_sample, tmp_path, capsys):
+    """The info record only describes the model: ``info.config = 5`` or ``info.frames = "x"`` (info's exit 70)
+    leave those sections out; the model loads and info prints what is left."""
+    model = _copy_model(trained_sample, tmp_path / "m")
+    _edit_manifest(model, info={**json.loads((model / "manifest.json").read_text())["info"], "config": 5,
+                                "frames": "x", "warnings": {}})
+    info = HierfaceModel.read_info(model)["info"]
+    assert "config" not in info and "frames" not in info and "warnings" not in info and "nodes" in info
+    assert HierfaceModel.load(model).info == info
+    code, out, err = _run(capsys, "info", model)
+    assert code == 0 and "node face" in out and "Traceback" not in err
