@@ -91,8 +91,8 @@ def measure(args: argparse.Namespace) -> list[Row]:
     fixed, auto = (1000 * statistics.median(cases[k]) for k in ("fixed", "autorange"))
     print(f"timeline of a {clip.duration_s:.0f} s clip ({clip.n_frames} frames), 1280x360 offscreen; "
           f"{args.frames} playhead moves, {args.repeats} runs a case, interleaved")
-    print(f"  ranges fixed (as shipped): median {fixed:6.2f} ms CPU per frame ({2.5 * fixed:4.1f}% of a core at 25 fps)")
-    print(f"  plots on autorange       : median {auto:6.2f} ms CPU per frame ({2.5 * auto:4.1f}% of a core at 25 fps)")
+    for label, ms in (("ranges fixed (as shipped)", fixed), ("plots on autorange       ", auto)):
+        print(f"  {label}: median {ms:6.2f} ms CPU per frame ({2.5 * ms:4.1f}% of a core at 25 fps)")
     print(f"  ratio autorange / fixed  : {auto / fixed:.1f}x")
     return [Row.of(BENCH, "playhead move and repaint, ranges fixed", fixed, "ms", f"<= {TARGET_MS:g}"),
             Row.of(BENCH, "playhead move and repaint, autorange", auto, "ms"),

@@ -171,8 +171,8 @@ class Timeline(pg.GraphicsLayoutWidget):
         cl.setTitle(f"cluster chosen at the {mouth} node (eq 8)", size="8pt")
         self.duration_s = clip.duration_s
         # a clip's plots do not change while it plays: their ranges are set once. Left on autorange, every move
-        # of the playhead re-ranged the plots and repainted each curve whole (29 ms a frame against 5,
-        # bench/bench_plots.py)
+        # of the playhead re-ranged the plots and repainted each curve whole (bench/bench_timeline.py: 15.0 ms of
+        # CPU a frame against 4.3 at 1280x360)
         for key, p in self.plots.items():
             if key != "wave":
                 p.getViewBox().autoRange(items=p.listDataItems())

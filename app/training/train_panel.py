@@ -751,10 +751,6 @@ class TrainPanel(QWidget):
         """Why Train cannot start now, or None."""
         return self._blocked()[0]
 
-    def _needs_save(self) -> bool:
-        """Train waits only for a save: the project is new or edited since it was saved."""
-        return self._blocked()[1]
-
     def _blocked(self) -> tuple[str | None, bool]:
         """Why Train cannot start now (or None), and whether a save is all it waits for."""
         s = self.session
@@ -777,13 +773,14 @@ class TrainPanel(QWidget):
             problem = str(exc)
         self.error_label.setText(problem or "")
         self.error_label.setVisible(bool(problem))
-        reason = self._why_not() or (f"fix the settings first: {problem}" if problem else None)
+        blocked, save_only = self._blocked()
+        reason = blocked or (f"fix the settings first: {problem}" if problem else None)
         self.train_button.setEnabled(reason is None)
         self.train_button.setToolTip(reason or "train the project's model (saved beside the project file)")
         # the reason in the panel itself, not only in a disabled button's tooltip; a save is one click away
         self.why_label.setText(f"Train is off: {reason}." if reason and not self.running else "")
         self.why_label.setVisible(bool(reason) and not self.running)
-        save_first = self._needs_save() and problem is None
+        save_first = save_only and problem is None
         self.save_train_button.setVisible(save_first)
         self.save_train_button.setEnabled(save_first)
         self.cancel_button.setEnabled(self.running)

@@ -68,8 +68,8 @@ from hierface_core.files.landmarks import (
     read_landmarks_json,
     write_landmarks_json,
 )
-from hierface_core.files.store import (MAX_JSON_BYTES, atomic_path, atomic_write_text, check_stored_members, parse_json_bounded,
-                    read_bytes_bounded, read_npy_header)
+from hierface_core.files.store import (MAX_JSON_BYTES, PROJECT_FORMAT, atomic_path, atomic_write_text,
+                                      check_stored_members, parse_json_bounded, read_bytes_bounded, read_npy_header)
 from hierface_core.files.video import probe_video
 
 __all__ = [
@@ -98,7 +98,6 @@ __all__ = [
     "write_recovery",
 ]
 
-PROJECT_FORMAT = "hierface-project"
 PROJECT_FORMAT_VERSION = 1
 PROJECT_SUFFIX = ".hfproj"
 LANDMARKS_SUFFIX = ".landmarks.json"

@@ -397,6 +397,8 @@ def _json_format(path: Path, limit: int):
     return doc.get("format") if isinstance(doc, dict) else None
 
 
+#: ``format`` of a project file (see :mod:`hierface_core.files.project`).
+PROJECT_FORMAT = "hierface-project"
 #: ``format`` of a report folder's report.json (see :mod:`hierface_core.evaluation.report`).
 REPORT_FORMAT = "hierface-report"
 #: The files a report folder may hold besides its PNG plots.
@@ -473,16 +475,18 @@ def existing_output(path: str | os.PathLike) -> tuple[str | None, str]:
     except OSError:
         return None, "a file hierface cannot read"
     if path.suffix.lower() == ".csv":
-        ours = head.startswith(b"frame,time_s,")
-        return ("params", "a parameter file hierface wrote") if ours else (None, "a file that was not written by hierface")
+        if head.startswith(b"frame,time_s,"):
+            return "params", "a parameter file hierface wrote"
+        return None, "a file that was not written by hierface"
     if head.lstrip()[:1] == b"{":
         try:
-            doc = json.loads(read_bytes_bounded(path, MAX_JSON_BYTES).decode("utf-8"))
+            whole = head if len(head) < 4 << 20 else read_bytes_bounded(path, MAX_JSON_BYTES)
+            doc = json.loads(whole.decode("utf-8"))
         except (HierfaceError, ValueError, RecursionError):
             return None, "a file that was not written by hierface"
         if not isinstance(doc, dict) or not str(doc.get("written_by", "")).startswith("hierface"):
             return None, "a file that was not written by hierface"
-        if doc.get("format") == "hierface-project":
+        if doc.get("format") == PROJECT_FORMAT:
             return None, "a hierface project, the user's work"
         if doc.get("format") == REPORT_FORMAT:
             return None, "a report's own file"

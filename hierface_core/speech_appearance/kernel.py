@@ -29,7 +29,8 @@ from hierface_core.errors import ConfigError, TrainingError
 from hierface_core.progress import Progress, Work
 from hierface_core.speech.context import smooth_frames, stack_context
 
-__all__ = ["GAIN_MODES", "METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "fit_kernel_models", "frame_weights", "rbf_kernel"]
+__all__ = ["GAIN_MODES", "METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "fit_kernel_models",
+           "frame_weights", "rbf_kernel"]
 
 #: How speech predicts appearance: the paper's clusters (eqs 8-11), or the kernel method of this module.
 METHODS = ("paper", "kernel")
