@@ -52,27 +52,50 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
-def _on_signal(signum, _frame):
-    raise Interrupted(signum)
+class _StopSignals:
+    """SIGINT, SIGTERM and SIGHUP while a command runs (main thread only).
 
+    Until the command's work has returned, a signal raises where the program is
+    (:class:`Interrupted`, or KeyboardInterrupt for SIGINT), so every cleanup runs and
+    nothing is left. Once the work has returned its outputs are in place: a signal
+    arriving then (while the last lines are printed, or while the interpreter shuts down
+    after :func:`main`) stops nothing and is only noted in :attr:`late`.
+    """
 
-@contextlib.contextmanager
-def _signals_as_interrupts():
-    """SIGTERM and SIGHUP raise :class:`Interrupted` for the duration (main thread only)."""
-    import threading
+    #: The signals that stop a command.
+    SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None)
 
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = {}
-    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
-        if sig is not None:
-            old[sig] = signal.signal(sig, _on_signal)
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
+    def __init__(self):
+        self.work_done = False
+        self.late: int | None = None
+
+    def __call__(self, signum, _frame):
+        if self.work_done:
+            self.late = self.late or signum
+            return
+        store = sys.modules.get("hierface_core.files.store")   # not imported: nothing is being written
+        if store is not None and store.committing():   # an output is being put in place: stop right after it
+            store.defer_signal(signum)
+            return
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise Interrupted(signum)
+
+    @contextlib.contextmanager
+    def installed(self, *, keep: bool):
+        """These handlers for the duration; with ``keep`` (hierface run as a program) they stay after it."""
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        old = {sig: signal.signal(sig, self) for sig in self.SIGNALS}
+        try:
+            yield self
+        finally:
+            if not keep:
+                for sig, handler in old.items():
+                    signal.signal(sig, handler)
 
 
 def _range(text: str) -> tuple[int, int]:
@@ -765,15 +788,39 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _signal_name(exc: KeyboardInterrupt) -> str:
+    """SIGTERM for an :class:`Interrupted` by it, SIGINT for a Ctrl-C."""
+    return signal.Signals(getattr(exc, "signum", signal.SIGINT)).name
+
+
+def _committed_count() -> int:
+    """How many outputs this process has put in place so far."""
+    store = sys.modules.get("hierface_core.files.store")
+    return 0 if store is None else len(store.committed)
+
+
+def _written_before_stop(first: int) -> str:
+    """What a stopped command had already written (the outputs put in place since ``first``)."""
+    store = sys.modules.get("hierface_core.files.store")
+    done = [] if store is None else store.committed[first:]
+    if not done:
+        return "nothing was written"
+    return "written before the stop: " + ", ".join(str(p) for p in done) + "; nothing else was written"
+
+
 def _error(text: str) -> None:
     print(f"hierface: error: {text}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    verbose = bool(getattr(args, "verbose", False))
-    with _signals_as_interrupts(), warnings.catch_warnings(record=True) as caught:
+    stops = _StopSignals()
+    with stops.installed(keep=argv is None), warnings.catch_warnings(record=True) as caught:
+        try:
+            args = build_parser().parse_args(argv)
+        except KeyboardInterrupt as exc:
+            print(f"\nhierface: stopped by {_signal_name(exc)}", file=sys.stderr)
+            return 128 + getattr(exc, "signum", signal.SIGINT)
+        verbose = bool(getattr(args, "verbose", False))
         warnings.simplefilter("always", InputWarning)
 
         def flush_warnings() -> None:
@@ -783,20 +830,20 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"warning: {w.message}", file=sys.stderr)
             caught.clear()
 
+        first = _committed_count()
         try:
             code = int(args.func(args) or 0)
+            stops.work_done = True   # the outputs are in place: a signal from here on stops nothing
             sys.stdout.flush()       # here, where a reader gone away (a closed pipe) is caught, not at exit
             flush_warnings()
+            if stops.late is not None:
+                print(f"hierface: {signal.Signals(stops.late).name} arrived after the work was done; "
+                      "its outputs are complete", file=sys.stderr)
             return code
-        except Interrupted as exc:
+        except KeyboardInterrupt as exc:   # Ctrl-C, or an Interrupted by SIGTERM or SIGHUP
             flush_warnings()
-            name = signal.Signals(exc.signum).name
-            print(f"\nhierface: stopped by {name}; nothing was written", file=sys.stderr)
-            return 128 + exc.signum
-        except KeyboardInterrupt:
-            flush_warnings()
-            print("\nhierface: stopped; nothing was written", file=sys.stderr)
-            return 130
+            print(f"\nhierface: stopped by {_signal_name(exc)}; {_written_before_stop(first)}", file=sys.stderr)
+            return 128 + getattr(exc, "signum", signal.SIGINT)
         except Cancelled as exc:
             flush_warnings()
             print(f"hierface: {exc}", file=sys.stderr)

@@ -1,8 +1,8 @@
 """The bundled ffmpeg: find it, start it so that it dies with hierface, summarise what it says.
 
 Every ffmpeg process hierface starts goes through :func:`popen` or :func:`run`. On Linux
-the child asks the kernel (``prctl(PR_SET_PDEATHSIG, SIGKILL)``) to be killed when
-its parent goes, so a hierface killed by SIGKILL (or the OOM killer) never leaves an
+the child asks the kernel (``prctl(PR_SET_PDEATHSIG, SIGKILL)``, through util-linux's
+``setpriv``) to be killed when its parent goes, so a hierface killed by SIGKILL (or the OOM killer) never leaves an
 ffmpeg behind, still encoding or decoding for tens of seconds. The signal is tied
 to the *thread* that started the child: start ffmpeg from a thread that outlives it
 (the one that reads or writes its pipes), as every caller in hierface does.
@@ -16,9 +16,10 @@ line an error message carries plus the whole text for the error's ``details``.
 
 from __future__ import annotations
 
+import functools
 import os
 import re
-import signal
+import shutil
 import subprocess
 import sys
 from typing import IO, Sequence
@@ -33,9 +34,6 @@ DEFAULT_TIMEOUT_S = 120.0
 MAX_LOG_BYTES = 256 * 1024
 #: Longest one-line summary, characters.
 MAX_LINE_CHARS = 240
-
-_PR_SET_PDEATHSIG = 1
-
 
 def ffmpeg_exe(error: type[HierfaceError] = HierfaceError) -> str:
     """Path of the ffmpeg executable (imageio-ffmpeg's, or ``$IMAGEIO_FFMPEG_EXE``).
@@ -60,35 +58,39 @@ def ffmpeg_exe(error: type[HierfaceError] = HierfaceError) -> str:
                     "(pip install imageio-ffmpeg)") from None
 
 
-def _die_with_parent_hook():
-    """A ``preexec_fn`` that makes the child get SIGKILL when its parent dies (Linux), else None.
+@functools.cache
+def _death_signal_prefix() -> tuple[str, ...]:
+    """The command words that make the child get SIGKILL when its parent dies (Linux), else ``()``.
 
-    ``prctl`` is looked up here, in the parent, so that the forked child only makes the
-    system call. If the parent died between ``fork`` and ``prctl`` (the child was already
-    re-parented), the child kills itself.
+    util-linux's ``setpriv --pdeathsig KILL --`` sets ``PR_SET_PDEATHSIG`` and then
+    executes the command in the same process (same pid). It is used instead of a
+    ``preexec_fn``, because Python code run between ``fork`` and ``exec`` (the
+    ``preexec_fn`` and every at-fork hook around it) swallows a Ctrl-C or SIGTERM that
+    arrives then: CPython reports it as "Exception ignored" and the command goes on.
+    With no ``preexec_fn`` the child is started by C code alone. Looked up once per
+    process and tried once (an old setpriv without ``--pdeathsig`` fails the try).
     """
     if not sys.platform.startswith("linux"):
-        return None
+        return ()
+    exe = shutil.which("setpriv")
+    if exe is None:   # pragma: no cover - util-linux is part of every Debian and Ubuntu
+        return ()
+    prefix = (exe, "--pdeathsig", "KILL", "--")
     try:
-        import ctypes
-
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):  # pragma: no cover - a libc without prctl
-        return None
-    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
-    prctl.restype = ctypes.c_int
-    parent = os.getpid()
-
-    def hook() -> None:
-        prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-        if os.getppid() != parent:
-            os.kill(os.getpid(), signal.SIGKILL)
-
-    return hook
+        done = subprocess.run([*prefix, exe, "--version"], stdin=subprocess.DEVNULL,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=10)
+    except (OSError, subprocess.SubprocessError):  # pragma: no cover - a broken setpriv
+        return ()
+    return prefix if done.returncode == 0 else ()
 
 
 def popen(cmd: Sequence[str], **kw) -> subprocess.Popen:
     """Start ``cmd`` (an ffmpeg command line) as :class:`subprocess.Popen` does, dying with its parent.
+
+    The child runs in its own process group, so a Ctrl-C at the terminal reaches
+    hierface alone, which then stops the child itself (every caller kills its
+    ffmpeg on the way out); a hierface killed outright takes the child with it
+    (:func:`_death_signal_prefix`).
 
     Parameters
     ----------
@@ -96,7 +98,8 @@ def popen(cmd: Sequence[str], **kw) -> subprocess.Popen:
         The command, executable first (see :func:`ffmpeg_exe`).
     **kw
         :class:`subprocess.Popen` arguments; ``stdin`` defaults to ``DEVNULL`` (ffmpeg
-        otherwise reads keys from the terminal). ``preexec_fn`` may not be given.
+        otherwise reads keys from the terminal). ``preexec_fn`` may not be given
+        (see :func:`_death_signal_prefix`).
 
     Raises
     ------
@@ -104,12 +107,10 @@ def popen(cmd: Sequence[str], **kw) -> subprocess.Popen:
         The executable cannot be started (the caller turns this into its own error).
     """
     if "preexec_fn" in kw:
-        raise TypeError("popen sets preexec_fn itself")
+        raise TypeError("popen starts the child without a preexec_fn (a signal arriving in it is lost)")
     kw.setdefault("stdin", subprocess.DEVNULL)
-    hook = _die_with_parent_hook()
-    if hook is not None:
-        kw["preexec_fn"] = hook
-    return subprocess.Popen(list(cmd), **kw)
+    kw.setdefault("process_group", 0)
+    return subprocess.Popen([*_death_signal_prefix(), *cmd], **kw)
 
 
 def run(cmd: Sequence[str], *, timeout: float | None = DEFAULT_TIMEOUT_S, **kw) -> subprocess.CompletedProcess:

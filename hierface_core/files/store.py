@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import shutil
+import signal
 import stat
 import sys
 import tempfile
@@ -243,6 +244,50 @@ def fsync_path(path: str | os.PathLike, *, directory: bool = False) -> None:
         os.close(fd)
 
 
+# --------------------------------------------------------------------------- the commit step
+
+class _Commits:
+    """The step that puts an output in place, and what a stop signal does meanwhile.
+
+    The rename (or the swap of two folders), the fsync of the folder and the removal
+    of an old folder run as one step: a stop signal's handler that asks
+    :func:`committing` defers the signal with :func:`defer_signal`, and it is raised
+    again when the step ends. So an output is replaced whole or not at all, and a
+    stopped command knows what it had already written (:data:`committed`).
+    """
+
+    depth = 0
+    deferred: int | None = None
+
+
+#: Outputs put in place by this process, oldest first (cleared by the CLI when a command starts).
+committed: list[Path] = []
+
+
+def committing() -> bool:
+    """Whether an output is being put in place now (a stop signal should wait: :func:`defer_signal`)."""
+    return _Commits.depth > 0
+
+
+def defer_signal(signum: int) -> None:
+    """Raise ``signum`` again when the output being put in place is there (the first one deferred wins)."""
+    if _Commits.deferred is None:
+        _Commits.deferred = signum
+
+
+@contextlib.contextmanager
+def _commit(target: Path) -> Iterator[None]:
+    _Commits.depth += 1
+    try:
+        yield
+        committed.append(target)
+    finally:
+        _Commits.depth -= 1
+        if _Commits.depth == 0 and _Commits.deferred is not None:
+            signum, _Commits.deferred = _Commits.deferred, None
+            signal.raise_signal(signum)
+
+
 def _replace(src: Path, dst: Path) -> None:
     try:
         os.replace(src, dst)
@@ -274,8 +319,9 @@ def atomic_path(target: str | os.PathLike, *, suffix: str | None = None) -> Iter
     try:
         yield tmp_path
         fsync_path(tmp_path)
-        _replace(tmp_path, target)
-        fsync_path(folder, directory=True)
+        with _commit(target):
+            _replace(tmp_path, target)
+            fsync_path(folder, directory=True)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
@@ -360,8 +406,9 @@ def atomic_dir(target: str | os.PathLike, *, replaceable: Callable[[Path], bool]
             if p.is_file():
                 fsync_path(p)
         fsync_path(tmp_path, directory=True)
-        _swap_folder(tmp_path, target, replaceable)
-        fsync_path(folder, directory=True)
+        with _commit(target):
+            _swap_folder(tmp_path, target, replaceable)
+            fsync_path(folder, directory=True)
     except BaseException:
         shutil.rmtree(tmp_path, ignore_errors=True)
         raise

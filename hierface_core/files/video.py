@@ -630,8 +630,10 @@ class VideoWriter:
                 raise VideoError(f"cannot start ffmpeg to write {self.path}: {exc}; "
                                  "reinstall hierface's dependencies (pip install imageio-ffmpeg)") from None
             stack.callback(self._kill)
-        except BaseException:
-            stack.close()
+        except BaseException as err:
+            # The stack is left as on an error (ExitStack.close() would be a success: the empty
+            # temporary moved over the output), so atomic_path removes the temporary.
+            stack.__exit__(type(err), err, err.__traceback__)   # nothing in it swallows an error
             raise
         self._stack = stack
         return self

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import signal
 import subprocess
 import sys
 
@@ -217,6 +218,50 @@ def test_interrupt_leaves_no_partial_output(trained_sample, sample_test_clip, tm
     assert code == 130 and "nothing was written" in err
     assert out.read_bytes() == previous
     assert _names(tmp_path, "o") == ["o.mp4"]
+
+
+def test_a_stop_while_an_output_is_put_in_place_waits_for_it_and_says_what_was_written(
+        trained_sample, sample_test_clip, tmp_path, capsys, monkeypatch):
+    """A SIGTERM between the rename of an output and the fsync of its folder stopped the command
+    with "nothing was written" (and, in a folder swap, could leave the old folder aside). The step
+    that puts an output in place now finishes first; the message names what is already there."""
+    from hierface_core.files import store
+
+    real_fsync = store.fsync_path
+    sent = []
+
+    def fsync(path, *, directory=False):
+        if directory and store.committing() and not sent:
+            sent.append(path)
+            signal.raise_signal(signal.SIGTERM)   # lands inside the step: the handler defers it
+        real_fsync(path, directory=directory)
+
+    monkeypatch.setattr(store, "fsync_path", fsync)
+    video, marks = tmp_path / "o.mp4", tmp_path / "o.json"
+    code, _, err = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", video,
+                        "--landmarks-out", marks, "--frames", "0:10")
+    assert sent and code == 128 + signal.SIGTERM, err
+    written = [p for p in (video, marks) if p.exists()]
+    assert len(written) == 1 and f"written before the stop: {written[0]}; nothing else was written" in err
+    assert store.existing_output(written[0])[0] in ("video", "landmarks")   # whole, and hierface's
+    assert _names(tmp_path, "o") == [written[0].name]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(store.TMP_PREFIX)]
+
+
+def test_a_stop_after_the_work_is_done_stops_nothing(trained_sample, capsys, monkeypatch):
+    """A SIGTERM just after a command's last output was complete killed hierface (exit -15) or
+    said "nothing was written". The work is done then: the exit is the work's, and a line says so."""
+    real_flush = sys.stdout.flush
+
+    def flush():
+        monkeypatch.setattr(sys.stdout, "flush", real_flush)
+        signal.raise_signal(signal.SIGTERM)
+        real_flush()
+
+    monkeypatch.setattr(sys.stdout, "flush", flush)
+    code, out, err = _run(capsys, "info", trained_sample)
+    assert code == 0 and "frames" in out
+    assert "SIGTERM arrived after the work was done; its outputs are complete" in err
 
 
 def test_non_25_fps_video_is_refused(small_speaker, tmp_path, capsys):

@@ -144,6 +144,24 @@ def test_popen_refuses_a_preexec_fn():
         ffmpeg.popen([sys.executable, "-c", "pass"], preexec_fn=os.setpgrp)
 
 
+def test_popen_runs_no_python_code_between_fork_and_exec(tmp_path):
+    """With a ``preexec_fn`` CPython runs Python code around the fork (the hook and every at-fork
+    handler, logging's among them); a Ctrl-C or SIGTERM landing there, 2-6 ms after a command's
+    temporary appeared, was reported as "Exception ignored" and the command went on to replace
+    its output with exit 0. Now the child is started by C code alone, in its own process group
+    (a Ctrl-C at the terminal reaches hierface, which stops its ffmpeg itself)."""
+    code = ("import os, sys\nfrom hierface_core.files import ffmpeg\n"
+            "forks = []\nos.register_at_fork(before=lambda: forks.append('before'),\n"
+            "                   after_in_parent=lambda: forks.append('parent'))\n"
+            "p = ffmpeg.popen([sys.executable, '-c', 'import os; print(os.getpgrp(), os.getpid())'],\n"
+            "                 stdout=-1, text=True)\n"
+            "out = p.communicate()[0].split()\n"
+            "print(forks, out[0] == out[1], p.returncode)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": str(Path(ffmpeg.__file__).parents[2])}, timeout=60)
+    assert done.stdout.split("\n")[0] == "[] True 0", done.stdout + done.stderr
+
+
 # ----------------------------------------------------------------------------- dying with the parent
 
 

@@ -157,6 +157,26 @@ def test_writer_accepts_edge_options(tmp_path):
         VideoWriter(tmp_path / "x.mp4", **{"fps": 25, "size": (W, H), **kw})
 
 
+@pytest.mark.parametrize("failure", [KeyboardInterrupt, OSError])
+def test_a_writer_that_fails_to_start_leaves_the_output_as_it_was(tmp_path, monkeypatch, failure):
+    """Found by the signal sweep: a Ctrl-C (or any error) while ffmpeg was being started closed the
+    writer's stack as on success, so the empty temporary was moved over the earlier video."""
+    from hierface_core.files import ffmpeg as _ffmpeg
+
+    out = tmp_path / "clip.mp4"
+    out.write_bytes(b"the earlier video")
+
+    def fails(*_a, **_k):
+        raise failure()
+
+    monkeypatch.setattr(_ffmpeg, "popen", fails)
+    with pytest.raises(KeyboardInterrupt if failure is KeyboardInterrupt else VideoError):
+        with VideoWriter(out, fps=25, size=(W, H), audio=_tone(0.4)):
+            pass
+    assert out.read_bytes() == b"the earlier video"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.mp4"]
+
+
 def test_temporary_wav_is_a_store_temporary(tmp_path):
     """The muxed WAV is named .hierface-tmp-PID-*, so a later run clears it if this one is killed."""
     seen = []

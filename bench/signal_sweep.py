@@ -1,0 +1,169 @@
+"""Signal sweep: SIGINT and SIGTERM sent 0-50 ms after each command starts its first child process.
+
+Each command (train, synth, evaluate, annotate on the sample speaker) first runs once to make
+its output, which is then the output every stopped run would replace. Then, for each signal and
+each delay, the command is started again; as soon as it has a child process (ffmpeg, seen in
+``/proc``) the sweep waits the delay and sends the signal. A run is right when it exits 130
+(SIGINT) or 143 (SIGTERM), its earlier output is byte for byte what it was, no temporary is left
+beside it and no child it started is still running. A run that finished before the signal
+reached it (exit 0) is counted apart: it did its work and the stop came too late.
+
+    .venv/bin/python bench/signal_sweep.py [--max-ms 50] [--step-ms 1] [--code DIR]
+
+``--code DIR`` runs the hierface in another checkout (``git worktree add DIR COMMIT``) with this
+Python, for the figures before a change.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TMP_PREFIX = ".hierface-tmp-"
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    try:
+        for task in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{task}/children") as fh:
+                out += [int(x) for x in fh.read().split()]
+    except (FileNotFoundError, ProcessLookupError):
+        pass
+    return out
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` still runs (a zombie is dead: its parent has only to reap it)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return "\nState:\tZ" not in status
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for p in files:
+        h.update(str(p.relative_to(path.parent)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def _temporaries(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith(TMP_PREFIX))
+
+
+def _setup(work: Path, env: dict) -> dict[str, tuple[list[str], Path]]:
+    """The sample speaker, its model and a seed file; the command lines of the sweep with their outputs."""
+    sys.path.insert(0, str(ROOT))
+    from hierface_core.files.landmarks import read_landmarks_json, write_landmarks_json
+    from hierface_core.sample import make_sample_clip, make_sample_speaker
+
+    sp = make_sample_speaker(work / "sample")
+    clip = make_sample_clip("the moon was good upon the farm", work / "clip")
+    seq = read_landmarks_json(sp.landmarks_path)
+    import dataclasses
+
+    import numpy as np
+
+    keep = np.zeros(len(seq.points), bool)
+    keep[:: max(1, len(seq.points) // 5)] = True
+    pts = seq.points.copy()
+    pts[~keep] = np.nan
+    states = tuple("confirmed" if k else "empty" for k in keep)
+    seeds = work / "seeds.landmarks.json"
+    write_landmarks_json(seeds, dataclasses.replace(seq, points=pts, states=states))
+    out = work / "out"
+    out.mkdir()
+    model = work / "model"
+    hf = [sys.executable, "-m", "hierface_core.cli"]
+    v, lm = str(sp.video_path), str(sp.landmarks_path)
+    subprocess.run([*hf, "train", v, "--landmarks", lm, "-o", str(model)], check=True, env=env,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return {
+        "train": ([*hf, "train", v, "--landmarks", lm, "-o", str(out / "m")], out / "m"),
+        "synth": ([*hf, "synth", str(model), str(clip.audio_path), "-o", str(out / "o.mp4")], out / "o.mp4"),
+        "evaluate": ([*hf, "evaluate", str(model), str(clip.video_path), "--landmarks", str(clip.landmarks_path),
+                      "-o", str(out / "r")], out / "r"),
+        "annotate": ([*hf, "annotate", v, "--landmarks", str(seeds), "-o", str(out / "a.json")], out / "a.json"),
+    }
+
+
+def _one(argv: list[str], sig: int, delay_s: float, output: Path, env: dict) -> dict:
+    before = _digest(output)
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    seen: set[int] = set()
+    t0 = time.monotonic()
+    while proc.poll() is None and not seen and time.monotonic() - t0 < 120:
+        seen.update(_children(proc.pid))
+    if proc.poll() is None:
+        t_sig = time.monotonic() + delay_s
+        while time.monotonic() < t_sig:
+            seen.update(_children(proc.pid))
+        proc.send_signal(sig)
+    seen.update(_children(proc.pid))
+    err = proc.communicate(timeout=300)[1].decode(errors="replace")
+    time.sleep(0.05)
+    return {"rc": proc.returncode, "replaced": _digest(output) != before,
+            "left": _temporaries(output.parent), "alive": [p for p in seen if _alive(p)],
+            "ignored": "Exception ignored" in err, "traceback": "Traceback" in err, "err": err}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--max-ms", type=int, default=50)
+    ap.add_argument("--step-ms", type=int, default=1)
+    ap.add_argument("--code", type=Path, default=ROOT, help="the checkout whose hierface runs (default: this one)")
+    ap.add_argument("--commands", default="train,synth,evaluate,annotate")
+    args = ap.parse_args()
+    env = {**os.environ, "PYTHONPATH": str(args.code.resolve()), "PYTHONDONTWRITEBYTECODE": "1"}
+    work = Path(tempfile.mkdtemp(prefix="hierface-sweep-"))
+    try:
+        commands = _setup(work, env)
+        delays = range(0, args.max_ms + 1, args.step_ms)
+        print(f"code: {args.code.resolve()}  delays 0..{args.max_ms} ms step {args.step_ms}")
+        print(f"{'command':<9} {'signal':<7} {'runs':>5} {'stopped':>8} {'finished':>9} {'wrong exit':>11} "
+              f"{'replaced':>9} {'left':>5} {'alive':>6} {'ignored':>8}")
+        bad = 0
+        for name in args.commands.split(","):
+            argv, output = commands[name]
+            subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                rows = [_one(argv, sig, d / 1000, output, env) for d in delays]
+                stopped = [r for r in rows if r["rc"] == 128 + sig]
+                finished = [r for r in rows if r["rc"] == 0]
+                wrong = [r for r in rows if r["rc"] not in (0, 128 + sig)]
+                replaced = [r for r in rows if r["replaced"] and r["rc"] != 0]
+                left = [r for r in rows if r["left"]]
+                alive = [r for r in rows if r["alive"]]
+                ignored = [r for r in rows if r["ignored"] or r["traceback"]]
+                bad += len(wrong) + len(replaced) + len(left) + len(alive) + len(ignored)
+                print(f"{name:<9} {sig.name:<7} {len(rows):>5} {len(stopped):>8} {len(finished):>9} "
+                      f"{len(wrong):>11} {len(replaced):>9} {len(left):>5} {len(alive):>6} {len(ignored):>8}",
+                      flush=True)
+                for r in (wrong + ignored)[:2]:
+                    print("    e.g. exit", r["rc"], "|", r["err"].strip().splitlines()[-1:] if r["err"] else "")
+                for name_left in {n for r in left for n in r["left"]}:
+                    print("    left:", name_left)
+                    shutil.rmtree(output.parent / name_left, ignore_errors=True)
+                    if (output.parent / name_left).exists():
+                        (output.parent / name_left).unlink()
+        print(f"runs that went wrong: {bad}")
+        return 1 if bad else 0
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
