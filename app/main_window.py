@@ -28,7 +28,7 @@ from PySide6.QtWidgets import (
 )
 
 from hierface_core import __version__
-from hierface_core.errors import HierfaceError
+from hierface_core.errors import HierfaceError, OutputError
 from hierface_core.files.landmarks import (
     LandmarkSequence,
     read_landmarks_json,
@@ -46,6 +46,7 @@ from hierface_core.files.project import (
     save_project,
 )
 from hierface_core.files.pts import read_pts_per_frame, read_shape_pts, write_pts_per_frame
+from hierface_core.files.store import EDITOR_EXPORT, check_outputs
 from hierface_core.files.video import IMAGE_EXTENSIONS
 
 from . import APP_NAME, ORGANISATION
@@ -535,9 +536,17 @@ class MainWindow(QMainWindow):
         return LandmarkSequence(seq.points, seq.states, p.image_size, p.fps, p.video.name,
                                 seq.provenance or "hierface editor")
 
+    def _project_files(self) -> dict[str, Path | None]:
+        """The project's own files, which an export never replaces (docs/adr/0008)."""
+        s = self.session
+        return {"project": s.path, "project's landmarks": landmarks_path_for(s.path) if s.path else None,
+                "video": s.project.video}
+
     def export_json(self, path: str | os.PathLike) -> bool:
+        """Export the landmarks as landmark JSON; replaces only an earlier export nobody has edited since."""
         try:
-            write_landmarks_json(path, self._export_seq())
+            check_outputs({"the export": (path, "export")}, self._project_files())
+            write_landmarks_json(path, self._export_seq(), output_of=EDITOR_EXPORT)
         except (HierfaceError, OSError) as exc:
             self.show_error(self._plain_write_error(exc, Path(path)), "Cannot export the landmarks")
             return False
@@ -545,7 +554,13 @@ class MainWindow(QMainWindow):
         return True
 
     def export_pts(self, folder: str | os.PathLike) -> bool:
+        """Export one ``.pts`` file per labelled frame into ``folder``, which must be new or empty
+        (a ``.pts`` file has no room for hierface's mark: one there may be someone's hand-made points)."""
+        folder = Path(folder)
         try:
+            if folder.exists() and (not folder.is_dir() or any(True for _ in folder.iterdir())):
+                raise OutputError(f"{folder} is not an empty folder; the .pts export goes into a new or empty "
+                                  "folder, so that it replaces nobody's points. Choose or make an empty folder")
             n = write_pts_per_frame(folder, self._export_seq(), stem=self.session.project.video.stem)
         except (HierfaceError, OSError) as exc:
             self.show_error(self._plain_write_error(exc, Path(folder)), "Cannot export the landmarks")

@@ -20,7 +20,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
@@ -42,8 +41,9 @@ from PySide6.QtWidgets import (
 )
 
 from hierface_core.appearance.instance import KINDS, NodeInstance, modes, side_by_side
-from hierface_core.errors import HierfaceError, OutputError
-from hierface_core.files.store import atomic_write_bytes
+from hierface_core.errors import HierfaceError
+from hierface_core.evaluation.plots import encode_png
+from hierface_core.files.store import atomic_write_bytes, check_outputs
 
 #: Most sliders shown (the first modes explain most of the variance).
 MAX_SLIDERS = 8
@@ -481,10 +481,8 @@ class ModeView(QWidget):
         if path.suffix.lower() != ".png":
             path = path.with_name(path.name + ".png")
         try:
-            ok, buf = cv2.imencode(".png", img)
-            if not ok:
-                raise OutputError(f"cannot encode the image for {path}")
-            atomic_write_bytes(path, buf.tobytes())
+            check_outputs({"the export": (path, "image")}, {})   # only an image hierface wrote is replaced
+            atomic_write_bytes(path, encode_png(img))
         except (HierfaceError, OSError) as exc:
             self.error.emit(exc)
             return False

@@ -31,13 +31,15 @@ from __future__ import annotations
 
 import math
 import os
+import struct
+import zlib
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
 import cv2
 import numpy as np
 
-from hierface_core.files.store import atomic_write_bytes
+from hierface_core.files.store import PNG_SIGNATURE, WRITTEN_BY, atomic_write_bytes
 
 __all__ = [
     "PALETTE",
@@ -1276,7 +1278,19 @@ def encode_png(image: np.ndarray) -> bytes:
     ok, buf = cv2.imencode(".png", np.ascontiguousarray(image))
     if not ok:
         raise ValueError(f"OpenCV could not encode the image of shape {image.shape} as PNG")
-    return buf.tobytes()
+    return _marked_png(buf.tobytes())
+
+
+def _marked_png(png: bytes) -> bytes:
+    """``png`` with a ``tEXt`` chunk ``Software: written by hierface`` right after its header.
+
+    The mark tells an image hierface wrote from a user's (docs/adr/0008): only the former is
+    replaced by an export. Image viewers show it as the file's software.
+    """
+    data = b"Software\x00" + WRITTEN_BY.encode("latin-1")
+    chunk = struct.pack(">I", len(data)) + b"tEXt" + data + struct.pack(">I", zlib.crc32(b"tEXt" + data))
+    end_of_header = len(PNG_SIGNATURE) + 8 + 13 + 4     # the IHDR chunk: length, type, 13 bytes, CRC
+    return png[:end_of_header] + chunk + png[end_of_header:]
 
 
 def write_png(path: str | os.PathLike, image: np.ndarray) -> None:

@@ -476,7 +476,13 @@ def is_report_folder(path: str | os.PathLike) -> bool:
 
 #: The outputs hierface's commands and exports write, by kind: what each is called in a refusal.
 OUTPUT_KINDS = {"video": "a video", "landmarks": "a landmark file", "params": "a parameter file",
-                "recording": "a recording", "model": "a model folder", "report": "a report folder"}
+                "recording": "a recording", "model": "a model folder", "report": "a report folder",
+                "export": "landmarks exported from the editor", "image": "an image"}
+#: The writer named in the landmarks the editor exports (sealed as ``"hierface editor export"``): an export
+#: is the user's annotation, so only another export from the editor replaces it, never a command's output.
+EDITOR_EXPORT = "editor export"
+#: The first bytes of every PNG file.
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: The field of a JSON output that names the command that wrote it (``"hierface synth"``), and the one that holds
 #: the SHA-256 of the rest of the document: together they say the file is still what the command wrote.
 OUTPUT_OF = "output_of"
@@ -516,11 +522,17 @@ def existing_output(path: str | os.PathLike) -> tuple[str | None, str]:
         if is_report_folder(path):
             return "report", "a report folder hierface wrote"
         return None, "a folder that is not a hierface model or report"
+    if is_report_folder(path.parent):
+        return None, f"a file of the report folder {path.parent}"
     try:
         with open(path, "rb") as fh:
             head = fh.read(4 << 20)
     except OSError:
         return None, "a file hierface cannot read"
+    if head.startswith(PNG_SIGNATURE):
+        if WRITTEN_BY.encode() in head[:4096]:      # the tEXt chunk right after the header
+            return "image", "an image hierface wrote"
+        return None, "an image that was not written by hierface"
     if path.suffix.lower() == ".csv":
         if head.startswith(b"frame,time_s,"):
             return "params", "a parameter file hierface wrote"
@@ -535,11 +547,13 @@ def existing_output(path: str | os.PathLike) -> tuple[str | None, str]:
             return None, "a file that was not written by hierface"
         if doc.get("format") == PROJECT_FORMAT:
             return None, "a hierface project, the user's work"
-        if doc.get("format") == REPORT_FORMAT:
-            return None, "a report's own file"
         if "scheme" in doc and "frames" in doc:
             if _is_sealed(doc):
+                if doc[OUTPUT_OF] == f"hierface {EDITOR_EXPORT}":
+                    return "export", "landmarks exported from the editor, the user's work"
                 return "landmarks", f"landmarks {doc[OUTPUT_OF]} wrote"
+            if doc.get(OUTPUT_OF) == f"hierface {EDITOR_EXPORT}":
+                return None, "landmarks exported from the editor, edited since"
             if OUTPUT_OF in doc:
                 return None, f"landmarks {doc[OUTPUT_OF]} wrote, edited since"
             return None, "landmarks saved with a project or by the editor, the user's work"

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from qt_helpers import wait_frame
 
-from hierface_core.files.landmarks import N_POINTS, read_landmarks_json
+from hierface_core.files.landmarks import N_POINTS, read_landmarks_json, write_landmarks_json
 from hierface_core.files.pts import write_pts
 from hierface_core.files.project import (
     PROJECT_FORMAT_VERSION,
@@ -20,6 +20,7 @@ from hierface_core.files.project import (
     load_project,
     recovery_paths,
 )
+from hierface_core.files.store import existing_output
 
 
 @pytest.fixture
@@ -170,6 +171,38 @@ def test_import_export_round_trips(opened, sample_truth, tmp_path, qtbot):
     s.clear_frame(30)
     assert opened.import_pts_folder(tmp_path / "pts")
     assert [k for k, st in enumerate(s.states) if st == "confirmed"] == [0, 30, 60]
+
+
+def test_the_editors_exports_replace_only_an_earlier_unedited_export(opened, tmp_path, qtbot):
+    """Export landmarks wrote over whatever the dialog was given: the project file, its landmarks, the
+    video, a user's JSON or a command's output. Now an export replaces only an earlier export nobody
+    has edited since; a .pts export goes into a new or empty folder only."""
+    s = opened.session
+    users = tmp_path / "mine.json"
+    users.write_text('{"points": "years of work"}')
+    command_output = tmp_path / "synth.landmarks.json"
+    write_landmarks_json(command_output, read_landmarks_json(landmarks_path_for(s.path)), output_of="synth")
+    for target in (s.path, landmarks_path_for(s.path), s.project.video, users, command_output):
+        before = Path(target).read_bytes()
+        assert not opened.export_json(target), target
+        assert Path(target).read_bytes() == before
+        assert str(target) in opened.last_error
+    out = tmp_path / "export.json"
+    assert opened.export_json(out) and existing_output(out)[0] == "export"
+    s.edit_points(0, s.project.landmarks.points[0] + 1.0, "nudge")
+    assert opened.export_json(out)                                  # its own earlier export: replaced
+    assert read_landmarks_json(out).points[0, 0, 0] == s.project.landmarks.points[0, 0, 0]
+    doc = json.loads(out.read_text())
+    doc["frames"][0]["points"][0][0] += 1.0                         # edited by hand since
+    out.write_text(json.dumps(doc))
+    edited = out.read_bytes()
+    assert not opened.export_json(out) and out.read_bytes() == edited and "edited since" in opened.last_error
+    pts = tmp_path / "pts"
+    pts.mkdir()
+    (pts / "hand_000000.pts").write_text("someone's points")
+    assert not opened.export_pts(pts) and "not an empty folder" in opened.last_error
+    assert sorted(p.name for p in pts.iterdir()) == ["hand_000000.pts"]
+    assert opened.export_pts(tmp_path / "new-pts")
 
 
 def test_import_an_ibug_68_shape_onto_a_frame(opened, sample_truth, tmp_path, qtbot):

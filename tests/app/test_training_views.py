@@ -185,6 +185,14 @@ def test_fig4_pair_shown_and_exported_as_png(training, sample_model, tmp_path, m
     (tmp_path / "dir.png").mkdir()
     assert not mv.export_pair(tmp_path / "dir.png")
     assert errors and "folder" in str(errors[0])
+    # its own earlier export is replaced; a picture hierface did not write is not (the dialog's "replace?"
+    # was all that stood between an export and a user's photo)
+    assert mv.export_pair(out)
+    photo = tmp_path / "holiday.png"
+    photo.write_bytes(cv2.imencode(".png", np.full((4, 4, 3), 7, np.uint8))[1].tobytes())
+    before = photo.read_bytes()
+    assert not mv.export_pair(photo) and photo.read_bytes() == before
+    assert "not written by hierface" in str(errors[-1])
 
 
 # ---------------------------------------------------------------------------------------------- clusters

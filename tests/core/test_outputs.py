@@ -12,6 +12,7 @@ import json
 import shutil
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import soundfile as sf
@@ -20,7 +21,8 @@ from hierface_core import cli
 from hierface_core.errors import OutputError
 from hierface_core.files.landmarks import read_landmarks, write_landmarks_json
 from hierface_core.files.project import new_project, project_landmarks_path, save_project
-from hierface_core.files.store import OUTPUT_KINDS, WRITTEN_BY, check_outputs, existing_output
+from hierface_core.evaluation.plots import encode_png
+from hierface_core.files.store import EDITOR_EXPORT, OUTPUT_KINDS, WRITTEN_BY, check_outputs, existing_output
 
 
 def _run(capsys, *argv):
@@ -53,7 +55,11 @@ def made(trained_sample, small_speaker, sample_test_clip, tmp_path_factory):
     with sf.SoundFile(str(d / "take.wav"), "w", 16000, 1, "PCM_16") as f:      # as the Record dialog writes
         f.software = WRITTEN_BY
         f.write(np.zeros(1600, np.float32))
-    write_landmarks_json(d / "export.landmarks.json", read_landmarks(small_speaker.landmarks_path))   # editor export
+    write_landmarks_json(d / "export.landmarks.json", read_landmarks(small_speaker.landmarks_path),
+                         output_of=EDITOR_EXPORT)                                           # as the editor exports
+    write_landmarks_json(d / "old-export.landmarks.json", read_landmarks(small_speaker.landmarks_path))
+    (d / "mode.png").write_bytes(encode_png(np.zeros((8, 8, 3), np.uint8)))              # as the Modes view exports
+    (d / "users.png").write_bytes(cv2.imencode(".png", np.zeros((8, 8, 3), np.uint8))[1].tobytes())
     # edited since a command wrote them
     doc = json.loads((d / "synth.landmarks.json").read_text())
     doc["frames"][2]["points"][0][0] += 1.0
@@ -77,7 +83,11 @@ def made(trained_sample, small_speaker, sample_test_clip, tmp_path_factory):
         "report": (d / "report", "report"),
         "project": (d / "talk.hfproj", None),
         "project's landmarks": (project_landmarks_path(d / "talk.hfproj"), None),
-        "editor's export": (d / "export.landmarks.json", None),
+        "editor's export": (d / "export.landmarks.json", "export"),
+        "editor's export written before the seal": (d / "old-export.landmarks.json", None),
+        "image": (d / "mode.png", "image"),
+        "user's PNG": (d / "users.png", None),
+        "plot inside a report": (d / "report" / sorted((d / "report").glob("*.png"))[0].name, None),
         "reference landmarks": (Path(small_speaker.landmarks_path), None),
         "edited landmarks": (d / "edited.landmarks.json", None),
         "report.json inside a report": (d / "report" / "report.json", None),

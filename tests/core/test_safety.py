@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _timeouts import no_hang
+from _timeouts import fifo_opened_after, no_hang
 from hierface_core import cli
 from hierface_core.errors import ModelFileError, OutputError
 from hierface_core.speech_appearance.model import HierfaceModel
@@ -547,13 +547,14 @@ def test_a_fifo_as_the_video_or_the_background_is_refused_without_opening_it(sma
                  ["annotate", fifo, "--landmarks", lm, "-o", tmp_path / "o.json"],
                  ["evaluate", "--cv", "2", fifo, "--landmarks", lm, "-o", tmp_path / "cv"],
                  ["evaluate", trained_sample, fifo, "--landmarks", lm, "-o", tmp_path / "r"]):
-        with no_hang(20, f"hierface {argv[0]} on a FIFO"):
+        with no_hang(20, f"hierface {argv[0]} on a FIFO"), fifo_opened_after(fifo, 5):
             code, _, err = _run(capsys, *argv)
         assert code == 2 and "not a regular file" in _one_error_line(err), (argv, err)
     model = _copy_model(trained_sample, tmp_path / "model")
     (model / "background.mp4").unlink()
     os.mkfifo(model / "background.mp4")
-    with no_hang(20, "synth with a FIFO as the model's background"):
+    with no_hang(20, "synth with a FIFO as the model's background"), \
+            fifo_opened_after(model / "background.mp4", 5):
         code, _, err = _run(capsys, "synth", model, sample_test_clip.audio_path, "-o", tmp_path / "o.mp4",
                             "--background", "loop", "--frames", "0:3")
     assert code == 2 and "not a regular file" in _one_error_line(err)
