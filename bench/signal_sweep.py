@@ -1,5 +1,7 @@
 """Signal sweep: SIGINT and SIGTERM sent 0-50 ms after each command starts its first child process.
 
+(``--after temporary``: after its first temporary appears, the moment it starts to write.)
+
 Each command (train, synth, evaluate, annotate on the sample speaker) first runs once to make
 its output, which is then the output every stopped run would replace. Then, for each signal and
 each delay, the command is started again; as soon as it has a child process (ffmpeg, seen in
@@ -8,7 +10,7 @@ each delay, the command is started again; as soon as it has a child process (ffm
 beside it and no child it started is still running. A run that finished before the signal
 reached it (exit 0) is counted apart: it did its work and the stop came too late.
 
-    .venv/bin/python bench/signal_sweep.py [--max-ms 50] [--step-ms 1] [--code DIR]
+    .venv/bin/python bench/signal_sweep.py [--max-ms 50] [--step-ms 1] [--after child|temporary] [--code DIR]
 
 ``--code DIR`` runs the hierface in another checkout (``git worktree add DIR COMMIT``) with this
 Python, for the figures before a change.
@@ -100,13 +102,21 @@ def _setup(work: Path, env: dict) -> dict[str, tuple[list[str], Path]]:
     }
 
 
-def _one(argv: list[str], sig: int, delay_s: float, output: Path, env: dict) -> dict:
+def _one(argv: list[str], sig: int, delay_s: float, output: Path, env: dict, after: str) -> dict:
     before = _digest(output)
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     seen: set[int] = set()
     t0 = time.monotonic()
-    while proc.poll() is None and not seen and time.monotonic() - t0 < 120:
+
+    def started() -> bool:
+        if after == "child":
+            return bool(seen)
+        return bool(_temporaries(output.parent))
+
+    while proc.poll() is None and time.monotonic() - t0 < 120:
         seen.update(_children(proc.pid))
+        if started():
+            break
     if proc.poll() is None:
         t_sig = time.monotonic() + delay_s
         while time.monotonic() < t_sig:
@@ -126,13 +136,17 @@ def main() -> int:
     ap.add_argument("--step-ms", type=int, default=1)
     ap.add_argument("--code", type=Path, default=ROOT, help="the checkout whose hierface runs (default: this one)")
     ap.add_argument("--commands", default="train,synth,evaluate,annotate")
+    ap.add_argument("--after", choices=("child", "temporary"), default="child",
+                    help="count the delay from the first child process (default) or from the moment the "
+                         "command's first temporary appears beside its output")
     args = ap.parse_args()
     env = {**os.environ, "PYTHONPATH": str(args.code.resolve()), "PYTHONDONTWRITEBYTECODE": "1"}
     work = Path(tempfile.mkdtemp(prefix="hierface-sweep-"))
     try:
         commands = _setup(work, env)
         delays = range(0, args.max_ms + 1, args.step_ms)
-        print(f"code: {args.code.resolve()}  delays 0..{args.max_ms} ms step {args.step_ms}")
+        print(f"code: {args.code.resolve()}  delays 0..{args.max_ms} ms step {args.step_ms} "
+              f"after the first {args.after}")
         print(f"{'command':<9} {'signal':<7} {'runs':>5} {'stopped':>8} {'finished':>9} {'wrong exit':>11} "
               f"{'replaced':>9} {'left':>5} {'alive':>6} {'ignored':>8}")
         bad = 0
@@ -140,7 +154,7 @@ def main() -> int:
             argv, output = commands[name]
             subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             for sig in (signal.SIGINT, signal.SIGTERM):
-                rows = [_one(argv, sig, d / 1000, output, env) for d in delays]
+                rows = [_one(argv, sig, d / 1000, output, env, args.after) for d in delays]
                 stopped = [r for r in rows if r["rc"] == 128 + sig]
                 finished = [r for r in rows if r["rc"] == 0]
                 wrong = [r for r in rows if r["rc"] not in (0, 128 + sig)]
