@@ -74,7 +74,7 @@ class _StopSignals:
             self.late = self.late or signum
             return
         store = sys.modules.get("hierface_core.files.store")   # not imported: nothing is being written
-        if store is not None and store.committing():   # an output is being put in place: stop right after it
+        if store is not None and store.in_atomic_step():   # e.g. an output being put in place: stop right after
             store.defer_signal(signum)
             return
         if signum == signal.SIGINT:
@@ -841,6 +841,9 @@ def main(argv: list[str] | None = None) -> int:
                       "its outputs are complete", file=sys.stderr)
             return code
         except KeyboardInterrupt as exc:   # Ctrl-C, or an Interrupted by SIGTERM or SIGHUP
+            store = sys.modules.get("hierface_core.files.store")
+            if store is not None:
+                store.remove_temporaries()   # any the stop caught before their writer could remove them
             flush_warnings()
             print(f"\nhierface: stopped by {_signal_name(exc)}; {_written_before_stop(first)}", file=sys.stderr)
             return 128 + getattr(exc, "signum", signal.SIGINT)

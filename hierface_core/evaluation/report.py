@@ -30,6 +30,7 @@ import numpy as np
 
 from hierface_core import __version__
 from hierface_core.errors import InputFileError, ReportError
+from hierface_core.evaluation.report_schema import KINDS, checked_report
 from hierface_core.files.store import (MAX_JSON_BYTES, REPORT_FORMAT, atomic_dir, check_outputs, is_report_folder,
                                        parse_json_bounded, read_bytes_bounded)
 
@@ -424,25 +425,28 @@ def write_report(report: Report, folder: str | Path) -> Path:
 
 
 def read_report(folder: str | Path) -> dict:
-    """The record of a report folder (``report.json``), checked for format and version.
+    """The record of a report folder (``report.json``), checked whole (:func:`~.report_schema.checked_report`).
 
     Raises
     ------
     InputFileError
         No report.json there.
     ReportError
-        Not a hierface report, damaged, or of a newer version.
+        Not a hierface report, damaged (NaN included), or of a newer version.
     """
     folder = Path(folder)
     path = folder / "report.json" if folder.is_dir() else folder
     if not path.exists():
         raise InputFileError(f"no report at {folder} (report.json missing); write one with hierface evaluate")
-    doc = parse_json_bounded(read_bytes_bounded(path, MAX_JSON_BYTES, ReportError), path, ReportError)
+    doc = parse_json_bounded(read_bytes_bounded(path, MAX_JSON_BYTES, ReportError), path, ReportError,
+                             "report", strict=True)
     if not isinstance(doc, dict) or doc.get("format") != REPORT_FORMAT:
         raise ReportError(f"{path} is not a hierface report")
-    if not isinstance(doc.get("version"), int) or doc["version"] > REPORT_VERSION:
-        raise ReportError(f"{path} is a report of version {doc.get('version')}; this hierface reads version "
-                          f"{REPORT_VERSION}: update hierface")
-    if doc.get("kind") not in ("video", "other-speaker", "audio", "cross-validation"):
-        raise ReportError(f"{path} holds a report of an unknown kind {doc.get('kind')!r}")
-    return doc
+    version = doc.get("version")
+    if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= REPORT_VERSION:
+        shown = version if isinstance(version, int) and abs(version) < 10**6 else "?"
+        raise ReportError(f"{path} is a report of version {shown}; this hierface reads version "
+                          f"{REPORT_VERSION}" + (": update hierface" if isinstance(shown, int) and shown > 1 else ""))
+    if doc.get("kind") not in KINDS:
+        raise ReportError(f"{path} holds a report of an unknown kind")
+    return checked_report(doc, path)

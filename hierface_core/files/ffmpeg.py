@@ -22,6 +22,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from typing import IO, Sequence
 
 from hierface_core.errors import HierfaceError
@@ -90,7 +91,8 @@ def popen(cmd: Sequence[str], **kw) -> subprocess.Popen:
     The child runs in its own process group, so a Ctrl-C at the terminal reaches
     hierface alone, which then stops the child itself (every caller kills its
     ffmpeg on the way out); a hierface killed outright takes the child with it
-    (:func:`_death_signal_prefix`).
+    (:func:`_death_signal_prefix`), once this returns (a hierface killed in the
+    millisecond before may leave it running).
 
     Parameters
     ----------
@@ -110,7 +112,26 @@ def popen(cmd: Sequence[str], **kw) -> subprocess.Popen:
         raise TypeError("popen starts the child without a preexec_fn (a signal arriving in it is lost)")
     kw.setdefault("stdin", subprocess.DEVNULL)
     kw.setdefault("process_group", 0)
-    return subprocess.Popen([*_death_signal_prefix(), *cmd], **kw)
+    prefix = _death_signal_prefix()
+    proc = subprocess.Popen([*prefix, *cmd], **kw)
+    if prefix:
+        _wait_for_exec(proc.pid, prefix[0])
+    return proc
+
+
+def _wait_for_exec(pid: int, wrapper: str, timeout_s: float = 5.0) -> None:
+    """Wait until the child runs its command, no longer ``wrapper`` (setpriv sets the death signal, then
+    executes the command): from then on the child dies with this process. About a millisecond."""
+    link = f"/proc/{pid}/exe"
+    wrapper = os.path.realpath(wrapper)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            if os.readlink(link) != wrapper:
+                return
+        except OSError:          # it has already ended (or /proc is not there): nothing to wait for
+            return
+        time.sleep(0.0002)
 
 
 def run(cmd: Sequence[str], *, timeout: float | None = DEFAULT_TIMEOUT_S, **kw) -> subprocess.CompletedProcess:

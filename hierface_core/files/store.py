@@ -97,15 +97,20 @@ def read_bytes_bounded(path: str | os.PathLike, limit: int, error: type[Hierface
     return data
 
 
+def _no_constant(name: str):
+    raise ValueError(f"it holds {name}, which JSON does not allow")
+
+
 def parse_json_bounded(data: bytes, path: str | os.PathLike, error: type[HierfaceError] = HierfaceError,
-                       what: str = "file"):
+                       what: str = "file", *, strict: bool = False):
     """``json.loads`` of UTF-8 ``data`` with every failure as ``error`` naming ``path``.
 
     Numbers of more than 4300 digits, nesting deep enough to exhaust the parser's
-    recursion and invalid UTF-8 are errors of the file, as a syntax error is.
+    recursion and invalid UTF-8 are errors of the file, as a syntax error is; with
+    ``strict``, so are ``NaN`` and ``Infinity`` (which Python reads and JSON does not allow).
     """
     try:
-        return json.loads(data.decode("utf-8"))
+        return json.loads(data.decode("utf-8"), parse_constant=_no_constant if strict else None)
     except UnicodeDecodeError as exc:
         raise error(f"{path} is not a readable {what}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except json.JSONDecodeError as exc:
@@ -198,6 +203,86 @@ def _output_folder(target: Path) -> Path:
     return folder
 
 
+# --------------------------------------------------------------------------- steps a stop waits for
+
+class _Steps:
+    """Steps a stop signal waits for, and the temporaries this process has made and not yet removed.
+
+    Creating a temporary (and noting it) and putting an output in place (the rename or the
+    swap of two folders, the fsync of the folder, the removal of an old folder) each run as
+    one step: a stop signal's handler that asks :func:`in_atomic_step` defers the signal with
+    :func:`defer_signal`, and it is raised again when the step ends. So an output is replaced
+    whole or not at all, a stopped command knows what it had already written
+    (:data:`committed`), and :func:`remove_temporaries` finds every temporary it leaves.
+    """
+
+    depth = 0
+    deferred: int | None = None
+    live: set[Path] = set()
+
+
+#: Outputs put in place by this process, oldest first (cleared by the CLI when a command starts).
+committed: list[Path] = []
+
+
+def in_atomic_step() -> bool:
+    """Whether a step a stop signal should wait for runs now (see :func:`defer_signal`)."""
+    return _Steps.depth > 0
+
+
+def defer_signal(signum: int) -> None:
+    """Raise ``signum`` again when the step running now ends (the first one deferred wins)."""
+    if _Steps.deferred is None:
+        _Steps.deferred = signum
+
+
+@contextlib.contextmanager
+def _atomic_step() -> Iterator[None]:
+    _Steps.depth += 1
+    try:
+        yield
+    finally:
+        _Steps.depth -= 1
+        if _Steps.depth == 0 and _Steps.deferred is not None:
+            signum, _Steps.deferred = _Steps.deferred, None
+            signal.raise_signal(signum)
+
+
+@contextlib.contextmanager
+def _commit(target: Path, tmp_path: Path) -> Iterator[None]:
+    """The step that puts ``tmp_path`` in place as ``target``."""
+    with _atomic_step():
+        yield
+        _Steps.live.discard(tmp_path)
+        committed.append(target)
+
+
+def _forget(tmp_path: Path) -> None:
+    _Steps.live.discard(tmp_path)
+
+
+def remove_temporaries() -> list[Path]:
+    """Remove every temporary this process made and has not yet put in place or removed; return them.
+
+    The command line calls it when a stop signal ends a command: a temporary whose removal
+    the signal cut short (or that it caught before its writer could note it) goes too.
+    """
+    removed = []
+    for path in sorted(_Steps.live):
+        _Steps.live.discard(path)
+        try:
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+        except FileNotFoundError:
+            continue
+        except OSError:
+            pass
+        removed.append(path)
+    return removed
+
+
 def new_temp_file(folder: str | os.PathLike, suffix: str = "") -> Path:
     """A new empty hidden temporary file in ``folder`` (``.hierface-tmp-PID-*``), with default permissions.
 
@@ -208,12 +293,14 @@ def new_temp_file(folder: str | os.PathLike, suffix: str = "") -> Path:
     """
     folder = Path(folder)
     clear_stale_temporaries(folder)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(), suffix=suffix, dir=folder)
-    except OSError as exc:
-        raise OutputError(f"cannot write in {folder}: {exc.strerror or exc}") from None
-    os.close(fd)
-    path = Path(tmp)
+    with _atomic_step():
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(), suffix=suffix, dir=folder)
+        except OSError as exc:
+            raise OutputError(f"cannot write in {folder}: {exc.strerror or exc}") from None
+        path = Path(tmp)
+        _Steps.live.add(path)
+        os.close(fd)
     _default_permissions(path)
     return path
 
@@ -222,10 +309,12 @@ def new_temp_dir(folder: str | os.PathLike) -> Path:
     """A new empty hidden temporary folder in ``folder`` (see :func:`new_temp_file`)."""
     folder = Path(folder)
     clear_stale_temporaries(folder)
-    try:
-        path = Path(tempfile.mkdtemp(prefix=_temp_prefix(), dir=folder))
-    except OSError as exc:
-        raise OutputError(f"cannot write in {folder}: {exc.strerror or exc}") from None
+    with _atomic_step():
+        try:
+            path = Path(tempfile.mkdtemp(prefix=_temp_prefix(), dir=folder))
+        except OSError as exc:
+            raise OutputError(f"cannot write in {folder}: {exc.strerror or exc}") from None
+        _Steps.live.add(path)
     _default_permissions(path, directory=True)
     return path
 
@@ -242,50 +331,6 @@ def fsync_path(path: str | os.PathLike, *, directory: bool = False) -> None:
             os.fsync(fd)
     finally:
         os.close(fd)
-
-
-# --------------------------------------------------------------------------- the commit step
-
-class _Commits:
-    """The step that puts an output in place, and what a stop signal does meanwhile.
-
-    The rename (or the swap of two folders), the fsync of the folder and the removal
-    of an old folder run as one step: a stop signal's handler that asks
-    :func:`committing` defers the signal with :func:`defer_signal`, and it is raised
-    again when the step ends. So an output is replaced whole or not at all, and a
-    stopped command knows what it had already written (:data:`committed`).
-    """
-
-    depth = 0
-    deferred: int | None = None
-
-
-#: Outputs put in place by this process, oldest first (cleared by the CLI when a command starts).
-committed: list[Path] = []
-
-
-def committing() -> bool:
-    """Whether an output is being put in place now (a stop signal should wait: :func:`defer_signal`)."""
-    return _Commits.depth > 0
-
-
-def defer_signal(signum: int) -> None:
-    """Raise ``signum`` again when the output being put in place is there (the first one deferred wins)."""
-    if _Commits.deferred is None:
-        _Commits.deferred = signum
-
-
-@contextlib.contextmanager
-def _commit(target: Path) -> Iterator[None]:
-    _Commits.depth += 1
-    try:
-        yield
-        committed.append(target)
-    finally:
-        _Commits.depth -= 1
-        if _Commits.depth == 0 and _Commits.deferred is not None:
-            signum, _Commits.deferred = _Commits.deferred, None
-            signal.raise_signal(signum)
 
 
 def _replace(src: Path, dst: Path) -> None:
@@ -319,12 +364,13 @@ def atomic_path(target: str | os.PathLike, *, suffix: str | None = None) -> Iter
     try:
         yield tmp_path
         fsync_path(tmp_path)
-        with _commit(target):
+        with _commit(target, tmp_path):
             _replace(tmp_path, target)
             fsync_path(folder, directory=True)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
+        _forget(tmp_path)
         raise
 
 
@@ -406,11 +452,12 @@ def atomic_dir(target: str | os.PathLike, *, replaceable: Callable[[Path], bool]
             if p.is_file():
                 fsync_path(p)
         fsync_path(tmp_path, directory=True)
-        with _commit(target):
+        with _commit(target, tmp_path):
             _swap_folder(tmp_path, target, replaceable)
             fsync_path(folder, directory=True)
     except BaseException:
         shutil.rmtree(tmp_path, ignore_errors=True)
+        _forget(tmp_path)
         raise
 
 

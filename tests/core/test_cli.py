@@ -231,7 +231,7 @@ def test_a_stop_while_an_output_is_put_in_place_waits_for_it_and_says_what_was_w
     sent = []
 
     def fsync(path, *, directory=False):
-        if directory and store.committing() and not sent:
+        if directory and store.in_atomic_step() and not sent:
             sent.append(path)
             signal.raise_signal(signal.SIGTERM)   # lands inside the step: the handler defers it
         real_fsync(path, directory=directory)
@@ -246,6 +246,26 @@ def test_a_stop_while_an_output_is_put_in_place_waits_for_it_and_says_what_was_w
     assert store.existing_output(written[0])[0] in ("video", "landmarks")   # whole, and hierface's
     assert _names(tmp_path, "o") == [written[0].name]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(store.TMP_PREFIX)]
+
+
+def test_a_stop_that_lands_before_a_temporary_is_in_its_writers_hands_leaves_nothing(
+        trained_sample, sample_test_clip, tmp_path, capsys, monkeypatch):
+    """Found by bench/signal_sweep.py: 1 synth in 51 left a .hierface-tmp-*.mp4 when the signal landed between the
+    temporary's creation and the block that removes it. Every temporary is noted as it is made, and a stop removes
+    those that remain."""
+    from hierface_core.files import store
+
+    real_new = store.new_temp_file
+
+    def new_then_stopped(folder, suffix=""):
+        real_new(folder, suffix)
+        raise KeyboardInterrupt          # as a Ctrl-C right after the temporary appears
+
+    monkeypatch.setattr(store, "new_temp_file", new_then_stopped)
+    code, _, err = _run(capsys, "synth", trained_sample, sample_test_clip.audio_path, "-o", tmp_path / "o.mp4",
+                        "--frames", "0:3")
+    assert code == 130 and "nothing was written" in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_stop_after_the_work_is_done_stops_nothing(trained_sample, capsys, monkeypatch):
