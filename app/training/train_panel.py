@@ -794,7 +794,8 @@ class TrainPanel(QWidget):
                                      f"No model shown ({folder.name} is not loaded).")
             return
         where = folder.name if folder is not None else "not saved"
-        nodes = ", ".join(f"{n} k={info.get('k', '?')}" for n, info in m.info.get("nodes", {}).items())
+        nodes = ", ".join(f"{n} k={info.get('k', '?') if isinstance(info, dict) else '?'}"
+                          for n, info in (m.info.get("nodes") or {}).items())   # the record: any JSON
         self.model_label.setText(f"Model: {where}, {m.n_train} training frames; {nodes}")
 
     # ------------------------------------------------------------------ the project's model

@@ -130,13 +130,11 @@ def _figures(v, where: str) -> dict:
 
 
 def _part(d: dict, key: str, where: str, empty: type = dict):
-    """``d[key]``: an object (a list with ``empty=list``). A null one becomes an empty one in ``d``, so that a
-    reader's ``d.get(key, {})`` and ``d[key].get(...)`` hold; an absent one reads as empty."""
+    """``d[key]``: an object (a list with ``empty=list``). A null or absent one becomes an empty one in ``d``,
+    so that a reader's ``d.get(key, {})`` and ``d[key].get(...)`` hold."""
     v = d.get(key)
     if v is None:
-        v = empty()
-        if key in d:
-            d[key] = v
+        v = d[key] = empty()
     where = f"{where}.{key}" if where else key
     return _obj(v, where) if empty is dict else _list(v, where, max_len=1000)
 

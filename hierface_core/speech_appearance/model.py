@@ -9,6 +9,7 @@ folder (manifest.json + arrays.npz, see :mod:`hierface_core.files.store`).
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -343,14 +344,26 @@ INFO_SECTIONS = {"config": dict, "inputs": dict, "frames": dict, "nodes": dict, 
                  "timings_s": dict, "packages": dict, "warnings": list}
 
 
+def _finite(v):
+    """``v`` (parsed JSON) with every NaN or infinite number made null, so that the record is strict JSON."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_finite(x) for x in v]
+    return v
+
+
 def _checked_info(manifest: dict, where: Path) -> dict:
     """The manifest's ``info`` record (ModelFileError when it is no object), without the sections that are not of
-    the type :data:`INFO_SECTIONS` gives: the record only describes the model, so an edited section is left out
-    (``hierface info`` prints ``?`` for it) rather than read as what it is not."""
+    the type :data:`INFO_SECTIONS` gives, and with NaN and infinities made null: the record only describes the
+    model, so an edited part is left out (``hierface info`` prints ``?`` for it) rather than read as what it is
+    not, and a report that copies it stays strict JSON."""
     info = manifest.get("info", {})
     if not isinstance(info, dict):
         raise ModelFileError(f"{where}: its 'info' record is damaged (not an object)")
-    return {k: v for k, v in info.items() if k not in INFO_SECTIONS or isinstance(v, INFO_SECTIONS[k])}
+    return _finite({k: v for k, v in info.items() if k not in INFO_SECTIONS or isinstance(v, INFO_SECTIONS[k])})
 
 
 #: Largest image side a model may describe, in pixels.

@@ -67,6 +67,38 @@ def project_window(make_window, project, qtbot):
     return win
 
 
+def test_a_project_beside_a_damaged_report_and_an_edited_model_record_opens(make_window, project, qtbot):
+    """A good project beside a damaged NAME.model.report, and a model whose record (info) was edited, raised
+    uncaught in the Report view, the Summary view and the Train panel. The project opens, the report is left
+    aside with one message, and the model is shown with what its record still says."""
+    from hierface_core.files.project import model_path_for
+    from hierface_core.files.store import REPORT_FORMAT
+
+    folder = model_path_for(project)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["info"]["nodes"]["mouth"] = 5                           # a node's entry that is no object
+    manifest["info"]["config"]["kernel"] = {"taper": float("nan")}   # NaN, which a report could not hold
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    kept = model_report_folder(folder)
+    kept.mkdir()
+    (kept / "report.json").write_text(json.dumps({
+        "format": REPORT_FORMAT, "version": 1, "kind": "video",
+        "series": {"opening": {"hierface": [0.1, 0.2, 0.3], "person": [0.1, float("nan")]}}}))
+    win = make_window()
+    statuses = []
+    win.training.report_view.status.connect(statuses.append)
+    assert win.open_project(project)
+    qtbot.waitUntil(lambda: win.session.model is not None, timeout=WORKER_TIMEOUT_MS)
+    rv = win.training.report_view
+    assert rv.doc is None and rv.hint.text() == EMPTY_NO_REPORT
+    said = [m for m in statuses if kept.name in m]
+    assert len(said) == 1 and "cannot be read" in said[0] and "NaN" in said[0] and "\n" not in said[0]
+    assert "mouth k=?" in win.training.train_panel.model_label.text()
+    assert any(label == "node face" for label, _ in win.training.summary_view.rows)
+    assert win.session.model.info["config"]["kernel"]["taper"] is None
+    json.dumps(win.session.model.info, allow_nan=False)
+
+
 def _record(view):
     """Lists filled by the view's error and status signals."""
     errors, statuses = [], []

@@ -58,19 +58,24 @@ def model_arrays(small_model):
 
 
 def _exercise(model_dir: Path) -> None:
-    """Load, read the manifest alone, and if the model loads: synthesize and render 3 frames."""
+    """Read the manifest alone and summarise it (``hierface info``, the Summary view); and if the model loads:
+    its record is strict JSON (a report copies it), and it synthesizes and renders 3 frames."""
+    from hierface_core.speech_appearance.summary import summary_rows
     from hierface_core.synthesis.render import FrameRenderer
     from hierface_core.synthesis.predict import synthesize
 
     with no_hang(TIMEOUT_S, "loading and rendering one damaged model"):
         try:
-            HierfaceModel.read_info(model_dir)
+            manifest = HierfaceModel.read_info(model_dir)
         except HierfaceError:
-            pass
+            manifest = None
+        if manifest is not None:
+            summary_rows(manifest, 0)
         try:
             model = HierfaceModel.load(model_dir)
         except HierfaceError:
             return
+        json.dumps(model.info, allow_nan=False)
         feats = np.random.default_rng(0).normal(size=(3, model.mfcc.n_features))
         result = synthesize(model, feats)
         FrameRenderer(model, output_size=(64, 64)).render(result.params)
