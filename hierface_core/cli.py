@@ -296,18 +296,8 @@ def _print_warnings(caught) -> None:
 
 # -- info ----------------------------------------------------------------------------------
 
-def _finite_json(value):
-    """``value`` (parsed JSON) with every NaN or infinite number replaced by None."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite_json(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite_json(v) for v in value]
-    return value
-
-
 def cmd_info(args) -> int:
+    from hierface_core.files.store import finite_json
     from hierface_core.speech_appearance.model import HierfaceModel
     from hierface_core.speech_appearance.summary import summary_lines
 
@@ -315,7 +305,7 @@ def cmd_info(args) -> int:
     size = HierfaceModel.size_on_disk(args.model)
     if args.json:
         # strict JSON: a figure that is not a number (NaN) is null, as in a report
-        print(json.dumps(_finite_json({**manifest.get("info", {}), "size_bytes": size}), indent=1,
+        print(json.dumps(finite_json({**manifest.get("info", {}), "size_bytes": size}), indent=1,
                          allow_nan=False))
         return 0
     for line in summary_lines(manifest, size, args.model):

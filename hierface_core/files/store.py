@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -119,6 +120,17 @@ def parse_json_bounded(data: bytes, path: str | os.PathLike, error: type[Hierfac
         raise error(f"{path} is not a readable {what}: nested too deeply") from None
     except ValueError as exc:   # e.g. an integer of more than 4300 digits
         raise error(f"{path} is not a readable {what}: {exc}") from None
+
+
+def finite_json(value):
+    """``value`` (parsed JSON) with every NaN or infinite number made None, so that it is strict JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [finite_json(v) for v in value]
+    return value
 
 
 def _default_permissions(path: Path, *, directory: bool = False) -> None:

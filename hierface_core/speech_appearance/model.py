@@ -9,7 +9,6 @@ folder (manifest.json + arrays.npz, see :mod:`hierface_core.files.store`).
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,7 @@ from hierface_core.appearance.hierarchy import ChildPlacement, Hierarchy, NodeSp
 from hierface_core.files.landmarks import N_POINTS, is_real_number, is_whole_number
 from hierface_core.appearance.pca import PCAModel
 from hierface_core.speech.mfcc import MfccConfig
-from hierface_core.files.store import folder_size, load_model_files, read_manifest, save_model_files
+from hierface_core.files.store import finite_json, folder_size, load_model_files, read_manifest, save_model_files
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame
 
 
@@ -344,17 +343,6 @@ INFO_SECTIONS = {"config": dict, "inputs": dict, "frames": dict, "nodes": dict, 
                  "timings_s": dict, "packages": dict, "warnings": list}
 
 
-def _finite(v):
-    """``v`` (parsed JSON) with every NaN or infinite number made null, so that the record is strict JSON."""
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, dict):
-        return {k: _finite(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_finite(x) for x in v]
-    return v
-
-
 def _checked_info(manifest: dict, where: Path) -> dict:
     """The manifest's ``info`` record (ModelFileError when it is no object), without the sections that are not of
     the type :data:`INFO_SECTIONS` gives, and with NaN and infinities made null: the record only describes the
@@ -363,7 +351,7 @@ def _checked_info(manifest: dict, where: Path) -> dict:
     info = manifest.get("info", {})
     if not isinstance(info, dict):
         raise ModelFileError(f"{where}: its 'info' record is damaged (not an object)")
-    return _finite({k: v for k, v in info.items() if k not in INFO_SECTIONS or isinstance(v, INFO_SECTIONS[k])})
+    return finite_json({k: v for k, v in info.items() if k not in INFO_SECTIONS or isinstance(v, INFO_SECTIONS[k])})
 
 
 #: Largest image side a model may describe, in pixels.
