@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import itertools
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -209,8 +210,11 @@ def _loop_background(model: HierfaceModel) -> Iterator[tuple[np.ndarray, np.ndar
 
     if model.background_video is None:
         raise ModelFileError("this model holds no background video; use --background still")
-    frames = list(iter_frames(model.background_video))
+    # one frame per training pose at most: a background.mp4 longer than the poses (replaced by hand) is cut
+    frames = list(itertools.islice(iter_frames(model.background_video), len(model.train_poses)))
     n = len(frames)
+    if n == 0:
+        raise ModelFileError(f"{model.background_video} holds no frames; use --background still")
     poses = np.asarray(model.train_poses[:n], dtype=np.float64)
     shapes = np.asarray(model.train_shapes[:n], dtype=np.float64) if model.train_shapes is not None else None
     if n > 1:

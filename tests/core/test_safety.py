@@ -625,3 +625,22 @@ def test_info_sections_of_another_type_are_left_out(trained_sample, tmp_path, ca
     assert HierfaceModel.load(model).info == info
     code, out, err = _run(capsys, "info", model)
     assert code == 0 and "node face" in out and "Traceback" not in err
+
+
+def test_a_background_video_longer_than_the_poses_is_cut_to_them(trained_sample):
+    """synth --background loop on a model whose background.mp4 holds more frames than it has poses (a video
+    replaced by hand), over more frames than the poses, raised IndexError (exit 70). The loop takes one
+    frame per pose: forwards, then backwards."""
+    import dataclasses
+    import itertools
+
+    from hierface_core.synthesis.animate import _loop_background
+
+    model = HierfaceModel.load(trained_sample)
+    shapes = None if model.train_shapes is None else model.train_shapes[:4]
+    short = dataclasses.replace(model, train_poses=model.train_poses[:4], train_shapes=shapes)
+    got = list(itertools.islice(_loop_background(short), 14))
+    assert len(got) == 14
+    first = [frame for frame, _, _ in got[:6]]
+    assert all(np.array_equal(a, b) for a, b in zip(first, [first[i] for i in (0, 1, 2, 3, 2, 1)]))
+    assert np.array_equal(got[6][0], first[0])          # and round again
