@@ -367,18 +367,32 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+class _CompareParser(argparse.ArgumentParser):
+    """The parser of one ``--compare`` set's options: every error is one line (argparse would print its usage
+    and exit, for an ambiguous prefix among others)."""
+
+    def error(self, message):
+        raise argparse.ArgumentError(None, message)
+
+
 def _compare_sets(base_args, compare: list[str]) -> dict:
     """The option sets of ``--compare NAME:OPTIONS``: each the base options with its own on top."""
     import shlex
 
-    parser = argparse.ArgumentParser(prog="--compare", add_help=False, exit_on_error=False)
+    from hierface_core.evaluation.evaluate import check_option_set_name
+
+    parser = _CompareParser(prog="--compare", add_help=False, exit_on_error=False)
     _add_train_options(parser)
     configs = {"default": _train_config(base_args)}
     for text in compare:
         name, sep, opts = text.partition(":")
         name = name.strip()
         if not sep or not name:
-            raise ConfigError(f"--compare takes NAME: OPTIONS (e.g. \"soft: --choice soft\"), got {text!r}")
+            raise ConfigError(f"--compare takes NAME: OPTIONS (e.g. \"soft: --choice soft\"), got {ascii(text)}")
+        try:
+            check_option_set_name(name)
+        except ConfigError as exc:
+            raise ConfigError(f"--compare: {exc}") from None
         if name in configs:
             raise ConfigError(f"--compare names the option set {name!r} twice (\"default\" is the options given "
                               "outside --compare)")

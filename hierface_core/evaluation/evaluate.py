@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Mapping, Sequence
@@ -32,11 +33,13 @@ import numpy as np
 
 from hierface_core.appearance.colour import bgr_to_luma
 from hierface_core.appearance.hierarchy import with_ring
-from hierface_core.errors import ConfigError, ModelFileError
+from hierface_core.errors import ConfigError, InputWarning, ModelFileError
 from hierface_core.evaluation import metrics
 from hierface_core.evaluation.baselines import (MeanShapeBaseline, NearestFrameBaseline, RidgeBaseline,
                                                 segments_from_index)
 from hierface_core.evaluation.report import Report
+from hierface_core.evaluation.report_schema import MAX_NAME_CHARS, ROW_NAME, ROW_NAME_PUNCTUATION
+from hierface_core.evaluation.speaker_check import check_speaker
 from hierface_core.evaluation.truth import ground_truth
 from hierface_core.files.audio import Audio, load_audio
 from hierface_core.files.landmarks import LandmarkSequence
@@ -57,6 +60,30 @@ __all__ = ["SPEAKERS", "TrainingReference", "training_reference", "Baselines", "
 
 #: ``speaker`` of :func:`evaluate_video`: the trained person, or someone else (their mouth is the truth for r_open).
 SPEAKERS = ("same", "other")
+#: The baselines a cross-validation scores beside hierface's option sets (METRICS.md), in the order shown.
+CV_BASELINES = ("ridge", "nearest frame", "mean shape", "loudness")
+#: Names an option set cannot take: rows and curves of the same report (the baselines', hierface's and the
+#: person's, the truth the plots draw).
+RESERVED_NAMES = frozenset(CV_BASELINES + ("nearest frame (cmvn)", "hierface", "person"))
+
+
+def check_option_set_name(name) -> str:
+    """``name`` when it may name a cross-validation's option set (a row of its table and a curve of its plots).
+
+    Raises
+    ------
+    ConfigError
+        Not a :data:`~hierface_core.evaluation.report_schema.ROW_NAME` (letters, digits, spaces and a little
+        punctuation, at most 80 characters), or one of :data:`RESERVED_NAMES`. The name is shown escaped.
+    """
+    shown = ascii(name) if len(str(name)) <= 60 else ascii(str(name)[:57]) + "..."
+    if not isinstance(name, str) or not ROW_NAME.fullmatch(name):
+        raise ConfigError(f"the option set name {shown} is not a plain name: use at most {MAX_NAME_CHARS} letters, "
+                          f"digits, spaces and {ROW_NAME_PUNCTUATION}, starting with a letter or digit")
+    if name in RESERVED_NAMES:
+        raise ConfigError(f"the option set name {shown} is taken by a row or a curve of the report "
+                          f"({', '.join(sorted(RESERVED_NAMES))}); choose another")
+    return name
 #: Synthesized frames rendered per batch (bounded memory: the frames are scored and dropped).
 RENDER_BATCH = 25
 #: Modes of each node drawn and correlated against the ground truth (Figs 9 and 10 show the first few).
@@ -394,6 +421,15 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     if speaker == "other":
         notes.append("another speaker's clip: their own mouth opening is the truth for r_open and the opening "
                      "amplitude; lip and point errors are not meaningful across faces and are not reported")
+    else:
+        face = check_speaker(model, P_all)
+        if face is not None and not face.same_face:
+            text = (f"the clip's face does not fit the model's speaker (shape residual {face.residual:.3f} of its "
+                    f"size, {face.residual / max(face.expected, 1e-12):.0f} times what the speaker's own frames "
+                    f"leave; shape modes {face.modes_sd:.1f} s.d.): if it shows another person, evaluate with "
+                    "--other-speaker (lip and point errors across faces mean nothing)")
+            notes.append(text)
+            warnings.warn(text, InputWarning, stacklevel=2)
 
     if render:
         rendered, images["contact_sheet"] = yield from _render_and_compare(model, res, video, P_all, start, same,
@@ -718,6 +754,8 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
     configs = dict(configs or {"default": DEFAULT_TRAINING})
     if not configs:
         raise ConfigError("give at least one option set to cross-validate")
+    for name in configs:
+        check_option_set_name(name)
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ConfigError("give at least one seed")
@@ -798,7 +836,7 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
                   "frames_with_landmarks": int(seq.present.sum()), "synthesis": _options_dict(options)},
         "n_folds": len(folds), "folds": [[int(t[0]), int(t[-1]) + 1] for _, t in folds], "seeds": seeds,
         "configs": {name: c.to_dict() for name, c in configs.items()},
-        "option_sets": list(configs), "baselines": [m for m in ("ridge", "nearest frame", "mean shape", "loudness")
+        "option_sets": list(configs), "baselines": [m for m in CV_BASELINES
                                                     if m in table],
         "table": table,
         "series": {"opening": {"person": _series(person_open), **{n: _series(v) for n, v in opening_cv.items()}}},

@@ -3,6 +3,7 @@ option sets, refusals before any work, and Ctrl-C leaving no half report."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -43,6 +44,7 @@ def test_evaluate_a_clip_writes_the_report(trained_sample, sample_test_clip, tmp
     r = doc["methods"]["hierface"]["r_open"]
     assert f"r_open {r:.3f}" in stdout and "ridge" in stdout and f"wrote {out}" in stdout
     assert "render:" in err and "reference:" in err               # progress by stage on stderr
+    assert "warning" not in err                                   # the speaker's own face: no word of another
     md = (out / "report.md").read_text()
     assert "| **hierface** |" in md and "seam step" in md
     for name in doc["plots"]:
@@ -53,6 +55,24 @@ def test_evaluate_a_clip_writes_the_report(trained_sample, sample_test_clip, tmp
     assert code == 0, err
     doc = json.loads((out / "report.json").read_text())
     assert doc["input"]["frames"] == [5, 40] and "contact_sheet.png" not in os.listdir(out)
+
+
+def test_another_persons_face_scored_as_the_speakers_own_is_warned_of(trained_sample, sample_test_clip, tmp_path,
+                                                                       capsys):
+    """Scoring another person's clip without --other-speaker printed lip errors across faces with no word."""
+    from hierface_core.files.landmarks import read_landmarks, write_landmarks_json
+
+    seq = read_landmarks(sample_test_clip.landmarks_path)
+    wide = seq.points.copy()
+    wide[..., 0] = wide[..., 0].mean() + 1.3 * (wide[..., 0] - wide[..., 0].mean())   # a wider face
+    other = tmp_path / "other.json"
+    write_landmarks_json(other, dataclasses.replace(seq, points=wide))
+    code, _, err = _run(capsys, "evaluate", trained_sample, sample_test_clip.video_path, "--landmarks", other,
+                        "--no-render", "--frames", "0:40", "-o", tmp_path / "r")
+    assert code == 0, err
+    warned = [line for line in err.splitlines() if line.startswith("warning: the clip's face does not fit")]
+    assert len(warned) == 1 and "--other-speaker" in warned[0]
+    assert any("--other-speaker" in n for n in json.loads((tmp_path / "r" / "report.json").read_text())["notes"])
 
 
 def test_evaluate_sound_alone_and_another_speaker(trained_sample, sample_test_clip, tmp_path, capsys):
@@ -108,6 +128,13 @@ def test_cross_validation_of_a_project(small_speaker, tmp_path, capsys):
     (["--cv", "2", "VIDEO", "--compare", "x: --frobnicate 3"], "unknown option"),
     (["--cv", "2", "VIDEO", "--compare", "x: --choice maybe"], "--compare x"),
     (["--cv", "2", "VIDEO", "--compare", "default: --choice soft"], "twice"),
+    # names are a namespace: a baseline's or the truth's name merged rows or replaced the curve the plots draw;
+    # a name with an escape code reached the terminal and report.md; an ambiguous prefix printed a whole usage
+    (["--cv", "2", "VIDEO", "--compare", "ridge: --choice soft"], "'ridge' is taken by a row or a curve"),
+    (["--cv", "2", "VIDEO", "--compare", "person: --choice soft"], "'person' is taken"),
+    (["--cv", "2", "VIDEO", "--compare", "a\x1b[31mb: --choice soft"], "'a\\x1b[31mb' is not a plain name"),
+    (["--cv", "2", "VIDEO", "--compare", "x" * 81 + ": --choice soft"], "is not a plain name"),
+    (["--cv", "2", "VIDEO", "--compare", "x: --k 5"], "--compare x: ambiguous option: --k could match"),
     (["--cv", "2", "VIDEO", "--other-speaker"], "not with --cv"),
     (["MODEL", "SOUND", "--other-speaker"], "need the clip's landmarks"),
 ])
@@ -129,6 +156,7 @@ def test_refusals_before_any_work(argv, says, trained_sample, sample_speaker, sa
         argv += ["--landmarks", str(sample_speaker.landmarks_path)]
     code, _, err = _run(capsys, "evaluate", *argv, "-o", tmp_path / "r")
     assert code == 2 and says in _error(err)
+    assert "\x1b" not in err and "usage:" not in err
     assert not (tmp_path / "r").exists()
 
 
