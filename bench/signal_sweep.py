@@ -91,7 +91,7 @@ def _setup(work: Path, env: dict) -> dict[str, tuple[list[str], Path]]:
     model = work / "model"
     hf = [sys.executable, "-m", "hierface_core.cli"]
     v, lm = str(sp.video_path), str(sp.landmarks_path)
-    subprocess.run([*hf, "train", v, "--landmarks", lm, "-o", str(model)], check=True, env=env,
+    subprocess.run([*hf, "train", v, "--landmarks", lm, "-o", str(model)], check=True, env=env, cwd=work,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return {
         "train": ([*hf, "train", v, "--landmarks", lm, "-o", str(out / "m")], out / "m"),
@@ -104,7 +104,7 @@ def _setup(work: Path, env: dict) -> dict[str, tuple[list[str], Path]]:
 
 def _one(argv: list[str], sig: int, delay_s: float, output: Path, env: dict, after: str) -> dict:
     before = _digest(output)
-    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(argv, env=env, cwd=output.parent, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     seen: set[int] = set()
     t0 = time.monotonic()
 
@@ -140,19 +140,25 @@ def main() -> int:
                     help="count the delay from the first child process (default) or from the moment the "
                          "command's first temporary appears beside its output")
     args = ap.parse_args()
+    # ``python -m`` puts the working folder first on the path: every run starts in the sweep's own folder, so
+    # that the hierface imported is the one of --code
     env = {**os.environ, "PYTHONPATH": str(args.code.resolve()), "PYTHONDONTWRITEBYTECODE": "1"}
     work = Path(tempfile.mkdtemp(prefix="hierface-sweep-"))
     try:
         commands = _setup(work, env)
         delays = range(0, args.max_ms + 1, args.step_ms)
-        print(f"code: {args.code.resolve()}  delays 0..{args.max_ms} ms step {args.step_ms} "
+        where = subprocess.run([sys.executable, "-c", "import hierface_core, os; print(os.path.dirname("
+                                "os.path.dirname(hierface_core.__file__)))"], env=env, cwd=work,
+                               capture_output=True, text=True).stdout.strip()
+        assert Path(where) == args.code.resolve(), f"the runs would import hierface from {where}"
+        print(f"code: {where}  delays 0..{args.max_ms} ms step {args.step_ms} "
               f"after the first {args.after}")
         print(f"{'command':<9} {'signal':<7} {'runs':>5} {'stopped':>8} {'finished':>9} {'wrong exit':>11} "
               f"{'replaced':>9} {'left':>5} {'alive':>6} {'ignored':>8}")
         bad = 0
         for name in args.commands.split(","):
             argv, output = commands[name]
-            subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            subprocess.run(argv, env=env, cwd=work, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             for sig in (signal.SIGINT, signal.SIGTERM):
                 rows = [_one(argv, sig, d / 1000, output, env, args.after) for d in delays]
                 stopped = [r for r in rows if r["rc"] == 128 + sig]
