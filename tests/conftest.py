@@ -119,3 +119,23 @@ def default_sample(sample_speaker, tmp_path_factory):
                      "-o", str(out), "--background-frames", "100"])
     assert code == 0
     return out
+
+
+@pytest.fixture(scope="session")
+def cv_report(small_speaker, tmp_path_factory):
+    """A cross-validation through the CLI (2 folds, seed 0, three option sets: 6 models on the small speaker),
+    shared by the tests of the command and the fuzz tests of the report reader: ``(folder, exit code, stdout,
+    stderr)``."""
+    import contextlib
+    import io
+
+    from hierface_core import cli
+
+    out = tmp_path_factory.mktemp("cv") / "cv"
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = cli.main(["evaluate", "--cv", "2", str(small_speaker.video_path), "--landmarks",
+                         str(small_speaker.landmarks_path), "--seeds", "0", "--no-render", "--smoothing", "3",
+                         "--compare", "soft: --choice soft", "--compare", "rough: --smoothing 1", "-o", str(out)])
+    return out, code, stdout.getvalue(), stderr.getvalue()
+

@@ -88,12 +88,12 @@ def test_evaluate_sound_alone_and_another_speaker(trained_sample, sample_test_cl
     assert doc["kind"] == "other-speaker" and "lip_error" not in doc["methods"]["hierface"]
 
 
-def test_cross_validation_with_option_sets(small_speaker, tmp_path, capsys):
-    out = tmp_path / "cv"
-    code, stdout, err = _run(capsys, "evaluate", "--cv", "2", small_speaker.video_path, "--landmarks",
-                             small_speaker.landmarks_path, "--seeds", "0", "--no-render", "--smoothing", "3",
-                             "--compare", "soft: --choice soft", "--compare", "rough: --smoothing 1", "-o", out)
+def test_cross_validation_with_option_sets(cv_report):
+    """``evaluate --cv 2 --seeds 0 --no-render --smoothing 3 --compare "soft: --choice soft" --compare
+    "rough: --smoothing 1"`` (the session's cv_report)."""
+    out, code, stdout, err = cv_report
     assert code == 0, err
+    assert "Traceback" not in stdout + err
     doc = json.loads((out / "report.json").read_text())
     assert doc["option_sets"] == ["default", "soft", "rough"]
     assert doc["configs"]["default"]["smoothing"] == 3 and doc["configs"]["soft"]["smoothing"] == 3

@@ -2,7 +2,7 @@
 
 The seeds are real reports, written by ``hierface evaluate`` on the sample speaker: one of the
 trained speaker's own clip (rendered: sharpness and seam figures, texture modes, speech
-scatter), one of sound alone, and one cross-validation with two option sets. The damage: a value
+scatter), one of sound alone, and one cross-validation with three option sets. The damage: a value
 anywhere replaced by one of another type or range (NaN, 10^400, a list for a number, a name with
 a newline or markup), a key deleted or added, a list entry removed or repeated; truncated or
 byte-edited files.
@@ -28,21 +28,21 @@ from hierface_core.evaluation.plots import encode_png
 from hierface_core.evaluation.report import read_report, report_markdown, report_plots
 
 @pytest.fixture(scope="module")
-def seeds(trained_sample, sample_test_clip, small_speaker, tmp_path_factory):
+def seeds(trained_sample, sample_test_clip, cv_report, tmp_path_factory):
     """kind -> the parsed report.json of a real report of that kind."""
     d = tmp_path_factory.mktemp("fuzz-report-seeds")
     clip = sample_test_clip
     runs = {
         "video": ["evaluate", trained_sample, clip.video_path, "--landmarks", clip.landmarks_path, "--frames", "0:40"],
         "audio": ["evaluate", trained_sample, clip.audio_path, "--no-render"],
-        "cross-validation": ["evaluate", "--cv", "2", small_speaker.video_path, "--landmarks",
-                             small_speaker.landmarks_path, "--seeds", "0", "--no-render",
-                             "--compare", "soft: --choice soft"],
     }
     out = {}
     for kind, argv in runs.items():
         assert cli.main([str(a) for a in argv] + ["-o", str(d / kind)]) == 0, kind
         out[kind] = json.loads((d / kind / "report.json").read_text())
+    folder, code, _, err = cv_report
+    assert code == 0, err
+    out["cross-validation"] = json.loads((folder / "report.json").read_text())
     return out
 
 
