@@ -92,7 +92,9 @@ class _StopSignals:
         try:
             yield self
         finally:
-            if not keep:
+            if keep:
+                self.work_done = True   # main has returned, whatever its code: a later signal stops nothing
+            else:
                 for sig, handler in old.items():
                     signal.signal(sig, handler)
 
@@ -796,16 +798,10 @@ def _signal_name(exc: KeyboardInterrupt) -> str:
     return signal.Signals(getattr(exc, "signum", signal.SIGINT)).name
 
 
-def _committed_count() -> int:
-    """How many outputs this process has put in place so far."""
+def _written_before_stop() -> str:
+    """What a stopped command had already written (the outputs put in place since it started)."""
     store = sys.modules.get("hierface_core.files.store")
-    return 0 if store is None else len(store.committed)
-
-
-def _written_before_stop(first: int) -> str:
-    """What a stopped command had already written (the outputs put in place since ``first``)."""
-    store = sys.modules.get("hierface_core.files.store")
-    done = [] if store is None else store.committed[first:]
+    done = [] if store is None else store.committed
     if not done:
         return "nothing was written"
     return "written before the stop: " + ", ".join(str(p) for p in done) + "; nothing else was written"
@@ -833,7 +829,9 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"warning: {w.message}", file=sys.stderr)
             caught.clear()
 
-        first = _committed_count()
+        store = sys.modules.get("hierface_core.files.store")
+        if store is not None:
+            store.committed.clear()
         try:
             code = int(args.func(args) or 0)
             stops.work_done = True   # the outputs are in place: a signal from here on stops nothing
@@ -848,7 +846,7 @@ def main(argv: list[str] | None = None) -> int:
             if store is not None:
                 store.remove_temporaries()   # any the stop caught before their writer could remove them
             flush_warnings()
-            print(f"\nhierface: stopped by {_signal_name(exc)}; {_written_before_stop(first)}", file=sys.stderr)
+            print(f"\nhierface: stopped by {_signal_name(exc)}; {_written_before_stop()}", file=sys.stderr)
             return 128 + getattr(exc, "signum", signal.SIGINT)
         except Cancelled as exc:
             flush_warnings()

@@ -27,6 +27,7 @@ import signal
 import stat
 import sys
 import tempfile
+import threading
 import time
 import warnings
 import zipfile
@@ -231,6 +232,7 @@ class _Steps:
     depth = 0
     deferred: int | None = None
     live: set[Path] = set()
+    lock = threading.Lock()      # the GUI's workers make temporaries too: depth counts every thread's steps
 
 
 #: Outputs put in place by this process, oldest first (cleared by the CLI when a command starts).
@@ -250,13 +252,17 @@ def defer_signal(signum: int) -> None:
 
 @contextlib.contextmanager
 def _atomic_step() -> Iterator[None]:
-    _Steps.depth += 1
+    with _Steps.lock:
+        _Steps.depth += 1
     try:
         yield
     finally:
-        _Steps.depth -= 1
-        if _Steps.depth == 0 and _Steps.deferred is not None:
-            signum, _Steps.deferred = _Steps.deferred, None
+        with _Steps.lock:
+            _Steps.depth -= 1
+            signum = _Steps.deferred if _Steps.depth == 0 else None
+            if signum is not None:
+                _Steps.deferred = None
+        if signum is not None:
             signal.raise_signal(signum)
 
 
