@@ -57,9 +57,9 @@ class Probe:
 
 def run(code: Path, probe: Probe, folder: Path) -> str:
     env = {**os.environ, "PYTHONPATH": str(code), "PYTHONDONTWRITEBYTECODE": "1", "QT_QPA_PLATFORM": "offscreen"}
+    argv = [str(a) for a in probe.argv(folder)]      # (which may set the scene: a link, a mode)
     keep = probe.keep(folder)
     before = {p: digest(p) for p in keep}
-    argv = [str(a) for a in probe.argv(folder)]
     cmd = [sys.executable, "-c", argv[0]] if probe.mode == "python" else [sys.executable, "-m", "hierface_core.cli",
                                                                          *argv]
     try:
