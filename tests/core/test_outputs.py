@@ -181,3 +181,56 @@ def test_a_command_replaces_its_own_unedited_output(made, trained_sample, sample
     assert read_landmarks(out / "synth.landmarks.json").n_frames == 3
     assert [existing_output(out / n)[0] for n in ("synth.mp4", "synth.landmarks.json", "synth.csv")] == \
         ["video", "landmarks", "params"]
+
+
+class _Asked(BaseException):
+    """Raised by the recording rule below: the writer asked, nothing more is needed (no work runs)."""
+
+
+def test_every_writer_of_the_command_line_against_every_kind_of_file(made, trained_sample, sample_test_clip,
+                                                                     small_speaker, tmp_path, monkeypatch):
+    """The writer-by-file product: each writer of the command line asks the rule with its own kind (recorded here,
+    the command stopped at the question), and the rule answers for that kind against every file hierface makes,
+    edited and unedited. Only same-kind, unedited outputs are replaced; the GUI's writers are in
+    tests/app (exports, Save report, Keep recording, Export video, Save model)."""
+    from hierface_core.files import store
+
+    asked = []
+
+    def recording(outputs, inputs):
+        asked.append({name: kind for name, (_, kind) in outputs.items() if _ is not None})
+        raise _Asked
+
+    monkeypatch.setattr(store, "check_outputs", recording)
+    video, lm, audio = small_speaker.video_path, small_speaker.landmarks_path, sample_test_clip.audio_path
+    x = tmp_path / "x"
+    commands = {
+        "train -o": ["train", video, "--landmarks", lm, "-o", x],
+        "synth -o, --landmarks-out, --params-out": ["synth", trained_sample, audio, "-o", x, "--landmarks-out",
+                                                    tmp_path / "y", "--params-out", tmp_path / "z"],
+        "annotate -o": ["annotate", video, "--landmarks", lm, "-o", x],
+        "evaluate -o": ["evaluate", trained_sample, audio, "-o", x],
+        "evaluate --cv -o": ["evaluate", "--cv", "2", video, "--landmarks", lm, "-o", x],
+    }
+    kinds = {}
+    for name, argv in commands.items():
+        with pytest.raises(_Asked):
+            cli.main([str(a) for a in argv])
+        kinds[name] = asked.pop()
+    assert kinds == {"train -o": {"-o": "model"},
+                     "synth -o, --landmarks-out, --params-out": {"-o": "video", "--landmarks-out": "landmarks",
+                                                                 "--params-out": "params"},
+                     "annotate -o": {"-o": "landmarks"}, "evaluate -o": {"-o": "report"},
+                     "evaluate --cv -o": {"-o": "report"}}
+    monkeypatch.undo()
+    product = {}
+    for writer, outs in kinds.items():
+        for option, kind in outs.items():
+            for name, (path, its_kind) in made.items():
+                try:
+                    check_outputs({option: (path, kind)}, {})
+                    product[(writer, option, name)] = "replaced"
+                except OutputError:
+                    product[(writer, option, name)] = "refused"
+                assert product[(writer, option, name)] == ("replaced" if its_kind == kind else "refused")
+    assert len(product) == 7 * len(made)
