@@ -363,9 +363,10 @@ def figure_lines(doc: dict) -> list[str]:
             cfg = (doc.get("configs") or {}).get(name) or {}
             cl = cfg.get("clusters") or {}
             if cl:
-                out.append(f"{name} trained with k {cl.get('k_min')}-{cl.get('k_max')} step {cl.get('k_step')}, "
-                           f"{cl.get('n_starts')} starts, projection {cl.get('projection')}, choice "
-                           f"{cl.get('choice')}, smoothing {cfg.get('smoothing')}")
+                out.append(html.escape(f"{name} trained with k {cl.get('k_min')}-{cl.get('k_max')} step "
+                                       f"{cl.get('k_step')}, {cl.get('n_starts')} starts, projection "
+                                       f"{cl.get('projection')}, choice {cl.get('choice')}, smoothing "
+                                       f"{cfg.get('smoothing')}"))
         if not any(_num(((table.get(n) or {}).get("mouth_sharpness") or {}).get("mean")) is not None
                    for n in doc.get("option_sets") or []):
             out.append("mouth sharpness and seam step: not measured (the held-out frames were not rendered)")
@@ -379,7 +380,7 @@ def figure_lines(doc: dict) -> list[str]:
             out.append(f"mouth sharpness {fmt(v, 'mouth_sharpness')}" + _ok_span(v, "mouth_sharpness")
                        + f": median Laplacian variance {_d(f.get('sharpness_output'), 1)} "
                        f"synthesized against {_d(f.get('sharpness_reference'), 1)} on "
-                       f"{f.get('reference', 'the reference frames')}")
+                       f"{html.escape(str(f.get('reference', 'the reference frames')))}")
             for node, s in (f.get("seam_step") or {}).items():
                 s = s or {}
                 v = _num(s.get("step"))
