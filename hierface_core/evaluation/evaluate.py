@@ -62,9 +62,9 @@ __all__ = ["SPEAKERS", "TrainingReference", "training_reference", "Baselines", "
 SPEAKERS = ("same", "other")
 #: The baselines a cross-validation scores beside hierface's option sets (METRICS.md), in the order shown.
 CV_BASELINES = ("ridge", "nearest frame", "mean shape", "loudness")
-#: Names an option set cannot take: rows and curves of the same report (the baselines', hierface's and the
-#: person's, the truth the plots draw).
-RESERVED_NAMES = frozenset(CV_BASELINES + ("nearest frame (cmvn)", "hierface", "person"))
+#: Names an option set cannot take: rows and curves of the same report (the baselines' and the person's, the
+#: truth the plots draw). The Training tab's cross-validation calls its one set "hierface".
+RESERVED_NAMES = frozenset(CV_BASELINES + ("nearest frame (cmvn)", "person"))
 
 
 def check_option_set_name(name) -> str:
