@@ -131,6 +131,9 @@ def _one(argv: list[str], sig: int, delay_s: float, output: Path, env: dict, aft
 
 
 def main() -> int:
+    # A shell's background job (``nohup ... &``) starts with SIGINT ignored, and its children inherit that: a
+    # handler here makes theirs the default again, so that the runs can be stopped by SIGINT at all.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-ms", type=int, default=50)
     ap.add_argument("--step-ms", type=int, default=1)

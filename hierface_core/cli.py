@@ -88,7 +88,9 @@ class _StopSignals:
         if threading.current_thread() is not threading.main_thread():
             yield self
             return
-        old = {sig: signal.signal(sig, self) for sig in self.SIGNALS}
+        # a signal hierface was started ignoring stays ignored (SIGHUP under nohup, SIGINT in a shell's
+        # background job), as Python itself leaves an ignored SIGINT alone
+        old = {sig: signal.signal(sig, self) for sig in self.SIGNALS if signal.getsignal(sig) is not signal.SIG_IGN}
         try:
             yield self
         finally:

@@ -268,6 +268,28 @@ def test_a_stop_that_lands_before_a_temporary_is_in_its_writers_hands_leaves_not
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_signal_hierface_was_started_ignoring_stays_ignored(trained_sample, capsys, monkeypatch):
+    """Under nohup SIGHUP is ignored, in a shell's background job SIGINT: the command's handlers took both over,
+    so a hang-up stopped a nohup'ed training. An ignored signal stays ignored; the others stop it."""
+    from hierface_core.speech_appearance import summary
+
+    seen = {}
+    real = summary.summary_lines
+
+    def lines(*a, **k):
+        seen.update({s: signal.getsignal(s) for s in (signal.SIGHUP, signal.SIGINT, signal.SIGTERM)})
+        return real(*a, **k)
+
+    monkeypatch.setattr(summary, "summary_lines", lines)
+    old = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        code, _, _ = _run(capsys, "info", trained_sample)
+    finally:
+        signal.signal(signal.SIGHUP, old)
+    assert code == 0 and seen[signal.SIGHUP] is signal.SIG_IGN
+    assert callable(seen[signal.SIGINT]) and callable(seen[signal.SIGTERM])
+
+
 def test_a_stop_after_the_work_is_done_stops_nothing(trained_sample, capsys, monkeypatch):
     """A SIGTERM just after a command's last output was complete killed hierface (exit -15) or
     said "nothing was written". The work is done then: the exit is the work's, and a line says so."""
