@@ -79,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     apply_theme(app)
     app.setWindowIcon(QIcon(str(icon_path())))
     win = MainWindow()
+    stop_on_signals(win)
     win.show()
     if args.demo:
         open_demo(win, demo_folder)
@@ -86,7 +87,58 @@ def main(argv: list[str] | None = None) -> int:
         win.open_path(args.path)
     else:
         win.recover_untitled()
-    return app.exec()
+    code = app.exec() if win.stopped_by is None else 0   # (stopped by a signal while it opened: not shown)
+    return code if win.stopped_by is None else 128 + win.stopped_by
+
+
+def stop_on_signals(win):
+    """SIGINT, SIGTERM and SIGHUP close ``win`` (:meth:`MainWindow.stop_for_signal`) while Qt's loop runs;
+    returns the function that puts the signals' handling back (for tests).
+
+    Python runs a signal's handler only between its own bytecodes, and Qt's event loop is C++: the signal's
+    byte on a wake-up socket (``signal.set_wakeup_fd``) makes the loop call back into Python at once. A
+    signal hierface was started ignoring (SIGHUP under nohup) stays ignored.
+    """
+    import signal
+    import socket
+
+    from PySide6.QtCore import QSocketNotifier
+
+    reader, writer = socket.socketpair()
+    reader.setblocking(False)
+    writer.setblocking(False)
+    received: list[int] = []
+
+    def handler(signum, _frame):
+        received.append(signum)
+
+    installed = [sig for sig in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None))
+                 if sig is not None and signal.getsignal(sig) is not signal.SIG_IGN]
+    for sig in installed:
+        signal.signal(sig, handler)
+    old_fd = signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+    notifier = QSocketNotifier(reader.fileno(), QSocketNotifier.Type.Read, win)
+
+    def woke() -> None:
+        try:
+            reader.recv(64)
+        except OSError:
+            pass
+        if received and win.stopped_by is None:
+            win.stop_for_signal(received[0])
+
+    notifier.activated.connect(woke)
+
+    def restore() -> None:
+        signal.set_wakeup_fd(old_fd)
+        for sig in installed:
+            signal.signal(sig, signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
+        notifier.setEnabled(False)
+        reader.close()
+        writer.close()
+
+    win._signal_wakeup = (reader, writer, notifier)      # kept as long as the window
+    return restore
 
 
 def open_demo(win, out_dir: Path) -> None:

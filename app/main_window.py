@@ -12,6 +12,7 @@ from __future__ import annotations
 import datetime as _dt
 import errno
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -131,6 +132,8 @@ class MainWindow(QMainWindow):
         self.pool = WorkerPool(1, self)
         self.actions = build_actions(self)
         self.last_error: str | None = None
+        #: The signal that closed the window (:meth:`stop_for_signal`), else None.
+        self.stopped_by: int | None = None
         self.message_boxes: list[QMessageBox] = []
 
         self.tabs = QTabWidget()
@@ -666,17 +669,39 @@ class MainWindow(QMainWindow):
                 lambda: self.settings.setValue("recent_files", []))
 
     # ------------------------------------------------------------------ closing
+    def stop_for_signal(self, signum: int) -> None:
+        """Close as a logout or a Ctrl-C in the terminal asks (SIGTERM, SIGINT, SIGHUP): no question, and unsaved
+        edits are kept as the recovery copy, which the next start offers (nothing saved is replaced)."""
+        import signal as _signal
+
+        name = _signal.Signals(signum).name
+        self.stopped_by = int(signum)
+        if self.session.modified:
+            path = self.autosaver.write_now(wait=True)
+            print(f"hierface: stopped by {name}; the unsaved changes are kept in {path} (offered when hierface "
+                  "starts again)", file=sys.stderr)
+        else:
+            print(f"hierface: stopped by {name}", file=sys.stderr)
+        for _ in range(10):          # a question open (its own event loop) is answered "cancel" first
+            modal = QApplication.activeModalWidget()
+            if modal is None:
+                break
+            modal.close()
+        self.close()
+
     def closeEvent(self, ev) -> None:
         if self.session.busy:
             self.editor.asm.cancel()
-        if not self.confirm_discard():
+        stopped = self.stopped_by is not None
+        if not stopped and not self.confirm_discard():
             ev.ignore()
             return
         self.playback.shutdown()
         self.training.shutdown()
         self.pool.shutdown(10000)
         self.editor.shutdown()
-        self.autosaver.discard()
+        if not (stopped and self.session.modified):
+            self.autosaver.discard()       # (stopped with unsaved edits: the recovery copy keeps them)
         QApplication.instance().removeEventFilter(self._text_keys)
         self.settings.setValue("window/geometry", self.saveGeometry())
         ev.accept()

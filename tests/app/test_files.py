@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 from pathlib import Path
 
 import cv2
@@ -263,6 +264,33 @@ def test_discarding_a_recovery_copy(make_window, seeded_project, qtbot):
     assert other.open_project(seeded_project)
     assert other.session.states[0] == "confirmed" and not other.session.modified
     assert not rec.exists()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_closes_the_app_keeping_the_unsaved_edits(make_window, seeded_project, qtbot, signum):
+    """A SIGTERM (a logout) killed the app on the spot and a Ctrl-C in its terminal did nothing until some Python
+    code ran. Each now closes it at once, with no question, the unsaved edits kept as the recovery copy that the
+    next start offers; the project file is left as it was saved."""
+    from app.__main__ import stop_on_signals
+
+    win = make_window()
+    assert win.open_project(seeded_project)
+    wait_frame(qtbot, win, 0)
+    before = seeded_project.read_bytes()
+    win.session.clear_frame(0)
+    restore = stop_on_signals(win)
+    try:
+        os.kill(os.getpid(), signum)
+        qtbot.waitUntil(lambda: not win.isVisible(), timeout=10000)
+    finally:
+        restore()
+    assert seeded_project.read_bytes() == before
+    rec = find_recovery(seeded_project)
+    assert rec is not None
+    other = make_window()
+    other.ask_recovery = lambda project, recovery: "recover"
+    assert other.open_project(seeded_project)
+    assert other.session.states[0] == "empty" and other.session.modified
 
 
 def test_an_untitled_project_is_recovered_at_start(make_window, sample_speaker, tmp_path, qtbot):
