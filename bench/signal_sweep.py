@@ -62,6 +62,26 @@ def _digest(path: Path) -> str:
     return h.hexdigest()
 
 
+def _copy(src: Path, dst: Path) -> None:
+    """``src`` (a file or a folder) as ``dst``, replacing what is there."""
+    if dst.is_dir():
+        shutil.rmtree(dst)
+    elif dst.exists():
+        dst.unlink()
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    if src.is_dir():
+        shutil.copytree(src, dst)
+    else:
+        shutil.copy2(src, dst)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
 def _temporaries(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name.startswith(TMP_PREFIX))
 
@@ -162,8 +182,16 @@ def main() -> int:
         for name in args.commands.split(","):
             argv, output = commands[name]
             subprocess.run(argv, env=env, cwd=work, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            pristine = work / "pristine" / output.name           # each run starts from the same earlier output
+            _copy(output, pristine)
             for sig in (signal.SIGINT, signal.SIGTERM):
-                rows = [_one(argv, sig, d / 1000, output, env, args.after) for d in delays]
+                rows = []
+                for d in delays:
+                    rows.append(_one(argv, sig, d / 1000, output, env, args.after))
+                    if _digest(output) != _digest(pristine):
+                        _copy(pristine, output)
+                    for name_left in rows[-1]["left"]:         # counted; gone before the next run
+                        _remove(output.parent / name_left)
                 stopped = [r for r in rows if r["rc"] == 128 + sig]
                 finished = [r for r in rows if r["rc"] == 0]
                 wrong = [r for r in rows if r["rc"] not in (0, 128 + sig)]
@@ -177,11 +205,8 @@ def main() -> int:
                       flush=True)
                 for r in (wrong + ignored)[:2]:
                     print("    e.g. exit", r["rc"], "|", r["err"].strip().splitlines()[-1:] if r["err"] else "")
-                for name_left in {n for r in left for n in r["left"]}:
+                for name_left in sorted({n for r in left for n in r["left"]})[:3]:
                     print("    left:", name_left)
-                    shutil.rmtree(output.parent / name_left, ignore_errors=True)
-                    if (output.parent / name_left).exists():
-                        (output.parent / name_left).unlink()
         print(f"runs that went wrong: {bad}")
         return 1 if bad else 0
     finally:
