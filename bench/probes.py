@@ -74,8 +74,8 @@ def run(code: Path, probe: Probe, folder: Path) -> str:
         if "Traceback" in err:
             text = "raised " + err.strip().splitlines()[-1]
     else:
-        lines = [ln for ln in err.splitlines() if ln.startswith(("hierface:", "warning:", "usage:"))]
-        errs = [ln for ln in lines if "error" in ln or ln.startswith("usage:")]
+        lines = [ln for ln in err.splitlines() if ln.startswith(("hierface", "warning:", "usage:"))]
+        errs = [ln for ln in lines if "error:" in ln]
         text = (errs or [ln for ln in lines if ln.startswith("warning:")] or lines or [""])[0]
         if probe.expect:
             text += "; " + ("said: " + probe.expect if probe.expect in err + p.stdout else "no word of it")
@@ -170,7 +170,8 @@ def build(base: Path) -> dict:
     return {"video": sp.video_path.relative_to(base), "lm": sp.landmarks_path.relative_to(base),
             "clip": clip.video_path.relative_to(base), "clip_lm": clip.landmarks_path.relative_to(base),
             "wav": clip.audio_path.relative_to(base), "side": Path("talk.landmarks.json"),
-            "small": small.video_path.relative_to(base), "small_lm": small.landmarks_path.relative_to(base)}
+            "small": small.video_path.relative_to(base), "small_lm": small.landmarks_path.relative_to(base),
+            "long_wav": sp.audio_path.relative_to(base)}
 
 
 def probes(f: dict) -> list[Probe]:
@@ -235,8 +236,8 @@ def probes(f: dict) -> list[Probe]:
               test="the same test"),
         Probe('manifest "mfcc.c0" flipped', lambda d: ["synth", "m-c0", wav, "-o", "o.mp4", "--frames", "0:3"],
               test="the same test"),
-        Probe("background.mp4 longer than the poses, 1.5 s past them", lambda d: [
-              "synth", "m-longbg", wav, "-o", "o.mp4", "--background", "loop", "--size", "64"],
+        Probe("background.mp4 of 883 frames, 200 poses, 36 s of sound", lambda d: [
+              "synth", "m-longbg", f["long_wav"], "-o", "o.mp4", "--background", "loop", "--size", "64"],
               test="tests/core/test_safety.py::test_a_background_video_longer_than_the_poses_is_cut_to_them"),
         Probe("a report with NaN in a series: read and used", lambda d: [show_report.format("report-nan")],
               mode="python", test="tests/fuzz/test_fuzz_report.py (3 tests)"),
@@ -261,11 +262,11 @@ def probes(f: dict) -> list[Probe]:
               "try:\n    json.loads(out, parse_constant=lambda c: 1 / 0); print('strict JSON')\n"
               "except ZeroDivisionError:\n    print('prints NaN: not JSON')\n"], mode="python",
               test="tests/core/test_cli.py::test_info_json_is_strict_json_and_a_closed_pipe_ends_it_quietly"),
-        Probe("hierface info | head -1", lambda d: [
+        Probe("hierface info | a reader that has gone", lambda d: [
               "import subprocess, sys\n"
               "p = subprocess.Popen([sys.executable, '-m', 'hierface_core.cli', 'info', 'model'], "
               "stdout=subprocess.PIPE, stderr=subprocess.PIPE)\n"
-              "p.stdout.readline(); p.stdout.close(); err = p.stderr.read().decode(); p.wait()\n"
+              "p.stdout.close(); err = p.stderr.read().decode(); p.wait()\n"
               "print(f'exit {p.returncode}', (err.strip().splitlines() or ['quiet'])[-1][:100])\n"],
               mode="python", test="the same test"),
     ]
