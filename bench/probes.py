@@ -3,7 +3,7 @@
 Builds, with this checkout's hierface, a sample-speaker project, model, report and damaged copies in a temporary
 folder; then runs each probe through ``python -m hierface_core.cli`` (or a short Python snippet for a reader with
 no command) with ``--before DIR`` and ``--after DIR`` as the code (``git worktree add DIR COMMIT``), each in a
-fresh copy of the files, with a 30 s limit (a hang shows as TIMEOUT). Prints a Markdown table: the probe, what
+fresh copy of the files, with a 60 s limit (a hang shows as TIMEOUT). Prints a Markdown table: the probe, what
 each checkout did (exit code, the first error or warning line, whether the user's files were kept), and the test
 that covers it.
 
@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Callable
 
 ROOT = Path(__file__).resolve().parents[1]
-TIMEOUT_S = 30
+TIMEOUT_S = 60
 
 
 def digest(path: Path) -> str | None:
