@@ -12,7 +12,7 @@ The rules, beside the layout in :mod:`hierface_core.evaluation.report`:
 * numbers are finite and at most :data:`MAX_MAGNITUDE` (whole numbers where a count, a frame
   or an offset goes); a figure or a point of a series may be ``null`` (undefined);
 * every series of one clip has the clip's length (``series.opening.hierface``'s); the lags of
-  the A/V correlation and its curves agree; each texture mode has its s.d.;
+  the A/V correlation and its curves agree; each texture mode has its s.d. and its r;
 * a cross-validation report has its folds (``[start, end)``, ``n_folds`` of them) and seeds,
   each row's ``per_fold`` has one value per fold, and every option set has its curve;
 * names (methods, option sets, baselines, nodes, figures) are each a :data:`ROW_NAME`, unique, and
@@ -285,8 +285,14 @@ def _clip(doc: dict) -> None:
     _model(_part(doc, "model", ""), "model")
     for name, m in _entries(_part(doc, "methods", ""), "methods").items():
         _figures(m, f"methods.{name}")
-    _clip_figures(_part(doc, "figures", ""), "figures")
-    _clip_series(_part(doc, "series", ""), "series")
+    figures, series = _part(doc, "figures", ""), _part(doc, "series", "")
+    _clip_figures(figures, "figures")
+    _clip_series(series, "series")
+    modes = series.get("texture_modes") or {}
+    for node, rs in figures["texture_mode_r"].items():        # one r per texture mode drawn
+        if node in modes and len(rs) != len(modes[node]["sd"]):
+            raise _Wrong(f"figures.texture_mode_r.{node} has {len(rs)} entries where {len(modes[node]['sd'])} "
+                         "(the texture modes of series.texture_modes) belong")
 
 
 def _cross_validation(doc: dict) -> None:

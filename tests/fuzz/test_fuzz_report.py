@@ -137,3 +137,14 @@ def test_the_report_view_shows_every_report_it_opens(data, kind, seeds, mutation
     else:
         assert len(errors) == 1
         _check_error(errors[0])
+
+
+def test_a_texture_mode_without_its_r_is_refused(seeds, work):
+    """Found at 10,000 examples: texture_mode_r with fewer entries than the texture modes drawn raised IndexError
+    in the plots (the Save's), though the report had been accepted."""
+    doc = json.loads(json.dumps(seeds["video"]))
+    node = next(iter(doc["series"]["texture_modes"]))
+    doc["figures"]["texture_mode_r"][node] = doc["figures"]["texture_mode_r"][node][:-1]
+    folder = _folder(work, json.dumps(doc).encode())
+    with pytest.raises(ReportError, match=f"figures.texture_mode_r.{node} has"):
+        read_report(folder)
