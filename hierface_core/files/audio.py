@@ -41,7 +41,7 @@ import numpy as np
 
 from hierface_core.files import ffmpeg as _ffmpeg
 from hierface_core.errors import AudioError, InputWarning
-from hierface_core.files.store import atomic_path, regular_file_stat
+from hierface_core.files.store import atomic_path, atomic_step, regular_file_stat
 
 #: Sample rates accepted from files, in Hz (inclusive).
 MIN_RATE = 8000
@@ -634,7 +634,8 @@ class AudioStream:
         """Start ffmpeg and read its WAV header (rate, channels); AudioError if that fails."""
         self._log = tempfile.TemporaryFile()
         try:
-            self._proc = _ffmpeg.popen(_decode_command(self.path), stdout=subprocess.PIPE, stderr=self._log)
+            with atomic_step():    # a stop lands after the child is this reader's, which then stops it
+                self._proc = _ffmpeg.popen(_decode_command(self.path), stdout=subprocess.PIPE, stderr=self._log)
         except OSError as exc:
             raise AudioError(f"could not run ffmpeg to read {self.path} ({exc}); "
                              "reinstall hierface's dependencies (pip install imageio-ffmpeg)") from None

@@ -16,6 +16,7 @@ line an error message carries plus the whole text for the error's ``details``.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import re
@@ -26,6 +27,7 @@ import time
 from typing import IO, Sequence
 
 from hierface_core.errors import HierfaceError
+from hierface_core.files.store import atomic_step
 
 __all__ = ["DEFAULT_TIMEOUT_S", "MAX_LOG_BYTES", "ffmpeg_exe", "popen", "read_log", "run", "summarise"]
 
@@ -113,9 +115,18 @@ def popen(cmd: Sequence[str], **kw) -> subprocess.Popen:
     kw.setdefault("stdin", subprocess.DEVNULL)
     kw.setdefault("process_group", 0)
     prefix = _death_signal_prefix()
-    proc = subprocess.Popen([*prefix, *cmd], **kw)
-    if prefix:
-        _wait_for_exec(proc.pid, prefix[0])
+    proc = None
+    try:
+        with atomic_step():        # a stop waits until the child is started and handed back ...
+            proc = subprocess.Popen([*prefix, *cmd], **kw)
+            if prefix:
+                _wait_for_exec(proc.pid, prefix[0])
+    except BaseException:
+        if proc is not None:       # ... or takes it with it: it would write on (an output's temporary)
+            with contextlib.suppress(OSError):
+                proc.kill()
+            proc.wait()
+        raise
     return proc
 
 

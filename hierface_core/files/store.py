@@ -251,7 +251,8 @@ def defer_signal(signum: int) -> None:
 
 
 @contextlib.contextmanager
-def _atomic_step() -> Iterator[None]:
+def atomic_step() -> Iterator[None]:
+    """A step a stop signal waits for (the CLI's handler defers it): the signal is raised when the step ends."""
     with _Steps.lock:
         _Steps.depth += 1
     try:
@@ -269,7 +270,7 @@ def _atomic_step() -> Iterator[None]:
 @contextlib.contextmanager
 def _commit(target: Path, tmp_path: Path) -> Iterator[None]:
     """The step that puts ``tmp_path`` in place as ``target``."""
-    with _atomic_step():
+    with atomic_step():
         yield
         _Steps.live.discard(tmp_path)
         committed.append(target)
@@ -311,7 +312,7 @@ def new_temp_file(folder: str | os.PathLike, suffix: str = "") -> Path:
     """
     folder = Path(folder)
     clear_stale_temporaries(folder)
-    with _atomic_step():
+    with atomic_step():
         try:
             fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(), suffix=suffix, dir=folder)
         except OSError as exc:
@@ -327,7 +328,7 @@ def new_temp_dir(folder: str | os.PathLike) -> Path:
     """A new empty hidden temporary folder in ``folder`` (see :func:`new_temp_file`)."""
     folder = Path(folder)
     clear_stale_temporaries(folder)
-    with _atomic_step():
+    with atomic_step():
         try:
             path = Path(tempfile.mkdtemp(prefix=_temp_prefix(), dir=folder))
         except OSError as exc:

@@ -40,7 +40,7 @@ import numpy as np
 
 from hierface_core.files import ffmpeg as _ffmpeg
 from hierface_core.errors import ConfigError, InputFileError, InputWarning, VideoError
-from hierface_core.files.store import WRITTEN_BY, atomic_path, new_temp_file, regular_file_stat
+from hierface_core.files.store import WRITTEN_BY, atomic_path, atomic_step, new_temp_file, regular_file_stat
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -623,13 +623,14 @@ class VideoWriter:
                     "-pix_fmt", "yuv420p", "-metadata", f"comment={WRITTEN_BY}", "-movflags", "+faststart", "-f", "mp4",
                     str(self._tmp_video)]
             self._stderr = stack.enter_context(tempfile.TemporaryFile())
+            stack.callback(self._kill)        # before it starts: ffmpeg is stopped before its output goes
             try:
-                self._proc = _ffmpeg.popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                                           stderr=self._stderr)
+                with atomic_step():   # a stop lands after the child is this writer's (its _kill stops it)
+                    self._proc = _ffmpeg.popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                               stderr=self._stderr)
             except OSError as exc:
                 raise VideoError(f"cannot start ffmpeg to write {self.path}: {exc}; "
                                  "reinstall hierface's dependencies (pip install imageio-ffmpeg)") from None
-            stack.callback(self._kill)
         except BaseException as err:
             # The stack is left as on an error (ExitStack.close() would be a success: the empty
             # temporary moved over the output), so atomic_path removes the temporary.

@@ -162,6 +162,23 @@ def test_popen_runs_no_python_code_between_fork_and_exec(tmp_path):
     assert done.stdout.split("\n")[0] == "[] True 0", done.stdout + done.stderr
 
 
+@pytest.mark.skipif(not LINUX, reason="setpriv is util-linux's")
+def test_a_stop_while_the_child_starts_takes_the_child_with_it(monkeypatch):
+    """Found by bench/signal_sweep.py: 2 synth runs in 51 left a temporary when the stop landed after ffmpeg had
+    started but before its writer held it: nobody stopped that ffmpeg, which opened the output's temporary after
+    the clean-up had removed it. popen now stops its child when a stop ends it before the child is handed back."""
+    started = []
+
+    def interrupted(pid, wrapper, timeout_s=5.0):
+        started.append(pid)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ffmpeg, "_wait_for_exec", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        ffmpeg.popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    assert started and not _alive(started[0])
+
+
 # ----------------------------------------------------------------------------- dying with the parent
 
 
