@@ -143,13 +143,14 @@ def build(base: Path) -> dict:
     shutil.copytree(base / "model", base / "m-fifobg")
     (base / "m-fifobg" / "background.mp4").unlink()
     os.mkfifo(base / "m-fifobg" / "background.mp4")
+    root = ["jaw", "brow_left", "brow_right", "eye_left", "eye_right", "nose", "lip_outer", "lip_inner"]
     (base / "h-null.json").write_text(json.dumps([
-        {"name": "face", "groups": ["jaw", "lip_outer", "lip_inner"], "parent": None, "margin": 0.1},
+        {"name": "face", "groups": root, "parent": None, "margin": 0.1},
         {"name": "other", "groups": ["lip_outer"], "parent": None, "margin": 0.1}]))
-    (base / "h-huge.json").write_text('[{"name": "face", "groups": ["jaw", "lip_outer", "lip_inner"], '
+    (base / "h-huge.json").write_text('[{"name": "face", "groups": ' + json.dumps(root) + ', '
                                       '"parent": null, "margin": 1' + "0" * 400 + "}]")
     (base / "h-path.json").write_text(json.dumps([
-        {"name": "face", "groups": ["jaw", "lip_outer", "lip_inner"], "parent": None, "margin": 0.1},
+        {"name": "face", "groups": root, "parent": None, "margin": 0.1},
         {"name": "../x", "groups": ["lip_outer"], "parent": "face", "margin": 0.1}]))
     rep = json.loads((base / "report" / "report.json").read_text())
     rep["series"]["opening"]["hierface"][3] = float("nan")
