@@ -97,6 +97,10 @@ NOT_RUN: dict[str, str] = {
                          "not a measured figure",
     "figure_demo": "draws docs/demo_frames.png from a `hierface demo` folder given on its command line: "
                    "a figure for the docs, nothing measured",
+    "signal_sweep": "SIGINT and SIGTERM sent 0-50 ms after each command starts a child, hundreds of times: a "
+                    "robustness check (every run stops, nothing replaced or left), not a measured figure",
+    "probes": "the review's probes of outputs, hangs and damaged files on two checkouts side by side: a behaviour "
+              "table to read, not a figure with a target",
 }
 
 #: Files of bench/ that are not scripts of their own.

@@ -278,12 +278,15 @@ def test_a_stop_signal_closes_the_app_keeping_the_unsaved_edits(make_window, see
     wait_frame(qtbot, win, 0)
     before = seeded_project.read_bytes()
     win.session.clear_frame(0)
+    # as from a terminal: a test run in a shell's background ignores SIGINT, and the app keeps it ignored then
+    old = signal.signal(signum, signal.SIG_DFL)
     restore = stop_on_signals(win)
     try:
         os.kill(os.getpid(), signum)
         qtbot.waitUntil(lambda: not win.isVisible(), timeout=10000)
     finally:
         restore()
+        signal.signal(signum, old)
     assert seeded_project.read_bytes() == before
     rec = find_recovery(seeded_project)
     assert rec is not None

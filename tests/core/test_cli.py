@@ -281,11 +281,15 @@ def test_a_signal_hierface_was_started_ignoring_stays_ignored(trained_sample, ca
         return real(*a, **k)
 
     monkeypatch.setattr(summary, "summary_lines", lines)
-    old = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    # SIGHUP ignored, SIGINT and SIGTERM at their defaults (a test run in the background ignores SIGINT too)
+    old = {sig: signal.signal(sig, how) for sig, how in ((signal.SIGHUP, signal.SIG_IGN),
+                                                        (signal.SIGINT, signal.default_int_handler),
+                                                        (signal.SIGTERM, signal.SIG_DFL))}
     try:
         code, _, _ = _run(capsys, "info", trained_sample)
     finally:
-        signal.signal(signal.SIGHUP, old)
+        for sig, how in old.items():
+            signal.signal(sig, how)
     assert code == 0 and seen[signal.SIGHUP] is signal.SIG_IGN
     assert callable(seen[signal.SIGINT]) and callable(seen[signal.SIGTERM])
 

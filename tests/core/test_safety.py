@@ -316,10 +316,17 @@ def test_models_store_input_names_not_absolute_paths(trained_sample):
 
 # -- signals: stop as Ctrl-C does; a killed run's leftovers are cleared ----------------------------------------
 
+def _as_from_a_terminal() -> None:
+    """The stop signals at their defaults in the child: a test run started under nohup or in a shell's
+    background ignores SIGHUP or SIGINT, and hierface keeps a signal it was started ignoring ignored."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _start(argv, **kw):
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.Popen([sys.executable, "-m", "hierface_core.cli", *map(str, argv)], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_as_from_a_terminal, **kw)
 
 
 def _wait_for(proc, needle: bytes, timeout: float = 60) -> bytes:

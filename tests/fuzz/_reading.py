@@ -26,3 +26,15 @@ def read_or_refuse(read: Callable[[], object], check_error: Callable[[HierfaceEr
             return
     event("read")
     check_result(result)
+
+
+def suite_examples(n: int):
+    """Settings for a test whose examples cost more than most (a widget drawn, plots encoded): ``n`` examples
+    under the suite's profile ("default"), the profile's own count under any other (10,000 under "bench")."""
+    import os
+
+    from hypothesis import settings
+
+    if os.environ.get("HIERFACE_FUZZ_PROFILE", "default") != "default":
+        return settings(max_examples=settings.default.max_examples)
+    return settings(max_examples=n)

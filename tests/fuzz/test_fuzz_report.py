@@ -21,7 +21,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from _reading import read_or_refuse
+from _reading import read_or_refuse, suite_examples
 from hierface_core import cli
 from hierface_core.errors import HierfaceError, ReportError
 from hierface_core.evaluation.plots import encode_png
@@ -91,6 +91,7 @@ def _folder(work, text: bytes):
 KINDS = st.sampled_from(["video", "audio", "cross-validation"])
 
 
+@suite_examples(25)
 @given(data=st.data(), kind=KINDS)
 def test_value_mutated_report(data, kind, seeds, mutations, example_timeout, work):
     folder = _folder(work, data.draw(mutations.mutated_json(seeds[kind])).encode("utf-8"))
@@ -115,6 +116,7 @@ def view(qapp):
     v.close()
 
 
+@suite_examples(20)
 @given(data=st.data(), kind=KINDS)
 def test_the_report_view_shows_every_report_it_opens(data, kind, seeds, mutations, example_timeout, work, view):
     """The Report view's Open on a damaged report: one error, the report shown before kept; or it shows it whole.
