@@ -146,7 +146,7 @@ def summary_rows(manifest: dict, size_bytes: int) -> list[tuple[str, str]]:
                    f"({info['speech']['variance_kept'].num('.1f', 100)}% variance) of "
                    f"{_Info(manifest.get('mfcc'))['n_mfcc'].num('d')} MFCCs; "
                    f"normalisation {manifest.get('speaker_normalisation', 'none')}"
-                   + ("; with c0 (log energy)" if (manifest.get("mfcc") or {}).get("c0") else "")))
+                   + ("; with c0 (log energy)" if _Info(manifest.get("mfcc"))["c0"].value is True else "")))
     row(("smoothing", f"{manifest['smoothing']} frames"))
     method = manifest.get("method", "paper")
     if method == "kernel":
@@ -163,9 +163,10 @@ def summary_rows(manifest: dict, size_bytes: int) -> list[tuple[str, str]]:
     else:
         row(("method", "paper: the clusters of eqs 8-11"))
     row(("warps", f"{manifest.get('interpolation', 'linear')} interpolation"))
-    config = (manifest.get("info") or {}).get("config") or {}
-    row(("detail", "a layer from the training frames on each child of the root" if config.get("detail") else "off"))
-    silence = (manifest.get("info") or {}).get("silence")
+    config = info["config"]
+    row(("detail", "a layer from the training frames on each child of the root" if config["detail"].value is True
+         else "off"))
+    silence = info["silence"].value
     if isinstance(silence, dict):
         s = _Info(silence)
         row(("silence", f"under {s['threshold'].num('.2f')} nats below each recording's speech level "
@@ -173,7 +174,7 @@ def summary_rows(manifest: dict, size_bytes: int) -> list[tuple[str, str]]:
                         f"closed mouth of {s['n_closed'].num('d')} training frames"))
     else:
         row(("silence", "off"))
-    row(("temporal", f"{manifest.get('temporal', config.get('temporal', 'none'))}"))
+    row(("temporal", f"{manifest.get('temporal', config['temporal'].value or 'none')}"))
     # the manifest's own tree; a model in memory (the Training tab's) has it in its configuration
     rows += hierarchy_rows(manifest.get("hierarchy", info["config"]["hierarchy"].value))
     for name, n in info["nodes"].items():

@@ -294,6 +294,20 @@ def test_a_signal_hierface_was_started_ignoring_stays_ignored(trained_sample, ca
     assert callable(seen[signal.SIGINT]) and callable(seen[signal.SIGTERM])
 
 
+def test_info_of_a_manifest_whose_speech_settings_are_no_object(trained_sample, tmp_path, capsys):
+    """Found by the model fuzz test at 907 examples: "mfcc": true made hierface info exit 70 (AttributeError)."""
+    import json
+    import shutil
+
+    model = shutil.copytree(trained_sample, tmp_path / "m")
+    doc = json.loads((model / "manifest.json").read_text())
+    doc["mfcc"] = True
+    doc["info"]["config"]["detail"] = "yes"
+    (model / "manifest.json").write_text(json.dumps(doc))
+    code, out, _ = _run(capsys, "info", model)
+    assert code == 0 and "? MFCCs" in out
+
+
 def test_a_stop_after_the_work_is_done_stops_nothing(trained_sample, capsys, monkeypatch):
     """A SIGTERM just after a command's last output was complete killed hierface (exit -15) or
     said "nothing was written". The work is done then: the exit is the work's, and a line says so."""
