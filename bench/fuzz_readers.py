@@ -103,6 +103,15 @@ def run_file(target: str, profile: str, keyword: str | None, timeout: float, ver
         return parse_statistics(text), parse_outcomes(junit), code, text
 
 
+def failure_summary(text: str) -> str:
+    """From pytest's output: each failing test's location lines, its error lines and its replay blob (the
+    falsifying example itself can be hundreds of kilobytes of JSON, and is left out)."""
+    keep = [ln for ln in text.splitlines()
+            if re.match(r"^(_{3,} \S+ _{3,}|\S+\.py:\d+: in \w+|E\s+\w*(Error|Exception|Failed|assert)\b.*|"
+                        r"E\s+You can reproduce.*|E\s+@reproduce_failure.*)", ln)]
+    return "\n".join(ln[:300] for ln in keep)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("targets", nargs="*", help="test files or node ids (default: tests/fuzz/test_fuzz_*.py)")
@@ -131,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
             rows.append((target, "-", "-", "-", f"pytest exit {code}", time.perf_counter() - t))
             if not args.verbose:
                 print(text[-3000:], file=sys.stderr)
+        elif code == 1 and not args.verbose:
+            print(failure_summary(text), file=sys.stderr)     # the error and how to replay it, not the example
     width = max([len(r[0]) for r in rows] + [4])
     print(f"\nprofile {args.profile!r}, {time.perf_counter() - t0:.0f} s in all")
     print(f"{'test':<{width}}  {'examples':>8}  {'invalid':>7}  {'failing':>7}  {'outcome':<9}  {'seconds':>7}")
