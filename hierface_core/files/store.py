@@ -218,8 +218,8 @@ def _output_folder(target: Path) -> Path:
 
 # --------------------------------------------------------------------------- steps a stop waits for
 
-class _Steps:
-    """Steps a stop signal waits for, and the temporaries this process has made and not yet removed.
+class _Steps(threading.local):
+    """Steps a stop signal waits for, per thread, and the temporaries this process has made and not yet removed.
 
     Creating a temporary (and noting it) and putting an output in place (the rename or the
     swap of two folders, the fsync of the folder, the removal of an old folder) each run as
@@ -227,43 +227,46 @@ class _Steps:
     :func:`defer_signal`, and it is raised again when the step ends. So an output is replaced
     whole or not at all, a stopped command knows what it had already written
     (:data:`committed`), and :func:`remove_temporaries` finds every temporary it leaves.
+
+    The steps are counted per thread: a signal's handler runs in the main thread and
+    interrupts only it, so only the main thread's own steps make it wait. (Counted for
+    every thread, a worker's step deferred the main thread's signal to the worker, which
+    raised it on itself, and a main thread waiting on that worker never woke: an
+    ``evaluate`` hung for good.)
     """
 
     depth = 0
     deferred: int | None = None
-    live: set[Path] = set()
-    lock = threading.Lock()      # the GUI's workers make temporaries too: depth counts every thread's steps
 
 
+_steps = _Steps()
+#: The temporaries made and not yet put in place or removed (every thread's).
+_live: set[Path] = set()
 #: Outputs put in place by this process, oldest first (cleared by the CLI when a command starts).
 committed: list[Path] = []
 
 
 def in_atomic_step() -> bool:
-    """Whether a step a stop signal should wait for runs now (see :func:`defer_signal`)."""
-    return _Steps.depth > 0
+    """Whether this thread runs a step a stop signal should wait for (see :func:`defer_signal`)."""
+    return _steps.depth > 0
 
 
 def defer_signal(signum: int) -> None:
-    """Raise ``signum`` again when the step running now ends (the first one deferred wins)."""
-    if _Steps.deferred is None:
-        _Steps.deferred = signum
+    """Raise ``signum`` again when this thread's step ends (the first one deferred wins)."""
+    if _steps.deferred is None:
+        _steps.deferred = signum
 
 
 @contextlib.contextmanager
 def atomic_step() -> Iterator[None]:
     """A step a stop signal waits for (the CLI's handler defers it): the signal is raised when the step ends."""
-    with _Steps.lock:
-        _Steps.depth += 1
+    _steps.depth += 1
     try:
         yield
     finally:
-        with _Steps.lock:
-            _Steps.depth -= 1
-            signum = _Steps.deferred if _Steps.depth == 0 else None
-            if signum is not None:
-                _Steps.deferred = None
-        if signum is not None:
+        _steps.depth -= 1
+        if _steps.depth == 0 and _steps.deferred is not None:
+            signum, _steps.deferred = _steps.deferred, None
             signal.raise_signal(signum)
 
 
@@ -272,12 +275,12 @@ def _commit(target: Path, tmp_path: Path) -> Iterator[None]:
     """The step that puts ``tmp_path`` in place as ``target``."""
     with atomic_step():
         yield
-        _Steps.live.discard(tmp_path)
+        _live.discard(tmp_path)
         committed.append(target)
 
 
 def _forget(tmp_path: Path) -> None:
-    _Steps.live.discard(tmp_path)
+    _live.discard(tmp_path)
 
 
 def remove_temporaries() -> list[Path]:
@@ -287,8 +290,8 @@ def remove_temporaries() -> list[Path]:
     the signal cut short (or that it caught before its writer could note it) goes too.
     """
     removed = []
-    for path in sorted(_Steps.live):
-        _Steps.live.discard(path)
+    for path in sorted(_live):
+        _live.discard(path)
         try:
             if path.is_dir() and not path.is_symlink():
                 shutil.rmtree(path)
@@ -318,7 +321,7 @@ def new_temp_file(folder: str | os.PathLike, suffix: str = "") -> Path:
         except OSError as exc:
             raise OutputError(f"cannot write in {folder}: {exc.strerror or exc}") from None
         path = Path(tmp)
-        _Steps.live.add(path)
+        _live.add(path)
         os.close(fd)
     _default_permissions(path)
     return path
@@ -333,7 +336,7 @@ def new_temp_dir(folder: str | os.PathLike) -> Path:
             path = Path(tempfile.mkdtemp(prefix=_temp_prefix(), dir=folder))
         except OSError as exc:
             raise OutputError(f"cannot write in {folder}: {exc.strerror or exc}") from None
-        _Steps.live.add(path)
+        _live.add(path)
     _default_permissions(path, directory=True)
     return path
 

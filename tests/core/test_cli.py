@@ -308,6 +308,37 @@ def test_info_of_a_manifest_whose_speech_settings_are_no_object(trained_sample, 
     assert code == 0 and "? MFCCs" in out
 
 
+def test_a_workers_step_does_not_hold_back_the_main_threads_stop():
+    """Found by bench/signal_sweep.py: a SIGTERM that arrived while a worker thread was making a temporary was
+    deferred to the worker, which raised it on itself; the main thread, waiting on that worker, never woke and
+    evaluate hung. Only the main thread's own steps (it alone is interrupted) hold its signal back."""
+    import threading
+    import time
+
+    from hierface_core.files import store
+
+    inside, release = threading.Event(), threading.Event()
+
+    def worker():
+        with store.atomic_step():
+            inside.set()
+            release.wait(10)
+
+    t = threading.Thread(target=worker)
+    t.start()
+    assert inside.wait(5)
+    stops = cli._StopSignals()
+    old = signal.signal(signal.SIGTERM, signal.SIG_DFL)     # (not ignored, whatever the test run inherited)
+    try:
+        with stops.installed(keep=False), pytest.raises(cli.Interrupted):
+            signal.raise_signal(signal.SIGTERM)
+            time.sleep(2)                                     # the handler raises here, in the main thread
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        release.set()
+        t.join()
+
+
 def test_a_stop_after_the_work_is_done_stops_nothing(trained_sample, capsys, monkeypatch):
     """A SIGTERM just after a command's last output was complete killed hierface (exit -15) or
     said "nothing was written". The work is done then: the exit is the work's, and a line says so."""

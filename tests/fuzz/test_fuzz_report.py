@@ -124,6 +124,11 @@ def test_the_report_view_shows_every_report_it_opens(data, kind, seeds, mutation
     from PySide6.QtWidgets import QApplication
 
     folder = _folder(work, data.draw(mutations.mutated_json(seeds[kind])).encode("utf-8"))
+    try:
+        read_report(folder)
+        accepted = True
+    except ReportError:
+        accepted = False
     errors = []
     view.error.connect(errors.append)
     try:
@@ -133,6 +138,7 @@ def test_the_report_view_shows_every_report_it_opens(data, kind, seeds, mutation
             QApplication.processEvents()
     finally:
         view.error.disconnect(errors.append)
+    assert opened == accepted, errors          # a report the reader accepts is shown, never "cannot be shown"
     if opened:
         assert not errors and view.doc is not None
         _check_saved(view.doc, work)
