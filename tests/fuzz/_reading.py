@@ -35,6 +35,6 @@ def suite_examples(n: int):
 
     from hypothesis import settings
 
-    if os.environ.get("HIERFACE_FUZZ_PROFILE", "default") != "default":
+    if os.environ.get("HIERFACE_FUZZ_PROFILE", "default") != "default" or os.environ.get("HIERFACE_FUZZ_EXAMPLES"):
         return settings(max_examples=settings.default.max_examples)
     return settings(max_examples=n)

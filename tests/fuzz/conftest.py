@@ -8,6 +8,9 @@ Profiles, chosen by the environment variable ``HIERFACE_FUZZ_PROFILE`` (default 
 ``bench``
     10,000 examples per test, otherwise as ``default``; ``bench/fuzz_readers.py`` runs it.
 
+``HIERFACE_FUZZ_EXAMPLES=N`` (set) runs N examples per test instead, otherwise as ``default``: a campaign in
+batches, each with its own statistics.
+
 Neither keeps an example database (nothing is written into the repository); a failure
 prints the falsifying example and a ``@reproduce_failure`` blob to replay it.
 
@@ -42,7 +45,11 @@ except ImportError:  # a test dependency: a failure with the fix, never a skip (
 settings.register_profile("default", max_examples=50, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow], database=None, print_blob=True)
 settings.register_profile("bench", settings.get_profile("default"), max_examples=10_000)
-settings.load_profile(os.environ.get("HIERFACE_FUZZ_PROFILE", "default"))
+if os.environ.get("HIERFACE_FUZZ_EXAMPLES"):   # a campaign of its own size (a time-boxed run in batches)
+    settings.register_profile("examples", settings.get_profile("default"),
+                              max_examples=int(os.environ["HIERFACE_FUZZ_EXAMPLES"]))
+settings.load_profile("examples" if os.environ.get("HIERFACE_FUZZ_EXAMPLES")
+                      else os.environ.get("HIERFACE_FUZZ_PROFILE", "default"))
 
 #: Seconds one example may run before it fails as a hang.
 EXAMPLE_TIMEOUT_S = 10.0
