@@ -79,15 +79,18 @@ def main(argv: list[str] | None = None) -> int:
     apply_theme(app)
     app.setWindowIcon(QIcon(str(icon_path())))
     win = MainWindow()
-    stop_on_signals(win)
-    win.show()
-    if args.demo:
-        open_demo(win, demo_folder)
-    elif args.path:
-        win.open_path(args.path)
-    else:
-        win.recover_untitled()
-    code = app.exec() if win.stopped_by is None else 0   # (stopped by a signal while it opened: not shown)
+    restore = stop_on_signals(win)
+    try:
+        win.show()
+        if args.demo:
+            open_demo(win, demo_folder)
+        elif args.path:
+            win.open_path(args.path)
+        else:
+            win.recover_untitled()
+        code = app.exec() if win.stopped_by is None else 0   # (stopped by a signal while it opened: not shown)
+    finally:
+        restore()          # (main run in-process, as by a test: the signals as they were, no wake-up fd left)
     return code if win.stopped_by is None else 128 + win.stopped_by
 
 
