@@ -279,10 +279,6 @@ def _commit(target: Path, tmp_path: Path) -> Iterator[None]:
         committed.append(target)
 
 
-def _forget(tmp_path: Path) -> None:
-    _live.discard(tmp_path)
-
-
 def remove_temporaries() -> list[Path]:
     """Remove every temporary this process made and has not yet put in place or removed; return them.
 
@@ -392,7 +388,7 @@ def atomic_path(target: str | os.PathLike, *, suffix: str | None = None) -> Iter
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
-        _forget(tmp_path)
+        _live.discard(tmp_path)
         raise
 
 
@@ -479,7 +475,7 @@ def atomic_dir(target: str | os.PathLike, *, replaceable: Callable[[Path], bool]
             fsync_path(folder, directory=True)
     except BaseException:
         shutil.rmtree(tmp_path, ignore_errors=True)
-        _forget(tmp_path)
+        _live.discard(tmp_path)
         raise
 
 

@@ -150,7 +150,7 @@ def summary_rows(manifest: dict, size_bytes: int) -> list[tuple[str, str]]:
     row(("smoothing", f"{manifest['smoothing']} frames"))
     method = manifest.get("method", "paper")
     if method == "kernel":
-        k = _Info(manifest.get("info", {}))["config"]["kernel"]
+        k = info["config"]["kernel"]
         spread = ""
         if k["gain"].value is True:
             spread = (", the predictable spread restored" if k["gain_mode"].value == "predictable"
