@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from hierface_core.files.landmarks import GROUPS, read_landmarks_json
     from hierface_core.files.project import new_project, save_project
-    from hierface_core.sample import make_sample_speaker
+    from hierface_core.sample.speaker import make_sample_speaker
 
     from .main_window import MainWindow
     from .theme import apply_theme
@@ -162,7 +162,7 @@ def training_screenshots(out: Path, size: tuple[int, int], *, model: str | None 
     from hierface_core import cli
     from hierface_core.files.landmarks import read_landmarks_json
     from hierface_core.files.project import new_project, save_project
-    from hierface_core.sample import TEST_SENTENCE, make_sample_speaker
+    from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_speaker
     from hierface_core.sample.speaker import speak_phrases
     from hierface_core.speech_appearance.model import HierfaceModel
 

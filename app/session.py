@@ -1,7 +1,7 @@
 """The session: the open project, the current frame, the point selection, the undo stack.
 
 Widgets never change the project themselves: they call the editing methods here,
-which push one :class:`~app.commands.EditFramesCommand` per user action on the
+which push one :class:`EditFramesCommand` per user action on the
 :class:`QUndoStack`; the commands call :meth:`Session.apply_frames`, which swaps in a
 new immutable :class:`~hierface_core.files.project.Project` and emits ``frames_changed``.
 """
@@ -13,12 +13,10 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
-from PySide6.QtGui import QUndoStack
+from PySide6.QtGui import QUndoCommand, QUndoStack
 
 from hierface_core.files.landmarks import GROUPS, N_POINTS, LandmarkSequence
 from hierface_core.files.project import Project, ViewState
-
-from .commands import EditFramesCommand
 
 
 @dataclass(frozen=True)
@@ -44,6 +42,51 @@ class FrameData:
         if self.points is None or other.points is None:
             return self.points is None and other.points is None
         return bool(np.array_equal(self.points, other.points))
+
+
+# One undo command per user action; a whole drag is one command, made when it ends. Every edit of the editor is
+# a replacement of some frames' FrameData (points, state, fixed flags), so one command class serves them all: it
+# keeps the frames as they were and as they became, and swaps them in on undo and redo.
+class EditFramesCommand(QUndoCommand):
+    """Replace the data of some frames.
+
+    Parameters
+    ----------
+    session : Session
+    before, after : dict of int to FrameData
+        The frames' data before and after the action (same keys).
+    text : str
+        What the Edit menu shows ("Undo <text>").
+    already_applied : bool
+        The change is already in the session (the ASM applied its results live): the
+        first ``redo`` (Qt calls it on push) does nothing.
+    """
+
+    def __init__(self, session: Session, before: dict[int, FrameData], after: dict[int, FrameData],
+                 text: str, *, already_applied: bool = False):
+        super().__init__(text)
+        self._session = session
+        self._before = before
+        self._after = after
+        self._skip_redo = already_applied
+
+    @property
+    def frames(self) -> list[int]:
+        return sorted(self._after)
+
+    def _go(self, data: dict[int, FrameData]) -> None:
+        self._session.apply_frames(data)
+        if len(data) == 1:
+            self._session.set_current_frame(next(iter(data)))
+
+    def redo(self) -> None:
+        if self._skip_redo:
+            self._skip_redo = False
+            return
+        self._go(self._after)
+
+    def undo(self) -> None:
+        self._go(self._before)
 
 
 class Session(QObject):

@@ -106,7 +106,7 @@ def sample_model(folder: Path) -> Path:
     import os
 
     from hierface_core import cli
-    from hierface_core.sample import make_sample_speaker
+    from hierface_core.sample.speaker import make_sample_speaker
 
     sp = make_sample_speaker(folder / "sample")
     out = folder / "sample.model"

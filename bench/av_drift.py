@@ -37,7 +37,7 @@ def speech(seconds: float, rate: int = 16000) -> np.ndarray:
 
     parts = shared_speech(rate)
     if not parts:
-        from hierface_core.sample import TEST_SENTENCE
+        from hierface_core.sample.speaker import TEST_SENTENCE
         from hierface_core.sample.speaker import speak_phrases
 
         s, r, _ = speak_phrases([TEST_SENTENCE] * 3)

@@ -63,7 +63,7 @@ def landmark_doc(n=3):
 
 
 def main() -> int:
-    from hierface_core.sample import TEST_SENTENCE, make_sample_clip, make_sample_speaker
+    from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
 
     tmp = Path(tempfile.mkdtemp(prefix="hierface-bad-"))
     rows = []
@@ -232,7 +232,8 @@ def main() -> int:
     lm('version "1" (a string)', edit(lambda d: d.update(version="1")))
 
     # -- projects
-    from hierface_core.files.landmarks import read_landmarks, write_landmarks_json
+    from hierface_core.files.landmarks import write_landmarks_json
+    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.project import load_project, new_project, save_project
 
     proj = tmp / "proj" / "sample.hfproj"

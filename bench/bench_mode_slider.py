@@ -100,7 +100,7 @@ def measure(args: argparse.Namespace) -> list[Row]:
     from app.main_window import MainWindow
     from app.theme import apply_theme
     from hierface_core import cli
-    from hierface_core.sample import make_sample_speaker
+    from hierface_core.sample.speaker import make_sample_speaker
     from hierface_core.speech_appearance.model import HierfaceModel
 
     app = QApplication.instance() or QApplication(sys.argv[:1])

@@ -49,7 +49,7 @@ def make_project(folder: Path, cnn2: bool) -> tuple[Path, str]:
         video, landmarks = data / "cnn2_train.mp4", data / "cnn2_train.landmarks.json"
         what = "the shared clip cnn2_train"
     else:
-        from hierface_core.sample import make_sample_speaker
+        from hierface_core.sample.speaker import make_sample_speaker
 
         speaker = make_sample_speaker(folder / "sample")
         video, landmarks = speaker.video_path, speaker.landmarks_path

@@ -29,7 +29,7 @@ def measure(args: argparse.Namespace) -> list[Row]:
     import cv2
     from skimage.transform import PiecewiseAffineTransform, warp
 
-    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.video import read_frame
     from hierface_core.appearance.warp import triangulate, warp_image
 

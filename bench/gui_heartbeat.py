@@ -81,7 +81,7 @@ def measure(args: argparse.Namespace) -> list[Row]:
     from app.main_window import MainWindow
     from hierface_core.files.landmarks import read_landmarks_json
     from hierface_core.files.project import new_project, save_project
-    from hierface_core.sample import make_sample_speaker
+    from hierface_core.sample.speaker import make_sample_speaker
 
     qInstallMessageHandler(lambda _mode, _ctx, msg: None if "propagateSizeHints" in msg else print(msg))
     app = QApplication.instance() or QApplication([])

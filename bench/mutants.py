@@ -100,7 +100,7 @@ MUTANTS = (
     Mutant("RGB order instead of BGR", "hierface_core/appearance/colour.py",
            "_BGR_TO_YIQ = RGB_TO_YIQ[:, ::-1].copy()", "_BGR_TO_YIQ = RGB_TO_YIQ.copy()", (T_COLOUR,)),
     # the hierarchy and parent-approximation
-    Mutant("children merge root first", "hierface_core/appearance/hierarchy.py",
+    Mutant("children merge root first", "hierface_core/files/hierarchy.py",
            "return sorted(self.nodes[1:], key=lambda n: -depth[n.name])",
            "return sorted(self.nodes[1:], key=lambda n: depth[n.name])", (T_HIERARCHY,)),
     Mutant("parent-approximation skipped", "hierface_core/synthesis/parent_approximation.py",

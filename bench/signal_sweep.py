@@ -90,7 +90,7 @@ def _setup(work: Path, env: dict) -> dict[str, tuple[list[str], Path]]:
     """The sample speaker, its model and a seed file; the command lines of the sweep with their outputs."""
     sys.path.insert(0, str(ROOT))
     from hierface_core.files.landmarks import read_landmarks_json, write_landmarks_json
-    from hierface_core.sample import make_sample_clip, make_sample_speaker
+    from hierface_core.sample.speaker import make_sample_clip, make_sample_speaker
 
     sp = make_sample_speaker(work / "sample")
     clip = make_sample_clip("the moon was good upon the farm", work / "clip")

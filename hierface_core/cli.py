@@ -181,7 +181,7 @@ def _train_config(args) -> "TrainConfig":  # noqa: F821
 
 def _hierarchy(text: str):
     """``--hierarchy``: a preset's name or a JSON file of nodes, as a Hierarchy (its ConfigError as argparse's)."""
-    from hierface_core.appearance.hierarchy import hierarchy_from_argument
+    from hierface_core.files.hierarchy import hierarchy_from_argument
 
     try:
         return hierarchy_from_argument(text)
@@ -193,7 +193,7 @@ def _project_hierarchy(args, video: Path):
     """``args`` with the project's own hierarchy as the default of ``--hierarchy`` (a given one replaces it)."""
     if video.suffix != ".hfproj" or getattr(args, "hierarchy", None) is not None:
         return args
-    from hierface_core.files.project import train_config
+    from hierface_core.workflows.training import train_config
 
     return argparse.Namespace(**{**vars(args), "hierarchy": train_config(video).hierarchy})
 
@@ -201,7 +201,8 @@ def _project_hierarchy(args, video: Path):
 def cmd_train(args) -> int:
     from hierface_core.progress import run
     from hierface_core.files.store import check_outputs
-    from hierface_core.speech_appearance.train import TrainingInput, train_to_folder
+    from hierface_core.speech_appearance.train import TrainingInput
+    from hierface_core.workflows.training import train_to_folder
 
     video = Path(args.video)
     if not video.exists():
@@ -209,7 +210,8 @@ def cmd_train(args) -> int:
     config = _train_config(_project_hierarchy(args, video))   # every option checked before any work
     inputs = {"video": video, "landmarks": args.landmarks}
     if video.suffix == ".hfproj":  # a project: its video, landmarks and hierarchy (unless --hierarchy)
-        from hierface_core.files.project import project_landmarks_path, training_input
+        from hierface_core.files.project import project_landmarks_path
+        from hierface_core.workflows.training import training_input
 
         if args.landmarks is not None:
             raise InputFileError("a project holds its own landmarks; drop --landmarks")
@@ -441,7 +443,8 @@ def cmd_evaluate(args) -> int:
         configs = _compare_sets(_project_hierarchy(args, video), args.compare or [])
         inputs = {"video": video, "--landmarks": landmarks}
         if video.suffix == ".hfproj":
-            from hierface_core.files.project import project_landmarks_path, training_input
+            from hierface_core.files.project import project_landmarks_path
+            from hierface_core.workflows.training import training_input
 
             if landmarks is not None:
                 raise InputFileError("a project holds its own landmarks; drop --landmarks")
@@ -559,7 +562,7 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
     from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
     from hierface_core.speech_appearance.kernel import GAIN_MODES, METHODS
     from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
-    from hierface_core.appearance.hierarchy import HIERARCHIES, tree_text
+    from hierface_core.files.hierarchy import HIERARCHIES, tree_text
 
     tc, cc = DEFAULT_TRAINING, ClusterConfig
     p.add_argument("--paper", action="store_true", default=None,
@@ -648,7 +651,8 @@ def build_parser() -> argparse.ArgumentParser:
     from hierface_core.speech.normalisation import SPEAKER_MAPPINGS
     from hierface_core.synthesis.animate import MAX_OUTPUT_SIDE, X264_PRESETS
     from hierface_core.speech_appearance.model import MAX_SMOOTHING
-    from hierface_core.speech_appearance.train import BACKGROUND_FRAMES, TrainConfig
+    from hierface_core.speech_appearance.train import TrainConfig
+    from hierface_core.workflows.training import BACKGROUND_FRAMES
 
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,

@@ -71,7 +71,7 @@ def _limit_threads():
 @pytest.fixture(scope="session")
 def sample_speaker(tmp_path_factory):
     """The embedded synthetic sample speaker (exact landmarks), generated once per test session."""
-    from hierface_core.sample import make_sample_speaker
+    from hierface_core.sample.speaker import make_sample_speaker
 
     return make_sample_speaker(tmp_path_factory.mktemp("sample"))
 
@@ -81,7 +81,7 @@ def small_speaker(tmp_path_factory):
     """A third of the sample speaker's phrases at 128x128 (about 270 frames): for the tests of mechanics that
     train many models (cross-validation's folds, seeds and option sets), where the size of the data is not what
     is tested. About a tenth of the sample speaker's cost per model."""
-    from hierface_core.sample import make_sample_speaker
+    from hierface_core.sample.speaker import make_sample_speaker
     from hierface_core.sample.speaker import TRAINING_SENTENCES
 
     return make_sample_speaker(tmp_path_factory.mktemp("small"), sentences=TRAINING_SENTENCES[:5], size=(128, 128))
@@ -90,7 +90,7 @@ def small_speaker(tmp_path_factory):
 @pytest.fixture(scope="session")
 def sample_test_clip(tmp_path_factory):
     """A sentence the sample speaker's model is never trained on, with its exact landmarks."""
-    from hierface_core.sample import TEST_SENTENCE, make_sample_clip
+    from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip
 
     return make_sample_clip(TEST_SENTENCE, tmp_path_factory.mktemp("clip"))
 

@@ -116,7 +116,7 @@ def clip_truth(model, clip: SynthesizedClip, video: Path, landmarks: Path, *, wi
     the user's concern here.
     """
     from hierface_core.evaluation.speaker_check import check_speaker
-    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.pts import read_landmarks
 
     yield Progress("ground truth", 0, 1, landmarks.name)
     try:

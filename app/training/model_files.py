@@ -5,7 +5,7 @@ A project ``NAME.hfproj`` keeps its model in the folder ``NAME.model/`` beside i
 field names it. The jobs here are core generators (``Progress`` reports, a ``return``
 value) that :class:`~app.workers.Worker` runs on the pool; they never touch Qt.
 
-Training runs :func:`hierface_core.speech_appearance.train.train_to_folder`, the very
+Training runs :func:`hierface_core.workflows.training.train_to_folder`, the very
 generator ``hierface train PROJECT.hfproj -o NAME.model`` runs, on the saved project:
 the same inputs, the same thread limit, so the same arrays.
 """
@@ -21,11 +21,12 @@ from typing import TypeVar
 
 from hierface_core.errors import ModelFileError
 from hierface_core.files.landmarks import GROUPS, N_POINTS, group_indices
-from hierface_core.files.project import model_path_for, project_landmarks_path, training_input
+from hierface_core.files.project import model_path_for, project_landmarks_path
 from hierface_core.files.store import check_outputs
 from hierface_core.progress import Progress, Work
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, train_to_folder
+from hierface_core.speech_appearance.train import TrainConfig
+from hierface_core.workflows.training import train_to_folder, training_input
 
 __all__ = ["REPORT_EVERY_S", "TrainOptions", "TrainResult", "load_model_job", "template_problem", "throttled",
            "train_project_job"]

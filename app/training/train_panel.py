@@ -44,8 +44,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from hierface_core.appearance.hierarchy import (DEFAULT_HIERARCHY, HIERARCHIES, HIERARCHY_DESCRIPTIONS, Hierarchy,
-                                                NodeSpec, hierarchy_name, tree_text)
+from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, HIERARCHY_DESCRIPTIONS, Hierarchy, NodeSpec, hierarchy_name, tree_text
 from hierface_core.errors import ConfigError, HierfaceError, ModelFileError
 from hierface_core.files.landmarks import GROUPS
 from hierface_core.files.project import model_path_for, project_model_path, record_model
@@ -344,7 +343,7 @@ class HierarchyEditor(QTreeWidget):
         Raises
         ------
         HierfaceError
-            ConfigError or TrainingError of :class:`~hierface_core.appearance.hierarchy.Hierarchy`, or a
+            ConfigError or TrainingError of :class:`~hierface_core.files.hierarchy.Hierarchy`, or a
             ConfigError when the root does not cover the whole template.
         """
         hierarchy = Hierarchy(tuple(NodeSpec(*dataclasses.astuple(row)) for row in self.rows()))
@@ -431,7 +430,7 @@ FIELDS = (
 class TrainForm(QWidget):
     """Every training setting (a :class:`TrainConfig`), its hierarchy included.
 
-    The hierarchy's Preset box shows which of :data:`~hierface_core.appearance.hierarchy.HIERARCHIES`
+    The hierarchy's Preset box shows which of :data:`~hierface_core.files.hierarchy.HIERARCHIES`
     the tree is (or "custom"); choosing a preset replaces the tree, and "custom" then brings back the
     edited tree it replaced (the form has no undo).
 

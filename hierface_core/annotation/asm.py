@@ -38,7 +38,7 @@ from scipy import sparse
 
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
 from hierface_core.errors import TrainingError
-from hierface_core.appearance.hierarchy import outline_indices
+from hierface_core.appearance.placement import outline_indices
 from hierface_core.files.landmarks import GROUPS
 from hierface_core.appearance.warp import ReferenceFrame, triangulate
 from hierface_core.appearance.pdm import PointDistributionModel, SimilarityTransform
@@ -528,7 +528,7 @@ class AppearanceFitter:
         The project's appearance model at the finest resolution (None when built from
         one frame: the texture is then that frame's and has no modes).
     margin : float
-        Margin ring (see :func:`hierface_core.appearance.hierarchy.with_ring`) around the points.
+        Margin ring (see :func:`hierface_core.files.hierarchy.with_ring`) around the points.
     mesh_matrix : ndarray, shape (n_mesh, n_points)
         Mesh vertices (points, then ring) as a linear map of the points.
     levels : tuple of _FitterLevel

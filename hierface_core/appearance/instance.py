@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hierface_core.appearance.hierarchy import with_ring
+from hierface_core.appearance.placement import with_ring
 from hierface_core.appearance.warp import warp_maps
 
 #: The models of a node a mode can be taken from.

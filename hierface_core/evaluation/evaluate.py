@@ -32,7 +32,7 @@ from typing import Iterator, Mapping, Sequence
 import numpy as np
 
 from hierface_core.appearance.colour import bgr_to_luma
-from hierface_core.appearance.hierarchy import with_ring
+from hierface_core.appearance.placement import with_ring
 from hierface_core.errors import ConfigError, InputWarning, ModelFileError
 from hierface_core.evaluation import metrics
 from hierface_core.evaluation.baselines import (MeanShapeBaseline, NearestFrameBaseline, RidgeBaseline,
@@ -47,9 +47,9 @@ from hierface_core.files.video import iter_frames
 from hierface_core.progress import Progress, Work
 from hierface_core.speech.mfcc import frame_log_energy
 from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.workflows.training import train_from_appearance
 from hierface_core.speech_appearance.train import (DEFAULT_TRAINING, TrainConfig, TrainingInput, appearance_settings,
-                                                   iter_landmarked_frames, open_annotated_video, train_appearance,
-                                                   train_clusters)
+                                                   iter_landmarked_frames, open_annotated_video, train_appearance)
 from hierface_core.synthesis.animate import SynthOptions, synthesize_features
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import SynthesisResult
@@ -739,7 +739,7 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
         ``trainer(TrainingInput, TrainConfig)`` giving a model generator, called for every job (a test spies on
         it with :func:`train`). By default each fold's appearance stage (:func:`train_appearance`: alignment,
         textures, the appearance and speech models) is built once per distinct appearance setting and shared
-        by the fold's seeds and option sets, which differ only in the cluster stage (:func:`train_clusters`);
+        by the fold's seeds and option sets, which differ only in the cluster stage (:func:`train_from_appearance`);
         the models are the ones :func:`train` gives.
 
     Returns
@@ -781,7 +781,7 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
             for k in [k for k in stages if k[0] != fold]:
                 del stages[k]              # one fold's stages in memory at a time (jobs go fold by fold)
             stages[key] = yield from train_appearance(inp, cfg)
-        return (yield from train_clusters(stages[key], cfg))
+        return (yield from train_from_appearance(stages[key], cfg))
 
     for j, (f, name, seed) in enumerate(jobs):
         train_idx, test_idx = folds[f]

@@ -236,7 +236,7 @@ def model_settings(config: dict) -> str:
         bits.append(f"temporal {config['temporal']}")
     tree = config.get("hierarchy")
     if tree:
-        from hierface_core.appearance.hierarchy import Hierarchy, hierarchy_name
+        from hierface_core.files.hierarchy import Hierarchy, hierarchy_name
         from hierface_core.errors import HierfaceError
 
         try:

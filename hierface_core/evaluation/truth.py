@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core.appearance.combined import normalise_textures
-from hierface_core.appearance.hierarchy import with_ring
+from hierface_core.appearance.placement import with_ring
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.errors import ConfigError, LandmarkError
 from hierface_core.evaluation.metrics import iod, opening

@@ -560,19 +560,3 @@ def landmarks_to_json(seq: LandmarkSequence, *, output_of: str | None = None) ->
 def write_landmarks_json(path: str | os.PathLike, seq: LandmarkSequence, *, output_of: str | None = None) -> None:
     """Write ``seq`` as landmark JSON, atomically (``output_of``: see :func:`landmarks_to_json`)."""
     atomic_write_text(path, landmarks_to_json(seq, output_of=output_of))
-
-
-def read_landmarks(path: str | os.PathLike) -> LandmarkSequence:
-    """Read landmarks from a JSON file or a folder of ``.pts`` files.
-
-    Raises
-    ------
-    LandmarkError
-        See :func:`read_landmarks_json` and :func:`read_pts_folder`.
-    """
-    path = Path(path)
-    if path.is_dir():
-        from hierface_core.files.pts import read_pts_folder
-
-        return read_pts_folder(path)
-    return read_landmarks_json(path)

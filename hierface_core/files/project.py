@@ -53,7 +53,7 @@ import numpy as np
 
 from hierface_core import __version__
 from hierface_core.errors import HierfaceError, InputFileError, LandmarkError, ModelFileError
-from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy
+from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, Hierarchy
 from hierface_core.files.landmarks import (
     MAX_FRAMES,
     N_POINTS,
@@ -93,8 +93,6 @@ __all__ = [
     "recovery_paths",
     "remove_recovery",
     "save_project",
-    "train_config",
-    "training_input",
     "write_recovery",
 ]
 
@@ -958,43 +956,3 @@ def remove_recovery(path: str | os.PathLike) -> None:
     for p in [*_arrays_files(path), path]:
         with contextlib.suppress(FileNotFoundError):
             p.unlink()
-
-
-# --------------------------------------------------------------------------- training
-
-def training_input(path: str | os.PathLike, *, include_automatic: bool = True):
-    """What ``hierface train PROJECT`` trains on.
-
-    Parameters
-    ----------
-    path : path-like
-        A project file.
-    include_automatic : bool
-        Also train on frames the ASM labelled that nobody confirmed (the paper trains on
-        every bootstrapped frame). False keeps only confirmed frames.
-
-    Returns
-    -------
-    hierface_core.speech_appearance.train.TrainingInput
-        The project's video and landmarks: the landmark file the project names in its
-        ``"landmarks"`` field (:func:`project_landmarks_path`, the file the GUI shows) when
-        every labelled frame is used, else the project's landmarks without the automatic frames.
-    """
-    from hierface_core.speech_appearance.train import TrainingInput
-
-    path = Path(os.path.abspath(path))
-    project = load_project(path)
-    if include_automatic:
-        side = project_landmarks_path(path)
-        return TrainingInput(project.video, side if side is not None else project.landmarks)
-    seq = project.landmarks
-    keep = {k: (None, "empty", None) for k, s in enumerate(seq.states) if s == "automatic"}
-    return TrainingInput(project.video, project.with_frames(keep).landmarks)
-
-
-def train_config(path: str | os.PathLike, base=None):
-    """``base`` (a :class:`~hierface_core.speech_appearance.train.TrainConfig`, default the defaults) with the project's hierarchy."""
-    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, replace_config
-
-    project = load_project(path)
-    return replace_config(base if base is not None else DEFAULT_TRAINING, hierarchy=project.hierarchy)

@@ -8,7 +8,8 @@ iBUG / 300-W annotations and of Cootes' am_tools. hierface reads:
 - a folder of 82-point files in name order as a sequence (:func:`read_pts_folder`), or
   files numbered by frame as the landmarks of a video (:func:`read_pts_per_frame`);
 
-and writes one file per labelled frame (:func:`write_pts_per_frame`). Every read is bounded
+and writes one file per labelled frame (:func:`write_pts_per_frame`). :func:`read_landmarks` reads a
+video's landmarks in either of hierface's two forms: this folder of ``.pts`` files or landmark JSON. Every read is bounded
 (:data:`MAX_PTS_BYTES`) and a failure is one :class:`~hierface_core.errors.LandmarkError`
 line naming the file.
 """
@@ -24,7 +25,7 @@ import numpy as np
 
 from hierface_core.errors import LandmarkError
 from hierface_core.files.landmarks import (MAX_FRAMES, N_POINTS, LandmarkSequence, check_points_array, describe_value,
-                                          is_whole_number)
+                                          is_whole_number, read_landmarks_json)
 from hierface_core.files.store import atomic_write_text, read_bytes_bounded
 
 #: Largest ``.pts`` file read (an 82-point file is about 2 kB).
@@ -312,3 +313,17 @@ def read_pts_per_frame(folder: str | os.PathLike, n_frames: int) -> LandmarkSequ
             f"{folder} has {seq.n_frames} .pts files but the video has {n_frames} frames; name the files "
             "with their frame numbers (NAME_000012.pts) to label only some frames")
     return seq
+
+
+def read_landmarks(path: str | os.PathLike) -> LandmarkSequence:
+    """Read landmarks from a JSON file or a folder of ``.pts`` files.
+
+    Raises
+    ------
+    LandmarkError
+        See :func:`read_landmarks_json` and :func:`read_pts_folder`.
+    """
+    path = Path(path)
+    if path.is_dir():
+        return read_pts_folder(path)
+    return read_landmarks_json(path)

@@ -8,25 +8,3 @@ Modules: :mod:`.espeak` (speech and phoneme timings from eSpeak NG),
 :mod:`.face` (the 82-point face model and its renderer), :mod:`.speaker`
 (articulation from phonemes, and the corpus files).
 """
-
-SYNTHETIC_NOTICE = (
-    "This is a synthetic sample speaker: a drawn face animated from eSpeak NG speech, "
-    "not a recording of a person. Its landmarks are exact by construction."
-)
-
-from hierface_core.sample.speaker import (  # noqa: E402
-    TEST_SENTENCE,
-    TRAINING_SENTENCES,
-    SampleSpeaker,
-    make_sample_clip,
-    make_sample_speaker,
-)
-
-__all__ = [
-    "SYNTHETIC_NOTICE",
-    "SampleSpeaker",
-    "TEST_SENTENCE",
-    "TRAINING_SENTENCES",
-    "make_sample_clip",
-    "make_sample_speaker",
-]

@@ -43,6 +43,7 @@ __all__ = [
     "COARTICULATION_S",
     "MIN_CLOSURE_S",
     "PROVENANCE",
+    "SYNTHETIC_NOTICE",
     "SampleSpeaker",
     "SampleTrack",
     "TEST_SENTENCE",
@@ -93,6 +94,13 @@ _ROUNDED = {"w", "u:", "U", "O:", "O", "O@", "o@", "S", "Z", "tS", "dZ", "r", "r
 _LINGUAL = {"t", "d", "n", "n-", "l", "@L", "l/", "T", "D", "s", "z", "k", "g", "N", "j", "x", "?"}
 # order of MouthParams fields: open, width, rounding, jaw, tuck, press, tongue
 _N_PARAMS = 7
+
+
+#: What the sample speaker is, said wherever it is shown.
+SYNTHETIC_NOTICE = (
+    "This is a synthetic sample speaker: a drawn face animated from eSpeak NG speech, "
+    "not a recording of a person. Its landmarks are exact by construction."
+)
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,8 @@ from hierface_core.speech.silence import SilenceModel
 from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
 from hierface_core.speech_appearance.kernel import METHODS, KernelModel
 from hierface_core.errors import HierfaceError, ModelFileError
-from hierface_core.appearance.hierarchy import ChildPlacement, Hierarchy, NodeSpec
+from hierface_core.files.hierarchy import Hierarchy, NodeSpec
+from hierface_core.appearance.placement import ChildPlacement
 from hierface_core.files.landmarks import N_POINTS, is_real_number, is_whole_number
 from hierface_core.appearance.pca import PCAModel
 from hierface_core.speech.mfcc import MfccConfig

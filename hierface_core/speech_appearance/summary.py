@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import os
 
-from hierface_core.appearance.hierarchy import Hierarchy, hierarchy_name, tree_text
+from hierface_core.files.hierarchy import Hierarchy, hierarchy_name, tree_text
 from hierface_core.errors import HierfaceError
 
 

@@ -36,12 +36,14 @@ from hierface_core.speech_appearance.kernel import METHODS, KernelConfig, fit_ke
 from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
 from hierface_core.speech.context import segments_from_index
 from hierface_core.errors import ConfigError, HierfaceError, LandmarkError, TrainingError, VideoError
-from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, Hierarchy, outline_indices, place_child, with_ring
-from hierface_core.files.landmarks import GROUPS, LandmarkSequence, mouth_opening, read_landmarks
+from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, Hierarchy
+from hierface_core.appearance.placement import outline_indices, place_child, with_ring
+from hierface_core.files.landmarks import GROUPS, LandmarkSequence, mouth_opening
+from hierface_core.files.pts import read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
 from hierface_core.appearance.detail import FADE_PIXELS as DETAIL_FADE
 from hierface_core.appearance.detail import MARGIN_PIXELS as DETAIL_MARGIN
-from hierface_core.appearance.detail import detail_region, fit_detail
+from hierface_core.appearance.detail import detail_region
 from hierface_core.appearance.pca import fit_pca
 from hierface_core.progress import Progress, Work
 from hierface_core.appearance.procrustes import align_shapes
@@ -339,7 +341,7 @@ def sample_luminance(frame: ReferenceFrame, image: np.ndarray, image_shape: np.n
     """A node's shape-free luminance Y ``(n_pixels,)`` float32 in one BGR frame, as training samples it.
 
     ``image_shape`` is the node's mesh in the image: its landmarks and margin ring
-    (:func:`~hierface_core.appearance.hierarchy.with_ring`). Not yet photometrically normalised.
+    (:func:`~hierface_core.files.hierarchy.with_ring`). Not yet photometrically normalised.
     """
     return bgr_to_yiq(frame.sample(image, image_shape, INTERPOLATIONS[interpolation]))[:, 0]
 
@@ -366,17 +368,6 @@ def iter_landmarked_frames(video: Path, frame_indices: np.ndarray) -> Iterator[t
         yield i, image
     if done != n:
         raise VideoError(f"{video} ended after {done} of the {n} landmarked frames; the file may be truncated")
-
-
-def train(inp: TrainingInput, config: TrainConfig = TrainConfig()) -> Work[HierfaceModel]:
-    """All stages; ``return`` the model (use :func:`hierface_core.progress.run`).
-
-    :func:`train_appearance` then :func:`train_clusters`: the second is all that depends on the
-    k-means seed, the cluster options and the smoothing, so a caller training several of those on
-    the same frames (the cross-validation's seeds and option sets) may run the first once.
-    """
-    stage = yield from train_appearance(inp, config)
-    return (yield from train_clusters(stage, config))
 
 
 def appearance_settings(config: TrainConfig) -> TrainConfig:
@@ -599,36 +590,7 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
                               segments=segments_from_index(corpus.frame_indices))
         model = dataclasses.replace(model, silence=silence)
         info["silence"] = silence.summary()
-    if config.detail:
-        yield Progress("detail", 0, 1)
-        model = with_detail(model, stage.details)
-        yield Progress("detail", 1, 1)
     return model
-
-
-def with_detail(model: HierfaceModel, details: dict, block: int = 64) -> HierfaceModel:
-    """``model`` with a detail layer on each child of the root that ``details`` holds (:attr:`AppearanceStage.details`).
-
-    Each training frame is rendered from its own appearance parameters (the merge and eq 2, the renderer's own
-    :meth:`~hierface_core.synthesis.render.FrameRenderer.merged`, with that frame as its photometric source);
-    its detail is the frame minus that (:func:`~hierface_core.appearance.detail.fit_detail`).
-    """
-    from hierface_core.synthesis.render import FrameRenderer
-
-    renderer = FrameRenderer(model, detail=False, hysteresis=1.0, photometric_alpha=1.0)
-    if renderer.render_frame is not model.root.appearance.frame:
-        raise AssertionError("a renderer at the training video's size renders in the root's own frame")
-    rendered = {name: [] for name in details}
-    for i in range(0, model.n_train, block):
-        params = {k: n.train_params[i:i + block] for k, n in model.nodes.items()}
-        _, grey, _, _ = renderer.merged(params)
-        for name, (pixels, _, _) in details.items():
-            rendered[name].append(grey[:, pixels])
-    nodes = dict(model.nodes)
-    for name, (pixels, weights, frames) in details.items():
-        nodes[name] = dataclasses.replace(nodes[name], detail=fit_detail(pixels, weights, frames,
-                                                                         np.concatenate(rendered[name])))
-    return dataclasses.replace(model, nodes=nodes)
 
 
 def _package_versions() -> dict:
@@ -645,74 +607,3 @@ def _package_versions() -> dict:
 
 def replace_config(config: TrainConfig, **changes) -> TrainConfig:
     return dataclasses.replace(config, **changes)
-
-
-# -- training into a model folder: the one path of `hierface train` and the GUI's Train ---------------
-
-#: Training frames kept in a model for ``synth --background loop`` (``hierface train --background-frames``).
-BACKGROUND_FRAMES = 250
-
-
-def write_background_video(model: HierfaceModel, video: Path, out: Path, n_max: int) -> Path | None:
-    """The first ``n_max`` training frames of ``video`` as ``out`` (for ``--background loop``); None if n_max is 0."""
-    if n_max <= 0:
-        return None
-    from hierface_core.files.video import VideoWriter
-
-    frames = set(int(f) for f in model.train_frames[:n_max])
-    last = max(frames)
-    with VideoWriter(out, fps=model.fps, size=model.image_size, crf=23) as w:
-        for f, img in enumerate(iter_frames(video, 0, last + 1)):
-            if f in frames:
-                w.write(img)
-    return out
-
-
-def train_to_folder(inp: TrainingInput, config: TrainConfig, out: str | Path, *,
-                    background_frames: int = BACKGROUND_FRAMES) -> Work[HierfaceModel]:
-    """Train and write the model folder ``out``: what ``hierface train`` and the GUI's Train both run.
-
-    BLAS and OpenMP run one thread each (threadpoolctl, on the thread that drives this
-    generator), so the same inputs and seed give equal arrays wherever it runs. The folder
-    is written as a temporary folder beside ``out`` and swapped in whole
-    (:meth:`HierfaceModel.save`); only a folder hierface wrote as a model is replaced.
-    Nothing is yielded once the writing has started, so a caller that stops the work at a
-    yield (Ctrl-C, the GUI's Cancel) always leaves ``out`` as it was before.
-
-    Parameters
-    ----------
-    inp, config
-        As for :func:`train`.
-    out : path-like
-        The model folder to write (replaced only if it is a hierface model folder).
-    background_frames : int
-        Training frames kept as the model's background video (0: none).
-
-    Returns
-    -------
-    HierfaceModel
-        The model written (``return`` value of the generator).
-
-    Raises
-    ------
-    OutputError
-        ``out`` is something other than a hierface model folder, or cannot be written; it is left as it is.
-    """
-    import shutil
-
-    from threadpoolctl import threadpool_limits
-
-    from hierface_core.files.store import new_temp_dir
-
-    out = Path(out)
-    with threadpool_limits(1):
-        model = yield from train(inp, config)
-        yield Progress("saving", 0, 1, out.name)     # the last chance to stop: from here on nothing yields
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = new_temp_dir(out.resolve().parent)
-        try:
-            bg = write_background_video(model, Path(inp.video), tmp / "background.mp4", background_frames)
-            model.save(out, background_video=bg)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-    return model

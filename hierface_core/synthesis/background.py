@@ -272,7 +272,7 @@ class OutlineWarp:
 
 def face_polygon(shape: np.ndarray, outline: np.ndarray, margin: float = 0.03) -> np.ndarray:
     """The face's outline ``(k, 2)``: ``shape``'s outline points pushed away from their centroid by
-    ``margin`` times their distance (as the margin ring, :func:`~hierface_core.appearance.hierarchy.with_ring`;
+    ``margin`` times their distance (as the margin ring, :func:`~hierface_core.files.hierarchy.with_ring`;
     0: the outline itself).
 
     Parameters

@@ -1,11 +1,11 @@
 """Merging the hierarchy into its root (paper section 5): shapes and textures, in one walk.
 
 Each child node is synthesized on its own; before rendering, children merge into their
-parents, deepest first (:meth:`~hierface_core.appearance.hierarchy.Hierarchy.leaves_up`):
+parents, deepest first (:meth:`~hierface_core.files.hierarchy.Hierarchy.leaves_up`):
 
 - **shape**: the child's points replace the parent's by their offsets from the child's
   mean, placed in the parent's frame
-  (:meth:`~hierface_core.appearance.hierarchy.ChildPlacement.merge_shape`);
+  (:meth:`~hierface_core.files.hierarchy.ChildPlacement.merge_shape`);
 - **texture, by parent-approximation**: the child's luminance, resampled onto the
   parent's mean shape, is pasted over the parent's, and the parent's texture is projected
   back through the parent's texture PCA so that the paste and its surroundings come from

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from hierface_core.appearance.colour import NearestSource, yiq_image_to_bgr
-from hierface_core.appearance.hierarchy import with_ring
+from hierface_core.appearance.placement import with_ring
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, warp_to_shape

@@ -501,7 +501,7 @@ def test_a_new_sound_replaces_the_clip_only_when_it_is_ready(make_window, qtbot,
 def test_r_open_is_named_as_another_faces_when_the_clip_is_not_the_models_speaker(
         make_window, qtbot, model, trained_sample, sample_test_clip, tmp_path):
     """The same sentence with the face stretched 30 % wider: other proportions, another face than the model's."""
-    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.pts import read_landmarks
 
     other = _stretched_clip(sample_test_clip, tmp_path / "other.mp4")
     assert other.with_suffix(".landmarks.json").exists() and read_landmarks(other.with_suffix(".landmarks.json"))
@@ -519,7 +519,8 @@ def _stretched_clip(clip, out, factor: float = 1.3):
     """``clip``'s video and landmarks stretched ``factor`` times wider about the image centre (same sound)."""
     import cv2
 
-    from hierface_core.files.landmarks import read_landmarks, write_landmarks_json
+    from hierface_core.files.landmarks import write_landmarks_json
+    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.video import VideoWriter, iter_frames, probe_video
 
     info = probe_video(clip.video_path)

@@ -11,7 +11,7 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QCheckBox, QComboBox, QLineEdit
 
-from hierface_core.appearance.hierarchy import HIERARCHIES, HIERARCHY_DESCRIPTIONS, tree_text
+from hierface_core.files.hierarchy import HIERARCHIES, HIERARCHY_DESCRIPTIONS, tree_text
 from hierface_core.errors import ConfigError
 from hierface_core.files.project import (
     load_project,

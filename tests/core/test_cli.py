@@ -14,7 +14,7 @@ import pytest
 from hierface_core import cli
 from hierface_core.evaluation import metrics
 from hierface_core.files.audio import Audio, write_wav
-from hierface_core.files.landmarks import read_landmarks
+from hierface_core.files.pts import read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.files.store import TMP_PREFIX
 from hierface_core.files.video import ffmpeg_exe, iter_frames, probe_video
@@ -394,7 +394,7 @@ def _flat(text: str) -> str:
 
 
 def test_the_hierarchy_option_takes_a_preset_or_a_file(tmp_path, capsys):
-    from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
+    from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
     from hierface_core.errors import ConfigError
 
     def config(*extra):
@@ -435,7 +435,7 @@ def test_the_hierarchy_option_takes_a_preset_or_a_file(tmp_path, capsys):
 
 
 def test_the_hierarchy_option_replaces_a_projects_own(small_speaker, tmp_path, capsys):
-    from hierface_core.appearance.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
+    from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
     from hierface_core.files.project import new_project, save_project
     from hierface_core.speech_appearance.summary import hierarchy_lines
 

@@ -60,7 +60,8 @@ def test_evaluate_a_clip_writes_the_report(trained_sample, sample_test_clip, tmp
 def test_another_persons_face_scored_as_the_speakers_own_is_warned_of(trained_sample, sample_test_clip, tmp_path,
                                                                        capsys):
     """Scoring another person's clip without --other-speaker printed lip errors across faces with no word."""
-    from hierface_core.files.landmarks import read_landmarks, write_landmarks_json
+    from hierface_core.files.landmarks import write_landmarks_json
+    from hierface_core.files.pts import read_landmarks
 
     seq = read_landmarks(sample_test_clip.landmarks_path)
     wide = seq.points.copy()
@@ -106,7 +107,7 @@ def test_cross_validation_with_option_sets(cv_report):
 
 
 def test_cross_validation_of_a_project(small_speaker, tmp_path, capsys):
-    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.project import new_project, save_project
 
     proj = tmp_path / "p.hfproj"

@@ -5,7 +5,7 @@ import pytest
 
 from hierface_core.evaluation import metrics
 from hierface_core.files.audio import load_audio
-from hierface_core.files.landmarks import read_landmarks
+from hierface_core.files.pts import read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import StreamingSynthesizer, speech_features, synthesize

@@ -169,7 +169,7 @@ def test_unwritable_outputs_are_one_line_errors(trained_sample, sample_test_clip
 ])
 def test_train_options_are_checked_before_any_work(sample_speaker, tmp_path, capsys, monkeypatch, argv, needle):
     from hierface_core import progress
-    from hierface_core.speech_appearance import train
+    from hierface_core.workflows import training as train
 
     def work_started(*args, **kwargs):
         raise AssertionError("the training started before the refusal")
@@ -290,7 +290,8 @@ def test_damaged_model_arrays_are_model_file_errors(trained_sample, tmp_path, ca
 
 
 def test_landmarks_covering_part_of_the_video_are_refused_unless_asked(sample_speaker, tmp_path, capsys):
-    from hierface_core.files.landmarks import LandmarkSequence, read_landmarks, write_landmarks_json
+    from hierface_core.files.landmarks import LandmarkSequence, write_landmarks_json
+    from hierface_core.files.pts import read_landmarks
 
     seq = read_landmarks(sample_speaker.landmarks_path)
     pts = seq.points.copy()
@@ -460,7 +461,7 @@ def test_demo_writes_only_into_a_new_empty_or_earlier_demo_folder(tmp_path, caps
 
 
 def test_saving_a_project_never_replaces_reference_landmarks_beside_the_video(sample_speaker, tmp_path):
-    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.project import load_project, new_project, save_project
 
     video = tmp_path / "clip.mp4"
@@ -480,7 +481,7 @@ def test_saving_a_project_never_replaces_reference_landmarks_beside_the_video(sa
 
 
 def test_a_project_written_before_the_mark_is_still_saved_over(sample_speaker, tmp_path):
-    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.project import new_project, save_project
 
     project = new_project(sample_speaker.video_path).with_landmarks(read_landmarks(sample_speaker.landmarks_path))
@@ -574,7 +575,7 @@ def test_a_link_or_a_write_protected_output_is_refused_before_any_work(trained_s
     hidden temporary nobody could remove); a symbolic link as -o would have replaced the link and left the model
     it names as it was. Both are refused before the training starts."""
     from hierface_core import progress
-    from hierface_core.speech_appearance import train
+    from hierface_core.workflows import training as train
 
     def work_started(*args, **kwargs):
         raise AssertionError("the work started before the refusal")

@@ -16,7 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from _reading import read_or_refuse
-from hierface_core.appearance.hierarchy import HIERARCHIES, NODE_NAME, Hierarchy, hierarchy_from_argument
+from hierface_core.files.hierarchy import HIERARCHIES, NODE_NAME, Hierarchy, hierarchy_from_argument
 from hierface_core.errors import ConfigError, HierfaceError
 from hierface_core.files.landmarks import N_POINTS
 

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 
 from _reading import read_or_refuse
 from hierface_core.errors import HierfaceError
-from hierface_core.appearance.hierarchy import Hierarchy
+from hierface_core.files.hierarchy import Hierarchy
 from hierface_core.files.landmarks import N_POINTS, STATES
 from hierface_core.files.project import (
     Project,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hierface_core.annotation.face_detect import FaceBox, detect_face, template_on_face
-from hierface_core.files.landmarks import read_landmarks
+from hierface_core.files.pts import read_landmarks
 from hierface_core.files.video import read_frame
 
 

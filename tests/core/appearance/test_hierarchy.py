@@ -1,6 +1,6 @@
 """Known-answer tests of the hierarchy (paper section 5) and of the one merge walk, parent-approximation.
 
-Modules: :mod:`hierface_core.appearance.hierarchy` (NodeSpec, Hierarchy, leaves_up, the named presets and
+Modules: :mod:`hierface_core.files.hierarchy` (NodeSpec, Hierarchy, leaves_up, the named presets and
 ``--hierarchy``'s argument, the margin ring, ChildPlacement, place_child) and
 :mod:`hierface_core.synthesis.parent_approximation` (sample_frame_columns, ParentApproximation, merged_shapes;
 overlapping siblings).
@@ -25,10 +25,9 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from _numeric import assert_close
 from hierface_core.appearance.combined import AppearanceModel
-from hierface_core.appearance import hierarchy as hierarchy_module
-from hierface_core.appearance.hierarchy import (ALL_GROUPS, DEFAULT_HIERARCHY, HIERARCHIES, HIERARCHY_DESCRIPTIONS,
-                                                ChildPlacement, Hierarchy, NodeSpec, hierarchy_from_argument,
-                                                hierarchy_name, outline_indices, place_child, tree_text, with_ring)
+from hierface_core.files import hierarchy as hierarchy_module
+from hierface_core.files.hierarchy import ALL_GROUPS, DEFAULT_HIERARCHY, HIERARCHIES, HIERARCHY_DESCRIPTIONS, Hierarchy, NodeSpec, hierarchy_from_argument, hierarchy_name, tree_text
+from hierface_core.appearance.placement import ChildPlacement, outline_indices, place_child, with_ring
 from hierface_core.appearance.pca import PCAModel
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import ReferenceFrame, triangulate
@@ -771,7 +770,7 @@ def test_where_siblings_overlap_the_one_listed_later_wins(order):
 def test_a_damaged_hierarchy_file_is_one_config_error(tmp_path, change, needle):
     """A second root, a 400-digit margin, a NaN, a name that is a path: one line, never a KeyError or an
     OverflowError."""
-    from hierface_core.appearance.hierarchy import HIERARCHIES, hierarchy_from_argument
+    from hierface_core.files.hierarchy import HIERARCHIES, hierarchy_from_argument
     from hierface_core.errors import ConfigError
 
     nodes = HIERARCHIES["paper"].to_dict()

@@ -18,11 +18,12 @@ from hierface_core.evaluation import metrics
 from hierface_core.evaluation.evaluate import (Baselines, cross_validate, evaluate_audio, evaluate_video,
                                                training_reference)
 from hierface_core.evaluation.report import Report, met, read_report, report_markdown, write_report
-from hierface_core.files.landmarks import read_landmarks
+from hierface_core.files.pts import read_landmarks
 from hierface_core.files.store import TMP_PREFIX, is_report_folder
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, train
+from hierface_core.speech_appearance.train import TrainConfig
+from hierface_core.workflows.training import train
 from hierface_core.synthesis.animate import SynthOptions
 
 
@@ -371,6 +372,7 @@ def test_the_shared_appearance_stage_gives_the_models_train_gives(small_speaker,
     import hierface_core.evaluation.evaluate as E
     from hierface_core.speech_appearance.clusters import ClusterConfig
     from hierface_core.speech_appearance.train import train_appearance, train_clusters
+    from hierface_core.workflows.training import train_from_appearance
 
     configs = {"default": TrainConfig(), "soft": TrainConfig(clusters=ClusterConfig(choice="soft"), smoothing=3),
                "v90": TrainConfig(variance_kept=0.9)}
@@ -395,7 +397,7 @@ def test_the_shared_appearance_stage_gives_the_models_train_gives(small_speaker,
 def test_a_reports_model_settings_name_what_differs_from_the_paper():
     import dataclasses
 
-    from hierface_core.appearance.hierarchy import HIERARCHIES
+    from hierface_core.files.hierarchy import HIERARCHIES
     from hierface_core.evaluation.report import model_settings
     from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER
 

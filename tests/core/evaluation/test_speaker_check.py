@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hierface_core.evaluation.speaker_check import check_speaker
-from hierface_core.files.landmarks import read_landmarks
+from hierface_core.files.pts import read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel
 
 

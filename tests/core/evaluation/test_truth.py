@@ -17,11 +17,13 @@ from _shared import shared_file
 from hierface_core.errors import ConfigError, LandmarkError
 from hierface_core.evaluation import metrics
 from hierface_core.evaluation.truth import GroundTruth, alignment_mean, ground_truth
-from hierface_core.files.landmarks import LandmarkSequence, read_landmarks, write_landmarks_json
+from hierface_core.files.landmarks import LandmarkSequence, write_landmarks_json
+from hierface_core.files.pts import read_landmarks
 from hierface_core.progress import Progress, run
 from hierface_core.speech_appearance.clusters import ClusterConfig
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train
+from hierface_core.speech_appearance.train import TrainConfig, TrainingInput
+from hierface_core.workflows.training import train
 
 
 @pytest.fixture(scope="module")

@@ -358,7 +358,7 @@ def test_a_long_silence_holds_the_running_level():
 def cnn2_model(shared_data: Path) -> SilenceModel:
     from hierface_core.evaluation.metrics import iod, opening
     from hierface_core.files.audio import load_audio
-    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.pts import read_landmarks
     from hierface_core.speech.mfcc import frame_log_energy
 
     audio = load_audio(shared_file(shared_data, "cnn2/cnn2_train.mp4"))
@@ -380,7 +380,7 @@ def test_the_newsreaders_threshold_and_closed_mouth(cnn2_model):
 def test_a_grid_clips_leading_and_trailing_silence_are_found(shared_data, cnn2_model):
     from hierface_core.evaluation.metrics import iod, opening
     from hierface_core.files.audio import load_audio
-    from hierface_core.files.landmarks import read_landmarks
+    from hierface_core.files.pts import read_landmarks
     from hierface_core.speech.mfcc import frame_log_energy
 
     audio = load_audio(shared_file(shared_data, "speech/bbaf2n.mpg"))

@@ -113,7 +113,7 @@ def test_summary_lines_show_damage_as_a_question_mark():
 
 
 def test_summary_lines_name_the_hierarchy_before_the_nodes():
-    from hierface_core.appearance.hierarchy import HIERARCHIES
+    from hierface_core.files.hierarchy import HIERARCHIES
 
     lines = summary_lines({**MANIFEST, "hierarchy": HIERARCHIES["full"].to_dict()}, 0, "model")
     at = lines.index("  hierarchy     full: face > jaw > mouth, face > eyes, face > brows")

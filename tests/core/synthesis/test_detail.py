@@ -16,9 +16,10 @@ from hierface_core.evaluation import metrics
 from hierface_core.files.video import iter_frames
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train
+from hierface_core.speech_appearance.train import TrainConfig, TrainingInput
+from hierface_core.workflows.training import train
 from hierface_core.appearance.detail import detail_region, fit_detail
-from hierface_core.appearance.hierarchy import with_ring
+from hierface_core.appearance.placement import with_ring
 from hierface_core.speech_appearance.train import sample_luminance
 from hierface_core.synthesis.detail import DetailLayer
 from hierface_core.synthesis.render import FrameRenderer

@@ -11,10 +11,11 @@ import pytest
 from hierface_core.errors import ConfigError, ModelFileError
 from hierface_core.evaluation import metrics
 from hierface_core.files.audio import load_audio
-from hierface_core.files.landmarks import read_landmarks
+from hierface_core.files.pts import read_landmarks
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput, train_to_folder
+from hierface_core.speech_appearance.train import TrainConfig, TrainingInput
+from hierface_core.workflows.training import train_to_folder
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import FramePipeline, StreamingSynthesizer, speech_features, synthesize
 

@@ -14,7 +14,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy.spatial import ConvexHull
 
-from hierface_core.files.landmarks import read_landmarks
+from hierface_core.files.pts import read_landmarks
 from hierface_core.files.video import iter_frames
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.parent_approximation import sample_frame_columns
