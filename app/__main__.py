@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     from PySide6.QtWidgets import QApplication
     from threadpoolctl import threadpool_limits
 
-    from . import APP_NAME, ORGANISATION
+    from .resources import APP_NAME, ORGANISATION
     from .main_window import MainWindow
     from .resources import icon_path
     from .theme import apply_theme

@@ -50,6 +50,7 @@ from hierface_core.files.pts import read_pts_per_frame, read_shape_pts, write_pt
 from hierface_core.files.store import EDITOR_EXPORT, check_outputs
 from hierface_core.files.video import IMAGE_EXTENSIONS
 
+from .resources import APP_NAME, ORGANISATION
 from .actions import TextFieldKeys, build_actions
 from .autosave import Autosaver
 from .editor.workspace import EditorWorkspace
@@ -62,11 +63,6 @@ from .workers import WorkerPool
 MAX_RECENT = 10
 VIDEO_FILTER = "Videos (*.mp4 *.m4v *.mov *.avi *.mkv *.mpg *.mpeg *.webm *.ts);;All files (*)"
 PROJECT_FILTER = f"hierface projects (*{PROJECT_SUFFIX});;All files (*)"
-
-
-#: The application's name (window titles, dialogs) and QSettings' organisation and application.
-APP_NAME = "hierface"
-ORGANISATION = "hierface"
 
 
 def default_recovery_dir() -> Path:

@@ -19,6 +19,10 @@ import numpy as np
 from hierface_core.errors import HierfaceError
 from hierface_core.files.landmarks import GROUPS, N_POINTS, SCHEME_NAME
 
+#: The application's name (window titles, dialogs) and QSettings' organisation and application.
+APP_NAME = "hierface"
+ORGANISATION = "hierface"
+
 #: The folder of the application's resources.
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 

@@ -53,8 +53,8 @@ class OutputError(HierfaceError):
     """An output path is refused: it is an input, or holds something hierface did not write, or is unwritable."""
 
 
-class ConfigError(HierfaceError):
-    """An option or setting is out of its range or of the wrong type."""
+class ConfigError(HierfaceError, ValueError):
+    """An option or setting is out of its range or of the wrong type (a ValueError too: a bad value)."""
 
 
 class TrainingError(HierfaceError):

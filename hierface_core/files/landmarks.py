@@ -30,8 +30,6 @@ whole numbers of pixels in ``[1, MAX_IMAGE_SIDE]``. Anything else is a one-line
 from __future__ import annotations
 
 import json
-import math
-import numbers
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +38,7 @@ from typing import Iterable
 import numpy as np
 
 from hierface_core import __version__
+from hierface_core.checks import check_fps, describe_items, describe_value, is_real_number, is_whole_number
 from hierface_core.errors import LandmarkError
 from hierface_core.files.store import (MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded,
                                       sealed_json)
@@ -200,7 +199,7 @@ class LandmarkSequence:
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "states", tuple(self.states))
         if self.fps is not None:
-            object.__setattr__(self, "fps", check_fps(self.fps, "the landmarks' fps"))
+            object.__setattr__(self, "fps", check_fps("the landmarks' fps", self.fps, error=LandmarkError))
         if self.image_size is not None:
             object.__setattr__(self, "image_size", check_image_size(self.image_size, "the landmarks' image_size"))
 
@@ -263,59 +262,6 @@ class LandmarkSequence:
 
 
 # --------------------------------------------------------------------------- checking JSON values
-
-def describe_value(value) -> str:
-    """A short phrase naming a (JSON) value in a message: ``the string '1'``, ``null``, ``a list of 3 items``."""
-    if value is None:
-        return "null"
-    if isinstance(value, (bool, np.bool_)):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        text = repr(value)
-        return f"the string {text if len(text) <= 40 else text[:36] + '...' + text[0]}"
-    if isinstance(value, numbers.Integral):
-        value = int(value)
-        if value.bit_length() > 64:
-            sign = "a negative" if value < 0 else "a"
-            return f"{sign} whole number of about {int(value.bit_length() * 0.30103) + 1} digits"
-        return str(value)
-    if isinstance(value, numbers.Real):
-        return repr(float(value))
-    if isinstance(value, list):
-        return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
-    if isinstance(value, dict):
-        return "an object"
-    return f"a {type(value).__name__}"
-
-
-def describe_items(value, most: int = 4) -> str:
-    """Like :func:`describe_value`, but a short list shows its items: ``[0, the string 'w', 1]``."""
-    if isinstance(value, (list, tuple)) and len(value) <= most:
-        return f"[{', '.join(describe_value(v) for v in value)}]"
-    return describe_value(value)
-
-
-def is_whole_number(value) -> bool:
-    """True for ints (Python or NumPy), False for bools, floats and everything else."""
-    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
-
-
-def is_real_number(value) -> bool:
-    """True for ints and floats (Python or NumPy), False for bools and everything else."""
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-
-
-def check_fps(value, what: str = "fps") -> float:
-    """``value`` as a float frame rate, or LandmarkError: it must be a finite number above 0."""
-    if is_real_number(value):
-        try:
-            fps = float(value)
-        except OverflowError:
-            fps = math.inf
-        if math.isfinite(fps) and fps > 0:
-            return fps
-    raise LandmarkError(f"{what} must be a finite number above 0, got {describe_value(value)}")
-
 
 def check_image_size(value, what: str = "image_size") -> tuple[int, int]:
     """``value`` as ``(width, height)``, or LandmarkError: two whole numbers in ``[1, MAX_IMAGE_SIDE]``."""
@@ -493,7 +439,7 @@ def sequence_from_document(doc, *, max_frames: int = MAX_FRAMES) -> LandmarkSequ
     return LandmarkSequence(
         pts, tuple(states),
         image_size=None if size is None else check_image_size(size),
-        fps=None if fps is None else check_fps(fps),
+        fps=None if fps is None else check_fps("fps", fps, error=LandmarkError),
         video=video,
         provenance=provenance or "",
     )

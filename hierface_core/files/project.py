@@ -53,18 +53,15 @@ import numpy as np
 
 from hierface_core import __version__
 from hierface_core.errors import HierfaceError, InputFileError, LandmarkError, ModelFileError
+from hierface_core.checks import (as_float, check_fps, check_whole, describe_items, describe_value, is_real_number,
+                                  is_whole_number)
 from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, Hierarchy
 from hierface_core.files.landmarks import (
     MAX_FRAMES,
     N_POINTS,
     STATES,
     LandmarkSequence,
-    check_fps,
     check_image_size,
-    describe_items,
-    describe_value,
-    is_real_number,
-    is_whole_number,
     read_landmarks_json,
     write_landmarks_json,
 )
@@ -482,20 +479,6 @@ def _path_field(doc: dict, key: str, path: Path, *, required: bool = False) -> s
     return value
 
 
-def _whole_in(value, lo: int, hi: int, what: str, path: Path) -> int:
-    if not is_whole_number(value) or not lo <= value <= hi:
-        raise ProjectFileError(f"{path}: {what} must be a whole number from {lo} to {hi}, got {describe_value(value)}")
-    return int(value)
-
-
-def _as_float(value) -> float:
-    """``float(value)`` of a real number, infinite when it is too large for a float."""
-    try:
-        return float(value)
-    except OverflowError:
-        return math.inf
-
-
 def _hierarchy_from(raw, path: Path) -> Hierarchy:
     """The project's hierarchy from its document value (null: the default)."""
     if raw is None:
@@ -518,7 +501,7 @@ def _hierarchy_from(raw, path: Path) -> Hierarchy:
         for key, lo_open in (("margin", False), ("texture_scale", True)):
             if key in node:
                 v = node[key]
-                ok = (is_real_number(v) and math.isfinite(_as_float(v)) and (v > 0 if lo_open else v >= 0)
+                ok = (is_real_number(v) and math.isfinite(as_float(v)) and (v > 0 if lo_open else v >= 0)
                       and v <= 100)
                 if not ok:
                     bound = "above 0" if lo_open else "0 or more"
@@ -582,7 +565,7 @@ def _settings_from(raw, path: Path) -> dict:
     if _json_depth(raw, MAX_SETTINGS_DEPTH) > MAX_SETTINGS_DEPTH:
         raise ProjectFileError(f"{path}: settings are nested too deeply (more than {MAX_SETTINGS_DEPTH} levels)")
     if "asm_next" in raw:
-        _whole_in(raw["asm_next"], 1, MAX_ASM_NEXT, "settings.asm_next", path)
+        check_whole("settings.asm_next", raw["asm_next"], 1, MAX_ASM_NEXT, error=lambda m: ProjectFileError(f"{path}: {m}"))
     return dict(raw)
 
 
@@ -604,7 +587,7 @@ def _project_from(doc: dict, path: Path, landmarks: LandmarkSequence | None, fix
     n_frames = int(n_frames)
     try:
         size = check_image_size(doc.get("image_size"))
-        fps = check_fps(doc.get("fps"))
+        fps = check_fps("fps", doc.get("fps"), error=LandmarkError)
     except LandmarkError as exc:
         raise ProjectFileError(f"{path}: {exc}") from None
     model = _path_field(doc, "model", path)

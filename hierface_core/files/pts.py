@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core.errors import LandmarkError
-from hierface_core.files.landmarks import (MAX_FRAMES, N_POINTS, LandmarkSequence, check_points_array, describe_value,
-                                          is_whole_number, read_landmarks_json)
+from hierface_core.files.landmarks import MAX_FRAMES, N_POINTS, LandmarkSequence, check_points_array, read_landmarks_json
+from hierface_core.checks import describe_value, is_whole_number
 from hierface_core.files.store import atomic_write_text, read_bytes_bounded
 
 #: Largest ``.pts`` file read (an 82-point file is about 2 kB).

@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import math
-import numbers
 import os
 import re
 import struct
@@ -39,6 +37,7 @@ import cv2
 import numpy as np
 
 from hierface_core.files import ffmpeg as _ffmpeg
+from hierface_core.checks import check_choice, check_fps, check_whole, is_whole_valued
 from hierface_core.errors import ConfigError, InputFileError, InputWarning, VideoError
 from hierface_core.files.store import WRITTEN_BY, atomic_path, atomic_step, new_temp_file, regular_file_stat
 
@@ -66,8 +65,6 @@ X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium"
                 "placebo")
 #: Largest frame side :class:`VideoWriter` accepts, pixels.
 MAX_WRITE_SIDE = 8192
-#: Highest frame rate :class:`VideoWriter` accepts.
-MAX_WRITE_FPS = 1000.0
 #: Seconds an ffmpeg inspecting a file may take (it reads the packets, never decodes them).
 PROBE_TIMEOUT_S = 600.0
 
@@ -475,34 +472,13 @@ def read_frame(path: str | os.PathLike, index: int) -> np.ndarray:
 _BITRATE_RE = re.compile(r"^[1-9][0-9]{0,6}(\.[0-9]+)?[kKM]?$")
 
 
-def _is_whole(value) -> bool:
-    """A whole number (an int, a numpy integer, or a float such as 256.0), never a bool."""
-    if isinstance(value, (bool, np.bool_)):
-        return False
-    if isinstance(value, numbers.Integral):
-        return True
-    return isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer()
-
-
-def _checked_fps(fps) -> float:
-    """``fps`` as a float, or ConfigError unless it is a finite number in (0, MAX_WRITE_FPS]."""
-    try:
-        value = float(fps)
-    except (TypeError, ValueError):
-        value = math.nan
-    if isinstance(fps, (bool, np.bool_)) or not (math.isfinite(value) and 0 < value <= MAX_WRITE_FPS):
-        raise ConfigError(f"the frame rate must be a number of frames per second in (0, {MAX_WRITE_FPS:g}], "
-                          f"got {fps!r}")
-    return value
-
-
 def _checked_size(size) -> tuple[int, int]:
     """``(width, height)`` as ints, or ConfigError unless both are whole numbers in 1..MAX_WRITE_SIDE."""
     try:
         w, h = size
     except (TypeError, ValueError):
         raise ConfigError(f"the frame size must be (width, height), got {size!r}") from None
-    if not (_is_whole(w) and _is_whole(h) and 1 <= w <= MAX_WRITE_SIDE and 1 <= h <= MAX_WRITE_SIDE):
+    if not (is_whole_valued(w) and is_whole_valued(h) and 1 <= w <= MAX_WRITE_SIDE and 1 <= h <= MAX_WRITE_SIDE):
         raise ConfigError(f"the frame size must be (width, height) in whole pixels from 1 to {MAX_WRITE_SIDE}, "
                           f"got {tuple(size)!r}")
     return int(w), int(h)
@@ -568,19 +544,15 @@ class VideoWriter:
                  audio_file: tuple[str | os.PathLike, float, float] | None = None,
                  crf: int = 20, preset: str = "veryfast", audio_bitrate: str = "128k") -> None:
         self.path = Path(path)
-        self.fps = _checked_fps(fps)
+        self.fps = check_fps("the frame rate", fps)
         self.size = _checked_size(size)
         w, h = self.size
         if audio is not None and audio_file is not None:
             raise ValueError("give audio samples or an audio file, not both")
         self.audio = audio
         self.audio_file = audio_file
-        if not (_is_whole(crf) and 0 <= crf <= 51):
-            raise ConfigError(f"the libx264 quality (crf) must be a whole number in 0..51, got {crf!r}")
-        self.crf = int(crf)
-        if preset not in X264_PRESETS:
-            raise ConfigError(f"the libx264 preset must be one of {', '.join(X264_PRESETS)}, got {preset!r}")
-        self.preset = str(preset)
+        self.crf = check_whole("the libx264 quality (crf)", crf, 0, 51, float_ok=True)
+        self.preset = check_choice("the libx264 preset", preset, X264_PRESETS)
         if not (isinstance(audio_bitrate, str) and _BITRATE_RE.match(audio_bitrate)):
             raise ConfigError(f"the AAC bit rate must be a number of bits per second such as '128k', "
                               f"got {audio_bitrate!r}")

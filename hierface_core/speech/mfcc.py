@@ -64,6 +64,7 @@ import numpy as np
 
 from hierface_core.files.audio import Audio
 from hierface_core.speech.resample import analysis_fir, polyphase_resample, resample, resample_ratio
+from hierface_core.checks import check_whole
 from hierface_core.errors import AudioError, ModelFileError
 from hierface_core.appearance.pca import PCAModel, fit_pca
 
@@ -76,13 +77,6 @@ _BLOCK_FRAMES = 2048
 
 #: Longest FFT an MFCC configuration may ask for (a model file is read from disk).
 MAX_FFT = 1 << 16
-
-
-def _whole(value) -> bool:
-    """A whole number (int, or a float with no fraction), never a bool, NaN or infinity."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        return False
-    return math.isfinite(value) and int(value) == value
 
 
 @dataclass(frozen=True)
@@ -153,14 +147,9 @@ class MfccConfig:
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
         # Upper bounds too: a model file is read from disk, and these sizes set the cost of every frame.
         for name, low, high in (("n_mfcc", 1, 64), ("analysis_rate", 4000, 96000), ("n_filters", 2, 256)):
-            value = getattr(self, name)
-            if not (_whole(value) and low <= value <= high):
-                raise ValueError(f"{name} must be a whole number in {low}..{high}, got {value!r}")
-            object.__setattr__(self, name, int(value))
+            object.__setattr__(self, name, check_whole(name, getattr(self, name), low, high, float_ok=True))
         if self.n_fft is not None:
-            if not (_whole(self.n_fft) and 1 <= self.n_fft <= MAX_FFT):
-                raise ValueError(f"n_fft must be a whole number in 1..{MAX_FFT} or None, got {self.n_fft!r}")
-            object.__setattr__(self, "n_fft", int(self.n_fft))
+            object.__setattr__(self, "n_fft", check_whole("n_fft (or None)", self.n_fft, 1, MAX_FFT, float_ok=True))
         if not 0 < self.window_s <= 1.0:
             raise ValueError(f"window_s must be in (0, 1] seconds, got {self.window_s}")
         if not 0 < self.fps <= 1000:

@@ -95,7 +95,6 @@ exactly the file version's weights (tested).
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
@@ -103,6 +102,7 @@ from typing import Mapping
 
 import numpy as np
 
+from hierface_core.checks import check_finite, check_whole
 from hierface_core.errors import ConfigError, ModelFileError, TrainingError
 from hierface_core.speech.context import runs as _label_runs
 
@@ -173,22 +173,6 @@ def raised_cosine(k, ramp: int) -> np.ndarray:
     k = np.asarray(k, dtype=np.float64)
     out = 0.5 - 0.5 * np.cos(np.pi * (np.clip(k, -1, ramp) + 1.0) / (ramp + 1.0))
     return np.where(k >= ramp, 1.0, np.where(k < 0, 0.0, out))
-
-
-def _finite_float(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ConfigError(f"{name} must be finite, got {value!r}")
-    return value
-
-
-def _whole(value, name: str, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or \
-            not math.isfinite(float(value)) or int(value) != value or not low <= int(value) <= high:
-        raise ConfigError(f"{name} must be a whole number in {low}..{high}, got {value!r}")
-    return int(value)
 
 
 def _energy(energy, name: str = "energy") -> np.ndarray:
@@ -349,10 +333,10 @@ class SilenceModel:
     silent_share: float = 0.0
 
     def __post_init__(self) -> None:
-        threshold = _finite_float(self.threshold, "the silence threshold")
+        threshold = check_finite("the silence threshold", self.threshold)
         if not -20.0 <= threshold < 0.0:
             raise ConfigError(f"the silence threshold must be below the speech level (-20..0 nats), got {threshold:g}")
-        hysteresis = _finite_float(self.hysteresis, "the silence hysteresis")
+        hysteresis = check_finite("the silence hysteresis", self.hysteresis)
         if not 0.0 <= hysteresis <= 5.0:
             raise ConfigError(f"the silence hysteresis must be 0..5 nats, got {hysteresis:g}")
         if threshold + hysteresis >= 0.0:
@@ -360,8 +344,8 @@ class SilenceModel:
                               f"{threshold:g} + {hysteresis:g}")
         object.__setattr__(self, "threshold", threshold)
         object.__setattr__(self, "hysteresis", hysteresis)
-        object.__setattr__(self, "min_frames", _whole(self.min_frames, "min_frames", 1, MAX_FRAMES_SETTING))
-        object.__setattr__(self, "ramp", _whole(self.ramp, "the silence ramp", 0, MAX_FRAMES_SETTING))
+        object.__setattr__(self, "min_frames", check_whole("min_frames", self.min_frames, 1, MAX_FRAMES_SETTING, float_ok=True))
+        object.__setattr__(self, "ramp", check_whole("the silence ramp", self.ramp, 0, MAX_FRAMES_SETTING, float_ok=True))
         if not isinstance(self.closed, Mapping):
             raise ConfigError(f"closed must map node names to parameter vectors, got {type(self.closed).__name__}")
         closed = {}
@@ -375,18 +359,18 @@ class SilenceModel:
             arr.setflags(write=False)
             closed[node] = arr
         object.__setattr__(self, "closed", MappingProxyType(closed))
-        opening = _finite_float(self.closed_opening, "the closed opening")
+        opening = check_finite("the closed opening", self.closed_opening)
         if opening < 0:
             raise ConfigError(f"the closed opening must be >= 0, got {opening:g}")
         object.__setattr__(self, "closed_opening", opening)
-        object.__setattr__(self, "train_level", _finite_float(self.train_level, "the training speech level"))
+        object.__setattr__(self, "train_level", check_finite("the training speech level", self.train_level))
         if self.threshold_source not in THRESHOLD_SOURCES:
             raise ConfigError(f"threshold_source must be one of {', '.join(THRESHOLD_SOURCES)}, "
                               f"got {self.threshold_source!r}")
         if self.closed_source not in CLOSED_SOURCES:
             raise ConfigError(f"closed_source must be one of {', '.join(CLOSED_SOURCES)}, got {self.closed_source!r}")
-        object.__setattr__(self, "n_closed", _whole(self.n_closed, "n_closed", 0, 2**62))
-        share = _finite_float(self.silent_share, "the silent share")
+        object.__setattr__(self, "n_closed", check_whole("n_closed", self.n_closed, 0, 2**62, float_ok=True))
+        share = check_finite("the silent share", self.silent_share)
         if not 0.0 <= share <= 1.0:
             raise ConfigError(f"the silent share must be in 0..1, got {share:g}")
         object.__setattr__(self, "silent_share", share)
@@ -429,7 +413,7 @@ class SilenceModel:
         pieces = _segment_slices(segments, e.size)
         if e.size == 0:
             return []
-        lvl = self.speech_level(e) if level is None else _finite_float(level, "the speech level")
+        lvl = self.speech_level(e) if level is None else check_finite("the speech level", level)
         rel = e - lvl
         out = []
         for s in pieces:
@@ -682,9 +666,9 @@ class StreamingSilence:
         if not isinstance(model, SilenceModel):
             raise ConfigError(f"StreamingSilence needs a SilenceModel, got {type(model).__name__}")
         self.model = model
-        self.lag = _whole(lag, "the silence look-ahead", 0, MAX_FRAMES_SETTING)
-        self.window = _whole(window, "the speech-level window", 1, 1 << 20)
-        self.fixed_level = None if level is None else _finite_float(level, "the speech level")
+        self.lag = check_whole("the silence look-ahead", lag, 0, MAX_FRAMES_SETTING, float_ok=True)
+        self.window = check_whole("the speech-level window", window, 1, 1 << 20, float_ok=True)
+        self.fixed_level = None if level is None else check_finite("the speech level", level)
         self.entry_delay = max(0, model.min_frames - 1 - self.lag)
         self.reset()
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hierface_core.errors import ConfigError, TrainingError
-from hierface_core.files.landmarks import is_real_number, is_whole_number
+from hierface_core.checks import check_fraction, check_whole, is_real_number
 from hierface_core.progress import Progress, Work, run
 
 PROJECTIONS = ("paper", "lstsq")
@@ -33,17 +33,6 @@ PROJECTIONS = ("paper", "lstsq")
 MAX_K = 1000
 
 
-def check_int(what: str, value, low: int, high: int, unit: str = "") -> None:
-    """ConfigError unless ``value`` is a whole number in ``low..high``."""
-    if not (is_whole_number(value) and low <= value <= high):
-        unit = f" {unit}" if unit else ""
-        raise ConfigError(f"{what} must be a whole number in {low}..{high}{unit}, got {value!r}")
-
-
-def check_fraction(what: str, value) -> None:
-    """ConfigError unless ``value`` is a number in (0, 1]."""
-    if not (is_real_number(value) and 0 < value <= 1):
-        raise ConfigError(f"{what} must be a fraction in (0, 1] (e.g. 0.98), got {value!r}")
 CHOICES = ("hard", "soft")
 
 
@@ -67,15 +56,15 @@ class ClusterConfig:
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
-        check_int("smallest k (--k-min)", self.k_min, 1, MAX_K)
-        check_int("largest k (--k-max)", self.k_max, 1, MAX_K)
+        check_whole("smallest k (--k-min)", self.k_min, 1, MAX_K)
+        check_whole("largest k (--k-max)", self.k_max, 1, MAX_K)
         if self.k_max < self.k_min:
             raise ConfigError(f"the largest k (--k-max {self.k_max}) is below the smallest (--k-min {self.k_min})")
-        check_int("k step (--k-step)", self.k_step, 1, MAX_K)
-        check_int("k-means starts (--starts)", self.n_starts, 1, 100)
+        check_whole("k step (--k-step)", self.k_step, 1, MAX_K)
+        check_whole("k-means starts (--starts)", self.n_starts, 1, 100)
         check_fraction("largest k as a share of the frames", self.max_k_fraction)
         check_fraction("cluster variance kept", self.cluster_variance_kept)
-        check_int("modes per cluster", self.max_cluster_modes, 1, 100)
+        check_whole("modes per cluster", self.max_cluster_modes, 1, 100)
         if self.projection not in PROJECTIONS:
             raise ConfigError(f"projection (--projection) must be one of {', '.join(PROJECTIONS)}, "
                               f"got {self.projection!r}")
@@ -85,8 +74,8 @@ class ClusterConfig:
             v = getattr(self, name)
             if not (is_real_number(v) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a positive number of standard deviations, got {v!r}")
-        check_int("held-out block", self.holdout_block, 1, 10_000, "frames")
-        check_int("held-out spacing", self.holdout_every, 2, 1000)
+        check_whole("held-out block", self.holdout_block, 1, 10_000, unit="frames")
+        check_whole("held-out spacing", self.holdout_every, 2, 1000)
 
     def k_grid(self, n_frames: int) -> list[int]:
         cap = max(2, int(n_frames * self.max_k_fraction))

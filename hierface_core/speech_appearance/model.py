@@ -25,7 +25,8 @@ from hierface_core.speech_appearance.kernel import METHODS, KernelModel
 from hierface_core.errors import HierfaceError, ModelFileError
 from hierface_core.files.hierarchy import Hierarchy, NodeSpec
 from hierface_core.appearance.placement import ChildPlacement
-from hierface_core.files.landmarks import N_POINTS, is_real_number, is_whole_number
+from hierface_core.files.landmarks import N_POINTS
+from hierface_core.checks import is_real_number, is_whole_number
 from hierface_core.appearance.pca import PCAModel
 from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.files.store import finite_json, folder_size, load_model_files, read_manifest, save_model_files

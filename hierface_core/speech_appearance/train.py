@@ -31,7 +31,8 @@ import numpy as np
 from hierface_core import __version__
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
 from hierface_core.files.audio import load_audio
-from hierface_core.speech_appearance.clusters import ClusterConfig, check_fraction, check_int, iter_fit_clustered_model
+from hierface_core.checks import check_fraction, check_whole
+from hierface_core.speech_appearance.clusters import ClusterConfig, iter_fit_clustered_model
 from hierface_core.speech_appearance.kernel import METHODS, KernelConfig, fit_kernel_models
 from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
 from hierface_core.speech.context import segments_from_index
@@ -111,8 +112,8 @@ class TrainConfig:
         check_fraction("speech variance kept", self.speech_variance_kept)
         check_fraction("chroma scale", self.chroma_scale)
         check_speaker_normalisation(self.speaker_normalisation, ConfigError)
-        check_int("smoothing (--smoothing)", self.smoothing, 1, MAX_SMOOTHING, "frames")
-        check_int("seed (--seed)", self.seed, 0, 2**32 - 1)
+        check_whole("smoothing (--smoothing)", self.smoothing, 1, MAX_SMOOTHING, unit="frames")
+        check_whole("seed (--seed)", self.seed, 0, 2**32 - 1)
         if not (isinstance(self.fps, (int, float)) and not isinstance(self.fps, bool) and math.isfinite(self.fps)
                 and 1 <= self.fps <= 1000):
             raise ConfigError(f"fps must be a number of frames per second in 1..1000, got {self.fps!r}")

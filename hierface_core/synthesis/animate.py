@@ -75,11 +75,12 @@ class SynthOptions:
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
-        from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, check_int
+        from hierface_core.checks import check_whole
+        from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
         from hierface_core.speech_appearance.model import MAX_SMOOTHING
 
         if self.size is not None:
-            check_int("output size (--size)", self.size, 16, MAX_OUTPUT_SIDE, "pixels")
+            check_whole("output size (--size)", self.size, 16, MAX_OUTPUT_SIDE, unit="pixels")
         if self.frames is not None:
             f = self.frames
             if not (isinstance(f, tuple) and len(f) == 2 and all(isinstance(v, int) for v in f)
@@ -94,7 +95,7 @@ class SynthOptions:
         if self.background not in ("still", "loop"):
             raise ConfigError(f"--background must be still or loop, got {self.background!r}")
         if self.smoothing is not None:
-            check_int("smoothing (--smoothing)", self.smoothing, 1, MAX_SMOOTHING, "frames")
+            check_whole("smoothing (--smoothing)", self.smoothing, 1, MAX_SMOOTHING, unit="frames")
         if self.projection is not None and self.projection not in PROJECTIONS:
             raise ConfigError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {self.projection!r}")
         if self.choice is not None and self.choice not in CHOICES:
@@ -108,7 +109,7 @@ class SynthOptions:
         if self.speaker_norm is not None and self.speaker_norm not in SPEAKER_MAPPINGS:
             raise ConfigError(f"--speaker-norm must be one of {', '.join(SPEAKER_MAPPINGS)}, "
                               f"got {self.speaker_norm!r}")
-        check_int("libx264 quality (--crf)", self.crf, 0, 51)
+        check_whole("libx264 quality (--crf)", self.crf, 0, 51)
         if self.preset not in X264_PRESETS:
             raise ConfigError(f"--preset must be one of {', '.join(X264_PRESETS)}, got {self.preset!r}")
 
