@@ -127,7 +127,9 @@ def check_finite(what: str, value, *, error: ErrorFactory = ConfigError) -> floa
 
 def check_fraction(what: str, value, *, error: ErrorFactory = ConfigError) -> float:
     """``value`` as a ``float`` in (0, 1] (a share, a variance kept), or ``error``."""
-    return check_number(what, value, 0.0, 1.0, low_open=True, error=error)
+    if is_real_number(value) and 0 < as_float(value) <= 1:
+        return as_float(value)
+    raise error(f"{what} must be a fraction in (0, 1] (e.g. 0.98), got {describe_value(value)}")
 
 
 def check_bool(what: str, value, *, error: ErrorFactory = ConfigError) -> bool:

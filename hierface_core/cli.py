@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import json
 import os
 import signal
@@ -126,13 +125,6 @@ def _bounded_int(low: int, high: int, what: str):
     return parse
 
 
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-
-
 def _thread_limits():
     from threadpoolctl import threadpool_limits
 
@@ -145,38 +137,18 @@ def _progress():
     return ConsoleProgress(sys.stderr)
 
 
-def _default(cls, name: str):
-    """The default of field ``name`` of dataclass ``cls``: the one definition of every default."""
-    f = cls.__dataclass_fields__[name]
-    return f.default if f.default is not dataclasses.MISSING else f.default_factory()
-
-
 # -- train ---------------------------------------------------------------------------------
 
 def _train_config(args) -> "TrainConfig":  # noqa: F821
     """hierface's defaults (or the paper's, ``--paper``) with the options given on the command line on top."""
-    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER
+    from hierface_core.settings import given, with_values
+    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS
 
     base = PAPER if getattr(args, "paper", None) else DEFAULT_TRAINING
-    cl = {k: v for k, v in (("k_min", args.k_min), ("k_max", args.k_max), ("k_step", args.k_step),
-                            ("n_starts", args.starts), ("projection", args.projection),
-                            ("choice", args.choice)) if v is not None}
-    tc = {k: v for k, v in (("variance_kept", args.variance), ("smoothing", args.smoothing),
-                            ("seed", getattr(args, "seed", None)), ("speaker_normalisation", args.normalisation),
-                            ("method", args.method), ("interpolation", args.interpolation),
-                            ("speaker_norm", args.speaker_norm), ("detail", args.detail),
-                            ("silence", args.silence), ("temporal", args.temporal)) if v is not None}
-    kc = {k: v for k, v in (("context", args.context), ("gain", args.gain), ("gain_mode", args.gain_mode),
-                            ("whiten", args.whiten), ("taper", args.taper)) if v is not None}
-    if kc:
-        tc["kernel"] = dataclasses.replace(base.kernel, **kc)
-    if args.energy is not None:
-        tc["mfcc"] = dataclasses.replace(base.mfcc, c0=args.energy)
-    if cl:
-        tc["clusters"] = dataclasses.replace(base.clusters, **cl)
+    values = given(args, TRAIN_SETTINGS)
     if getattr(args, "hierarchy", None) is not None:
-        tc["hierarchy"] = args.hierarchy
-    return dataclasses.replace(base, **tc)
+        values["hierarchy"] = args.hierarchy
+    return with_values(base, values)
 
 
 def _hierarchy(text: str):
@@ -248,20 +220,26 @@ def cmd_train(args) -> int:
 
 # -- synth ---------------------------------------------------------------------------------
 
+def _synth_options(args, *, frames: bool = True):
+    """The synthesis options given: the output's (``--size``, ``--background``, ...) and the overrides of the
+    model's settings, as :class:`~hierface_core.synthesis.animate.SynthOptions` (checked)."""
+    from hierface_core.settings import given, settings_of
+    from hierface_core.speech_appearance.train import OVERRIDES
+    from hierface_core.synthesis.animate import SynthOptions
+
+    values = {**given(args, settings_of(SynthOptions)), **given(args, OVERRIDES)}
+    if frames and args.frames is not None:
+        values["frames"] = args.frames
+    return SynthOptions(**values)
+
+
 def cmd_synth(args) -> int:
-    from hierface_core.synthesis.animate import SilenceWarning, SynthOptions, render_video
+    from hierface_core.synthesis.animate import SilenceWarning, render_video
     from hierface_core.speech_appearance.model import HierfaceModel
     from hierface_core.progress import run
     from hierface_core.files.store import check_outputs
 
-    opts = {k: v for k, v in (("size", args.size), ("frames", args.frames), ("background", args.background),
-                              ("smoothing", args.smoothing), ("projection", args.projection),
-                              ("choice", args.choice), ("method", args.method),
-                              ("speaker_norm", args.speaker_norm), ("silence", args.silence),
-                              ("temporal", args.temporal), ("preset", args.preset),
-                              ("crf", args.crf))
-            if v is not None}
-    options = SynthOptions(**opts)                    # every option checked before any work
+    options = _synth_options(args)                    # every option checked before any work
     audio = Path(args.input)  # decoded block by block: memory does not grow with its length
     check_outputs({"-o": (args.output, "video"), "--landmarks-out": (args.landmarks_out, "landmarks"),
                    "--params-out": (args.params_out, "params")},
@@ -388,7 +366,7 @@ def _compare_sets(base_args, compare: list[str]) -> dict:
     from hierface_core.evaluation.evaluate import check_option_set_name
 
     parser = _CompareParser(prog="--compare", add_help=False, exit_on_error=False)
-    _add_train_options(parser)
+    _add_train_options(parser, seed=False)
     configs = {"default": _train_config(base_args)}
     for text in compare:
         name, sep, opts = text.partition(":")
@@ -413,7 +391,10 @@ def _compare_sets(base_args, compare: list[str]) -> dict:
         for k, v in vars(extra).items():
             if v is not None:
                 setattr(merged, k, v)
-        configs[name] = _train_config(merged)
+        try:
+            configs[name] = _train_config(merged)
+        except ConfigError as exc:
+            raise ConfigError(f"--compare {name}: {exc}") from None
     return configs
 
 
@@ -422,7 +403,9 @@ def cmd_evaluate(args) -> int:
     from hierface_core.evaluation.report import write_report
     from hierface_core.files.store import check_outputs
     from hierface_core.progress import run
+    from hierface_core.settings import dest, given
     from hierface_core.speech_appearance.model import HierfaceModel
+    from hierface_core.speech_appearance.train import TRAIN_SETTINGS
     from hierface_core.synthesis.animate import SynthOptions
 
     out = Path(args.output)
@@ -436,7 +419,7 @@ def cmd_evaluate(args) -> int:
         video = Path(args.inputs[0])
         if not video.exists():
             raise InputFileError(f"video not found: {video}")
-        if args.background == "loop":
+        if vars(args).get(dest("background")) == "loop":
             raise ConfigError("--background loop is not available with --cv (the fold models keep no background "
                               "video); evaluate a trained model for it")
         # every option checked before any work; a project's hierarchy unless --hierarchy (here or in a set)
@@ -461,12 +444,10 @@ def cmd_evaluate(args) -> int:
     else:
         if args.compare or args.seeds:
             raise ConfigError("--compare and --seeds are for --cv (a model per fold and seed)")
-        given = [k for k in ("variance", "k_min", "k_max", "k_step", "starts", "normalisation", "context", "energy",
-                             "gain", "gain_mode", "whiten", "taper", "interpolation", "detail", "hierarchy",
-                             "paper")
-                 if getattr(args, k) is not None]
-        if given:
-            raise ConfigError(f"--{given[0].replace('_', '-')} is a training option: it applies with --cv; a "
+        training_only = [TRAIN_SETTINGS[k].flag for k in given(args, TRAIN_SETTINGS) if not TRAIN_SETTINGS[k].override]
+        training_only += [f"--{k}" for k in ("hierarchy", "paper") if getattr(args, k) is not None]
+        if training_only:
+            raise ConfigError(f"{training_only[0]} is a training option: it applies with --cv; a "
                               "trained model keeps the options it was trained with")
         if len(args.inputs) != 2:
             raise ConfigError("evaluate takes MODEL INPUT (a trained model and a video or sound), or --cv N VIDEO; "
@@ -474,12 +455,7 @@ def cmd_evaluate(args) -> int:
         model_path, clip = Path(args.inputs[0]), Path(args.inputs[1])
         if not clip.exists():
             raise InputFileError(f"input not found: {clip}")
-        opts = {k: v for k, v in (("smoothing", args.smoothing), ("projection", args.projection),
-                                  ("choice", args.choice), ("method", args.method),
-                                  ("speaker_norm", args.speaker_norm), ("silence", args.silence),
-                                  ("temporal", args.temporal), ("background", args.background))
-                if v is not None}
-        options = SynthOptions(**opts)
+        options = _synth_options(args, frames=False)
         check_outputs({"-o": (out, "report")}, {"model": model_path, "input": clip, "--landmarks": landmarks})
         model = HierfaceModel.load(model_path)
         if options.background == "loop" and model.background_video is None:
@@ -554,104 +530,45 @@ def cmd_demo(args) -> int:
 
 # -- parser --------------------------------------------------------------------------------
 
-def _add_train_options(p: argparse.ArgumentParser) -> None:
-    """The modelling options of ``train``, shared by ``evaluate --cv`` and its ``--compare`` sets."""
-    from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterConfig
-    from hierface_core.speech_appearance.model import MAX_SMOOTHING
-    from hierface_core.speech_appearance.train import DEFAULT_TRAINING
-    from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
-    from hierface_core.speech_appearance.kernel import GAIN_MODES, METHODS
-    from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
+def _add_train_options(p: argparse.ArgumentParser, *, seed: bool = True) -> None:
+    """The modelling options of ``train``, shared by ``evaluate --cv`` (without ``--seed``: it has ``--seeds``) and
+    its ``--compare`` sets: every training setting of the registry, and ``--paper`` and ``--hierarchy``."""
     from hierface_core.files.hierarchy import HIERARCHIES, tree_text
+    from hierface_core.settings import add_options
+    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, TRAIN_SETTINGS
 
-    tc, cc = DEFAULT_TRAINING, ClusterConfig
     p.add_argument("--paper", action="store_true", default=None,
                    help="start from the paper's method and settings exactly (section 4, NOTES.md where it is silent: "
                    "--method paper, no c0, smoothing 5, linear warps, no speaker mapping, silence, detail or "
-                   "Viterbi) instead of hierface's defaults; the options given after it still apply "
-                   "(docs/adr/0014)")
-    p.add_argument("--variance", type=_number, help="share of the variance kept by each PCA, in (0, 1] "
-                   f"(default {tc.variance_kept})")
-    p.add_argument("--k-min", type=int, help=f"smallest k tried (default {_default(cc, 'k_min')}; docs/adr/0006)")
-    p.add_argument("--k-max", type=int, help=f"largest k tried (default {_default(cc, 'k_max')}, and never more "
-                   f"than {_default(cc, 'max_k_fraction'):.0%}% of the frames)")
-    p.add_argument("--k-step", type=int, help=f"step of the k grid (default {_default(cc, 'k_step')})")
-    p.add_argument("--starts", type=int, help=f"random k-means starts per k (default {_default(cc, 'n_starts')})")
-    p.add_argument("--projection", choices=PROJECTIONS,
-                   help="how a cluster predicts appearance from speech (eq 11): paper = the transposed speech "
-                   "rows R_s^T of the cluster's eigenvectors, lstsq = their least-squares pseudo-inverse "
-                   f"(default {_default(cc, 'projection')})")
-    p.add_argument("--choice", choices=CHOICES,
-                   help="cluster choice per frame: hard = the nearest cluster by speech Mahalanobis distance "
-                   "(eq 8), soft = every cluster's estimate weighted by its posterior "
-                   f"(default {_default(cc, 'choice')})")
-    p.add_argument("--smoothing", type=int, help=f"temporal smoothing window in frames, 1..{MAX_SMOOTHING} "
-                   f"(1: none; default {tc.smoothing})")
-    p.add_argument("--normalisation", choices=SPEAKER_NORMALISATIONS,
-                   help="speaker normalisation of the speech features: none, or cmvn = per-utterance cepstral "
-                   f"mean and variance normalisation (default {tc.speaker_normalisation})")
-    p.add_argument("--method", choices=METHODS,
-                   help="how speech predicts appearance: paper = the clusters of eqs 8-11, kernel = kernel ridge "
-                   "regression from a window of speech frames (beyond the paper; docs/adr/0013) "
-                   f"(default {tc.method})")
-    p.add_argument("--speaker-norm", choices=SPEAKER_MAPPINGS,
-                   help="map a new recording's cepstral mean onto the training speaker's before synthesis: off, on, "
-                   "or auto = when its speech distance to the training speaker is over "
-                   f"{AUTO_DISTANCE_RATIO}x the speaker's own (stored in the model; synth and live follow it) "
-                   f"(default {tc.speaker_norm})")
-    p.add_argument("--interpolation", choices=["linear", "cubic"],
-                   help="of every warp, at training and in rendering: linear (bilinear) or cubic (bicubic, keeps "
-                   f"more of the mouth's detail; slower) (default {tc.interpolation})")
-    p.add_argument("--context", type=int, metavar="FRAMES",
-                   help="with --method kernel: speech frames either side of each frame's window "
-                   f"(default {tc.kernel.context})")
-    p.add_argument("--gain", action=argparse.BooleanOptionalAction, default=None,
-                   help="with --method kernel: restore each appearance mode's spread, which a regression shrinks, "
-                   "from the training frames' own held-out predictions "
-                   f"(default {'on' if DEFAULT_TRAINING.kernel.gain else 'off'})")
-    p.add_argument("--gain-mode", choices=GAIN_MODES,
-                   help="with --gain: restore each mode's whole spread (full), or in proportion to how well speech "
-                   "predicts that mode (predictable: the held-out correlation) "
-                   f"(default {DEFAULT_TRAINING.kernel.gain_mode})")
-    p.add_argument("--whiten", action=argparse.BooleanOptionalAction, default=None,
-                   help="with --method kernel: z-score each speech parameter of the window before the kernel's "
-                   "distance, rather than keep the speech PCA's own scale "
-                   f"(default {'on' if DEFAULT_TRAINING.kernel.whiten else 'off'})")
-    p.add_argument("--taper", type=float, metavar="FRAMES",
-                   help="with --method kernel: s.d. in frames of the Gaussian weight of the window's frames in the "
-                   f"kernel's distance, 0 = all alike (default {DEFAULT_TRAINING.kernel.taper:g})")
-    p.add_argument("--energy", action=argparse.BooleanOptionalAction, default=None,
-                   help="add c0, each frame's log energy in the band, to the speech vector (the paper drops it) "
-                   f"(default {'on' if DEFAULT_TRAINING.mfcc.c0 else 'off'})")
+                   "Viterbi) instead of hierface's defaults; the other options given still apply, wherever they "
+                   "stand (docs/adr/0014)")
+    add_options(p, {k: v for k, v in TRAIN_SETTINGS.items() if seed or k != "seed"}, DEFAULT_TRAINING, grouped=True)
     p.add_argument("--hierarchy", type=_hierarchy, metavar="NAME_OR_FILE",
                    help="the tree of nodes (section 5): a preset, " + "; ".join(
                        f"{name} = {tree_text(h)}" for name, h in HIERARCHIES.items())
                    + ", or a JSON file with the list of nodes (as a model's info config.hierarchy or a project's "
                    "hierarchy); with a project (.hfproj) it replaces the project's own (default: paper, or the "
                    "project's)")
-    p.add_argument("--temporal", choices=TEMPORAL_MODELS,
-                   help="the cluster choice over time: none = eq 8 frame by frame (the paper), viterbi = an HMM over "
-                   "each node's clusters with the training sequence's transitions, decoded with Viterbi (a file "
-                   "whole; live with up to 2 frames of the look-ahead) (beyond the paper; docs/adr/0014) "
-                   f"(default {tc.temporal})")
-    p.add_argument("--silence", action=argparse.BooleanOptionalAction, default=None,
-                   help="learn a silence threshold from the training audio (relative to each recording's own speech "
-                   "level) and the speaker's closed mouth; frames of a new recording under it rest on that mouth, "
-                   "entering and leaving it smoothly (beyond the paper; docs/adr/0014; synth and live follow it, and "
-                   f"--no-silence there ignores it) (default {'on' if tc.silence else 'off'})")
-    p.add_argument("--detail", action=argparse.BooleanOptionalAction, default=None,
-                   help="keep each child node's detail layer, the fine texture its PCA leaves out of every training "
-                   "frame, and add the nearest training frame's when rendering (beyond the paper; docs/adr/0014) "
-                   f"(default {'on' if tc.detail else 'off'})")
+
+
+def _add_overrides(p: argparse.ArgumentParser) -> None:
+    """The options of ``synth`` and ``evaluate`` (without ``--cv``) that override a trained model's settings."""
+    from hierface_core.settings import add_options
+    from hierface_core.speech_appearance.train import OVERRIDES
+
+    add_options(p, OVERRIDES, overriding="the model's")
+
+
+def _override_flags() -> str:
+    from hierface_core.speech_appearance.train import OVERRIDES
+
+    flags = [s.flag for s in OVERRIDES.values()]
+    return ", ".join(flags[:-1]) + " and " + flags[-1]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
-    from hierface_core.speech_appearance.kernel import METHODS
-    from hierface_core.speech.normalisation import SPEAKER_MAPPINGS
-    from hierface_core.synthesis.animate import MAX_OUTPUT_SIDE, X264_PRESETS
-    from hierface_core.speech_appearance.model import MAX_SMOOTHING
-    from hierface_core.speech_appearance.train import TrainConfig
+    from hierface_core.settings import add_options, settings_of
+    from hierface_core.synthesis.animate import SynthOptions
     from hierface_core.workflows.training import BACKGROUND_FRAMES
 
     common = argparse.ArgumentParser(add_help=False)
@@ -662,7 +579,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"hierface {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    tc = TrainConfig
     t = sub.add_parser("train", parents=[common], help="train a model from a landmarked video",
                        description="Train a hierarchical speech-appearance model of one speaker from a video "
                        "with landmarks on its frames (sections 3-5 of the paper).")
@@ -679,8 +595,6 @@ def build_parser() -> argparse.ArgumentParser:
                    "(by default that is refused: the file and the video disagree, or the annotation is unfinished)")
     t.add_argument("--confirmed-only", action="store_true",
                    help="with a project: train on confirmed frames only (default: every labelled frame)")
-    t.add_argument("--seed", type=_bounded_int(0, 2**32 - 1, "seed"),
-                   help=f"random seed of the k-means starts, a whole number (default {_default(tc, 'seed')})")
     _add_train_options(t)
     t.add_argument("--background-frames", type=_bounded_int(0, MAX_BACKGROUND_FRAMES, "frames"),
                    default=BACKGROUND_FRAMES, help="training frames kept in the model for synth --background loop "
@@ -697,29 +611,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "frame (landmark JSON)")
     s.add_argument("--params-out", metavar="FILE.csv", help="also write each frame's chosen clusters and appearance "
                    "parameters (CSV)")
-    s.add_argument("--size", type=_bounded_int(16, MAX_OUTPUT_SIDE, "pixels"),
-                   help="output's larger side in pixels (default: the training video's)")
     s.add_argument("--frames", type=_range, metavar="START:END", help="only output frames START to END-1")
-    s.add_argument("--background", choices=["still", "loop"],
-                   help="what surrounds the face: still = the training frame nearest the mean shape (default), "
-                   "loop = the training video forwards and backwards (needs --background-frames at training)")
-    s.add_argument("--smoothing", type=int, help=f"override the model's smoothing window (frames, 1..{MAX_SMOOTHING})")
-    s.add_argument("--projection", choices=PROJECTIONS, help="override the model's eq 11 projection: paper (R_s^T) "
-                   "or lstsq (pseudo-inverse)")
-    s.add_argument("--choice", choices=CHOICES, help="override the model's cluster choice: hard (eq 8) or soft")
-    s.add_argument("--method", choices=METHODS, help="override the model's method: paper (its clusters) or kernel "
-                   "(a model trained with --method kernel)")
-    s.add_argument("--speaker-norm", choices=SPEAKER_MAPPINGS,
-                   help="override the model's mapping of the recording onto the training speaker: off, on or auto")
-    s.add_argument("--temporal", choices=["none", "viterbi"],
-                   help="override the model's temporal model of the cluster choice: none (eq 8) or viterbi")
-    s.add_argument("--silence", action=argparse.BooleanOptionalAction, default=None,
-                   help="--no-silence: ignore the model's silence model (silent frames do not rest on the closed "
-                   "mouth); --silence: insist on it (a model trained without --silence is refused)")
-    s.add_argument("--preset", choices=X264_PRESETS, metavar="PRESET",
-                   help="libx264 speed preset, ultrafast..veryslow (default veryfast)")
-    s.add_argument("--crf", type=_bounded_int(0, 51, "(libx264 quality)"),
-                   help="libx264 quality, 0 (lossless) to 51 (worst) (default 20)")
+    add_options(s, settings_of(SynthOptions), SynthOptions())
+    _add_overrides(s)
     s.set_defaults(func=cmd_synth)
 
     e = sub.add_parser("evaluate", parents=[common], help="how good a model is: a report with every figure "
@@ -728,8 +622,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "landmarks and frames are the truth), against another speaker's clip, or on sound alone; or "
                        "cross-validate training on one annotated video (--cv). Writes a report folder: report.md, "
                        "report.json with every figure, and PNG plots. Figures as ../shared/METRICS.md defines them. "
-                       "Without --cv, --smoothing, --projection, --choice and --method override the model's own for the "
-                       "synthesis, as in synth; the other training options apply only with --cv.", 100),
+                       f"Without --cv, {_override_flags()} override the model's own for the "
+                       f"synthesis, as in synth; the other training options apply only with --cv.", 100),
                        usage="hierface evaluate MODEL INPUT [--landmarks L.json] [--other-speaker] "
                        "[--frames START:END] [--no-render] [--background still|loop] -o REPORT\n"
                        "       hierface evaluate --cv K VIDEO_OR_PROJECT [--landmarks L.json] [--seeds 0,1,2] "
@@ -753,8 +647,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--frames", type=_range, metavar="START:END", help="only frames START to END-1 of the input")
     e.add_argument("--no-render", action="store_true",
                    help="skip rendering (no mouth sharpness, seam step or contact sheet; much faster)")
-    e.add_argument("--background", choices=["still", "loop"],
-                   help="the background the frames are rendered on (seam step at the face's boundary depends on it)")
+    add_options(e, {"background": settings_of(SynthOptions)["background"]})
     e.add_argument("--cv", type=_bounded_int(2, 50, "folds"), metavar="K",
                    help="blocked K-fold cross-validation (METRICS.md: 5): a model per fold and seed, trained on the "
                    "other folds, scored on its own")
@@ -763,7 +656,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --cv: another option set in the same table, e.g. \"soft: --choice soft --smoothing 1\" "
                    "(repeatable; the options given outside --compare are the set called default)")
     e.add_argument("--confirmed-only", action="store_true", help="with --cv on a project: confirmed frames only")
-    _add_train_options(e)
+    _add_train_options(e, seed=False)
     e.set_defaults(func=cmd_evaluate)
 
     i = sub.add_parser("info", parents=[common], help="what a model was built from and with",

@@ -18,16 +18,17 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS: dict[str, int] = {
     "hierface_core": 0, "hierface_core.errors": 0,
     "hierface_core.checks": 1, "hierface_core.progress": 1,
-    "hierface_core.files": 2,
-    "hierface_core.appearance": 3,
-    "hierface_core.speech": 4,
-    "hierface_core.speech_appearance": 5,
-    "hierface_core.synthesis": 6,
-    "hierface_core.workflows": 7,
-    "hierface_core.annotation": 8, "hierface_core.evaluation": 8,
-    "hierface_core.sample": 9,
-    "hierface_core.cli": 10,
-    "app": 11,
+    "hierface_core.settings": 2,
+    "hierface_core.files": 3,
+    "hierface_core.appearance": 4,
+    "hierface_core.speech": 5,
+    "hierface_core.speech_appearance": 6,
+    "hierface_core.synthesis": 7,
+    "hierface_core.workflows": 8,
+    "hierface_core.annotation": 9, "hierface_core.evaluation": 9,
+    "hierface_core.sample": 10,
+    "hierface_core.cli": 11,
+    "app": 12,
 }
 #: What the core never imports: the GUI's toolkits.
 GUI_MODULES = ("PySide6", "pyqtgraph", "app")

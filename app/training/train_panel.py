@@ -50,10 +50,8 @@ from hierface_core.files.landmarks import GROUPS
 from hierface_core.files.project import model_path_for, project_model_path, record_model
 from hierface_core.files.store import is_model_folder
 from hierface_core.progress import Progress
-from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS
-from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
-from hierface_core.speech_appearance.kernel import GAIN_MODES, METHODS
-from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TrainConfig
+from hierface_core.settings import STAGES, Setting, value_at, with_values
+from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS, TrainConfig
 
 from ..session import Session
 from ..workers import Worker, WorkerPool
@@ -356,75 +354,8 @@ class HierarchyEditor(QTreeWidget):
 
 # --------------------------------------------------------------------------- the settings
 
-#: The scalar settings: (section, part of the configuration, field, label, kind, tooltip).
-#: ``kind`` is "fraction", "count", "number", "seed" or the tuple of choices the core accepts.
-FIELDS = (
-    ("Appearance", "", "variance_kept", "Variance kept", "fraction",
-     "share of the variance each shape, texture and appearance PCA keeps (eqs 1-3)"),
-    ("Appearance", "", "chroma_scale", "Colour resolution", "fraction",
-     "resolution of the colour (I, Q) kept from the training frames, as a share of the texture's"),
-    ("Speech", "", "speech_variance_kept", "Speech variance kept", "fraction",
-     "share of the variance of the 12 MFCCs the speech PCA keeps (eqs 4-5)"),
-    ("Speech", "", "speaker_normalisation", "Speaker normalisation", SPEAKER_NORMALISATIONS,
-     "none, or cmvn: per-utterance cepstral mean and variance normalisation"),
-    ("Clusters", "clusters", "k_min", "Smallest k", "count", "the k grid: smallest number of clusters tried"),
-    ("Clusters", "clusters", "k_max", "Largest k", "count", "the k grid: largest number of clusters tried"),
-    ("Clusters", "clusters", "k_step", "k step", "count", "the k grid's step"),
-    ("Clusters", "clusters", "max_k_fraction", "Largest k per frame", "fraction",
-     "k never exceeds this share of the training frames"),
-    ("Clusters", "clusters", "n_starts", "Restarts per k", "count",
-     "random k-means starts per k; the k and start of lowest held-out error are kept (docs/adr/0006)"),
-    ("Clusters", "clusters", "choice", "Cluster choice", CHOICES,
-     "hard: the nearest cluster by speech Mahalanobis distance (eq 8); soft: every cluster weighted by its "
-     "posterior"),
-    ("Clusters", "clusters", "projection", "Projection", PROJECTIONS,
-     "eq 11: paper = R_s^T, lstsq = the least-squares pseudo-inverse of R_s"),
-    ("Clusters", "clusters", "cluster_variance_kept", "Cluster variance kept", "fraction",
-     "share of the variance each cluster's joint PCA keeps (eq 7)"),
-    ("Clusters", "clusters", "max_cluster_modes", "Modes per cluster", "count",
-     "most modes of each cluster's joint PCA"),
-    ("Clusters", "clusters", "d_clamp_std", "Clamp d (s.d.)", "number",
-     "d is clamped to this many standard deviations of the cluster's eigenvalues"),
-    ("Clusters", "clusters", "c_clamp_std", "Clamp c (s.d.)", "number",
-     "c is clamped to this many standard deviations of the cluster's appearance spread"),
-    ("Clusters", "clusters", "holdout_block", "Held-out block", "count",
-     "frames per held-out block when choosing k"),
-    ("Clusters", "clusters", "holdout_every", "Held-out spacing", "count", "every n-th block is held out"),
-    ("Synthesis", "", "smoothing", "Smoothing", "count",
-     "temporal smoothing window in frames (1: none)"),
-    ("Synthesis", "", "method", "Method", METHODS,
-     "how speech predicts appearance: paper = the clusters of eqs 8-11; kernel = kernel ridge regression from a "
-     "window of speech frames (beyond the paper, docs/adr/0013)"),
-    ("Synthesis", "kernel", "context", "Context (frames)", "count",
-     "kernel method: speech frames either side of each frame's window"),
-    ("Synthesis", "kernel", "gain", "Restore the spread", "bool",
-     "kernel method: scale each appearance mode's predicted deviation back to the training frames' spread"),
-    ("Synthesis", "kernel", "gain_mode", "Spread restored", GAIN_MODES,
-     "kernel method with the spread restored: full = each mode's whole spread; predictable = in proportion to "
-     "how well speech predicts the mode (so the head's and the face's unpredictable modes are not amplified)"),
-    ("Synthesis", "kernel", "whiten", "Whiten speech", "bool",
-     "kernel method: z-score each speech parameter of the window (every speech mode weighs alike) rather than "
-     "keep the speech PCA's own scale"),
-    ("Synthesis", "kernel", "taper", "Context taper (frames)", "number",
-     "kernel method: s.d. in frames of the weight of the window's frames in the kernel's distance (0: all alike)"),
-    ("Speech", "", "speaker_norm", "Map new speakers", SPEAKER_MAPPINGS,
-     "map a new recording's cepstral mean onto the training speaker's before synthesis: off, on, or auto (when "
-     "its speech distance says it is someone else)"),
-    ("Speech", "mfcc", "c0", "Log energy (c0)", "bool",
-     "add c0, each frame's log energy in the band, to the speech vector (the paper drops it)"),
-    ("Appearance", "", "interpolation", "Interpolation", ("linear", "cubic"),
-     "of every warp, at training and in rendering: cubic keeps more of the mouth's detail (slower)"),
-    ("Synthesis", "", "temporal", "Over time", ("none", "viterbi"),
-     "the cluster choice over time: none = eq 8 frame by frame (the paper); viterbi = an HMM over each node's "
-     "clusters with the training sequence's transitions (beyond the paper, docs/adr/0014)"),
-    ("Synthesis", "", "silence", "Rest in silence", "bool",
-     "learn a silence threshold from the training audio and the speaker's closed mouth: silent frames of a new "
-     "recording rest on it, entering and leaving it smoothly (beyond the paper, docs/adr/0014)"),
-    ("Appearance", "", "detail", "Detail layer", "bool",
-     "keep the fine texture the PCA leaves out of every training frame, and add the nearest training frame's "
-     "to each node when rendering: teeth and lip lines as sharp as the video's (beyond the paper, docs/adr/0014)"),
-    ("Training", "", "seed", "Seed", "seed", "random seed of the k-means starts"),
-)
+def _tooltip(setting: Setting) -> str:
+    return f"{setting.help} (hierface train {setting.flag})"
 
 
 class TrainForm(QWidget):
@@ -480,15 +411,18 @@ class TrainForm(QWidget):
         bv.addLayout(row)
         v.addWidget(box)
         sections: dict[str, QFormLayout] = {}
-        for section, part, name, label, kind, tip in FIELDS:
-            if section not in sections:
-                group = QGroupBox(section)
-                sections[section] = QFormLayout(group)
-                v.addWidget(group)
-            w = self._make_widget(kind)
-            w.setToolTip(tip)
-            self.fields[f"{part}.{name}" if part else name] = w
-            sections[section].addRow(label, w)
+        for stage in STAGES:               # the registry's settings, stage by stage (hierface_core.settings)
+            for path, setting in TRAIN_SETTINGS.items():
+                if setting.stage != stage:
+                    continue
+                if stage not in sections:
+                    group = QGroupBox(stage)
+                    sections[stage] = QFormLayout(group)
+                    v.addWidget(group)
+                w = self._make_widget(setting)
+                w.setToolTip(_tooltip(setting))
+                self.fields[path] = w
+                sections[stage].addRow(setting.label, w)
         self.confirmed_only = QCheckBox("Confirmed frames only")
         self.confirmed_only.setToolTip("train on the frames you confirmed, not those the ASM labelled "
                                        "(hierface train --confirmed-only)")
@@ -500,25 +434,31 @@ class TrainForm(QWidget):
         v.addStretch(1)
         self.set_config(self._base)
 
-    def _make_widget(self, kind) -> QWidget:
-        if isinstance(kind, tuple):
+    def _make_widget(self, setting: Setting) -> QWidget:
+        """The widget of one setting, over its range: a box of its choices, a check box, a spin box, or (a whole
+        number beyond a QSpinBox's range: the seed) a line of digits."""
+        if setting.kind == "choice":
             w = QComboBox()
-            w.addItems(list(kind))
+            w.addItems(list(setting.choices))
             w.currentTextChanged.connect(self.changed)
-        elif kind == "bool":
+        elif setting.kind == "flag":
             w = QCheckBox()
             w.toggled.connect(self.changed)
-        elif kind == "count":
+        elif setting.kind == "whole" and setting.high is not None and setting.high <= _WIDE:
             w = QSpinBox()
-            w.setRange(0, _WIDE)
+            w.setRange(int(setting.low), int(setting.high))
+            if setting.unit:
+                w.setSuffix(f" {setting.unit}")
             w.valueChanged.connect(self.changed)
-        elif kind in ("fraction", "number"):
+        elif setting.kind in ("fraction", "number"):
             w = QDoubleSpinBox()
             w.setDecimals(4)
-            w.setRange(0.0, 1.0 if kind == "fraction" else 1000.0)
-            w.setSingleStep(0.01 if kind == "fraction" else 0.5)
+            low = 0.0 if setting.kind == "fraction" else setting.low
+            high = 1.0 if setting.kind == "fraction" else (setting.high if setting.high is not None else 1e6)
+            w.setRange(low, high)
+            w.setSingleStep(0.01 if setting.kind == "fraction" else 0.5)
             w.valueChanged.connect(self.changed)
-        else:   # the seed: 0..2**32-1 is beyond a QSpinBox
+        else:
             w = QLineEdit()
             w.setValidator(QRegularExpressionValidator(QRegularExpression(r"\d{0,10}")))
             w.textChanged.connect(self.changed)
@@ -564,9 +504,8 @@ class TrainForm(QWidget):
         """Show ``config`` (its mfcc and fps, which the form does not show, are kept as they are)."""
         self._base = config
         self._custom = None
-        for key, w in self.fields.items():
-            part, _, name = key.rpartition(".")
-            value = getattr(getattr(config, part) if part else config, name)
+        for path, w in self.fields.items():
+            value = value_at(config, path)
             w.blockSignals(True)
             if isinstance(w, QCheckBox):
                 w.setChecked(bool(value))
@@ -601,13 +540,8 @@ class TrainForm(QWidget):
         HierfaceError
             The core's ConfigError (or the hierarchy's TrainingError) naming the bad value.
         """
-        parts: dict[str, dict] = {}
-        for key, w in self.fields.items():
-            part, _, name = key.rpartition(".")
-            parts.setdefault(part, {})[name] = self._value(w)
-        top = parts.pop("", {})
-        subs = {part: dataclasses.replace(getattr(self._base, part), **values) for part, values in parts.items()}
-        return dataclasses.replace(self._base, hierarchy=self.hierarchy_editor.hierarchy(), **subs, **top)
+        values = {path: self._value(w) for path, w in self.fields.items()}
+        return with_values(self._base, {**values, "hierarchy": self.hierarchy_editor.hierarchy()})
 
     def options(self) -> TrainOptions:
         return TrainOptions(confirmed_only=self.confirmed_only.isChecked(), partial=self.partial.isChecked())

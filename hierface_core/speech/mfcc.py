@@ -65,6 +65,7 @@ import numpy as np
 from hierface_core.files.audio import Audio
 from hierface_core.speech.resample import analysis_fir, polyphase_resample, resample, resample_ratio
 from hierface_core.checks import check_whole
+from hierface_core.settings import check_fields, setting
 from hierface_core.errors import AudioError, ModelFileError
 from hierface_core.appearance.pca import PCAModel, fit_pca
 
@@ -124,7 +125,8 @@ class MfccConfig:
     n_fft: int | None = None
     energy_floor: float = 1e-10
     resample_attenuation_db: float = 60.0
-    c0: bool = False
+    c0: bool = setting(False, flag="--energy", label="Log energy (c0)", kind="flag", stage="Speech",
+                       help="add c0, each frame's log energy in the band, to the speech vector (the paper drops it)")
 
     def __post_init__(self) -> None:
         try:
@@ -179,8 +181,7 @@ class MfccConfig:
             raise ValueError(f"energy_floor must be positive, got {self.energy_floor}")
         if not self.resample_attenuation_db > 0:
             raise ValueError(f"resample_attenuation_db must be positive, got {self.resample_attenuation_db}")
-        if not isinstance(self.c0, bool):
-            raise ValueError(f"c0 must be true or false, got {self.c0!r}")
+        check_fields(self)
 
     @property
     def n_features(self) -> int:

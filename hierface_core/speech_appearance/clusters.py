@@ -17,7 +17,6 @@ kept in the model.
 
 from __future__ import annotations
 
-import math
 
 import warnings
 from dataclasses import dataclass
@@ -25,9 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from hierface_core.errors import ConfigError, TrainingError
-from hierface_core.checks import check_fraction, check_whole, is_real_number
+from hierface_core.settings import check_fields, setting
 from hierface_core.progress import Progress, Work, run
 
+#: How a cluster predicts appearance from speech (eq 11, NOTES.md 7).
 PROJECTIONS = ("paper", "lstsq")
 #: Largest k of the grid.
 MAX_K = 1000
@@ -40,42 +40,49 @@ CHOICES = ("hard", "soft")
 class ClusterConfig:
     """Parameters of the clustered model (defaults from the paper and NOTES.md)."""
 
-    k_min: int = 5
-    k_max: int = 80
-    k_step: int = 5
-    max_k_fraction: float = 0.1  # never more than a tenth of the frames
-    n_starts: int = 3
-    cluster_variance_kept: float = 0.9
-    max_cluster_modes: int = 4
-    projection: str = "paper"
-    choice: str = "hard"
-    d_clamp_std: float = 3.0
-    c_clamp_std: float = 3.0
-    holdout_block: int = 25
-    holdout_every: int = 5
+    k_min: int = setting(5, flag="--k-min", label="Smallest k", kind="whole", low=1, high=MAX_K, stage="Clusters",
+                         help="the k grid: the smallest number of clusters tried (docs/adr/0006)")
+    k_max: int = setting(80, flag="--k-max", label="Largest k", kind="whole", low=1, high=MAX_K, stage="Clusters",
+                         help="the k grid: the largest number of clusters tried")
+    k_step: int = setting(5, flag="--k-step", label="k step", kind="whole", low=1, high=MAX_K, stage="Clusters",
+                          help="the k grid's step")
+    max_k_fraction: float = setting(0.1, flag="--max-k-share", label="Largest k per frame", kind="fraction",
+                                    stage="Clusters", help="k never exceeds this share of the training frames")
+    n_starts: int = setting(3, flag="--starts", label="Restarts per k", kind="whole", low=1, high=100,
+                            stage="Clusters", help="random k-means starts per k; the k and start of lowest "
+                            "held-out error are kept (docs/adr/0006)")
+    cluster_variance_kept: float = setting(0.9, flag="--cluster-variance", label="Cluster variance kept",
+                                           kind="fraction", stage="Clusters",
+                                           help="share of the variance each cluster's joint PCA keeps (eq 7)")
+    max_cluster_modes: int = setting(4, flag="--cluster-modes", label="Modes per cluster", kind="whole", low=1,
+                                     high=100, stage="Clusters", help="most modes of each cluster's joint PCA")
+    projection: str = setting("paper", flag="--projection", label="Projection", kind="choice", choices=PROJECTIONS,
+                              stage="Clusters", override=True,
+                              help="how a cluster predicts appearance from speech (eq 11): paper = the transposed "
+                              "speech rows R_s^T of the cluster's eigenvectors, lstsq = their least-squares "
+                              "pseudo-inverse")
+    choice: str = setting("hard", flag="--choice", label="Cluster choice", kind="choice", choices=CHOICES,
+                          stage="Clusters", override=True,
+                          help="the cluster of each frame: hard = the nearest by speech Mahalanobis distance "
+                          "(eq 8), soft = every cluster's estimate weighted by its posterior")
+    d_clamp_std: float = setting(3.0, flag="--d-clamp", label="Clamp d (s.d.)", kind="number", low=0.0,
+                                 low_open=True, high=100.0, stage="Clusters",
+                                 help="d is clamped to this many standard deviations of the cluster's eigenvalues")
+    c_clamp_std: float = setting(3.0, flag="--c-clamp", label="Clamp c (s.d.)", kind="number", low=0.0,
+                                 low_open=True, high=100.0, stage="Clusters",
+                                 help="c is clamped to this many standard deviations of the cluster's appearance "
+                                 "spread")
+    holdout_block: int = setting(25, flag="--holdout-block", label="Held-out block", kind="whole", low=1,
+                                 high=10_000, unit="frames", stage="Clusters",
+                                 help="frames per held-out block when choosing k")
+    holdout_every: int = setting(5, flag="--holdout-every", label="Held-out spacing", kind="whole", low=2,
+                                 high=1000, stage="Clusters", help="every n-th block is held out when choosing k")
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
-        check_whole("smallest k (--k-min)", self.k_min, 1, MAX_K)
-        check_whole("largest k (--k-max)", self.k_max, 1, MAX_K)
+        check_fields(self)
         if self.k_max < self.k_min:
             raise ConfigError(f"the largest k (--k-max {self.k_max}) is below the smallest (--k-min {self.k_min})")
-        check_whole("k step (--k-step)", self.k_step, 1, MAX_K)
-        check_whole("k-means starts (--starts)", self.n_starts, 1, 100)
-        check_fraction("largest k as a share of the frames", self.max_k_fraction)
-        check_fraction("cluster variance kept", self.cluster_variance_kept)
-        check_whole("modes per cluster", self.max_cluster_modes, 1, 100)
-        if self.projection not in PROJECTIONS:
-            raise ConfigError(f"projection (--projection) must be one of {', '.join(PROJECTIONS)}, "
-                              f"got {self.projection!r}")
-        if self.choice not in CHOICES:
-            raise ConfigError(f"cluster choice (--choice) must be one of {', '.join(CHOICES)}, got {self.choice!r}")
-        for name in ("d_clamp_std", "c_clamp_std"):
-            v = getattr(self, name)
-            if not (is_real_number(v) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name} must be a positive number of standard deviations, got {v!r}")
-        check_whole("held-out block", self.holdout_block, 1, 10_000, unit="frames")
-        check_whole("held-out spacing", self.holdout_every, 2, 1000)
 
     def k_grid(self, n_frames: int) -> list[int]:
         cap = max(2, int(n_frames * self.max_k_fraction))
@@ -253,10 +260,11 @@ class ClusterModel:
         """A copy with another projection (eq 11 variant) or cluster choice."""
         import dataclasses
 
-        if projection is not None and projection not in PROJECTIONS:
-            raise ValueError(f"projection must be one of {PROJECTIONS}")
-        if choice is not None and choice not in CHOICES:
-            raise ValueError(f"choice must be one of {CHOICES}")
+        fields = ClusterConfig.__dataclass_fields__
+        if projection is not None:
+            fields["projection"].metadata["setting"].check(projection)
+        if choice is not None:
+            fields["choice"].metadata["setting"].check(choice)
         return dataclasses.replace(self, projection=projection or self.projection, choice=choice or self.choice)
 
 

@@ -25,8 +25,10 @@ from typing import Mapping
 
 import numpy as np
 
+from hierface_core.checks import check_whole
 from hierface_core.errors import ConfigError, TrainingError
 from hierface_core.progress import Progress, Work
+from hierface_core.settings import check_fields, setting
 from hierface_core.speech.context import smooth_frames, stack_context
 
 __all__ = ["GAIN_MODES", "METHODS", "KernelConfig", "KernelModel", "fit_kernel_model", "fit_kernel_models",
@@ -36,6 +38,8 @@ __all__ = ["GAIN_MODES", "METHODS", "KernelConfig", "KernelModel", "fit_kernel_m
 METHODS = ("paper", "kernel")
 #: Most context frames either side.
 MAX_CONTEXT = 12
+#: What a gain restores: the whole spread, or the share speech predicts (:attr:`KernelConfig.gain_mode`).
+GAIN_MODES = ("full", "predictable")
 #: Largest spread restored by :attr:`KernelConfig.gain`.
 MAX_GAIN = 4.0
 
@@ -85,38 +89,32 @@ class KernelConfig:
         weighs alike): the frame predicted counts most, its neighbours less with their distance in time.
     """
 
-    context: int = 2
+    context: int = setting(2, flag="--context", label="Context (frames)", kind="whole", low=0, high=MAX_CONTEXT,
+                           unit="frames", stage="Synthesis",
+                           help="with --method kernel: speech frames either side of each frame's window")
     gammas: tuple[float, ...] = (0.0625, 0.125, 0.25, 0.5, 1.0)
     alphas: tuple[float, ...] = (0.3, 1.0, 3.0)
     folds: int = 5
-    gain: bool = False
-    gain_mode: str = "full"
-    whiten: bool = False
-    taper: float = 1.5
+    gain: bool = setting(False, flag="--gain", label="Restore the spread", kind="flag", stage="Synthesis",
+                         help="with --method kernel: restore each appearance mode's spread, which a regression "
+                         "shrinks, from the training frames' own held-out predictions")
+    gain_mode: str = setting("full", flag="--gain-mode", label="Spread restored", kind="choice", choices=GAIN_MODES,
+                             stage="Synthesis", help="with --gain: restore each mode's whole spread (full), or in "
+                             "proportion to how well speech predicts that mode (predictable: the held-out "
+                             "correlation), so the head's and the face's unpredictable modes are not amplified")
+    whiten: bool = setting(False, flag="--whiten", label="Whiten speech", kind="flag", stage="Synthesis",
+                           help="with --method kernel: z-score each speech parameter of the window before the "
+                           "kernel's distance, rather than keep the speech PCA's own scale")
+    taper: float = setting(1.5, flag="--taper", label="Context taper (frames)", kind="number", low=0.0,
+                           high=float(MAX_CONTEXT), unit="frames", stage="Synthesis",
+                           help="with --method kernel: s.d. in frames of the Gaussian weight of the window's "
+                           "frames in the kernel's distance, 0 = all alike")
 
     def __post_init__(self) -> None:
-        if isinstance(self.context, bool) or not isinstance(self.context, int) or not 0 <= self.context <= MAX_CONTEXT:
-            raise ConfigError(f"context (--context) must be a whole number of frames in 0..{MAX_CONTEXT}, "
-                              f"got {self.context!r}")
+        check_fields(self)
         object.__setattr__(self, "gammas", _check_grid("kernel widths", self.gammas))
         object.__setattr__(self, "alphas", _check_grid("kernel penalties", self.alphas))
-        if isinstance(self.folds, bool) or not isinstance(self.folds, int) or not 2 <= self.folds <= 20:
-            raise ConfigError(f"kernel folds must be a whole number in 2..20, got {self.folds!r}")
-        if not isinstance(self.gain, bool):
-            raise ConfigError(f"kernel gain must be true or false, got {self.gain!r}")
-        if self.gain_mode not in GAIN_MODES:
-            raise ConfigError(f"kernel gain mode (--gain-mode) must be one of {', '.join(GAIN_MODES)}, "
-                              f"got {self.gain_mode!r}")
-        if not isinstance(self.whiten, bool):
-            raise ConfigError(f"kernel whitening must be true or false, got {self.whiten!r}")
-        try:
-            taper = float(self.taper)
-        except (TypeError, ValueError):
-            taper = math.nan
-        if isinstance(self.taper, bool) or not (math.isfinite(taper) and 0 <= taper <= MAX_CONTEXT):
-            raise ConfigError(f"kernel taper (--taper) must be a number of frames in 0..{MAX_CONTEXT}, "
-                              f"got {self.taper!r}")
-        object.__setattr__(self, "taper", taper)
+        check_whole("kernel folds", self.folds, 2, 20)
 
     def to_dict(self) -> dict:
         return {"context": self.context, "gammas": list(self.gammas), "alphas": list(self.alphas),
@@ -135,8 +133,6 @@ class KernelConfig:
         return cls(**(LEGACY | d))
 
 
-#: What a gain restores: the whole spread, or the share speech predicts (:attr:`KernelConfig.gain_mode`).
-GAIN_MODES = ("full", "predictable")
 #: Kernel settings added after the first kernel models, at the values those models were trained with.
 LEGACY = {"gain_mode": "full", "whiten": True, "taper": 0.0}
 

@@ -6,7 +6,6 @@ as "?" rather than failing.
 
 from __future__ import annotations
 
-import json
 import os
 
 from hierface_core.files.hierarchy import Hierarchy, hierarchy_name, tree_text
@@ -78,7 +77,7 @@ def grid_edge_note(node_info) -> str | None:
                 "(lower the grid's start, --k-min)")
     if k == ks[-1]:
         return (f"k={k} is the largest k tried: more clusters might predict better "
-                "(raise the grid's end, --k-max, or max_k_fraction)")
+                "(raise the grid's end, --k-max, or --max-k-share)")
     return None
 
 
@@ -102,7 +101,7 @@ def grid_cap_note(node_info, clusters_config) -> str | None:
         return None
     share = f"{fraction:g} of " if isinstance(fraction, (int, float)) and not isinstance(fraction, bool) else "a share of "
     return (f"the grid stops at k={ks[-1]}, below the largest k {k_max}: k is at most {share}the frames the "
-            "clusters are fitted on (the held-out blocks left out; max_k_fraction)")
+            "clusters are fitted on (the held-out blocks left out; --max-k-share)")
 
 
 def hierarchy_rows(raw) -> list[tuple[str, str]]:
@@ -196,13 +195,32 @@ def summary_rows(manifest: dict, size_bytes: int) -> list[tuple[str, str]]:
         cap = grid_cap_note(n.value, info["config"]["clusters"].value)
         if cap:
             row(("", f"note: {cap}"))
-    cfg = info["config"]
-    row(("parameters", f"variance kept {cfg['variance_kept']}, seed {cfg['seed']}, "
-                       f"clusters {json.dumps(cfg['clusters'].value)}"))
+    rows += settings_rows(manifest)
     row(("packages", ", ".join(f"{k} {v}" for k, v in info["packages"].items())))
     for w_ in info["warnings"].list():
         row(("warning", f"{w_}"))
     row(("size on disk", f"{size_bytes / 1e6:.1f} MB"))
+    return rows
+
+
+def settings_rows(manifest: dict) -> list[tuple[str, str]]:
+    """Every training setting the model was trained with (its ``info["config"]``), stage by stage, as the options
+    of ``hierface train`` that give it: ``("settings", "Appearance: --variance 0.98, ...")``."""
+    from hierface_core.settings import STAGES, option_text
+    from hierface_core.speech_appearance.train import TRAIN_SETTINGS
+
+    config = _Info(manifest.get("info", {}))["config"]
+    rows = []
+    for stage in STAGES:
+        words = []
+        for path, s in TRAIN_SETTINGS.items():
+            if s.stage == stage:
+                value = config
+                for part in path.split("."):
+                    value = value[part]
+                words.append(f"{s.flag} ?" if value.value is None else option_text(s, value.value))
+        if words:
+            rows.append(("settings" if not rows else "", f"{stage}: {', '.join(words)}"))
     return rows
 
 

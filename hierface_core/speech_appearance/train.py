@@ -19,7 +19,6 @@ dominated by the root's texture matrix (n_frames x n_pixels float32).
 from __future__ import annotations
 
 import dataclasses
-import math
 import platform
 import time
 from dataclasses import dataclass, field
@@ -31,7 +30,8 @@ import numpy as np
 from hierface_core import __version__
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
 from hierface_core.files.audio import load_audio
-from hierface_core.checks import check_fraction, check_whole
+from hierface_core.checks import check_fps
+from hierface_core.settings import check_fields, setting, settings_of
 from hierface_core.speech_appearance.clusters import ClusterConfig, iter_fit_clustered_model
 from hierface_core.speech_appearance.kernel import METHODS, KernelConfig, fit_kernel_models
 from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
@@ -41,7 +41,7 @@ from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, Hierarchy
 from hierface_core.appearance.placement import outline_indices, place_child, with_ring
 from hierface_core.files.landmarks import GROUPS, LandmarkSequence, mouth_opening
 from hierface_core.files.pts import read_landmarks
-from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
+from hierface_core.speech_appearance.model import MAX_SMOOTHING, HierfaceModel, NodeModel
 from hierface_core.appearance.detail import FADE_PIXELS as DETAIL_FADE
 from hierface_core.appearance.detail import MARGIN_PIXELS as DETAIL_MARGIN
 from hierface_core.appearance.detail import detail_region
@@ -51,7 +51,8 @@ from hierface_core.appearance.procrustes import align_shapes
 from hierface_core.speech.mfcc import MfccConfig, frame_log_energy
 from hierface_core.speech.silence import fit_silence
 from hierface_core.speech.distance import self_distance
-from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, check_speaker_normalisation, normalise
+from hierface_core.speech.normalisation import (AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS,
+                                                 normalise)
 from hierface_core.files.store import file_sha256
 from hierface_core.files.video import VideoInfo, iter_frames, probe_video
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, triangulate
@@ -67,56 +68,68 @@ class TrainConfig:
     """Every parameter of training; the defaults are the paper's (NOTES.md where it is silent)."""
 
     hierarchy: Hierarchy = DEFAULT_HIERARCHY
-    variance_kept: float = 0.98
-    speech_variance_kept: float = 0.98
+    variance_kept: float = setting(0.98, flag="--variance", label="Variance kept", kind="fraction",
+                                   stage="Appearance",
+                                   help="share of the variance each shape, texture and appearance PCA keeps (eqs 1-3)")
+    speech_variance_kept: float = setting(0.98, flag="--speech-variance", label="Speech variance kept",
+                                          kind="fraction", stage="Speech",
+                                          help="share of the variance of the MFCCs the speech PCA keeps (eqs 4-5)")
     clusters: ClusterConfig = field(default_factory=ClusterConfig)
     mfcc: MfccConfig = field(default_factory=MfccConfig)
-    speaker_normalisation: str = "none"
-    smoothing: int = 5
-    chroma_scale: float = 0.5
-    seed: int = 0
+    speaker_normalisation: str = setting("none", flag="--normalisation", label="Speaker normalisation",
+                                         kind="choice", choices=SPEAKER_NORMALISATIONS, stage="Speech",
+                                         help="speaker normalisation of the speech features: none, or cmvn = "
+                                         "per-utterance cepstral mean and variance normalisation")
+    smoothing: int = setting(5, flag="--smoothing", label="Smoothing", kind="whole", low=1, high=MAX_SMOOTHING,
+                             unit="frames", stage="Synthesis", override=True,
+                             help="temporal smoothing window in frames (1: none)")
+    chroma_scale: float = setting(0.5, flag="--chroma-scale", label="Colour resolution", kind="fraction",
+                                  stage="Appearance", help="resolution of the colour (I, Q) kept from the "
+                                  "training frames, as a share of the texture's")
+    seed: int = setting(0, flag="--seed", label="Seed", kind="whole", low=0, high=2**32 - 1, stage="Training",
+                        help="random seed of the k-means starts")
     fps: float = 25.0
-    method: str = "paper"
+    method: str = setting("paper", flag="--method", label="Method", kind="choice", choices=METHODS,
+                          stage="Synthesis", override=True,
+                          help="how speech predicts appearance: paper = the clusters of eqs 8-11, kernel = kernel "
+                          "ridge regression from a window of speech frames (beyond the paper; docs/adr/0013)")
     kernel: KernelConfig = field(default_factory=KernelConfig)
-    interpolation: str = "linear"
-    speaker_norm: str = "off"
-    detail: bool = False
-    silence: bool = False
-    temporal: str = "none"
+    interpolation: str = setting("linear", flag="--interpolation", label="Interpolation", kind="choice",
+                                 choices=tuple(INTERPOLATIONS), stage="Appearance",
+                                 help="of every warp, at training and in rendering: linear (bilinear) or cubic "
+                                 "(bicubic, keeps more of the mouth's detail; slower)")
+    speaker_norm: str = setting("off", flag="--speaker-norm", label="Map new speakers", kind="choice",
+                                choices=SPEAKER_MAPPINGS, stage="Speech", override=True,
+                                help="map a new recording's cepstral mean onto the training speaker's before "
+                                "synthesis: off, on, or auto = when its speech distance to the training speaker "
+                                f"is over {AUTO_DISTANCE_RATIO}x the speaker's own")
+    detail: bool = setting(False, flag="--detail", label="Detail layer", kind="flag", stage="Appearance",
+                           help="keep each child node's detail layer, the fine texture its PCA leaves out of every "
+                           "training frame, and add the nearest training frame's when rendering: teeth and lip "
+                           "lines as sharp as the video's (beyond the paper; docs/adr/0014)")
+    silence: bool = setting(False, flag="--silence", label="Rest in silence", kind="flag", stage="Synthesis",
+                            override=True, override_help="--no-silence: ignore the model's silence model (silent "
+                            "frames do not rest on the closed mouth); --silence: insist on it (a model trained "
+                            "without --silence is refused)",
+                            help="learn a silence threshold from the training audio (relative to each "
+                            "recording's own speech level) and the speaker's closed mouth; frames of a new "
+                            "recording under it rest on that mouth, entering and leaving it smoothly (beyond the "
+                            "paper; docs/adr/0014)")
+    temporal: str = setting("none", flag="--temporal", label="Over time", kind="choice", choices=TEMPORAL_MODELS,
+                            stage="Synthesis", override=True,
+                            help="the cluster choice over time: none = eq 8 frame by frame (the paper), viterbi = "
+                            "an HMM over each node's clusters with the training sequence's transitions, decoded "
+                            "with Viterbi (beyond the paper; docs/adr/0014)")
 
     def __post_init__(self) -> None:
         """Every value range-checked before any work (ConfigError naming the option)."""
-        from hierface_core.speech_appearance.model import MAX_SMOOTHING
-
         if not isinstance(self.hierarchy, Hierarchy):
             raise ConfigError(f"hierarchy must be a Hierarchy, got {type(self.hierarchy).__name__}")
-        if not isinstance(self.clusters, ClusterConfig) or not isinstance(self.mfcc, MfccConfig):
-            raise ConfigError("clusters and mfcc must be a ClusterConfig and an MfccConfig")
-        if self.method not in METHODS:
-            raise ConfigError(f"method (--method) must be one of {', '.join(METHODS)}, got {self.method!r}")
-        if not isinstance(self.kernel, KernelConfig):
-            raise ConfigError("kernel must be a KernelConfig")
-        if self.speaker_norm not in SPEAKER_MAPPINGS:
-            raise ConfigError(f"speaker norm (--speaker-norm) must be one of {', '.join(SPEAKER_MAPPINGS)}, "
-                              f"got {self.speaker_norm!r}")
-        for name in ("detail", "silence"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{name} (--{name}) must be true or false, got {getattr(self, name)!r}")
-        if self.temporal not in TEMPORAL_MODELS:
-            raise ConfigError(f"temporal (--temporal) must be one of {', '.join(TEMPORAL_MODELS)}, "
-                              f"got {self.temporal!r}")
-        if self.interpolation not in INTERPOLATIONS:
-            raise ConfigError(f"interpolation (--interpolation) must be one of {', '.join(INTERPOLATIONS)}, "
-                              f"got {self.interpolation!r}")
-        check_fraction("variance kept (--variance)", self.variance_kept)
-        check_fraction("speech variance kept", self.speech_variance_kept)
-        check_fraction("chroma scale", self.chroma_scale)
-        check_speaker_normalisation(self.speaker_normalisation, ConfigError)
-        check_whole("smoothing (--smoothing)", self.smoothing, 1, MAX_SMOOTHING, unit="frames")
-        check_whole("seed (--seed)", self.seed, 0, 2**32 - 1)
-        if not (isinstance(self.fps, (int, float)) and not isinstance(self.fps, bool) and math.isfinite(self.fps)
-                and 1 <= self.fps <= 1000):
-            raise ConfigError(f"fps must be a number of frames per second in 1..1000, got {self.fps!r}")
+        for name, kind in (("clusters", ClusterConfig), ("mfcc", MfccConfig), ("kernel", KernelConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise ConfigError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+        check_fields(self)
+        check_fps("fps", self.fps)
 
     def to_dict(self) -> dict:
         return {
@@ -151,6 +164,11 @@ class TrainConfig:
             raise ConfigError(f"damaged training configuration ({type(exc).__name__}: {exc})") from None
         return cls(**{**d, **parts})
 
+
+#: Every setting of training, by path (``"clusters.k_min"``): the options of ``hierface train`` and the Train form.
+TRAIN_SETTINGS = settings_of(TrainConfig)
+#: The settings ``synth`` and ``evaluate`` may override on a trained model, by field name (``"choice"``).
+OVERRIDES = {path.rpartition(".")[2]: s for path, s in TRAIN_SETTINGS.items() if s.override}
 
 #: The paper's method exactly, with NOTES.md where it is silent: ``TrainConfig()`` (its field defaults) and
 #: ``hierface train --paper``.

@@ -29,10 +29,15 @@ from hierface_core.synthesis.predict import SynthesisResult, map_speaker, synthe
 from hierface_core.speech.mfcc import EnergyStream, frame_log_energy
 from hierface_core.speech.normalisation import normalise
 from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
+from hierface_core.checks import is_whole_number
+from hierface_core.settings import check_fields, setting
+from hierface_core.speech_appearance.train import OVERRIDES
 
 BATCH = 25
 #: Largest output side in pixels.
 MAX_OUTPUT_SIDE = 4096
+#: What surrounds the synthesized face (:attr:`SynthOptions.background`).
+BACKGROUNDS = ("still", "loop")
 SILENCE_RMS = 1e-4
 
 
@@ -60,9 +65,15 @@ class SynthOptions:
     crf, preset : H.264 encoder settings
     """
 
-    size: int | None = None
+    size: int | None = setting(None, flag="--size", label="Output size", kind="whole", low=16, high=MAX_OUTPUT_SIDE,
+                               unit="pixels", stage="Synthesis",
+                               help="output's larger side in pixels (default: the training video's)")
     frames: tuple[int, int] | None = None
-    background: str = "still"
+    background: str = setting("still", flag="--background", label="Background", kind="choice",
+                              choices=BACKGROUNDS, stage="Synthesis",
+                              help="what surrounds the face: still = the training frame nearest the mean shape, "
+                              "loop = the training video forwards and backwards (needs --background-frames at "
+                              "training)")
     smoothing: int | None = None
     projection: str | None = None
     choice: str | None = None
@@ -70,48 +81,28 @@ class SynthOptions:
     speaker_norm: str | None = None
     silence: bool | None = None
     temporal: str | None = None
-    crf: int = 20
-    preset: str = "veryfast"
+    crf: int = setting(20, flag="--crf", label="Video quality", kind="whole", low=0, high=51, stage="Synthesis",
+                       help="libx264 quality, 0 (lossless) to 51 (worst)")
+    preset: str = setting("veryfast", flag="--preset", label="Encoder preset", kind="choice", choices=X264_PRESETS,
+                          stage="Synthesis", help="libx264 speed preset, ultrafast..veryslow")
 
     def __post_init__(self) -> None:
-        """Every value range-checked before any work (ConfigError naming the option)."""
-        from hierface_core.checks import check_whole
-        from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS
-        from hierface_core.speech_appearance.model import MAX_SMOOTHING
-
-        if self.size is not None:
-            check_whole("output size (--size)", self.size, 16, MAX_OUTPUT_SIDE, unit="pixels")
+        """Every value range-checked before any work (ConfigError naming the option): the overrides of the
+        model's settings through the training settings' own checks (:data:`OVERRIDES`)."""
+        check_fields(self)
         if self.frames is not None:
             f = self.frames
-            if not (isinstance(f, tuple) and len(f) == 2 and all(isinstance(v, int) for v in f)
+            if not (isinstance(f, tuple) and len(f) == 2 and all(is_whole_number(v) for v in f)
                     and 0 <= f[0] < f[1]):
                 raise ConfigError(f"--frames must be START:END with 0 <= START < END, got {f!r}")
-        from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
+        for name, s in OVERRIDES.items():
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, s.check(getattr(self, name)))
 
-        if self.temporal is not None and self.temporal not in TEMPORAL_MODELS:
-            raise ConfigError(f"--temporal must be one of {', '.join(TEMPORAL_MODELS)}, got {self.temporal!r}")
-        if self.silence not in (None, True, False):
-            raise ConfigError(f"silence must be true, false or unset, got {self.silence!r}")
-        if self.background not in ("still", "loop"):
-            raise ConfigError(f"--background must be still or loop, got {self.background!r}")
-        if self.smoothing is not None:
-            check_whole("smoothing (--smoothing)", self.smoothing, 1, MAX_SMOOTHING, unit="frames")
-        if self.projection is not None and self.projection not in PROJECTIONS:
-            raise ConfigError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {self.projection!r}")
-        if self.choice is not None and self.choice not in CHOICES:
-            raise ConfigError(f"--choice must be one of {', '.join(CHOICES)}, got {self.choice!r}")
-        from hierface_core.speech_appearance.kernel import METHODS
-
-        if self.method is not None and self.method not in METHODS:
-            raise ConfigError(f"--method must be one of {', '.join(METHODS)}, got {self.method!r}")
-        from hierface_core.speech.normalisation import SPEAKER_MAPPINGS
-
-        if self.speaker_norm is not None and self.speaker_norm not in SPEAKER_MAPPINGS:
-            raise ConfigError(f"--speaker-norm must be one of {', '.join(SPEAKER_MAPPINGS)}, "
-                              f"got {self.speaker_norm!r}")
-        check_whole("libx264 quality (--crf)", self.crf, 0, 51)
-        if self.preset not in X264_PRESETS:
-            raise ConfigError(f"--preset must be one of {', '.join(X264_PRESETS)}, got {self.preset!r}")
+    @property
+    def overrides(self) -> dict:
+        """The model's settings these options override, by field name (``{"choice": "soft"}``)."""
+        return {name: getattr(self, name) for name in OVERRIDES if getattr(self, name) is not None}
 
 
 def output_size(model: HierfaceModel, size: int | None) -> tuple[int, int]:

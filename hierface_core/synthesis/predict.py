@@ -154,13 +154,11 @@ class FramePipeline:
                  running_normalisation: bool = False, speaker_norm: str | None = None, temporal: str | None = None):
         from hierface_core.errors import ConfigError
         from hierface_core.speech.context import ContextWindow
-        from hierface_core.speech_appearance.kernel import METHODS
-        from hierface_core.speech_appearance.temporal import MAX_LAG, TEMPORAL_MODELS, LagViterbi, node_hmm
+        from hierface_core.speech_appearance.temporal import MAX_LAG, LagViterbi, node_hmm
+        from hierface_core.speech_appearance.train import OVERRIDES
 
         self.model = model
-        self.method = model.method if method is None else method
-        if self.method not in METHODS:
-            raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        self.method = model.method if method is None else OVERRIDES["method"].check(method)
         if self.method == "kernel" and any(n.kernel is None for n in model.nodes.values()):
             raise ConfigError("this model was trained with the paper's method alone; train it with --method kernel "
                               "to synthesize with the kernel method")
@@ -168,9 +166,7 @@ class FramePipeline:
         self.clusters = {name: n.clusters.with_options(projection=projection, choice=choice)
                          for name, n in model.nodes.items()}
         self.context = max(n.kernel.context for n in model.nodes.values()) if self.method == "kernel" else 0
-        self.temporal = model.temporal if temporal is None else temporal
-        if self.temporal not in TEMPORAL_MODELS:
-            raise ConfigError(f"temporal must be one of {', '.join(TEMPORAL_MODELS)}, got {self.temporal!r}")
+        self.temporal = model.temporal if temporal is None else OVERRIDES["temporal"].check(temporal)
         viterbi = self.temporal == "viterbi"
         if lag is None:   # a file: the whole context, Viterbi over the whole utterance, the centred window
             look, vlag, smooth_lag = self.context, None, None

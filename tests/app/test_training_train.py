@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QCheckBox, QComboBox, QLineEdit
+from PySide6.QtWidgets import QCheckBox, QComboBox, QLineEdit, QSpinBox
 
 from hierface_core.files.hierarchy import HIERARCHIES, HIERARCHY_DESCRIPTIONS, tree_text
 from hierface_core.errors import ConfigError
@@ -26,7 +26,8 @@ from hierface_core.files.store import TMP_PREFIX, is_model_folder
 from hierface_core.progress import Progress
 from hierface_core.speech_appearance.clusters import ClusterConfig
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER
+from hierface_core.settings import STAGES, value_at
+from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS
 
 #: A short k grid and one start: the whole training then takes a few seconds.
 QUICK = {"clusters.k_min": 5, "clusters.k_max": 10, "clusters.n_starts": 1}
@@ -201,9 +202,16 @@ def test_the_form_starts_at_the_core_defaults_and_shows_the_cores_refusals(windo
     panel = _open(window, qtbot, project_file)
     defaults = DEFAULT_TRAINING
     assert panel.form.config() == defaults
-    for key, w in panel.form.fields.items():
-        part, _, name = key.rpartition(".")
-        assert _widget_value(w) == getattr(getattr(defaults, part) if part else defaults, name), key
+    # every setting of the registry, and nothing else: its label, its flag in the tooltip, its range
+    assert list(panel.form.fields) == [p for stage in STAGES for p, s in TRAIN_SETTINGS.items() if s.stage == stage]
+    for path, w in panel.form.fields.items():
+        s = TRAIN_SETTINGS[path]
+        assert _widget_value(w) == value_at(defaults, path), path
+        assert f"hierface train {s.flag}" in w.toolTip() and s.help in w.toolTip()
+        if isinstance(w, QSpinBox):
+            assert (w.minimum(), w.maximum()) == (s.low, s.high), path
+        elif isinstance(w, QComboBox):
+            assert tuple(w.itemText(i) for i in range(w.count())) == s.choices, path
     # every setting beyond the paper is there and reaches the configuration
     panel.form.fields["method"].setCurrentText("paper")
     panel.form.fields["kernel.context"].setValue(1)
