@@ -47,7 +47,7 @@ from hierface_core.files.project import (
     save_project,
 )
 from hierface_core.files.pts import read_pts_per_frame, read_shape_pts, write_pts_per_frame
-from hierface_core.files.store import EDITOR_EXPORT, check_outputs
+from hierface_core.files.outputs import EDITOR_EXPORT, check_outputs
 from hierface_core.files.video import IMAGE_EXTENSIONS
 
 from .resources import APP_NAME, ORGANISATION

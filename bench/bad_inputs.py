@@ -133,7 +133,7 @@ def main() -> int:
         case(f"train a project whose landmarks are {what}", ["train", proj, "-o", tmp / "m3"])
 
     # -- arrays of a model
-    from hierface_core.files.store import load_model_files
+    from hierface_core.files.model_file import load_model_files
 
     for label, name, fn in (("wrong shape (manifest updated)", "node.face.train_scale", lambda x: x[:-1]),
                             ("out-of-range index", "node.mouth.app.frame.triangles",

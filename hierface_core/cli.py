@@ -172,7 +172,7 @@ def _project_hierarchy(args, video: Path):
 
 def cmd_train(args) -> int:
     from hierface_core.progress import run
-    from hierface_core.files.store import check_outputs
+    from hierface_core.files.outputs import check_outputs
     from hierface_core.speech_appearance.train import TrainingInput
     from hierface_core.workflows.training import train_to_folder
 
@@ -237,7 +237,7 @@ def cmd_synth(args) -> int:
     from hierface_core.synthesis.animate import SilenceWarning, render_video
     from hierface_core.speech_appearance.model import HierfaceModel
     from hierface_core.progress import run
-    from hierface_core.files.store import check_outputs
+    from hierface_core.files.outputs import check_outputs
 
     options = _synth_options(args)                    # every option checked before any work
     audio = Path(args.input)  # decoded block by block: memory does not grow with its length
@@ -302,7 +302,7 @@ def cmd_annotate(args) -> int:
     from hierface_core.annotation.annotate import AnnotateConfig, bootstrap
     from hierface_core.files.landmarks import read_landmarks_json, write_landmarks_json
     from hierface_core.progress import run
-    from hierface_core.files.store import check_outputs
+    from hierface_core.files.outputs import check_outputs
 
     video = Path(args.video)
     if not video.exists():
@@ -401,7 +401,7 @@ def _compare_sets(base_args, compare: list[str]) -> dict:
 def cmd_evaluate(args) -> int:
     from hierface_core.evaluation.evaluate import cross_validate, evaluate_audio, evaluate_video
     from hierface_core.evaluation.report import write_report
-    from hierface_core.files.store import check_outputs
+    from hierface_core.files.outputs import check_outputs
     from hierface_core.progress import run
     from hierface_core.settings import dest, given
     from hierface_core.speech_appearance.model import HierfaceModel

@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core.errors import OutputError
-from hierface_core.files.store import WRITTEN_BY, atomic_path, check_outputs, fsync_path, new_temp_file
+from hierface_core.files.outputs import WRITTEN_BY, check_outputs
+from hierface_core.files.store import atomic_path, fsync_path, new_temp_file
 
 from .backend import AudioBackend, Stream
 

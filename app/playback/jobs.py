@@ -17,7 +17,7 @@ import numpy as np
 
 from hierface_core.errors import HierfaceError
 from hierface_core.evaluation import metrics
-from hierface_core.files.store import check_outputs
+from hierface_core.files.outputs import check_outputs
 from hierface_core.progress import Progress, Work
 from hierface_core.synthesis.animate import SynthOptions, render_video
 from hierface_core.synthesis.clip import SynthesizedClip, normalised_opening, synthesize_clip

@@ -39,7 +39,8 @@ from typing import Callable, Mapping, Sequence
 import cv2
 import numpy as np
 
-from hierface_core.files.store import PNG_SIGNATURE, WRITTEN_BY, atomic_write_bytes
+from hierface_core.files.outputs import PNG_SIGNATURE, WRITTEN_BY
+from hierface_core.files.store import atomic_write_bytes
 
 __all__ = [
     "PALETTE",

@@ -31,8 +31,8 @@ import numpy as np
 from hierface_core import __version__
 from hierface_core.errors import InputFileError, ReportError
 from hierface_core.evaluation.report_schema import KINDS, checked_report
-from hierface_core.files.store import (MAX_JSON_BYTES, REPORT_FORMAT, atomic_dir, check_outputs, is_report_folder,
-                                       parse_json_bounded, read_bytes_bounded)
+from hierface_core.files.store import MAX_JSON_BYTES, atomic_dir, parse_json_bounded, read_bytes_bounded
+from hierface_core.files.outputs import REPORT_FORMAT, check_outputs, is_report_folder
 
 __all__ = ["REPORT_VERSION", "TARGETS", "Report", "write_report", "read_report", "report_markdown",
            "report_plots", "met", "model_report_folder", "report_matches_model"]

@@ -40,8 +40,8 @@ import numpy as np
 from hierface_core import __version__
 from hierface_core.checks import check_fps, describe_items, describe_value, is_real_number, is_whole_number
 from hierface_core.errors import LandmarkError
-from hierface_core.files.store import (MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded,
-                                      sealed_json)
+from hierface_core.files.store import MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded
+from hierface_core.files.outputs import sealed_json
 
 N_POINTS = 82
 SCHEME_NAME = "landmarks82.json"
@@ -474,7 +474,7 @@ def read_landmarks_json(path: str | os.PathLike) -> LandmarkSequence:
 
 def landmarks_to_json(seq: LandmarkSequence, *, output_of: str | None = None) -> str:
     """``seq`` as landmark JSON; with ``output_of`` (a command: ``"synth"``, ``"annotate"``) sealed as that
-    command's output (:func:`~hierface_core.files.store.sealed_json`), which a later run of a command writing
+    command's output (:func:`~hierface_core.files.outputs.sealed_json`), which a later run of a command writing
     landmarks may replace while nobody has edited it. Without it (a project's landmarks, the editor's export,
     reference landmarks) the file is the user's: no command replaces it."""
     frames = []

@@ -65,8 +65,8 @@ from hierface_core.files.landmarks import (
     read_landmarks_json,
     write_landmarks_json,
 )
-from hierface_core.files.store import (MAX_JSON_BYTES, PROJECT_FORMAT, atomic_path, atomic_write_text,
-                                      check_stored_members, parse_json_bounded, read_bytes_bounded, read_npy_header)
+from hierface_core.files.store import (MAX_JSON_BYTES, atomic_path, atomic_write_text, check_stored_members, parse_json_bounded, read_bytes_bounded, read_npy_header)
+from hierface_core.files.outputs import PROJECT_FORMAT
 from hierface_core.files.video import probe_video
 
 __all__ = [
@@ -399,7 +399,7 @@ def _check_sidecar_replaceable(path: Path, side: Path) -> None:
     OutputError
     """
     from hierface_core.errors import OutputError
-    from hierface_core.files.store import is_hierface_file
+    from hierface_core.files.outputs import is_hierface_file
 
     if not (side.exists() or side.is_symlink()):
         return

@@ -1,18 +1,10 @@
-"""Atomic file output and the versioned model file (manifest.json + arrays.npz).
+"""Atomic file output and bounded reading: every file hierface writes, and every file it reads, goes through here.
 
 Every file hierface writes is first written to a hidden temporary file in the
 same folder (its name never starts with the output's name) and then moved over the
 target with :func:`os.replace`: an existing output is either replaced whole or left
-untouched, and after a failure nothing named like the output is left behind.
-
-A model is a folder::
-
-    MODEL/
-      manifest.json   {"format": "hierface-model", "format_version": 1, ...}
-      arrays.npz      every array, loaded with allow_pickle=False
-
-Older versions are upgraded by one migration function per version step
-(:data:`MIGRATIONS`); a newer version is refused with a message saying so.
+untouched, and after a failure nothing named like the output is left behind. What a command may replace is
+:mod:`hierface_core.files.outputs`; the model folder's format is :mod:`hierface_core.files.model_file`.
 """
 
 from __future__ import annotations
@@ -36,20 +28,14 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from hierface_core.errors import HierfaceError, ModelFileError, OutputError
+from hierface_core.errors import HierfaceError, OutputError
+
 
 TMP_PREFIX = ".hierface-tmp-"  # then the writer's pid: see _temp_prefix
-MODEL_FORMAT = "hierface-model"
-MODEL_FORMAT_VERSION = 1
-
-#: ``MIGRATIONS[v]`` upgrades a manifest from version v to v + 1 (arrays are renamed through it).
-MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
 
 
 #: Largest JSON document hierface reads (a landmark file of 4 hours of video is about 300 MB).
 MAX_JSON_BYTES = 512 * 1024 * 1024
-#: Largest model manifest read (a manifest is a few hundred kB).
-MAX_MANIFEST_BYTES = 64 * 1024 * 1024
 
 
 def regular_file_stat(path: str | os.PathLike, error: type[HierfaceError] = HierfaceError,
@@ -216,8 +202,6 @@ def _output_folder(target: Path) -> Path:
     return folder
 
 
-# --------------------------------------------------------------------------- steps a stop waits for
-
 class _Steps(threading.local):
     """Steps a stop signal waits for, per thread, and the temporaries this process has made and not yet removed.
 
@@ -240,8 +224,12 @@ class _Steps(threading.local):
 
 
 _steps = _Steps()
+
+
 #: The temporaries made and not yet put in place or removed (every thread's).
 _live: set[Path] = set()
+
+
 #: Outputs put in place by this process, oldest first (cleared by the CLI when a command starts).
 committed: list[Path] = []
 
@@ -479,250 +467,13 @@ def atomic_dir(target: str | os.PathLike, *, replaceable: Callable[[Path], bool]
         raise
 
 
-# --------------------------------------------------------------------------- outputs a command may replace
-
-#: The files a model folder holds; a folder holding anything else is not replaced.
-MODEL_FILES = frozenset({"manifest.json", "arrays.npz", "background.mp4"})
-#: The mark hierface leaves in every file it writes that has room for one (mp4 metadata, JSON field).
-WRITTEN_BY = "written by hierface"
-
-
-def is_model_folder(path: str | os.PathLike) -> bool:
-    """Whether ``path`` is a folder hierface wrote as a model (its manifest says so, it holds nothing else)."""
-    path = Path(path)
-    try:
-        names = set(os.listdir(path))
-    except OSError:
-        return False
-    names = {n for n in names if not n.startswith(TMP_PREFIX)}
-    if "manifest.json" not in names or not names <= MODEL_FILES:
-        return False
-    return _json_format(path / "manifest.json", MAX_MANIFEST_BYTES) == MODEL_FORMAT
-
-
-def _json_format(path: Path, limit: int):
+def json_format(path: Path, limit: int):
     """The ``"format"`` field of the JSON object in ``path``, or None when it is unreadable or not an object."""
     try:
         doc = json.loads(read_bytes_bounded(path, limit).decode("utf-8"))
     except (HierfaceError, ValueError, RecursionError):
         return None
     return doc.get("format") if isinstance(doc, dict) else None
-
-
-#: ``format`` of a project file (see :mod:`hierface_core.files.project`).
-PROJECT_FORMAT = "hierface-project"
-#: ``format`` of a report folder's report.json (see :mod:`hierface_core.evaluation.report`).
-REPORT_FORMAT = "hierface-report"
-#: The files a report folder may hold besides its PNG plots.
-REPORT_FILES = frozenset({"report.json", "report.md"})
-
-
-def is_report_folder(path: str | os.PathLike) -> bool:
-    """Whether ``path`` is a folder hierface wrote as an evaluation report (report.json says so; it holds only
-    report.json, report.md and the PNG plots report.json lists)."""
-    path = Path(path)
-    try:
-        names = {n for n in os.listdir(path) if not n.startswith(TMP_PREFIX)}
-    except OSError:
-        return False
-    if "report.json" not in names or any((path / n).is_dir() for n in names):
-        return False
-    try:
-        doc = json.loads(read_bytes_bounded(path / "report.json", MAX_JSON_BYTES).decode("utf-8"))
-    except (HierfaceError, ValueError, RecursionError):
-        return False
-    if not isinstance(doc, dict) or doc.get("format") != REPORT_FORMAT:
-        return False
-    plots = doc.get("plots")
-    plots = set(plots) if isinstance(plots, list) and all(isinstance(p, str) for p in plots) else set()
-    # a PNG the report does not list is somebody else's: a rewrite would delete it
-    return names <= REPORT_FILES | plots
-
-
-#: The outputs hierface's commands and exports write, by kind: what each is called in a refusal.
-OUTPUT_KINDS = {"video": "a video", "landmarks": "a landmark file", "params": "a parameter file",
-                "recording": "a recording", "model": "a model folder", "report": "a report folder",
-                "export": "landmarks exported from the editor", "image": "an image"}
-#: The writer named in the landmarks the editor exports (sealed as ``"hierface editor export"``): an export
-#: is the user's annotation, so only another export from the editor replaces it, never a command's output.
-EDITOR_EXPORT = "editor export"
-#: The first bytes of every PNG file.
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-#: The field of a JSON output that names the command that wrote it (``"hierface synth"``), and the one that holds
-#: the SHA-256 of the rest of the document: together they say the file is still what the command wrote.
-OUTPUT_OF = "output_of"
-CONTENT_SHA256 = "content_sha256"
-
-
-def _digest(doc: dict) -> str:
-    body = {k: v for k, v in doc.items() if k != CONTENT_SHA256}
-    return hashlib.sha256(json.dumps(body, separators=(",", ":")).encode("utf-8")).hexdigest()
-
-
-def sealed_json(doc: dict, command: str) -> str:
-    """``doc`` as compact JSON, marked as the output of hierface's ``command`` and sealed with the SHA-256 of its
-    content: :func:`existing_output` then knows it for an output nobody has edited since."""
-    doc = {**doc, OUTPUT_OF: f"hierface {command}"}
-    doc[CONTENT_SHA256] = _digest(doc)
-    return json.dumps(doc, separators=(",", ":"))
-
-
-def _is_sealed(doc: dict) -> bool:
-    return isinstance(doc.get(OUTPUT_OF), str) and doc.get(CONTENT_SHA256) == _digest(doc)
-
-
-def existing_output(path: str | os.PathLike) -> tuple[str | None, str]:
-    """What is at ``path``, as the rule on outputs sees it: ``(kind, what)``.
-
-    ``kind`` is a key of :data:`OUTPUT_KINDS` when ``path`` is an output of that kind that a hierface command wrote
-    and nobody has edited since (which a command of that kind may replace), else None; ``what`` says what it is, in
-    words for a refusal. A project and the landmarks saved with it are the user's work: never an output.
-    Landmark JSON is an output only when sealed (:func:`sealed_json`); a video, a parameter file and a recording
-    when they carry hierface's mark.
-    """
-    path = Path(path)
-    if path.is_dir():
-        if is_model_folder(path):
-            return "model", "a model folder hierface wrote"
-        if is_report_folder(path):
-            return "report", "a report folder hierface wrote"
-        return None, "a folder that is not a hierface model or report"
-    if is_report_folder(path.parent):
-        return None, f"a file of the report folder {path.parent}"
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(4 << 20)
-    except OSError:
-        return None, "a file hierface cannot read"
-    if head.startswith(PNG_SIGNATURE):
-        if WRITTEN_BY.encode() in head[:4096]:      # the tEXt chunk right after the header
-            return "image", "an image hierface wrote"
-        return None, "an image that was not written by hierface"
-    if path.suffix.lower() == ".csv":
-        if head.startswith(b"frame,time_s,"):
-            return "params", "a parameter file hierface wrote"
-        return None, "a file that was not written by hierface"
-    if head.lstrip()[:1] == b"{":
-        try:
-            whole = head if len(head) < 4 << 20 else read_bytes_bounded(path, MAX_JSON_BYTES)
-            doc = json.loads(whole.decode("utf-8"))
-        except (HierfaceError, ValueError, RecursionError):
-            return None, "a file that was not written by hierface"
-        if not isinstance(doc, dict) or not str(doc.get("written_by", "")).startswith("hierface"):
-            return None, "a file that was not written by hierface"
-        if doc.get("format") == PROJECT_FORMAT:
-            return None, "a hierface project, the user's work"
-        if "scheme" in doc and "frames" in doc:
-            if _is_sealed(doc):
-                if doc[OUTPUT_OF] == f"hierface {EDITOR_EXPORT}":
-                    return "export", "landmarks exported from the editor, the user's work"
-                return "landmarks", f"landmarks {doc[OUTPUT_OF]} wrote"
-            if doc.get(OUTPUT_OF) == f"hierface {EDITOR_EXPORT}":
-                return None, "landmarks exported from the editor, edited since"
-            if OUTPUT_OF in doc:
-                return None, f"landmarks {doc[OUTPUT_OF]} wrote, edited since"
-            return None, "landmarks saved with a project or by the editor, the user's work"
-        return None, "a hierface file of another kind"
-    if WRITTEN_BY.encode() in head:
-        if head[:4] == b"RIFF":
-            return "recording", "a recording hierface made"
-        return "video", "a video hierface wrote"
-    return None, "a file that was not written by hierface"
-
-
-def is_hierface_file(path: Path) -> bool:
-    """Whether the file at ``path`` carries hierface's mark in its first 4 MB (see :data:`WRITTEN_BY`)."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(4 << 20)
-    except OSError:
-        return False
-    if path.suffix.lower() == ".csv":
-        return head.startswith(b"frame,time_s,")
-    return WRITTEN_BY.encode() in head or b'"written_by":"hierface' in head or b'"written_by": "hierface' in head
-
-
-def _same(a: Path, b: Path) -> bool:
-    try:
-        return a.exists() and b.exists() and os.path.samefile(a, b)
-    except OSError:
-        return False
-
-
-def _inside(child: Path, parent: Path) -> bool:
-    child, parent = Path(os.path.realpath(child)), Path(os.path.realpath(parent))
-    return child == parent or parent in child.parents
-
-
-def check_outputs(outputs: dict[str, tuple[str | os.PathLike | None, str]],
-                  inputs: dict[str, str | os.PathLike | None]) -> None:
-    """Refuse outputs that would destroy what the user has; call before any work (docs/adr/0008).
-
-    Parameters
-    ----------
-    outputs : dict of str to (path or None, kind)
-        What each output is called in messages (``"-o"``, ``"--landmarks-out"``), its path, and the kind of output
-        it is (a key of :data:`OUTPUT_KINDS`).
-    inputs : dict of str to path or None
-        The same for the inputs (a model folder, an audio file, ...).
-
-    Raises
-    ------
-    OutputError
-        An output is an input, lies inside one (or holds one), two outputs are the same path, an output is a
-        folder where a file goes, or something is at an output path that is not an output of the same kind a
-        hierface command wrote and nobody edited since (see :func:`existing_output`). An empty folder may
-        receive a model or a report.
-    """
-    outs = {k: (Path(v), kind) for k, (v, kind) in outputs.items() if v is not None}
-    for name, (_, kind) in outs.items():
-        if kind not in OUTPUT_KINDS:
-            raise ValueError(f"unknown kind of output {kind!r} for {name}")
-    ins = {k: Path(v) for k, v in inputs.items() if v is not None}
-    seen: dict[str, str] = {}
-    for name, (out, kind) in outs.items():
-        folder = kind in ("model", "report")
-        real = os.path.realpath(out)
-        if real in seen:
-            raise OutputError(f"{name} and {seen[real]} are the same file {out}; give them different names")
-        seen[real] = name
-        for iname, inp in ins.items():
-            if _same(out, inp) or os.path.realpath(out) == os.path.realpath(inp):
-                raise OutputError(f"{name} {out} is the {iname}; hierface never writes over its inputs. "
-                                  "Give another output name")
-            if inp.is_dir() and _inside(out, inp):
-                raise OutputError(f"{name} {out} lies inside the {iname} {inp}; give an output outside it")
-            if folder and _inside(inp, out):
-                raise OutputError(f"the {iname} {inp} lies inside {name} {out}, which would be replaced; "
-                                  "give another output folder")
-        parent = Path(os.path.abspath(out)).parent
-        if parent.is_dir() and not os.access(parent, os.W_OK | os.X_OK):
-            raise OutputError(f"{name} {out}: hierface cannot write in {parent} (read-only or not yours); "
-                              "choose an output in a folder you can write to")
-        if out.is_symlink():
-            raise OutputError(f"{name} {out} is a symbolic link (to {os.readlink(out)}); hierface would replace the "
-                              "link, not what it names. Give the path itself, or another name")
-        if not out.exists():
-            continue
-        if not out.lstat().st_mode & stat.S_IWUSR:
-            raise OutputError(f"{name} {out} is read-only; hierface does not replace what is write-protected "
-                              f"(make it writable, chmod u+w, or choose another name)")
-        if folder:
-            if not out.is_dir():
-                raise OutputError(f"{name} {out} exists and is not a folder; choose another name for the {kind}")
-            if not any(True for _ in out.iterdir()):
-                continue                                  # an empty folder receives it
-        elif out.is_dir():
-            raise OutputError(f"{name} {out} is a folder; give a file name for the output")
-        elif not out.is_file():
-            raise OutputError(f"{name} {out} is not a regular file (a device or pipe); give another output name")
-        there, what = existing_output(out)
-        if folder and there is None:
-            what = f"a folder that is not a hierface {kind}"
-        if there != kind:
-            example = f" (e.g. {out / kind})" if folder else ""
-            raise OutputError(f"{name} {out} is {what}; hierface replaces only {OUTPUT_KINDS[kind]} it wrote, "
-                              f"unedited. Move it away or choose another name{example}")
 
 
 def atomic_write_bytes(target: str | os.PathLike, data: bytes) -> None:
@@ -753,93 +504,6 @@ def file_sha256(path: str | os.PathLike, *, limit: int | None = None) -> str:
             if remaining is not None:
                 remaining -= len(chunk)
     return h.hexdigest()
-
-
-def _json_default(obj):
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def array_spec(arrays: dict[str, np.ndarray]) -> dict[str, dict]:
-    """``{name: {"dtype": "<f4", "shape": [..]}}`` of every array, as the manifest records it."""
-    return {k: {"dtype": np.asarray(v).dtype.str, "shape": list(np.asarray(v).shape)} for k, v in arrays.items()}
-
-
-def save_model_files(target: str | os.PathLike, manifest: dict, arrays: dict[str, np.ndarray],
-                     extra_files: dict[str, Path] | None = None) -> None:
-    """Write a model folder atomically.
-
-    Parameters
-    ----------
-    manifest : dict
-        JSON-serialisable description; ``format``, ``format_version`` and ``arrays`` (the
-        dtype and shape of every array, checked when the model is read) are added.
-    arrays : dict of str to ndarray
-        Saved uncompressed in ``arrays.npz`` (no object arrays).
-    extra_files : dict of str to Path
-        Further files copied into the folder under the given names.
-
-    Raises
-    ------
-    OutputError
-        ``target`` exists and is not a model folder hierface wrote (it is left as it is).
-    """
-    for k, v in arrays.items():
-        if np.asarray(v).dtype == object:
-            raise TypeError(f"array {k!r} has dtype object; models never hold pickled data")
-    manifest = {"format": MODEL_FORMAT, "format_version": MODEL_FORMAT_VERSION, **manifest,
-                "arrays": array_spec(arrays)}
-    with atomic_dir(target, replaceable=is_model_folder) as tmp:
-        with open(tmp / "arrays.npz", "wb") as fh:
-            np.savez(fh, **arrays)
-        for name, src in (extra_files or {}).items():
-            shutil.copyfile(src, tmp / name)
-        (tmp / "manifest.json").write_text(
-            json.dumps(manifest, indent=1, default=_json_default), encoding="utf-8")
-
-
-def read_manifest(path: str | os.PathLike) -> dict:
-    """The manifest of a model folder alone (no array is read), migrated to the current version.
-
-    Raises
-    ------
-    ModelFileError
-        Missing, not a model, corrupt, or of a newer format version.
-    """
-    path = Path(path)
-    if not path.exists():
-        recover_swapped_folder(path)
-    if not path.exists():
-        raise ModelFileError(f"model not found: {path}")
-    if not path.is_dir():
-        raise ModelFileError(f"{path} is not a hierface model folder (expected manifest.json and arrays.npz inside)")
-    mpath = path / "manifest.json"
-    if not mpath.exists():
-        raise ModelFileError(f"{path} has no manifest.json; it is not a hierface model")
-    manifest = parse_json_bounded(read_bytes_bounded(mpath, MAX_MANIFEST_BYTES, ModelFileError, "model manifest"),
-                                  mpath, ModelFileError, "model manifest")
-    if not isinstance(manifest, dict) or manifest.get("format") != MODEL_FORMAT:
-        raise ModelFileError(f"{path} is not a hierface model (manifest format is not {MODEL_FORMAT!r})")
-    version = manifest.get("format_version")
-    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-        raise ModelFileError(f"{mpath} has no valid format_version (a whole number from 1)")
-    if version > MODEL_FORMAT_VERSION:
-        raise ModelFileError(
-            f"{path} was written by a newer hierface (model format {version}; this one reads up to "
-            f"{MODEL_FORMAT_VERSION}). Update hierface to open it"
-        )
-    while version < MODEL_FORMAT_VERSION:
-        manifest = MIGRATIONS[version](manifest)
-        version += 1
-        manifest["format_version"] = version
-    return manifest
 
 
 def check_stored_members(zf: zipfile.ZipFile, file_size: int) -> dict[str, zipfile.ZipInfo]:
@@ -895,78 +559,3 @@ def read_npy_header(fh, name: str) -> tuple[tuple[int, ...], bool, np.dtype]:
     if any(int(n) < 0 for n in shape):
         raise ValueError(f"{name} has a negative dimension")
     return tuple(int(n) for n in shape), bool(fortran), dtype
-
-
-def _npz_headers(npz_path: Path) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
-    """Dtype and shape of every member of a model's ``.npz``, read from the headers alone.
-
-    The members are checked by :func:`check_stored_members`; each must be an ``.npy`` array of
-    numbers or text whose header's shape accounts for exactly its size.
-
-    Raises
-    ------
-    ValueError
-        Naming the first bad member.
-    """
-    out: dict[str, tuple[np.dtype, tuple[int, ...]]] = {}
-    with zipfile.ZipFile(npz_path) as zf:
-        for fname, info in check_stored_members(zf, npz_path.stat().st_size).items():
-            if not fname.endswith(".npy"):
-                raise ValueError(f"member {fname} is not an array")
-            name = fname[:-4]
-            with zf.open(info) as fh:
-                shape, _, dtype = read_npy_header(fh, name)
-                header_len = fh.tell()
-            if dtype.hasobject or dtype.kind not in "biufcU":
-                raise ValueError(f"array {name} has dtype {dtype}; models hold numbers and text only")
-            nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
-            if header_len + nbytes != info.file_size:
-                raise ValueError(f"array {name} declares {nbytes} bytes but holds {info.file_size - header_len}; "
-                                 "the file is damaged")
-            out[name] = (dtype, shape)
-    return out
-
-
-def load_model_files(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
-    """Read a model folder; returns ``(manifest, arrays)`` migrated to the current version.
-
-    Each array's dtype and shape is read from its header and checked against the
-    manifest's record (``manifest["arrays"]``) before any data is read.
-
-    Raises
-    ------
-    ModelFileError
-        Missing, corrupt or truncated files, arrays that disagree with the manifest, or a
-        newer format version.
-    """
-    path = Path(path)
-    manifest = read_manifest(path)
-    npz_path = path / "arrays.npz"
-    if not npz_path.is_file():
-        raise ModelFileError(f"{path} has no arrays.npz; the model is incomplete, retrain it")
-    try:
-        headers = _npz_headers(npz_path)
-        spec = manifest.get("arrays")
-        if spec is not None:
-            if not isinstance(spec, dict):
-                raise ModelFileError(f"{path / 'manifest.json'}: its 'arrays' record is damaged")
-            if set(spec) != set(headers):
-                missing = sorted(set(spec) - set(headers))[:3]
-                extra = sorted(set(headers) - set(spec))[:3]
-                raise ModelFileError(f"{npz_path} does not hold the arrays its manifest lists "
-                                     f"(missing {missing}, unexpected {extra}); the model is damaged")
-            for name, (dtype, shape) in headers.items():
-                want = spec[name]
-                if not isinstance(want, dict) or want.get("dtype") != dtype.str or want.get("shape") != list(shape):
-                    raise ModelFileError(f"{npz_path}: array {name} is {dtype.str} {list(shape)}, its manifest "
-                                         f"says {want}; the model is damaged")
-        with np.load(npz_path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, zipfile.LargeZipFile) as exc:
-        raise ModelFileError(f"{npz_path} is corrupt or truncated ({exc}); retrain the model") from None
-    return manifest, arrays
-
-
-def folder_size(path: str | os.PathLike) -> int:
-    """Total bytes of the files below ``path``."""
-    return sum(p.stat().st_size for p in Path(path).rglob("*") if p.is_file())

@@ -39,7 +39,8 @@ import numpy as np
 from hierface_core.files import ffmpeg as _ffmpeg
 from hierface_core.checks import check_choice, check_fps, check_whole, is_whole_valued
 from hierface_core.errors import ConfigError, InputFileError, InputWarning, VideoError
-from hierface_core.files.store import WRITTEN_BY, atomic_path, atomic_step, new_temp_file, regular_file_stat
+from hierface_core.files.outputs import WRITTEN_BY
+from hierface_core.files.store import atomic_path, atomic_step, new_temp_file, regular_file_stat
 
 __all__ = [
     "IMAGE_EXTENSIONS",

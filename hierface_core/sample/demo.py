@@ -29,7 +29,8 @@ from hierface_core.files.pts import read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.progress import ConsoleProgress, run
 from hierface_core.sample.speaker import SYNTHETIC_NOTICE
-from hierface_core.files.store import atomic_write_text, file_sha256, is_model_folder
+from hierface_core.files.store import atomic_write_text, file_sha256
+from hierface_core.files.model_file import is_model_folder
 from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import speech_features, synthesize

@@ -29,7 +29,8 @@ from hierface_core.files.landmarks import N_POINTS
 from hierface_core.checks import is_real_number, is_whole_number
 from hierface_core.appearance.pca import PCAModel
 from hierface_core.speech.mfcc import MfccConfig
-from hierface_core.files.store import finite_json, folder_size, load_model_files, read_manifest, save_model_files
+from hierface_core.files.store import finite_json
+from hierface_core.files.model_file import folder_size, load_model_files, read_manifest, save_model_files
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame
 
 

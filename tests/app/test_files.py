@@ -21,7 +21,7 @@ from hierface_core.files.project import (
     load_project,
     recovery_paths,
 )
-from hierface_core.files.store import existing_output
+from hierface_core.files.outputs import existing_output
 
 
 @pytest.fixture

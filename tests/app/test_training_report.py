@@ -15,7 +15,8 @@ from PySide6.QtWidgets import QApplication, QFileDialog
 from hierface_core.errors import InputFileError, OutputError, ReportError
 from hierface_core.evaluation.evaluate import evaluate_video
 from hierface_core.evaluation.report import TARGETS, met, model_report_folder, read_report, write_report
-from hierface_core.files.store import TMP_PREFIX, is_report_folder
+from hierface_core.files.store import TMP_PREFIX
+from hierface_core.files.outputs import is_report_folder
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
 
@@ -72,7 +73,7 @@ def test_a_project_beside_a_damaged_report_and_an_edited_model_record_opens(make
     uncaught in the Report view, the Summary view and the Train panel. The project opens, the report is left
     aside with one message, and the model is shown with what its record still says."""
     from hierface_core.files.project import model_path_for
-    from hierface_core.files.store import REPORT_FORMAT
+    from hierface_core.files.outputs import REPORT_FORMAT
 
     folder = model_path_for(project)
     manifest = json.loads((folder / "manifest.json").read_text())

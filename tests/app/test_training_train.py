@@ -22,7 +22,8 @@ from hierface_core.files.project import (
     save_project,
 )
 from hierface_core.files.landmarks import read_landmarks_json
-from hierface_core.files.store import TMP_PREFIX, is_model_folder
+from hierface_core.files.store import TMP_PREFIX
+from hierface_core.files.model_file import is_model_folder
 from hierface_core.progress import Progress
 from hierface_core.speech_appearance.clusters import ClusterConfig
 from hierface_core.speech_appearance.model import HierfaceModel

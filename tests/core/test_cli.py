@@ -225,7 +225,7 @@ def test_a_stop_while_an_output_is_put_in_place_waits_for_it_and_says_what_was_w
     """A SIGTERM between the rename of an output and the fsync of its folder stopped the command
     with "nothing was written" (and, in a folder swap, could leave the old folder aside). The step
     that puts an output in place now finishes first; the message names what is already there."""
-    from hierface_core.files import store
+    from hierface_core.files import outputs, store
 
     real_fsync = store.fsync_path
     sent = []
@@ -243,7 +243,7 @@ def test_a_stop_while_an_output_is_put_in_place_waits_for_it_and_says_what_was_w
     assert sent and code == 128 + signal.SIGTERM, err
     written = [p for p in (video, marks) if p.exists()]
     assert len(written) == 1 and f"written before the stop: {written[0]}; nothing else was written" in err
-    assert store.existing_output(written[0])[0] in ("video", "landmarks")   # whole, and hierface's
+    assert outputs.existing_output(written[0])[0] in ("video", "landmarks")   # whole, and hierface's
     assert _names(tmp_path, "o") == [written[0].name]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(store.TMP_PREFIX)]
 

@@ -26,7 +26,7 @@ KILLS = int(os.environ.get("HIERFACE_KILLS", "8"))
 
 CHILD = {
     "model": """
-        from hierface_core.files.store import save_model_files
+        from hierface_core.files.model_file import save_model_files
         def save(v):
             save_model_files(target, {"v": v}, {"a": np.full(400_000, float(v)), "b": np.full((300, 300), v)})
     """,
@@ -66,7 +66,7 @@ while True:
 def _load(kind: str, target: Path) -> tuple[int, int]:
     """``(version of the document, version of the data)`` of what is on disk."""
     if kind == "model":
-        from hierface_core.files.store import load_model_files
+        from hierface_core.files.model_file import load_model_files
 
         manifest, arrays = load_model_files(target)
         va, vb = int(arrays["a"][0]), int(arrays["b"][0, 0])

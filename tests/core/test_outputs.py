@@ -23,7 +23,7 @@ from hierface_core.files.landmarks import write_landmarks_json
 from hierface_core.files.pts import read_landmarks
 from hierface_core.files.project import new_project, project_landmarks_path, save_project
 from hierface_core.evaluation.plots import encode_png
-from hierface_core.files.store import EDITOR_EXPORT, OUTPUT_KINDS, WRITTEN_BY, check_outputs, existing_output
+from hierface_core.files.outputs import EDITOR_EXPORT, OUTPUT_KINDS, WRITTEN_BY, check_outputs, existing_output
 
 
 def _run(capsys, *argv):
@@ -194,7 +194,7 @@ def test_every_writer_of_the_command_line_against_every_kind_of_file(made, train
     the command stopped at the question), and the rule answers for that kind against every file hierface makes,
     edited and unedited. Only same-kind, unedited outputs are replaced; the GUI's writers are in
     tests/app (exports, Save report, Keep recording, Export video, Save model)."""
-    from hierface_core.files import store
+    from hierface_core.files import outputs as rule
 
     asked = []
 
@@ -202,7 +202,7 @@ def test_every_writer_of_the_command_line_against_every_kind_of_file(made, train
         asked.append({name: kind for name, (_, kind) in outputs.items() if _ is not None})
         raise _Asked
 
-    monkeypatch.setattr(store, "check_outputs", recording)
+    monkeypatch.setattr(rule, "check_outputs", recording)
     video, lm, audio = small_speaker.video_path, small_speaker.landmarks_path, sample_test_clip.audio_path
     x = tmp_path / "x"
     commands = {

@@ -22,8 +22,9 @@ from _timeouts import fifo_opened_after, no_hang
 from hierface_core import cli
 from hierface_core.errors import ModelFileError, OutputError
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.files.store import (TMP_PREFIX, check_outputs, clear_stale_temporaries, is_model_folder,
-                                 load_model_files, recover_swapped_folder, save_model_files)
+from hierface_core.files.store import TMP_PREFIX, clear_stale_temporaries, recover_swapped_folder
+from hierface_core.files.outputs import check_outputs
+from hierface_core.files.model_file import is_model_folder, load_model_files, save_model_files
 
 REPO = Path(__file__).resolve().parents[2]
 

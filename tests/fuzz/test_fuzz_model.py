@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 from hierface_core import cli
 from hierface_core.errors import HierfaceError
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.files.store import load_model_files
+from hierface_core.files.model_file import load_model_files
 
 SETTINGS = settings(deadline=None, suppress_health_check=list(HealthCheck))
 TIMEOUT_S = 20

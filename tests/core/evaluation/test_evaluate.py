@@ -19,7 +19,8 @@ from hierface_core.evaluation.evaluate import (Baselines, cross_validate, evalua
                                                training_reference)
 from hierface_core.evaluation.report import Report, met, read_report, report_markdown, write_report
 from hierface_core.files.pts import read_landmarks
-from hierface_core.files.store import TMP_PREFIX, is_report_folder
+from hierface_core.files.store import TMP_PREFIX
+from hierface_core.files.outputs import is_report_folder
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import TrainConfig
@@ -372,7 +373,6 @@ def test_the_shared_appearance_stage_gives_the_models_train_gives(small_speaker,
     import hierface_core.evaluation.evaluate as E
     from hierface_core.speech_appearance.clusters import ClusterConfig
     from hierface_core.speech_appearance.train import train_appearance, train_clusters
-    from hierface_core.workflows.training import train_from_appearance
 
     configs = {"default": TrainConfig(), "soft": TrainConfig(clusters=ClusterConfig(choice="soft"), smoothing=3),
                "v90": TrainConfig(variance_kept=0.9)}

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from hierface_core.errors import ModelFileError
-from hierface_core.files.store import (MODEL_FORMAT_VERSION, TMP_PREFIX, atomic_path, atomic_write_text,
-                                 load_model_files, save_model_files)
+from hierface_core.files.model_file import MODEL_FORMAT_VERSION, load_model_files, save_model_files
+from hierface_core.files.store import TMP_PREFIX, atomic_path, atomic_write_text
 
 
 def _leftovers(folder, name):

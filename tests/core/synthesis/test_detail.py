@@ -11,7 +11,7 @@ import pytest
 from _numeric import assert_close
 from hierface_core.appearance.colour import bgr_to_yiq
 from hierface_core.errors import ModelFileError
-from hierface_core.files.store import load_model_files
+from hierface_core.files.model_file import load_model_files
 from hierface_core.evaluation import metrics
 from hierface_core.files.video import iter_frames
 from hierface_core.progress import run

@@ -11,7 +11,7 @@ import pytest
 
 from hierface_core.errors import ConfigError, ModelFileError
 from hierface_core.files.audio import Audio, load_audio
-from hierface_core.files.store import load_model_files
+from hierface_core.files.model_file import load_model_files
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import TrainConfig, TrainingInput
