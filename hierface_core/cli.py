@@ -142,7 +142,7 @@ def _progress():
 def _train_config(args) -> "TrainConfig":  # noqa: F821
     """hierface's defaults (or the paper's, ``--paper``) with the options given on the command line on top."""
     from hierface_core.settings import given, with_values
-    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS
+    from hierface_core.speech_appearance.config import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS
 
     base = PAPER if getattr(args, "paper", None) else DEFAULT_TRAINING
     values = given(args, TRAIN_SETTINGS)
@@ -224,7 +224,7 @@ def _synth_options(args, *, frames: bool = True):
     """The synthesis options given: the output's (``--size``, ``--background``, ...) and the overrides of the
     model's settings, as :class:`~hierface_core.synthesis.animate.SynthOptions` (checked)."""
     from hierface_core.settings import given, settings_of
-    from hierface_core.speech_appearance.train import OVERRIDES
+    from hierface_core.speech_appearance.config import OVERRIDES
     from hierface_core.synthesis.animate import SynthOptions
 
     values = {**given(args, settings_of(SynthOptions)), **given(args, OVERRIDES)}
@@ -405,7 +405,7 @@ def cmd_evaluate(args) -> int:
     from hierface_core.progress import run
     from hierface_core.settings import dest, given
     from hierface_core.speech_appearance.model import HierfaceModel
-    from hierface_core.speech_appearance.train import TRAIN_SETTINGS
+    from hierface_core.speech_appearance.config import TRAIN_SETTINGS
     from hierface_core.synthesis.animate import SynthOptions
 
     out = Path(args.output)
@@ -535,7 +535,7 @@ def _add_train_options(p: argparse.ArgumentParser, *, seed: bool = True) -> None
     its ``--compare`` sets: every training setting of the registry, and ``--paper`` and ``--hierarchy``."""
     from hierface_core.files.hierarchy import HIERARCHIES, tree_text
     from hierface_core.settings import add_options
-    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, TRAIN_SETTINGS
+    from hierface_core.speech_appearance.config import DEFAULT_TRAINING, TRAIN_SETTINGS
 
     p.add_argument("--paper", action="store_true", default=None,
                    help="start from the paper's method and settings exactly (section 4, NOTES.md where it is silent: "
@@ -554,13 +554,13 @@ def _add_train_options(p: argparse.ArgumentParser, *, seed: bool = True) -> None
 def _add_overrides(p: argparse.ArgumentParser) -> None:
     """The options of ``synth`` and ``evaluate`` (without ``--cv``) that override a trained model's settings."""
     from hierface_core.settings import add_options
-    from hierface_core.speech_appearance.train import OVERRIDES
+    from hierface_core.speech_appearance.config import OVERRIDES
 
     add_options(p, OVERRIDES, overriding="the model's")
 
 
 def _override_flags() -> str:
-    from hierface_core.speech_appearance.train import OVERRIDES
+    from hierface_core.speech_appearance.config import OVERRIDES
 
     flags = [s.flag for s in OVERRIDES.values()]
     return ", ".join(flags[:-1]) + " and " + flags[-1]

@@ -24,8 +24,8 @@ from hierface_core.speech_appearance.summary import format_rows, summary_rows, s
 def model_manifest(model) -> dict:
     """The manifest fields :func:`summary_rows` reads, from a model in memory."""
     return {"info": model.info, "image_size": list(model.image_size), "fps": model.fps,
-            "mfcc": model.mfcc.to_dict(), "speaker_normalisation": model.speaker_normalisation,
-            "smoothing": model.smoothing}
+            "mfcc": model.mfcc.to_dict(), "smoothing": model.smoothing, "method": model.method,
+            "interpolation": model.interpolation, "speaker_norm": model.speaker_norm, "temporal": model.temporal}
 
 
 class SummaryView(QWidget):

@@ -51,7 +51,7 @@ from hierface_core.files.project import model_path_for, project_model_path, reco
 from hierface_core.files.model_file import is_model_folder
 from hierface_core.progress import Progress
 from hierface_core.settings import STAGES, Setting, value_at, with_values
-from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS, TrainConfig
+from hierface_core.speech_appearance.config import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS, TrainConfig
 
 from ..session import Session
 from ..workers import Worker, WorkerPool

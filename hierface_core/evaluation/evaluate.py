@@ -48,8 +48,8 @@ from hierface_core.progress import Progress, Work
 from hierface_core.speech.mfcc import frame_log_energy
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.workflows.training import train_from_appearance
-from hierface_core.speech_appearance.train import (DEFAULT_TRAINING, TrainConfig, TrainingInput, appearance_settings,
-                                                   iter_landmarked_frames, open_annotated_video, train_appearance)
+from hierface_core.speech_appearance.config import DEFAULT_TRAINING, TrainConfig, appearance_settings
+from hierface_core.speech_appearance.train import (TrainingInput, iter_landmarked_frames, open_annotated_video, train_appearance)
 from hierface_core.synthesis.animate import SynthOptions, synthesize_features
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import SynthesisResult
@@ -762,9 +762,8 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
     _check("same", options)
     video = Path(video)
     t0 = time.perf_counter()
-    fps = next(iter(configs.values())).fps
     yield Progress("cross-validation", 0, 1, "probing the video and reading the landmarks")
-    info, seq, _, _ = open_annotated_video(video, landmarks, None, fps, range_error=ConfigError)
+    info, seq, _, _ = open_annotated_video(video, landmarks, None, range_error=ConfigError)
     folds = metrics.blocked_folds(seq.n_frames, n_folds)
     jobs = [(f, name, seed) for f in range(len(folds)) for name in configs for seed in seeds]
     UNITS = 100

@@ -31,11 +31,60 @@ from hierface_core.files.store import (TMP_PREFIX, atomic_dir, check_stored_memb
 MODEL_FORMAT = "hierface-model"
 
 
-MODEL_FORMAT_VERSION = 1
+MODEL_FORMAT_VERSION = 2
+
+
+
+
+def _fill(record, defaults: dict) -> None:
+    """Set each of ``defaults`` that ``record`` (a JSON object, or anything a damaged file holds) lacks."""
+    if isinstance(record, dict):
+        for key, value in defaults.items():
+            record.setdefault(key, value)
+
+
+def _v1_to_v2(manifest: dict) -> dict:
+    """Version 1 (every model of hierface 0.1) to version 2.
+
+    - The two speaker-normalisation fields become one: ``speaker_normalisation`` "cmvn" (per-utterance CMVN at
+      training) is ``speaker_norm`` "cmvn"; "none" leaves ``speaker_norm`` (the mapping: "off", "on" or "auto").
+    - Each setting that version 1 came to write, and that an earlier version-1 manifest lacks, takes the value
+      those models were trained with: the paper's method and its warps, no mapping, no Viterbi, no detail, no
+      silence, no c0, and the kernel settings of the first kernel models (whitened, untapered, the full gain).
+    - The training configuration's ``fps`` goes: training follows the video's frame rate, which the manifest's
+      own ``fps`` (and ``mfcc.fps``) keep.
+    """
+    m = dict(manifest)
+    _fill(m, {"method": "paper", "interpolation": "linear", "speaker_norm": "off", "temporal": "none",
+              "has_background_video": False})
+    _fill(m.get("mfcc"), {"c0": False})
+    norm = m.pop("speaker_normalisation", "none")
+    if norm not in ("none", "cmvn"):
+        raise ValueError(f"speaker_normalisation must be none or cmvn, got {norm!r:.40}")
+    if norm == "cmvn":
+        m["speaker_norm"] = "cmvn"
+    info = m.get("info")
+    config = info.get("config") if isinstance(info, dict) else None
+    if isinstance(config, dict):
+        config = dict(config)
+        config.pop("fps", None)
+        _fill(config, {"method": "paper", "interpolation": "linear", "speaker_norm": "off", "temporal": "none",
+                       "detail": False, "silence": False})
+        if config.pop("speaker_normalisation", "none") == "cmvn":
+            config["speaker_norm"] = "cmvn"
+        for part in ("mfcc", "kernel"):
+            if isinstance(config.get(part), dict):
+                config[part] = dict(config[part])
+        _fill(config.get("mfcc"), {"c0": False})
+        if isinstance(config.get("mfcc"), dict):
+            config["mfcc"].pop("fps", None)
+        _fill(config.get("kernel"), {"gain_mode": "full", "whiten": True, "taper": 0.0})
+        m["info"] = {**info, "config": config}
+    return m
 
 
 #: ``MIGRATIONS[v]`` upgrades a manifest from version v to v + 1 (arrays are renamed through it).
-MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
+MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _v1_to_v2}
 
 
 #: Largest model manifest read (a manifest is a few hundred kB).
@@ -140,7 +189,11 @@ def read_manifest(path: str | os.PathLike) -> dict:
             f"{MODEL_FORMAT_VERSION}). Update hierface to open it"
         )
     while version < MODEL_FORMAT_VERSION:
-        manifest = MIGRATIONS[version](manifest)
+        try:
+            manifest = MIGRATIONS[version](manifest)
+        except (ValueError, TypeError, KeyError, AttributeError) as exc:
+            raise ModelFileError(f"{mpath}: a version-{version} manifest that cannot be read ({exc}); "
+                                 "retrain the model") from None
         version += 1
         manifest["format_version"] = version
     return manifest

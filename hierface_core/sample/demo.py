@@ -34,7 +34,8 @@ from hierface_core.files.model_file import is_model_folder
 from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import speech_features, synthesize
-from hierface_core.speech_appearance.train import DEFAULT_TRAINING, TrainConfig, TrainingInput
+from hierface_core.speech_appearance.config import DEFAULT_TRAINING, TrainConfig
+from hierface_core.speech_appearance.train import TrainingInput
 from hierface_core.workflows.training import train
 
 

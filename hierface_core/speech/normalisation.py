@@ -1,31 +1,32 @@
 """Speaker normalisation of speech features: the one place its choice is applied.
 
-A model records how its speech features were normalised (``speaker_normalisation``):
+A model records how a recording's speech is brought to the training speaker's (``speaker_norm``, one setting,
+:data:`SPEAKER_NORMS`):
 
-- ``"none"``: the MFCCs as they are (the paper);
-- ``"cmvn"``: per-utterance cepstral mean and variance normalisation, each coefficient
-  to mean 0 and s.d. 1 over the utterance, which removes a constant offset between
-  speakers or recording channels (the paper's section 7 names new speakers' offset
-  speech as a weakness). Live, the mean and variance are running estimates
-  (:class:`RunningCmvn`).
+- ``"off"``: the MFCCs as they are (the paper);
+- ``"on"``: a new recording's cepstral mean replaced by the training speaker's (:func:`map_to_mean`; live, the
+  running mean of :class:`RunningMeanMap`);
+- ``"auto"``: that mapping when the recording's speech distance says it is another speaker
+  (:data:`AUTO_DISTANCE_RATIO`);
+- ``"cmvn"``: every utterance, the training speech too, to mean 0 and s.d. 1 per coefficient (per-utterance
+  cepstral mean and variance normalisation), which removes a constant offset between speakers or recording
+  channels (the paper's section 7 names new speakers' offset speech as a weakness). Live, the mean and variance
+  are running estimates (:class:`RunningCmvn`). It changes what the model is trained on, so it is chosen at
+  training and a synthesis cannot take it up or drop it.
 
-Training, ``hierface synth``, the evaluation and the streaming synthesizer all call
-:func:`normalise` / :class:`RunningCmvn`, so the choice is made in one place.
+Training, ``hierface synth``, the evaluation and the streaming synthesizer all call :func:`normalise` /
+:class:`RunningCmvn` and the mappings here, so the choice is made in one place.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: The speaker normalisations a model can record.
-SPEAKER_NORMALISATIONS = ("none", "cmvn")
-
-
-def check_speaker_normalisation(method, error: type[Exception], where: str = "speaker normalisation") -> str:
-    """``method`` if it is one of :data:`SPEAKER_NORMALISATIONS`, else ``error`` naming ``where``."""
-    if not isinstance(method, str) or method not in SPEAKER_NORMALISATIONS:
-        raise error(f"{where} must be one of {', '.join(repr(m) for m in SPEAKER_NORMALISATIONS)}, got {method!r}")
-    return method
+#: The values of the one speaker-normalisation setting (``--speaker-norm``).
+SPEAKER_NORMS = ("off", "on", "auto", "cmvn")
+#: Those a synthesis may choose on a model trained with another of them: the mappings of a recording onto the
+#: training speaker, which leave the training as it was.
+SPEAKER_MAPPINGS = ("off", "on", "auto")
 
 
 def cmvn(features: np.ndarray, *, eps: float = 1e-8) -> np.ndarray:
@@ -53,22 +54,26 @@ def cmvn(features: np.ndarray, *, eps: float = 1e-8) -> np.ndarray:
     return ((f64 - mean) / np.maximum(std, eps)).astype(dtype)
 
 
-def normalise(features: np.ndarray, method: str) -> np.ndarray:
-    """Features ``(n_frames, n_features)`` normalised by ``method`` (float64; one utterance)."""
-    check_speaker_normalisation(method, ValueError)
+def normalise(features: np.ndarray, speaker_norm: str) -> np.ndarray:
+    """Features ``(n_frames, n_features)`` as a model with ``speaker_norm`` is trained on them (float64; one
+    utterance): per-utterance CMVN for ``"cmvn"``, as they are for the others (which map at synthesis)."""
+    if speaker_norm not in SPEAKER_NORMS:
+        raise ValueError(f"speaker_norm must be one of {', '.join(SPEAKER_NORMS)}, got {speaker_norm!r}")
     f = np.asarray(features, dtype=np.float64)
-    return cmvn(f) if method == "cmvn" else f
+    return cmvn(f) if speaker_norm == "cmvn" else f
 
 
 class RunningCmvn:
     """Causal cepstral mean and variance normalisation, one frame at a time (Welford).
 
     Frame ``t`` is normalised by the mean and s.d. of frames ``0..t``; the first frame is
-    only centred (it becomes zeros). With ``method="none"`` frames pass unchanged.
+    only centred (it becomes zeros). With any ``speaker_norm`` but ``"cmvn"`` frames pass unchanged.
     """
 
-    def __init__(self, method: str = "cmvn", *, min_std: float = 1e-6):
-        self.method = check_speaker_normalisation(method, ValueError)
+    def __init__(self, speaker_norm: str = "cmvn", *, min_std: float = 1e-6):
+        if speaker_norm not in SPEAKER_NORMS:
+            raise ValueError(f"speaker_norm must be one of {', '.join(SPEAKER_NORMS)}, got {speaker_norm!r}")
+        self.active = speaker_norm == "cmvn"
         self.min_std = float(min_std)
         self.reset()
 
@@ -80,7 +85,7 @@ class RunningCmvn:
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """The normalised frame ``(n_features,)`` float64."""
         a = np.asarray(frame, dtype=np.float64).ravel()
-        if self.method == "none":
+        if not self.active:
             return a
         self._n += 1
         if self._mean is None:
@@ -98,9 +103,6 @@ class RunningCmvn:
 
 # ----------------------------------------------------------------------------- a new speaker onto the trained one
 
-#: How a new recording's speech is mapped onto the training speaker's (``--speaker-norm``): never, always, or when
-#: its speech distance says it is another speaker (see :data:`AUTO_DISTANCE_RATIO`).
-SPEAKER_MAPPINGS = ("off", "on", "auto")
 #: ``auto`` maps when the recording's speech distance to the training speaker exceeds this many times the
 #: training speaker's own (the distance of each blocked fifth of the training speech to the rest). On the shared
 #: clip the held-out fifths of the same speaker were 0.95-1.06 times it; every other speaker's recording measured

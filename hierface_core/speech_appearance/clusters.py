@@ -66,10 +66,10 @@ class ClusterConfig:
                           help="the cluster of each frame: hard = the nearest by speech Mahalanobis distance "
                           "(eq 8), soft = every cluster's estimate weighted by its posterior")
     d_clamp_std: float = setting(3.0, flag="--d-clamp", label="Clamp d (s.d.)", kind="number", low=0.0,
-                                 low_open=True, high=100.0, stage="Clusters",
+                                 low_open=True, stage="Clusters",
                                  help="d is clamped to this many standard deviations of the cluster's eigenvalues")
     c_clamp_std: float = setting(3.0, flag="--c-clamp", label="Clamp c (s.d.)", kind="number", low=0.0,
-                                 low_open=True, high=100.0, stage="Clusters",
+                                 low_open=True, stage="Clusters",
                                  help="c is clamped to this many standard deviations of the cluster's appearance "
                                  "spread")
     holdout_block: int = setting(25, flag="--holdout-block", label="Held-out block", kind="whole", low=1,

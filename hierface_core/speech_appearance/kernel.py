@@ -19,6 +19,7 @@ predicted (``KernelConfig.whiten``, ``taper``; docs/adr/0015).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Mapping
@@ -123,18 +124,14 @@ class KernelConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "KernelConfig":
-        """The settings of :meth:`to_dict`; those a model written before them lacks are what it was trained with
-        (:data:`LEGACY`)."""
+        """The settings of :meth:`to_dict` (a model's are migrated to them as it is read:
+        :data:`~hierface_core.files.model_file.MIGRATIONS`)."""
         if not isinstance(d, dict):
             raise ConfigError(f"kernel settings must be a JSON object, got {type(d).__name__}")
-        unknown = set(d) - {"context", "gammas", "alphas", "folds", "gain", *LEGACY}
+        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
             raise ConfigError(f"unknown kernel settings: {', '.join(sorted(unknown))}")
-        return cls(**(LEGACY | d))
-
-
-#: Kernel settings added after the first kernel models, at the values those models were trained with.
-LEGACY = {"gain_mode": "full", "whiten": True, "taper": 0.0}
+        return cls(**d)
 
 
 def frame_weights(context: int, taper: float) -> np.ndarray:

@@ -16,12 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core.appearance.combined import AppearanceModel
-from hierface_core.speech.normalisation import SPEAKER_MAPPINGS, check_speaker_normalisation
 from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
 from hierface_core.appearance.detail import DetailModel
 from hierface_core.speech.silence import SilenceModel
-from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
-from hierface_core.speech_appearance.kernel import METHODS, KernelModel
+from hierface_core.speech_appearance.kernel import KernelModel
 from hierface_core.errors import HierfaceError, ModelFileError
 from hierface_core.files.hierarchy import Hierarchy, NodeSpec
 from hierface_core.appearance.placement import ChildPlacement
@@ -29,13 +27,10 @@ from hierface_core.files.landmarks import N_POINTS
 from hierface_core.checks import is_real_number, is_whole_number
 from hierface_core.appearance.pca import PCAModel
 from hierface_core.speech.mfcc import MfccConfig
+from hierface_core.speech_appearance.config import MAX_SMOOTHING, TRAIN_SETTINGS
 from hierface_core.files.store import finite_json
 from hierface_core.files.model_file import folder_size, load_model_files, read_manifest, save_model_files
-from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame
-
-
-#: Widest smoothing window, in frames (4 s at 25 frames/s): the window costs its width squared.
-MAX_SMOOTHING = 101
+from hierface_core.appearance.warp import ReferenceFrame
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,8 +106,6 @@ class HierfaceModel:
     speech_pca : PCAModel
         Over MFCC vectors (eqs 4-5).
     mfcc : MfccConfig
-    speaker_normalisation : str
-        "none" or "cmvn" (per-utterance cepstral mean and variance normalisation).
     chroma_frame : ReferenceFrame
         The root mean shape at half resolution.
     chroma : ndarray, shape (n_train, n_chroma_pixels, 2) int8
@@ -151,9 +144,10 @@ class HierfaceModel:
         Of every warp, at training and in rendering: "linear" or "cubic"
         (:data:`~hierface_core.appearance.warp.INTERPOLATIONS`).
     speaker_norm : str
-        Whether a new recording's cepstral mean is mapped onto the training speaker's before synthesis:
-        "off", "on", or "auto" (when its speech distance says it is someone else;
-        :data:`~hierface_core.speech.normalisation.AUTO_DISTANCE_RATIO`).
+        How a recording's speech is brought to the training speaker's: "off", "on" or "auto" (its cepstral
+        mean mapped onto the training speaker's, always or when its speech distance says it is someone else;
+        :data:`~hierface_core.speech.normalisation.AUTO_DISTANCE_RATIO`), or "cmvn" (every utterance, the
+        training speech too, normalised; :mod:`~hierface_core.speech.normalisation`).
     temporal : str
         The temporal model of the cluster choice: "none" (eq 8 frame by frame) or "viterbi" (an HMM over the
         clusters, :mod:`~hierface_core.speech_appearance.temporal`).
@@ -166,7 +160,6 @@ class HierfaceModel:
     nodes: dict[str, NodeModel]
     speech_pca: PCAModel
     mfcc: MfccConfig
-    speaker_normalisation: str
     chroma_frame: ReferenceFrame
     chroma: np.ndarray
     background: np.ndarray
@@ -223,7 +216,6 @@ class HierfaceModel:
         manifest = {
             "hierarchy": self.hierarchy.to_dict(),
             "mfcc": self.mfcc.to_dict(),
-            "speaker_normalisation": self.speaker_normalisation,
             "image_size": list(self.image_size),
             "fps": self.fps,
             "smoothing": self.smoothing,
@@ -270,8 +262,6 @@ class HierfaceModel:
             # length of video
             raise ModelFileError(f"{where}: its frame rate ({fps:g} frames/s) and its speech analysis' "
                                  f"({mfcc.fps:g}) differ; the manifest is damaged, retrain the model")
-        norm = manifest.get("speaker_normalisation", "none")
-        check_speaker_normalisation(norm, ModelFileError, f"{where}: speaker_normalisation")
         info = _checked_info(manifest, where)
         check = _ArrayCheck(Path(path) / "arrays.npz", a)
         for spec in hierarchy.nodes:
@@ -291,18 +281,17 @@ class HierfaceModel:
                                  f"speech model takes {speech_pca.mean.shape[0]}; the manifest's mfcc settings are "
                                  "damaged, retrain the model")
 
-        def setting(key: str, default: str, known) -> str:
-            """A named setting of the manifest (``default`` in older models), one of ``known``."""
-            value = manifest.get(key, default)
+        def setting(key: str) -> str:
+            """A named setting of the manifest, one of the registry's choices for it."""
+            known = TRAIN_SETTINGS[key].choices
+            value = manifest.get(key)
             if not isinstance(value, str) or value not in known:      # a list or a dict is no name (nor hashable)
                 raise ModelFileError(f"{where}: unknown {key} {value!r} (this hierface knows {', '.join(known)}); "
                                      "the model may be from a newer hierface")
             return value
 
-        method = setting("method", "paper", METHODS)
-        interpolation = setting("interpolation", "linear", INTERPOLATIONS)
-        speaker_norm = setting("speaker_norm", "off", SPEAKER_MAPPINGS)
-        temporal = setting("temporal", "none", TEMPORAL_MODELS)
+        method, interpolation, speaker_norm, temporal = (
+            setting(key) for key in ("method", "interpolation", "speaker_norm", "temporal"))
         if method == "kernel" and any(n.kernel is None for n in nodes.values()):
             raise ModelFileError(f"{where}: the model says it uses the kernel method but a node has no kernel "
                                  "model; retrain it")
@@ -317,7 +306,7 @@ class HierfaceModel:
             if set(silence.closed) != set(nodes):
                 raise ModelFileError(f"{where}: the silence model names nodes the hierarchy lacks")
         bg_video = Path(path) / "background.mp4" if manifest.get("has_background_video") else None
-        return cls(hierarchy, nodes, speech_pca, mfcc, norm, cf, a["chroma"], a["background"],
+        return cls(hierarchy, nodes, speech_pca, mfcc, cf, a["chroma"], a["background"],
                    a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
                    bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"),
                    a.get("train_mfcc"), a.get("train_shapes"), method, interpolation, speaker_norm, silence,

@@ -144,7 +144,7 @@ def summary_rows(manifest: dict, size_bytes: int) -> list[tuple[str, str]]:
     row(("speech", f"{info['speech']['modes'].num('d')} PCA modes "
                    f"({info['speech']['variance_kept'].num('.1f', 100)}% variance) of "
                    f"{_Info(manifest.get('mfcc'))['n_mfcc'].num('d')} MFCCs; "
-                   f"normalisation {manifest.get('speaker_normalisation', 'none')}"
+                   f"speaker normalisation {manifest.get('speaker_norm', '?')}"
                    + ("; with c0 (log energy)" if _Info(manifest.get("mfcc"))["c0"].value is True else "")))
     row(("smoothing", f"{manifest['smoothing']} frames"))
     method = manifest.get("method", "paper")
@@ -207,7 +207,7 @@ def settings_rows(manifest: dict) -> list[tuple[str, str]]:
     """Every training setting the model was trained with (its ``info["config"]``), stage by stage, as the options
     of ``hierface train`` that give it: ``("settings", "Appearance: --variance 0.98, ...")``."""
     from hierface_core.settings import STAGES, option_text
-    from hierface_core.speech_appearance.train import TRAIN_SETTINGS
+    from hierface_core.speech_appearance.config import TRAIN_SETTINGS
 
     config = _Info(manifest.get("info", {}))["config"]
     rows = []

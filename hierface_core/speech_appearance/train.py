@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import platform
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
@@ -30,18 +30,16 @@ import numpy as np
 from hierface_core import __version__
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
 from hierface_core.files.audio import load_audio
-from hierface_core.checks import check_fps
-from hierface_core.settings import check_fields, setting, settings_of
-from hierface_core.speech_appearance.clusters import ClusterConfig, iter_fit_clustered_model
-from hierface_core.speech_appearance.kernel import METHODS, KernelConfig, fit_kernel_models
-from hierface_core.speech_appearance.temporal import TEMPORAL_MODELS
+from hierface_core.speech_appearance.clusters import iter_fit_clustered_model
+from hierface_core.speech_appearance.kernel import fit_kernel_models
 from hierface_core.speech.context import segments_from_index
-from hierface_core.errors import ConfigError, HierfaceError, LandmarkError, TrainingError, VideoError
-from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, Hierarchy
+from hierface_core.checks import check_fps
+from hierface_core.errors import HierfaceError, LandmarkError, TrainingError, VideoError
 from hierface_core.appearance.placement import outline_indices, place_child, with_ring
 from hierface_core.files.landmarks import GROUPS, LandmarkSequence, mouth_opening
 from hierface_core.files.pts import read_landmarks
-from hierface_core.speech_appearance.model import MAX_SMOOTHING, HierfaceModel, NodeModel
+from hierface_core.speech_appearance.config import TrainConfig, appearance_settings
+from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
 from hierface_core.appearance.detail import FADE_PIXELS as DETAIL_FADE
 from hierface_core.appearance.detail import MARGIN_PIXELS as DETAIL_MARGIN
 from hierface_core.appearance.detail import detail_region
@@ -51,8 +49,7 @@ from hierface_core.appearance.procrustes import align_shapes
 from hierface_core.speech.mfcc import MfccConfig, frame_log_energy
 from hierface_core.speech.silence import fit_silence
 from hierface_core.speech.distance import self_distance
-from hierface_core.speech.normalisation import (AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, SPEAKER_NORMALISATIONS,
-                                                 normalise)
+from hierface_core.speech.normalisation import normalise
 from hierface_core.files.store import file_sha256
 from hierface_core.files.video import VideoInfo, iter_frames, probe_video
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, triangulate
@@ -61,122 +58,6 @@ from hierface_core.appearance.colour import bgr_to_yiq
 MIN_FRAMES_WARNING = 400
 #: Below this share of landmarked frames in the range, training is refused unless asked for (``--partial``).
 MIN_COVERAGE = 0.5
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Every parameter of training; the defaults are the paper's (NOTES.md where it is silent)."""
-
-    hierarchy: Hierarchy = DEFAULT_HIERARCHY
-    variance_kept: float = setting(0.98, flag="--variance", label="Variance kept", kind="fraction",
-                                   stage="Appearance",
-                                   help="share of the variance each shape, texture and appearance PCA keeps (eqs 1-3)")
-    speech_variance_kept: float = setting(0.98, flag="--speech-variance", label="Speech variance kept",
-                                          kind="fraction", stage="Speech",
-                                          help="share of the variance of the MFCCs the speech PCA keeps (eqs 4-5)")
-    clusters: ClusterConfig = field(default_factory=ClusterConfig)
-    mfcc: MfccConfig = field(default_factory=MfccConfig)
-    speaker_normalisation: str = setting("none", flag="--normalisation", label="Speaker normalisation",
-                                         kind="choice", choices=SPEAKER_NORMALISATIONS, stage="Speech",
-                                         help="speaker normalisation of the speech features: none, or cmvn = "
-                                         "per-utterance cepstral mean and variance normalisation")
-    smoothing: int = setting(5, flag="--smoothing", label="Smoothing", kind="whole", low=1, high=MAX_SMOOTHING,
-                             unit="frames", stage="Synthesis", override=True,
-                             help="temporal smoothing window in frames (1: none)")
-    chroma_scale: float = setting(0.5, flag="--chroma-scale", label="Colour resolution", kind="fraction",
-                                  stage="Appearance", help="resolution of the colour (I, Q) kept from the "
-                                  "training frames, as a share of the texture's")
-    seed: int = setting(0, flag="--seed", label="Seed", kind="whole", low=0, high=2**32 - 1, stage="Training",
-                        help="random seed of the k-means starts")
-    fps: float = 25.0
-    method: str = setting("paper", flag="--method", label="Method", kind="choice", choices=METHODS,
-                          stage="Synthesis", override=True,
-                          help="how speech predicts appearance: paper = the clusters of eqs 8-11, kernel = kernel "
-                          "ridge regression from a window of speech frames (beyond the paper; docs/adr/0013)")
-    kernel: KernelConfig = field(default_factory=KernelConfig)
-    interpolation: str = setting("linear", flag="--interpolation", label="Interpolation", kind="choice",
-                                 choices=tuple(INTERPOLATIONS), stage="Appearance",
-                                 help="of every warp, at training and in rendering: linear (bilinear) or cubic "
-                                 "(bicubic, keeps more of the mouth's detail; slower)")
-    speaker_norm: str = setting("off", flag="--speaker-norm", label="Map new speakers", kind="choice",
-                                choices=SPEAKER_MAPPINGS, stage="Speech", override=True,
-                                help="map a new recording's cepstral mean onto the training speaker's before "
-                                "synthesis: off, on, or auto = when its speech distance to the training speaker "
-                                f"is over {AUTO_DISTANCE_RATIO}x the speaker's own")
-    detail: bool = setting(False, flag="--detail", label="Detail layer", kind="flag", stage="Appearance",
-                           help="keep each child node's detail layer, the fine texture its PCA leaves out of every "
-                           "training frame, and add the nearest training frame's when rendering: teeth and lip "
-                           "lines as sharp as the video's (beyond the paper; docs/adr/0014)")
-    silence: bool = setting(False, flag="--silence", label="Rest in silence", kind="flag", stage="Synthesis",
-                            override=True, override_help="--no-silence: ignore the model's silence model (silent "
-                            "frames do not rest on the closed mouth); --silence: insist on it (a model trained "
-                            "without --silence is refused)",
-                            help="learn a silence threshold from the training audio (relative to each "
-                            "recording's own speech level) and the speaker's closed mouth; frames of a new "
-                            "recording under it rest on that mouth, entering and leaving it smoothly (beyond the "
-                            "paper; docs/adr/0014)")
-    temporal: str = setting("none", flag="--temporal", label="Over time", kind="choice", choices=TEMPORAL_MODELS,
-                            stage="Synthesis", override=True,
-                            help="the cluster choice over time: none = eq 8 frame by frame (the paper), viterbi = "
-                            "an HMM over each node's clusters with the training sequence's transitions, decoded "
-                            "with Viterbi (beyond the paper; docs/adr/0014)")
-
-    def __post_init__(self) -> None:
-        """Every value range-checked before any work (ConfigError naming the option)."""
-        if not isinstance(self.hierarchy, Hierarchy):
-            raise ConfigError(f"hierarchy must be a Hierarchy, got {type(self.hierarchy).__name__}")
-        for name, kind in (("clusters", ClusterConfig), ("mfcc", MfccConfig), ("kernel", KernelConfig)):
-            if not isinstance(getattr(self, name), kind):
-                raise ConfigError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
-        check_fields(self)
-        check_fps("fps", self.fps)
-
-    def to_dict(self) -> dict:
-        return {
-            "hierarchy": self.hierarchy.to_dict(), "variance_kept": self.variance_kept,
-            "speech_variance_kept": self.speech_variance_kept, "clusters": self.clusters.to_dict(),
-            "mfcc": self.mfcc.to_dict(), "speaker_normalisation": self.speaker_normalisation,
-            "smoothing": self.smoothing, "chroma_scale": self.chroma_scale, "seed": self.seed, "fps": self.fps,
-            "method": self.method, "kernel": self.kernel.to_dict(), "interpolation": self.interpolation,
-            "speaker_norm": self.speaker_norm, "detail": self.detail, "silence": self.silence,
-            "temporal": self.temporal,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
-        """The configuration :meth:`to_dict` wrote (a model's ``info["config"]``); ConfigError when damaged."""
-        if not isinstance(d, dict):
-            raise ConfigError(f"a training configuration is a JSON object, got {type(d).__name__}")
-        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
-        if unknown:
-            raise ConfigError(f"unknown training settings: {', '.join(sorted(unknown))}")
-        parts = {}
-        try:
-            if "hierarchy" in d:
-                parts["hierarchy"] = Hierarchy.from_dict(d["hierarchy"])
-            if "clusters" in d:
-                parts["clusters"] = ClusterConfig.from_dict(d["clusters"])
-            if "mfcc" in d:
-                parts["mfcc"] = MfccConfig.from_dict(d["mfcc"])
-            if "kernel" in d:
-                parts["kernel"] = KernelConfig.from_dict(d["kernel"])
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise ConfigError(f"damaged training configuration ({type(exc).__name__}: {exc})") from None
-        return cls(**{**d, **parts})
-
-
-#: Every setting of training, by path (``"clusters.k_min"``): the options of ``hierface train`` and the Train form.
-TRAIN_SETTINGS = settings_of(TrainConfig)
-#: The settings ``synth`` and ``evaluate`` may override on a trained model, by field name (``"choice"``).
-OVERRIDES = {path.rpartition(".")[2]: s for path, s in TRAIN_SETTINGS.items() if s.override}
-
-#: The paper's method exactly, with NOTES.md where it is silent: ``TrainConfig()`` (its field defaults) and
-#: ``hierface train --paper``.
-PAPER = TrainConfig()
-#: hierface's defaults (``hierface train``, ``evaluate --cv``, the training workspace): the combination of the
-#: options beyond the paper that measured best (docs/adr/0014).
-DEFAULT_TRAINING = TrainConfig(method="kernel", kernel=KernelConfig(gain=True), mfcc=MfccConfig(c0=True),
-                               smoothing=3, interpolation="cubic", speaker_norm="auto", detail=True)
 
 
 @dataclass(frozen=True)
@@ -233,7 +114,7 @@ class Corpus:
 
 
 def open_annotated_video(video: Path, landmarks: LandmarkSequence | Path, frames: tuple[int, int] | None,
-                         fps: float, range_error: type[HierfaceError] = TrainingError
+                         fps: float | None = None, range_error: type[HierfaceError] = TrainingError
                          ) -> tuple[VideoInfo, LandmarkSequence, int, int]:
     """Probe ``video``, read ``landmarks`` and check that they belong together.
 
@@ -243,17 +124,20 @@ def open_annotated_video(video: Path, landmarks: LandmarkSequence | Path, frames
     Raises
     ------
     VideoError
-        The video does not run at ``fps`` frames/s (or does not decode).
+        The video does not run at ``fps`` frames/s (when given; else at a rate hierface reads,
+        :data:`~hierface_core.checks.MIN_FPS`..:data:`~hierface_core.checks.MAX_FPS`), or does not decode.
     LandmarkError
         The landmarks do not fit the video (frame count, points outside the image).
     TrainingError (or ``range_error``)
         ``frames`` is outside the video.
     """
     info = probe_video(video)
-    if abs(info.fps - fps) > 0.05:
+    if fps is None:
+        check_fps(f"the frame rate of {video}", info.fps, error=VideoError)
+    elif abs(info.fps - fps) > 0.05:
         raise VideoError(
-            f"{video} runs at {info.fps:.3f} frames/s; hierface models {fps:g} frames/s video. "
-            f"Convert it first, e.g. ffmpeg -i IN -r {fps:g} OUT.mp4")
+            f"{video} runs at {info.fps:.3f} frames/s and the model at {fps:g}; give a clip at the model's rate, "
+            f"e.g. ffmpeg -i IN -r {fps:g} OUT.mp4")
     seq = landmarks if isinstance(landmarks, LandmarkSequence) else read_landmarks(landmarks)
     seq.validate_for_video(info.n_frames, info.size)
     start, end = frames if frames is not None else (0, info.n_frames)
@@ -262,14 +146,21 @@ def open_annotated_video(video: Path, landmarks: LandmarkSequence | Path, frames
     return info, seq, start, end
 
 
+def corpus_mfcc(config: TrainConfig, fps: float) -> MfccConfig:
+    """The speech analysis of a training video at ``fps`` frames/s: ``config``'s, one feature vector per video
+    frame (the analysis' hop follows the video's frame rate)."""
+    return dataclasses.replace(config.mfcc, fps=float(fps))
+
+
 def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
     """Stage ``read``: video facts, landmarks, audio features."""
     yield Progress("read", 0, 3, "probing the video")
-    info, seq, start, end = open_annotated_video(inp.video, inp.landmarks, inp.frames, config.fps)
+    info, seq, start, end = open_annotated_video(inp.video, inp.landmarks, inp.frames)
     yield Progress("read", 1, 3, "decoding the audio")
     audio = load_audio(inp.video)
-    feats_all = config.mfcc.features(audio, n_frames=info.n_frames)
-    energy_all = frame_log_energy(audio.samples, audio.rate, fps=config.mfcc.fps, n_frames=info.n_frames)
+    analysis = corpus_mfcc(config, info.fps)
+    feats_all = analysis.features(audio, n_frames=info.n_frames)
+    energy_all = frame_log_energy(audio.samples, audio.rate, fps=analysis.fps, n_frames=info.n_frames)
     yield Progress("read", 2, 3, "checking the landmarks")
     present = seq.present.copy()
     present[:start] = False
@@ -287,7 +178,7 @@ def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
         raise LandmarkError(f"only {len(idx)} frames of {inp.video} in {start}:{end} have landmarks; "
                             "at least 10 are needed (the paper used about 700)")
     raw = feats_all[idx]
-    feats = normalise(raw, config.speaker_normalisation)
+    feats = normalise(raw, config.speaker_norm)
     yield Progress("read", 3, 3, f"{len(idx)} frames, {n_skipped} without landmarks skipped")
     return Corpus(idx, seq.points[idx], feats.astype(np.float64), info.size, info.fps, n_skipped, Path(inp.video),
                   raw.astype(np.float32), energy_all[idx])
@@ -387,16 +278,6 @@ def iter_landmarked_frames(video: Path, frame_indices: np.ndarray) -> Iterator[t
         yield i, image
     if done != n:
         raise VideoError(f"{video} ended after {done} of the {n} landmarked frames; the file may be truncated")
-
-
-def appearance_settings(config: TrainConfig) -> TrainConfig:
-    """``config`` with what only the cluster stage uses (seed, cluster options, smoothing, the method and its
-    kernel settings) at their defaults: two
-    configurations with equal appearance settings give equal :class:`AppearanceStage` on the same input."""
-    d = TrainConfig()
-    return dataclasses.replace(config, clusters=d.clusters, smoothing=d.smoothing, seed=d.seed, method=d.method,
-                               kernel=d.kernel, speaker_norm=d.speaker_norm, detail=d.detail,
-                               silence=d.silence, temporal=d.temporal)
 
 
 @dataclass(frozen=True, eq=False)
@@ -596,8 +477,8 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         "warnings": warnings,
     }
     model = HierfaceModel(
-        hierarchy=config.hierarchy, nodes=built, speech_pca=speech_pca, mfcc=config.mfcc,
-        speaker_normalisation=config.speaker_normalisation, chroma_frame=chroma_frame, chroma=chroma,
+        hierarchy=config.hierarchy, nodes=built, speech_pca=speech_pca, mfcc=corpus_mfcc(config, corpus.fps),
+        chroma_frame=chroma_frame, chroma=chroma,
         background=background, background_pose=root.poses[background_index].copy(),
         train_poses=root.poses.copy(), train_frames=corpus.frame_indices.copy(),
         image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info,
@@ -624,5 +505,3 @@ def _package_versions() -> dict:
     return out
 
 
-def replace_config(config: TrainConfig, **changes) -> TrainConfig:
-    return dataclasses.replace(config, **changes)

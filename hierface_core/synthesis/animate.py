@@ -31,7 +31,7 @@ from hierface_core.speech.normalisation import normalise
 from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
 from hierface_core.checks import is_whole_number
 from hierface_core.settings import check_fields, setting
-from hierface_core.speech_appearance.train import OVERRIDES
+from hierface_core.speech_appearance.config import OVERRIDES
 
 BATCH = 25
 #: Largest output side in pixels.
@@ -168,7 +168,7 @@ def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
     so, then normalised as the model was trained). With the frames' log energies ``energy`` ``(T,)`` and a model
     with a silence model (unless ``options.silence`` is False), silent frames rest on the closed mouth."""
     feats, mapping = map_speaker(model, feats, options.speaker_norm)
-    feats = normalise(feats, model.speaker_normalisation)
+    feats = normalise(feats, model.speaker_norm)
     if rms < SILENCE_RMS:
         warnings.warn("the input audio is silent: the video shows a still face with the mouth closed",
                       SilenceWarning, stacklevel=2)

@@ -73,6 +73,28 @@ class SpeakerMapping:
     threshold: float | None = None
 
 
+def chosen_speaker_norm(model: HierfaceModel, override: str | None) -> str:
+    """The speaker normalisation a synthesis of ``model`` uses: the model's, or ``override``.
+
+    Raises
+    ------
+    ConfigError
+        ``override`` takes up or drops ``"cmvn"``, which is the training's own (its speech was normalised so).
+    """
+    from hierface_core.errors import ConfigError
+    from hierface_core.speech_appearance.config import OVERRIDES
+
+    if override is None:
+        return model.speaker_norm
+    override = OVERRIDES["speaker_norm"].check(override)
+    if (override == "cmvn") != (model.speaker_norm == "cmvn"):
+        raise ConfigError(f"--speaker-norm {override}: the model was trained with --speaker-norm "
+                          f"{model.speaker_norm}, and cmvn normalises the training speech itself; a synthesis may "
+                          "choose off, on or auto on a model trained without it, nothing else on one trained with "
+                          "it")
+    return override
+
+
 def map_speaker(model: HierfaceModel, features: np.ndarray, mode: str | None = None
                 ) -> tuple[np.ndarray, SpeakerMapping]:
     """A recording's raw MFCCs ``(T, n_features)`` with its cepstral mean replaced by the training speaker's,
@@ -85,13 +107,11 @@ def map_speaker(model: HierfaceModel, features: np.ndarray, mode: str | None = N
     """
     from hierface_core.errors import ConfigError
     from hierface_core.speech.distance import speech_distance
-    from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, SPEAKER_MAPPINGS, map_to_mean
+    from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, map_to_mean
 
-    mode = model.speaker_norm if mode is None else mode
-    if mode not in SPEAKER_MAPPINGS:
-        raise ConfigError(f"--speaker-norm must be one of {', '.join(SPEAKER_MAPPINGS)}, got {mode!r}")
+    mode = chosen_speaker_norm(model, mode)
     f = np.asarray(features, dtype=np.float64)
-    if mode == "off" or len(f) == 0:
+    if mode in ("off", "cmvn") or len(f) == 0:
         return f, SpeakerMapping(mode, False)
     if model.train_mfcc is None:
         raise ConfigError("this model was written before hierface stored its training MFCCs; train it again to "
@@ -102,7 +122,7 @@ def map_speaker(model: HierfaceModel, features: np.ndarray, mode: str | None = N
     own = ((model.info or {}).get("speech") or {}).get("self_distance")
     if model.train_speech is None or own is None or len(f) < 2:
         return f, SpeakerMapping(mode, False)
-    s = model.speech_pca.project(normalise(f, model.speaker_normalisation))
+    s = model.speech_pca.project(normalise(f, model.speaker_norm))
     d = float(speech_distance(np.asarray(model.train_speech, dtype=np.float64), s))
     threshold = AUTO_DISTANCE_RATIO * float(own)
     used = d > threshold
@@ -111,7 +131,7 @@ def map_speaker(model: HierfaceModel, features: np.ndarray, mode: str | None = N
 
 def speech_features(model: HierfaceModel, audio: Audio, n_frames: int | None = None) -> np.ndarray:
     """MFCCs ``(T, n_mfcc)`` of ``audio`` as the model was trained on them."""
-    return normalise(model.mfcc.features(audio, n_frames=n_frames), model.speaker_normalisation)
+    return normalise(model.mfcc.features(audio, n_frames=n_frames), model.speaker_norm)
 
 
 class FramePipeline:
@@ -155,7 +175,7 @@ class FramePipeline:
         from hierface_core.errors import ConfigError
         from hierface_core.speech.context import ContextWindow
         from hierface_core.speech_appearance.temporal import MAX_LAG, LagViterbi, node_hmm
-        from hierface_core.speech_appearance.train import OVERRIDES
+        from hierface_core.speech_appearance.config import OVERRIDES
 
         self.model = model
         self.method = model.method if method is None else OVERRIDES["method"].check(method)
@@ -181,12 +201,12 @@ class FramePipeline:
                            for name, n in model.nodes.items()} if viterbi else None)
         self._undecided: deque = deque()   # (s, rest, window) of frames whose cluster Viterbi has not decided
         self.lag = look + (vlag or 0) + next(iter(self.smoothers.values())).lag
-        self._normalise = RunningCmvn(model.speaker_normalisation if running_normalisation else "none")
+        self._normalise = RunningCmvn(model.speaker_norm if running_normalisation else "off")
         # Live, "on" and "auto" map with the running mean (a microphone is rarely the training recording;
         # a file is mapped whole by map_speaker before it is pushed).
-        norm = model.speaker_norm if speaker_norm is None else speaker_norm
+        norm = chosen_speaker_norm(model, speaker_norm)
         self._map = None
-        if running_normalisation and norm != "off" and model.train_mfcc is not None:
+        if running_normalisation and norm in ("on", "auto") and model.train_mfcc is not None:
             from hierface_core.speech.normalisation import RunningMeanMap
 
             self._map = RunningMeanMap(np.asarray(model.train_mfcc, dtype=np.float64).mean(0))
@@ -285,7 +305,7 @@ class FramePipeline:
         self._rest.extend(np.zeros(len(f)) if rest is None else np.clip(np.asarray(rest, np.float64), 0, 1))
         if self._map is not None and len(f):
             f = np.stack([self._map(row) for row in f])
-        if self._normalise.method != "none":
+        if self._normalise.active:
             f = np.stack([self._normalise(row) for row in f]) if len(f) else f
         s = self.model.speech_pca.project(f)
         self._speech.extend(s)

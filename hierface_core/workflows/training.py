@@ -22,8 +22,8 @@ from hierface_core.files.store import new_temp_dir
 from hierface_core.files.video import VideoWriter, iter_frames
 from hierface_core.progress import Progress, Work
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import (DEFAULT_TRAINING, AppearanceStage, TrainConfig, TrainingInput,
-                                                   replace_config, train_appearance, train_clusters)
+from hierface_core.speech_appearance.config import DEFAULT_TRAINING, TrainConfig, replace_config
+from hierface_core.speech_appearance.train import AppearanceStage, TrainingInput, train_appearance, train_clusters
 from hierface_core.synthesis.render import FrameRenderer
 
 

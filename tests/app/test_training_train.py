@@ -28,7 +28,7 @@ from hierface_core.progress import Progress
 from hierface_core.speech_appearance.clusters import ClusterConfig
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.settings import STAGES, value_at
-from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS
+from hierface_core.speech_appearance.config import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS
 
 #: A short k grid and one start: the whole training then takes a few seconds.
 QUICK = {"clusters.k_min": 5, "clusters.k_max": 10, "clusters.n_starts": 1}

@@ -355,12 +355,14 @@ def test_a_stop_after_the_work_is_done_stops_nothing(trained_sample, capsys, mon
     assert "SIGTERM arrived after the work was done; its outputs are complete" in err
 
 
-def test_non_25_fps_video_is_refused(small_speaker, tmp_path, capsys):
+def test_a_video_at_another_rate_needs_landmarks_made_on_its_frames(small_speaker, tmp_path, capsys):
+    """A 30 fps copy of the 25 fps clip is not refused for its rate (hierface trains at the video's own rate), but
+    the 25 fps landmarks are not its frames'."""
     v30 = tmp_path / "v30.mp4"
     subprocess.run([ffmpeg_exe(), "-loglevel", "error", "-i", str(small_speaker.video_path), "-r", "30",
                     str(v30)], check=True)
     code, _, err = _run(capsys, "train", v30, "--landmarks", small_speaker.landmarks_path, "-o", tmp_path / "m")
-    assert code == 2 and "frames/s" in err
+    assert code == 2 and "they do not belong together" in err and "frames/s" not in err
 
 
 def test_output_frames_show_the_face(trained_sample, sample_test_clip, tmp_path, capsys):

@@ -57,7 +57,7 @@ def test_training_report_and_model_sizes(model):
 def test_hierfaces_defaults_train_and_follow_an_unseen_sentence(default_sample, model, sample_test_clip):
     """``hierface train`` with no options: DEFAULT_TRAINING, stored in the model; on the unseen sentence it follows
     the mouth at least as well as the paper's settings."""
-    from hierface_core.speech_appearance.train import DEFAULT_TRAINING
+    from hierface_core.speech_appearance.config import DEFAULT_TRAINING
 
     default = HierfaceModel.load(default_sample)
     assert default.info["config"] == DEFAULT_TRAINING.to_dict()

@@ -13,7 +13,7 @@ from hierface_core.errors import ConfigError
 from hierface_core.settings import (KINDS, STAGES, Setting, add_options, describe_range, option_text, settings_of,
                                     value_at, with_values)
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import DEFAULT_TRAINING, OVERRIDES, PAPER, TRAIN_SETTINGS, TrainConfig
+from hierface_core.speech_appearance.config import DEFAULT_TRAINING, OVERRIDES, PAPER, TRAIN_SETTINGS, TrainConfig
 from hierface_core.synthesis.animate import SynthOptions
 
 
@@ -91,7 +91,7 @@ def test_every_setting_in_hierface_info(trained_sample, capsys):
     assert cli.main(["info", str(trained_sample)]) == 0
     text = capsys.readouterr().out
     config = TrainConfig.from_dict(HierfaceModel.read_info(trained_sample)["info"]["config"])
-    assert config == dataclasses.replace(PAPER, fps=config.fps, hierarchy=config.hierarchy)      # --paper
+    assert config == dataclasses.replace(PAPER, hierarchy=config.hierarchy)      # --paper
     for path, s in TRAIN_SETTINGS.items():
         assert option_text(s, value_at(config, path)) in text, path
 

@@ -23,7 +23,7 @@ from hierface_core.files.store import TMP_PREFIX
 from hierface_core.files.outputs import is_report_folder
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig
+from hierface_core.speech_appearance.config import TrainConfig
 from hierface_core.workflows.training import train
 from hierface_core.synthesis.animate import SynthOptions
 
@@ -399,7 +399,7 @@ def test_a_reports_model_settings_name_what_differs_from_the_paper():
 
     from hierface_core.files.hierarchy import HIERARCHIES
     from hierface_core.evaluation.report import model_settings
-    from hierface_core.speech_appearance.train import DEFAULT_TRAINING, PAPER
+    from hierface_core.speech_appearance.config import DEFAULT_TRAINING, PAPER
 
     assert model_settings(PAPER.to_dict()) == "method paper"
     d = model_settings(DEFAULT_TRAINING.to_dict())

@@ -22,7 +22,8 @@ from hierface_core.files.pts import read_landmarks
 from hierface_core.progress import Progress, run
 from hierface_core.speech_appearance.clusters import ClusterConfig
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput
+from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.train import TrainingInput
 from hierface_core.workflows.training import train
 
 

@@ -85,16 +85,14 @@ def test_round_trip_and_checks():
     with pytest.raises(ConfigError):
         KernelConfig(alphas=(0.0,))
     assert KernelConfig.from_dict(KernelConfig(context=1).to_dict()) == KernelConfig(context=1)
-    with pytest.raises(ConfigError, match="gain mode"):
+    with pytest.raises(ConfigError, match="--gain-mode"):
         KernelConfig(gain_mode="some")
     with pytest.raises(ConfigError, match="taper"):
         KernelConfig(taper=-1)
     with pytest.raises(ConfigError, match="taper"):
         KernelConfig(taper="wide")
-    # a model's settings written before whiten, taper and gain_mode read as what it was trained with
-    old = {"context": 2, "gammas": [1.0], "alphas": [1.0], "folds": 5, "gain": True}
-    legacy = KernelConfig.from_dict(old)
-    assert (legacy.whiten, legacy.taper, legacy.gain_mode) == (True, 0.0, "full")
+    with pytest.raises(ConfigError, match="unknown kernel settings: wide"):
+        KernelConfig.from_dict({"wide": 1})
 
 
 def test_gain_restores_the_spread_a_regression_loses():

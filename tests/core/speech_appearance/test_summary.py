@@ -68,7 +68,7 @@ def test_no_grid_edge_note_when_the_record_cannot_say(node):
 
 
 MANIFEST = {
-    "image_size": [256, 256], "fps": 25.0, "smoothing": 5, "speaker_normalisation": "none",
+    "image_size": [256, 256], "fps": 25.0, "smoothing": 5, "speaker_norm": "off",
     "mfcc": {"n_mfcc": 12},
     "info": {
         "created": "2026-01-01T00:00:00Z", "hierface_version": "0.1.0", "python": "3.11",
@@ -141,7 +141,7 @@ def test_summary_lines_name_the_options_beyond_the_paper():
 
 
 def test_summary_lines_describe_the_kernel_method_as_trained():
-    from hierface_core.speech_appearance.train import DEFAULT_TRAINING
+    from hierface_core.speech_appearance.config import DEFAULT_TRAINING
 
     m = copy.deepcopy(MANIFEST)
     m["method"] = "kernel"

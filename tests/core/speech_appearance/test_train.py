@@ -33,7 +33,8 @@ from hierface_core.progress import run
 from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.speech_appearance.clusters import ClusterConfig
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput
+from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.train import TrainingInput
 from hierface_core.workflows.training import train
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import speech_features, synthesize
@@ -136,9 +137,10 @@ def test_train_config_defaults_round_trip_through_their_dict_form():
     default = TrainConfig()
     d = json.loads(json.dumps(default.to_dict()))
     assert d["hierarchy"] == DEFAULT_HIERARCHY.to_dict()
-    assert set(d) == {"hierarchy", "variance_kept", "speech_variance_kept", "clusters", "mfcc",
-                      "speaker_normalisation", "smoothing", "chroma_scale", "seed", "fps", "method", "kernel",
-                      "interpolation", "speaker_norm", "detail", "silence", "temporal"}
+    assert set(d) == {"hierarchy", "variance_kept", "speech_variance_kept", "clusters", "mfcc", "smoothing",
+                      "chroma_scale", "seed", "method", "kernel", "interpolation", "speaker_norm", "detail",
+                      "silence", "temporal"}
+    assert "fps" not in d["mfcc"]            # the training video's rate is the model's, not a setting
     from hierface_core.speech_appearance.kernel import KernelConfig
 
     parts = {"hierarchy": Hierarchy.from_dict(d["hierarchy"]), "clusters": ClusterConfig.from_dict(d["clusters"]),
@@ -146,7 +148,7 @@ def test_train_config_defaults_round_trip_through_their_dict_form():
     rebuilt = TrainConfig(**{**d, **parts})
     assert rebuilt == default
     assert rebuilt.to_dict() == d
-    assert (d["variance_kept"], d["smoothing"], d["seed"], d["fps"]) == (0.98, 5, 0, 25.0)
+    assert (d["variance_kept"], d["smoothing"], d["seed"]) == (0.98, 5, 0)
     assert TrainConfig.from_dict(d) == default
     changed = TrainConfig.from_dict({**d, "smoothing": 7, "seed": 3})
     assert (changed.smoothing, changed.seed, changed.hierarchy) == (7, 3, DEFAULT_HIERARCHY)

@@ -16,7 +16,8 @@ from hierface_core.evaluation import metrics
 from hierface_core.files.video import iter_frames
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput
+from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.train import TrainingInput
 from hierface_core.workflows.training import train
 from hierface_core.appearance.detail import detail_region, fit_detail
 from hierface_core.appearance.placement import with_ring

@@ -14,7 +14,8 @@ from hierface_core.files.audio import load_audio
 from hierface_core.files.pts import read_landmarks
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.train import TrainConfig, TrainingInput
+from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.train import TrainingInput
 from hierface_core.workflows.training import train_to_folder
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import FramePipeline, StreamingSynthesizer, speech_features, synthesize
@@ -111,8 +112,8 @@ def test_the_method_is_a_train_and_synth_option(sample_speaker, sample_test_clip
                                           "--taper", "0", "--gain-mode", "predictable"])
     k = cli._train_config(args).kernel
     assert (k.whiten, k.taper, k.gain_mode, k.gain) == (True, 0.0, "predictable", True)
-    with pytest.raises(SystemExit):
-        cli.build_parser().parse_args(["train", "v.mp4", "-o", "m", "--gain-mode", "most"])
+    with pytest.raises(ConfigError, match=r"^spread restored \(--gain-mode\) must be one of full, predictable"):
+        cli._train_config(cli.build_parser().parse_args(["train", "v.mp4", "-o", "m", "--gain-mode", "most"]))
     assert dataclasses.replace(cfg, method="paper").method == "paper"
     with pytest.raises(ConfigError, match="method"):
         TrainConfig(method="magic")
