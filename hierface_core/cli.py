@@ -582,7 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", parents=[common], help="train a model from a landmarked video",
                        description="Train a hierarchical speech-appearance model of one speaker from a video "
                        "with landmarks on its frames (sections 3-5 of the paper).")
-    t.add_argument("video", help="training video (25 frames/s, with the speaker's voice), or a project (.hfproj), "
+    t.add_argument("video", help="training video (at its own frame rate, 24-60 frames/s, with the speaker's voice), or a project (.hfproj), "
                    "whose video, landmarks and hierarchy are used")
     t.add_argument("--landmarks", help="landmark JSON (docs/file-formats.md) or a folder of .pts files, one per "
                    "frame; not with a project")

@@ -135,7 +135,7 @@ def clip_truth(model, clip: SynthesizedClip, video: Path, landmarks: Path, *, wi
             from hierface_core.evaluation.truth import ground_truth
 
             gt = yield from ground_truth(model, video, seq, frames=(0, min(clip.n_frames, seq.n_frames)))
-            node = "mouth" if "mouth" in gt.texture_params else list(gt.texture_params)[-1]
+            node = model.mouth
             keep = np.isin(gt.frames, have)
             frames, tex = np.asarray(gt.frames)[keep], np.asarray(gt.texture_params[node])[keep]
             sd = model.nodes[node].appearance.texture_pca.std[: tex.shape[1]]

@@ -146,8 +146,7 @@ class LiveSession:
         self.shown_log: deque[tuple[int, float, float, float, float]] = deque(maxlen=HISTORY)
         #: (first sample index, ADC time) of each input block, for the latency benchmark
         self.block_log: deque[tuple[int, float]] = deque(maxlen=HISTORY * 4)
-        names = list(model.nodes)
-        self._mouth = "mouth" if "mouth" in names else names[-1]
+        self._mouth = model.mouth
 
     @property
     def running(self) -> bool:

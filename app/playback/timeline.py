@@ -142,7 +142,7 @@ class Timeline(pg.GraphicsLayoutWidget):
         op = self.plots["opening"]
         op.plot(t, clip.opening, pen=pg.mkPen(SYNTH_COLOUR, width=2))
         op.setTitle(_legend([(SYNTH_COLOUR, "synthesized")]) + " &nbsp;mouth opening / eye distance", size="8pt")
-        mouth = _mouth_node(clip)
+        mouth = clip.mouth
         modes = self.plots["modes"]
         params = clip.result.params[mouth]
         b = model.nodes[mouth].appearance.texture_params(params)
@@ -180,8 +180,10 @@ class Timeline(pg.GraphicsLayoutWidget):
         wave.setXRange(0, max(clip.duration_s, 1 / fps), padding=0.01)
 
     # ------------------------------------------------------------------ live
-    def start_live(self, seconds: float = LIVE_WINDOW_S) -> None:
-        """Show the live microphone instead of a clip: the last ``seconds`` of level, opening and cluster."""
+    def start_live(self, fps: float, seconds: float = LIVE_WINDOW_S) -> None:
+        """Show the live microphone instead of a clip: the last ``seconds`` of level, opening and cluster, at the
+        model's ``fps`` frames a second."""
+        self._live_fps = float(fps)
         self.clear_clip()
         self.live_window_s = float(seconds)
         self._live_curves = {
@@ -208,7 +210,7 @@ class Timeline(pg.GraphicsLayoutWidget):
         curves = getattr(self, "_live_curves", None)
         if not curves or not trace:
             return
-        n = int(self.live_window_s * 25 * 1.2)          # frames in the window (and a little more)
+        n = int(self.live_window_s * self._live_fps * 1.2)     # frames in the window (and a little more)
         tr = np.asarray(trace[-n:], dtype=np.float64)
         end = tr[-1, 0]
         keep = tr[:, 0] >= end - self.live_window_s
@@ -277,10 +279,3 @@ class Timeline(pg.GraphicsLayoutWidget):
 def _legend(items) -> str:
     """Rich-text legend for a plot title: ``[(colour, label), ...]``."""
     return " ".join(f"<span style='color:{c}'>━ {label}</span>" for c, label in items)
-
-
-def _mouth_node(clip) -> str:
-    """The node the timeline follows: the one named mouth, else the last (deepest) node."""
-    names = list(clip.result.params)
-    return "mouth" if "mouth" in names else names[-1]
-

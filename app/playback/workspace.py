@@ -714,7 +714,8 @@ class PlaybackWorkspace(QWidget):
     def start_live(self, *, lag: int = 0) -> bool:
         """Animate the face from the input device; False (with the reason shown) when it cannot start.
 
-        ``lag``: frames of smoothing look-ahead (0, causal, by default; each frame adds 40 ms of latency).
+        ``lag``: frames of smoothing look-ahead (0, causal, by default; each frame adds one frame of latency,
+        40 ms at 25 frames/s).
         """
         from ..audio.capture import Capture
         from .live import LIVE_BLOCK, LIVE_RATE, LiveSession
@@ -742,7 +743,7 @@ class PlaybackWorkspace(QWidget):
         self.live_button.setText("Stop live")
         self.live_button.blockSignals(False)
         self.live_label.setText("listening… (the first frames take a moment while the microphone starts)")
-        self.timeline.start_live()
+        self.timeline.start_live(self.model.fps)
         self._live_timer.start()
         self._update_controls()
         return True

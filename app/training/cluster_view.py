@@ -270,7 +270,7 @@ class ClusterView(QWidget):
             for n in names:
                 self.node_box.addItem(n, n)
             # the paper's Fig 3 is of the mouth node: start there when there is one
-            start = keep if keep in names else ("mouth" if "mouth" in names else names[0])
+            start = keep if keep in names else model.mouth
             self.node_box.setCurrentIndex(names.index(start))
         self.node_box.blockSignals(False)
         on = model is not None

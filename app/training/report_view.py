@@ -1374,7 +1374,8 @@ class ReportView(QWidget):
         for n in names:
             self.node_box.addItem(n, n)
         if names:
-            start = keep if keep in names else ("mouth" if "mouth" in names else names[0])
+            mouth = (doc.get("figures") or {}).get("mouth_node")     # the model's mouth, as the report records it
+            start = keep if keep in names else (mouth if mouth in names else names[0])
             self.node_box.setCurrentIndex(names.index(start))
         self.node_box.blockSignals(False)
         self.modes_panel.setVisible(bool(names))

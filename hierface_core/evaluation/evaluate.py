@@ -306,14 +306,6 @@ def _speech_distance(model: HierfaceModel, res: SynthesisResult) -> tuple[float 
     return _f(metrics.speech_distance(train, res.speech)), train
 
 
-def _mouth_node(model: HierfaceModel) -> str:
-    """The node whose figures lead the report: "mouth" if the hierarchy has it, else the last child."""
-    names = [n.name for n in model.hierarchy.nodes]
-    return "mouth" if "mouth" in names else names[-1]
-
-
-# ----------------------------------------------------------------------------- one clip
-
 def _check(speaker: str, options: SynthOptions) -> None:
     if speaker not in SPEAKERS:
         raise ConfigError(f"speaker must be one of {', '.join(SPEAKERS)}, got {speaker!r}")
@@ -371,7 +363,7 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     T = end - start
     raw_all = model.mfcc.features(audio, n_frames=info.n_frames).astype(np.float64)
     raw = raw_all[start:end]
-    energy = frame_log_energy(audio.samples, audio.rate, fps=model.fps, n_frames=info.n_frames)[start:end]
+    energy = frame_log_energy(audio.samples, audio.rate, model.mfcc, n_frames=info.n_frames)[start:end]
     P_all = np.array(seq.points[start:end], dtype=np.float64)          # (T, 82, 2), NaN where skipped
     present = np.isfinite(P_all).all((1, 2))
     if present.sum() < metrics.MIN_CORRELATION_FRAMES:
@@ -397,7 +389,7 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     av_ref = _av(open_p, energy)
     within, jitter = _node_figures(model, res)
     distance, train_speech = _speech_distance(model, res)
-    mouth = _mouth_node(model)
+    mouth = model.mouth
 
     figures = {"av_offset": av["offset"], "av_peak_r": av["peak_r"], "av_offset_person": av_ref["offset"],
                "speaker_mapping": _mapping(res),
@@ -594,7 +586,7 @@ def evaluate_audio(model: HierfaceModel, audio_path: Path, *, options: SynthOpti
     T = len(raw)
     if T < metrics.MIN_CORRELATION_FRAMES:
         raise ConfigError(f"{audio_path.name} is shorter than {metrics.MIN_CORRELATION_FRAMES} video frames")
-    energy = frame_log_energy(audio.samples, audio.rate, fps=model.fps, n_frames=T)
+    energy = frame_log_energy(audio.samples, audio.rate, model.mfcc, n_frames=T)
     yield Progress("read", 1, 1, f"{T} frames")
     yield Progress("synthesis", 0, 1)
     res = _synthesize(model, audio, raw, energy, options)
@@ -609,7 +601,7 @@ def evaluate_audio(model: HierfaceModel, audio_path: Path, *, options: SynthOpti
                "av_offset": av["offset"], "av_peak_r": av["peak_r"], "speaker_mapping": _mapping(res),
                "within_2sd": within, "jitter": jitter,
                "speech_distance": distance,
-               "mouth_node": _mouth_node(model)}
+               "mouth_node": model.mouth}
     images = {}
     if render:
         contact = _contact_rows(T)

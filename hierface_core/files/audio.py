@@ -133,17 +133,6 @@ def load_audio(path: str | os.PathLike) -> Audio:
     return _checked(Path(path), samples, rate)
 
 
-def ffmpeg_exe() -> str:
-    """Path of the bundled ffmpeg (:func:`hierface_core.files.ffmpeg.ffmpeg_exe`).
-
-    Raises
-    ------
-    AudioError
-        imageio-ffmpeg has no ffmpeg for this platform.
-    """
-    return _ffmpeg.ffmpeg_exe(AudioError)
-
-
 def _check_rate(path: Path, rate: int) -> None:
     if not MIN_RATE <= rate <= MAX_RATE:
         raise AudioError(
@@ -208,14 +197,10 @@ def _to_mono(data: np.ndarray, path: Path, first: int, rate: int) -> np.ndarray:
     return mono
 
 
-def _ffmpeg_url(path: Path) -> str:
-    # Absolute and with the file: protocol, so names starting with '-' or holding ':' are read as files.
-    return "file:" + os.fspath(path.absolute())
-
-
 def _decode_command(path: Path) -> list[str]:
     """ffmpeg decoding the first audio stream of ``path`` to a float32 WAV on its standard output."""
-    return [ffmpeg_exe(), "-hide_banner", "-nostdin", "-nostats", "-v", "error", "-i", _ffmpeg_url(path),
+    return [_ffmpeg.ffmpeg_exe(AudioError), "-hide_banner", "-nostdin", "-nostats", "-v", "error", "-i",
+            _ffmpeg.input_url(path),
             "-map", "0:a:0", "-vn", "-sn", "-dn", "-f", "wav", "-acodec", "pcm_f32le", "pipe:1"]
 
 

@@ -24,12 +24,13 @@ import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import IO, Sequence
 
 from hierface_core.errors import HierfaceError
 from hierface_core.files.store import atomic_step
 
-__all__ = ["DEFAULT_TIMEOUT_S", "MAX_LOG_BYTES", "ffmpeg_exe", "popen", "read_log", "run", "summarise"]
+__all__ = ["DEFAULT_TIMEOUT_S", "MAX_LOG_BYTES", "ffmpeg_exe", "input_url", "popen", "read_log", "run", "summarise"]
 
 #: Timeout of :func:`run`, seconds (a probe of a local file takes well under a second).
 DEFAULT_TIMEOUT_S = 120.0
@@ -37,6 +38,12 @@ DEFAULT_TIMEOUT_S = 120.0
 MAX_LOG_BYTES = 256 * 1024
 #: Longest one-line summary, characters.
 MAX_LINE_CHARS = 240
+
+def input_url(path: str | os.PathLike) -> str:
+    """``path`` as ffmpeg's input: absolute and with the file: protocol, so that a name starting with '-' or
+    holding ':' is read as a file."""
+    return "file:" + os.fspath(Path(path).absolute())
+
 
 def ffmpeg_exe(error: type[HierfaceError] = HierfaceError) -> str:
     """Path of the ffmpeg executable (imageio-ffmpeg's, or ``$IMAGEIO_FFMPEG_EXE``).

@@ -146,6 +146,15 @@ class Hierarchy:
                 return n
         raise KeyError(name)
 
+    @property
+    def mouth(self) -> str:
+        """The node that is the mouth: the smallest that models both lip contours (the paper's "mouth"; in "jaw"
+        and "full" the mouth under the jaw), or the root when no node but it has the lips. The node the
+        timelines, the clusters' and the report's views and the evaluation follow."""
+        lips = set(group_indices(("lip_outer", "lip_inner")).tolist())
+        having = [n for n in self.nodes if lips <= set(n.points.tolist())]
+        return min(having, key=lambda n: len(n.points)).name
+
     def children(self, name: str) -> list[NodeSpec]:
         return [n for n in self.nodes if n.parent == name]
 

@@ -48,7 +48,6 @@ __all__ = [
     "VideoInfo",
     "VideoWriter",
     "X264_PRESETS",
-    "ffmpeg_exe",
     "iter_frames",
     "list_image_files",
     "probe_video",
@@ -93,22 +92,6 @@ class VideoInfo:
     size: tuple[int, int]
     has_audio: bool
     duration: float
-
-
-def ffmpeg_exe() -> str:
-    """Path of the bundled ffmpeg (:func:`hierface_core.files.ffmpeg.ffmpeg_exe`).
-
-    Raises
-    ------
-    VideoError
-        If imageio-ffmpeg or its binary is missing.
-    """
-    return _ffmpeg.ffmpeg_exe(VideoError)
-
-
-def _ffmpeg_url(path: Path) -> str:
-    # Absolute and with the file: protocol, so names starting with '-' or holding ':' are read as files.
-    return "file:" + os.fspath(Path(path).absolute())
 
 
 # --------------------------------------------------------------------------- probing
@@ -201,7 +184,7 @@ def _ffmpeg_stream_report(path: Path, packets: bool = False) -> tuple[str, str]:
     takes to read the file. Returns ``(report, listing)``; the listing is "" without
     ``packets`` or when ffmpeg finds no video stream.
     """
-    cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-nostats", "-i", _ffmpeg_url(path)]
+    cmd = [_ffmpeg.ffmpeg_exe(VideoError), "-hide_banner", "-nostdin", "-nostats", "-i", _ffmpeg.input_url(path)]
     if packets:
         cmd += ["-map", "0:v:0", "-c", "copy", "-f", "framecrc", "pipe:1"]
     with tempfile.TemporaryFile() as log:
@@ -540,7 +523,7 @@ class VideoWriter:
         frame has the wrong size or type.
     """
 
-    def __init__(self, path: str | os.PathLike, *, fps: float = 25.0,
+    def __init__(self, path: str | os.PathLike, *, fps: float,
                  size: tuple[int, int] = (256, 256), audio: tuple[np.ndarray, int] | None = None,
                  audio_file: tuple[str | os.PathLike, float, float] | None = None,
                  crf: int = 20, preset: str = "veryfast", audio_bitrate: str = "128k") -> None:
@@ -570,7 +553,7 @@ class VideoWriter:
         stack = contextlib.ExitStack()
         try:
             self._tmp_video = stack.enter_context(atomic_path(self.path, suffix=".mp4"))
-            cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-nostats", "-loglevel", "error", "-y",
+            cmd = [_ffmpeg.ffmpeg_exe(VideoError), "-hide_banner", "-nostdin", "-nostats", "-loglevel", "error", "-y",
                    "-f", "rawvideo", "-pix_fmt", "bgr24", "-s", f"{self.size[0]}x{self.size[1]}",
                    "-r", str(Fraction(self.fps).limit_denominator(1001)), "-i", "pipe:0"]
             if self.audio is not None:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core.evaluation import metrics
-from hierface_core.synthesis.animate import render_video
+from hierface_core.synthesis.animate import SynthOptions, render_video, synthesize_audio
 from hierface_core.files.audio import load_audio
 from hierface_core.errors import OutputError
 from hierface_core.files.pts import read_landmarks
@@ -33,7 +33,6 @@ from hierface_core.files.store import atomic_write_text, file_sha256
 from hierface_core.files.model_file import is_model_folder
 from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
 from hierface_core.synthesis.parent_approximation import merged_shapes
-from hierface_core.synthesis.predict import speech_features, synthesize
 from hierface_core.speech_appearance.config import DEFAULT_TRAINING, TrainConfig
 from hierface_core.speech_appearance.train import TrainingInput
 from hierface_core.workflows.training import train
@@ -211,13 +210,17 @@ def _build_demo(out_dir: Path, config: TrainConfig, stream) -> int:
                          source_name=Path(clip.audio_path).name), progress)
         progress.close()
         truth = read_landmarks(clip.landmarks_path).points
-        feats = speech_features(model, audio, n_frames=len(truth))
-        Q = merged_shapes(model, synthesize(model, feats).params)
-        r = metrics.r_open(Q, truth)
-        # the same model's clusters (eqs 8-11), for comparison when it was trained with another method
-        paper = (metrics.r_open(merged_shapes(model, synthesize(model, feats, method="paper").params), truth)
-                 if model.method != "paper" else None)
-    say(f"\nwrote {video} ({len(truth)} frames) in {time.perf_counter() - t0:.0f} s")
+        # the score of what was rendered: the landmarks of the video's own frames
+        shown = read_landmarks(out_dir / "demo.landmarks.json").points
+        n = min(len(shown), len(truth))
+        r = metrics.r_open(shown[:n], truth[:n])
+        # the same model's clusters (eqs 8-11) on the same way to the frames, for comparison when it was trained
+        # with another method
+        paper = None
+        if model.method != "paper":
+            clusters = merged_shapes(model, synthesize_audio(model, audio, SynthOptions(method="paper")).params)
+            paper = metrics.r_open(clusters[:n], truth[:n])
+    say(f"\nwrote {video} ({len(shown)} frames) in {time.perf_counter() - t0:.0f} s")
     say(f"lip-sync against the sentence's exact mouth: r_open {r:.2f} ({model.method} method)"
         + ("" if paper is None else f", {paper:.2f} from the same model's clusters (synth --method paper)"))
     say(f"  {SYNTHETIC_NOTICE}")

@@ -37,6 +37,7 @@ from hierface_core.files.landmarks import LandmarkSequence, write_landmarks_json
 from hierface_core.files.store import atomic_path
 from hierface_core.files.video import VideoWriter
 from hierface_core.sample import face as _face
+from hierface_core.speech.mfcc import PAPER_FPS
 from hierface_core.sample.espeak import synthesize
 
 __all__ = [
@@ -321,7 +322,7 @@ def _head_motion(times: np.ndarray, scale: float, rng: np.random.Generator):
 
 
 def articulate(phonemes: Sequence[tuple[float, str]], duration: float, *, size=(256, 256),
-               fps: float = 25.0, seed: int = 0, blinks: bool = True, head_motion: bool = True
+               fps: float = PAPER_FPS, seed: int = 0, blinks: bool = True, head_motion: bool = True
                ) -> SampleTrack:
     """Frame-by-frame articulation and exact landmarks for timed phonemes.
 
@@ -399,7 +400,7 @@ def _make(phrases: Sequence[str], out_dir, name: str, *, size, fps, seed, voice,
 
 
 def make_sample_speaker(out_dir: str | os.PathLike, *, sentences: Sequence[str] = TRAINING_SENTENCES,
-                        size: tuple[int, int] = (256, 256), fps: float = 25.0, seed: int = 0,
+                        size: tuple[int, int] = (256, 256), fps: float = PAPER_FPS, seed: int = 0,
                         voice: str = "en", rate_wpm: int = 150, pause_s: float = 0.4) -> SampleSpeaker:
     """Write the synthetic sample speaker's corpus into ``out_dir``.
 
@@ -429,7 +430,7 @@ def make_sample_speaker(out_dir: str | os.PathLike, *, sentences: Sequence[str] 
 
 
 def make_sample_clip(text: str, out_dir: str | os.PathLike, *, name: str = "clip",
-                     size: tuple[int, int] = (256, 256), fps: float = 25.0, seed: int = 1,
+                     size: tuple[int, int] = (256, 256), fps: float = PAPER_FPS, seed: int = 1,
                      voice: str = "en", rate_wpm: int = 150, pause_s: float = 0.4) -> SampleSpeaker:
     """Render any text as the sample speaker: ``NAME.mp4``, ``NAME.landmarks.json``, ``NAME.wav``.
 

@@ -1,4 +1,4 @@
-"""Speech features: 12 mel-cepstral coefficients per video frame, and the speech PCA.
+"""Speech features: mel-cepstral coefficients per video frame (12, and c0 with it if asked), and the speech PCA.
 
 Paper section 2 and 4.3: "mel-cepstral analysis with 40 ms hamming windows, yielding
 12 mel-cepstral coefficients per video training frame", then a PCA of those vectors
@@ -76,6 +76,9 @@ _BLOCK_FRAMES = 2048
 # ----------------------------------------------------------------------------- configuration
 
 
+#: The paper's video frame rate (section 3: 25 frames/s), the default of an analysis. A model's is its training
+#: video's own (:func:`~hierface_core.speech_appearance.train.corpus_mfcc`).
+PAPER_FPS = 25.0
 #: Longest FFT an MFCC configuration may ask for (a model file is read from disk).
 MAX_FFT = 1 << 16
 
@@ -114,7 +117,7 @@ class MfccConfig:
         vector then carries no loudness, and silence sounds like speech to the model.
     """
 
-    fps: float = 25.0
+    fps: float = PAPER_FPS
     n_mfcc: int = 12
     window_s: float = 0.04
     analysis_rate: int = 16000
@@ -202,6 +205,11 @@ class MfccConfig:
         d = dataclasses.asdict(self)
         d["band"] = list(self.band)
         return d
+
+    def analysis_filter(self, rate: int) -> np.ndarray:
+        """The low-pass FIR that takes ``rate`` Hz audio to the analysis rate, for this analysis' band
+        (:func:`~hierface_core.speech.resample.analysis_fir`; cached)."""
+        return analysis_fir(rate, self.analysis_rate, self.band[1], self.resample_attenuation_db)
 
     @classmethod
     def from_dict(cls, d: dict) -> "MfccConfig":
@@ -339,7 +347,7 @@ def _check_rate(rate, cfg: MfccConfig) -> int:
     return rate
 
 
-def n_frames_for(n_samples: int, rate: float, fps: float = 25.0) -> int:
+def n_frames_for(n_samples: int, rate: float, fps: float) -> int:
     """Default frame count: ``floor(n_samples / rate * fps)``, one per whole frame of audio."""
     return int(math.floor(n_samples * fps / rate + 1e-9))
 
@@ -372,8 +380,7 @@ def _pre_emphasise(y: np.ndarray, coef: float, prev: np.float32) -> np.ndarray:
 def _analysis_signal(x: np.ndarray, rate: int, cfg: MfccConfig) -> np.ndarray:
     """Resampled to the analysis rate and pre-emphasised, float32."""
     if resample_ratio(rate, cfg.analysis_rate) != (1, 1):
-        fir = analysis_fir(rate, cfg.analysis_rate, cfg.band[1], cfg.resample_attenuation_db)
-        x = resample(x, rate, cfg.analysis_rate, fir=fir)
+        x = resample(x, rate, cfg.analysis_rate, fir=cfg.analysis_filter(rate))
     return _pre_emphasise(x, cfg.pre_emphasis, np.float32(0.0))
 
 
@@ -440,10 +447,7 @@ def _mfcc(samples, rate, cfg: MfccConfig, n_frames: int | None, *, log_mel: bool
 # ----------------------------------------------------------------------------- public features
 
 
-def mfcc(samples: np.ndarray, rate: int, *, fps: float = 25.0, n_mfcc: int = 12, window_s: float = 0.04,
-         analysis_rate: int = 16000, band: tuple[float, float] = (80.0, 3800.0), n_filters: int = 26,
-         pre_emphasis: float = 0.97, lifter: float = 22.0, n_fft: int | None = None,
-         energy_floor: float = 1e-10, resample_attenuation_db: float = 60.0,
+def mfcc(samples: np.ndarray, rate: int, config: MfccConfig | None = None, *,
          n_frames: int | None = None) -> np.ndarray:
     """Mel-frequency cepstral coefficients, one vector per video frame.
 
@@ -452,17 +456,16 @@ def mfcc(samples: np.ndarray, rate: int, *, fps: float = 25.0, n_mfcc: int = 12,
     samples : ndarray, shape (n_samples,) or (n_samples, n_channels)
         Audio in [-1, 1]; channels are averaged.
     rate : int
-        Sample rate of ``samples`` in Hz (any rate above twice ``band[1]``).
-    fps, n_mfcc, window_s, analysis_rate, band, n_filters, pre_emphasis, lifter, n_fft,
-    energy_floor, resample_attenuation_db
-        See :class:`MfccConfig` and the module docstring.
+        Sample rate of ``samples`` in Hz (any rate above twice ``config.band[1]``).
+    config : MfccConfig, optional
+        The analysis (default the paper's: :class:`MfccConfig`'s defaults, 12 MFCCs at 25 frames/s).
     n_frames : int, optional
         Frames to compute; default ``floor(duration * fps)``. Frames past the end of
         the audio see zeros (and give the floor's constant log energies).
 
     Returns
     -------
-    ndarray, shape (n_frames, n_mfcc), float32
+    ndarray, shape (n_frames, n_features), float32
         Row ``k`` describes the window centred on ``(k + 0.5) / fps`` seconds.
 
     Raises
@@ -471,10 +474,7 @@ def mfcc(samples: np.ndarray, rate: int, *, fps: float = 25.0, n_mfcc: int = 12,
         Audio shorter than one frame (when ``n_frames`` is not given), or a rate too low
         for ``band``.
     """
-    cfg = MfccConfig(fps=fps, n_mfcc=n_mfcc, window_s=window_s, analysis_rate=analysis_rate, band=band,
-                     n_filters=n_filters, pre_emphasis=pre_emphasis, lifter=lifter, n_fft=n_fft,
-                     energy_floor=energy_floor, resample_attenuation_db=resample_attenuation_db)
-    return _mfcc(samples, rate, cfg, n_frames)
+    return _mfcc(samples, rate, config or MfccConfig(), n_frames)
 
 
 def log_mel_energies(samples: np.ndarray, rate: int, *, config: MfccConfig | None = None,
@@ -489,24 +489,26 @@ def log_mel_energies(samples: np.ndarray, rate: int, *, config: MfccConfig | Non
     return _mfcc(samples, rate, config or MfccConfig(), n_frames, log_mel=True)
 
 
-def frame_log_energy(samples: np.ndarray, rate: int, *, fps: float = 25.0, window_s: float = 0.04,
-                     n_frames: int | None = None, floor: float = 1e-10) -> np.ndarray:
-    """Log RMS amplitude of each video frame's window (the framing of :func:`mfcc`).
+def frame_log_energy(samples: np.ndarray, rate: int, config: MfccConfig | None = None, *,
+                     n_frames: int | None = None) -> np.ndarray:
+    """Log RMS amplitude of each video frame's window (the framing of :func:`mfcc` with the same ``config``).
 
-    Computed at the input's own rate with a rectangular window of ``window_s``
-    centred on ``(k + 0.5) / fps``; samples outside the signal are zeros.
+    Computed at the input's own rate with a rectangular window of ``config.window_s``
+    centred on ``(k + 0.5) / config.fps``; samples outside the signal are zeros.
 
     Returns
     -------
     ndarray, shape (n_frames,), float64
-        ``0.5 * log(max(mean(x^2), floor))``; a full-scale sine gives log(1/sqrt 2).
+        ``0.5 * log(max(mean(x^2), config.energy_floor))``; a full-scale sine gives log(1/sqrt 2).
     """
+    cfg = config or MfccConfig()
+    fps, floor = cfg.fps, cfg.energy_floor
     x = _mono(samples).astype(np.float64)
     if not rate > 0:
         raise AudioError(f"the sample rate must be positive, got {rate!r}")
     if n_frames is None:
         n_frames = _default_n_frames(x.size, rate, fps)
-    length = max(1, int(round(window_s * rate)))
+    length = max(1, int(round(cfg.window_s * rate)))
     starts = _frame_starts(0, int(n_frames), length, rate, fps)
     cum = np.concatenate([[0.0], np.cumsum(x * x)])
     a = np.clip(starts, 0, x.size)
@@ -550,15 +552,16 @@ class EnergyStream:
     ----------
     rate : int
         Sample rate of the pushed chunks, Hz.
-    fps : float
-    window_s : float
+    config : MfccConfig, optional
+        The framing (its ``fps``, ``window_s`` and ``energy_floor``; default the paper's).
     """
 
-    def __init__(self, rate: int, *, fps: float = 25.0, window_s: float = 0.04, floor: float = 1e-10):
+    def __init__(self, rate: int, config: MfccConfig | None = None):
         if not rate > 0:
             raise AudioError(f"the sample rate must be positive, got {rate!r}")
-        self.rate, self.fps, self.floor = int(rate), float(fps), float(floor)
-        self.length = max(1, int(round(window_s * self.rate)))
+        cfg = config or MfccConfig()
+        self.rate, self.fps, self.floor = int(rate), float(cfg.fps), float(cfg.energy_floor)
+        self.length = max(1, int(round(cfg.window_s * self.rate)))
         self.reset()
 
     def reset(self) -> None:
@@ -631,8 +634,7 @@ class MfccStream:
         self._up, self._down = resample_ratio(self.rate, self.config.analysis_rate)
         self._resampling = (self._up, self._down) != (1, 1)
         if self._resampling:
-            self._fir = analysis_fir(self.rate, self.config.analysis_rate, self.config.band[1],
-                                     self.config.resample_attenuation_db)
+            self._fir = self.config.analysis_filter(self.rate)
             self._half = (self._fir.size - 1) // 2
         self.reset()
 

@@ -261,8 +261,7 @@ def polyphase_resample(x: np.ndarray, up: int, down: int, h: np.ndarray) -> np.n
 
 
 @functools.lru_cache(maxsize=32)
-def analysis_fir(rate_in: int, analysis_rate: int = 16000, band_high: float = 3800.0,
-                 attenuation_db: float = 60.0) -> np.ndarray:
+def analysis_fir(rate_in: int, analysis_rate: int, band_high: float, attenuation_db: float) -> np.ndarray:
     """Low-pass FIR for resampling ``rate_in`` to ``analysis_rate`` for analysis up to ``band_high``.
 
     Designed (Kaiser window) at ``rate_in * up`` Hz, with ``(up, down)`` from

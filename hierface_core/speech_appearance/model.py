@@ -119,7 +119,6 @@ class HierfaceModel:
     train_frames : ndarray, shape (n_train,)
         Video frame index of every training frame.
     image_size : (width, height)
-    fps : float
     smoothing : int
         Width in frames of the temporal smoothing window (1: none).
     info : dict
@@ -167,7 +166,6 @@ class HierfaceModel:
     train_poses: np.ndarray
     train_frames: np.ndarray
     image_size: tuple[int, int]
-    fps: float
     smoothing: int
     info: dict = field(default_factory=dict)
     background_video: Path | None = None
@@ -179,6 +177,16 @@ class HierfaceModel:
     speaker_norm: str = "off"
     silence: SilenceModel | None = None
     temporal: str = "none"
+
+    @property
+    def fps(self) -> float:
+        """Frames a second: the training video's, and the speech analysis' (one feature vector a frame)."""
+        return self.mfcc.fps
+
+    @property
+    def mouth(self) -> str:
+        """The name of the node that is the mouth (:attr:`~hierface_core.files.hierarchy.Hierarchy.mouth`)."""
+        return self.hierarchy.mouth
 
     @property
     def context(self) -> int:
@@ -307,7 +315,7 @@ class HierfaceModel:
                 raise ModelFileError(f"{where}: the silence model names nodes the hierarchy lacks")
         bg_video = Path(path) / "background.mp4" if manifest.get("has_background_video") else None
         return cls(hierarchy, nodes, speech_pca, mfcc, cf, a["chroma"], a["background"],
-                   a["background_pose"], a["train_poses"], a["train_frames"], image_size, fps, smoothing, info,
+                   a["background_pose"], a["train_poses"], a["train_frames"], image_size, smoothing, info,
                    bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"),
                    a.get("train_mfcc"), a.get("train_shapes"), method, interpolation, speaker_norm, silence,
                    temporal)

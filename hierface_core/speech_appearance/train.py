@@ -3,7 +3,8 @@
 A sequence of named stages, each yielding :class:`~hierface_core.progress.Progress`:
 
 1. ``read``: probe the video, read and check the landmarks, decode the audio, compute
-   12 MFCCs per video frame (40 ms Hamming windows centred on each frame).
+   MFCCs per video frame (12, or 13 with c0; 40 ms Hamming windows centred on each frame, at the video's
+   own frame rate).
 2. ``align``: per node, Procrustes with translation and rotation only (section 4.1).
 3. ``textures``: one pass over the video; per node, the shape-free luminance (piecewise-
    affine warp to the node's mean shape); for the root also I and Q at half resolution.
@@ -160,7 +161,7 @@ def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
     audio = load_audio(inp.video)
     analysis = corpus_mfcc(config, info.fps)
     feats_all = analysis.features(audio, n_frames=info.n_frames)
-    energy_all = frame_log_energy(audio.samples, audio.rate, fps=analysis.fps, n_frames=info.n_frames)
+    energy_all = frame_log_energy(audio.samples, audio.rate, analysis, n_frames=info.n_frames)
     yield Progress("read", 2, 3, "checking the landmarks")
     present = seq.present.copy()
     present[:start] = False
@@ -481,7 +482,7 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         chroma_frame=chroma_frame, chroma=chroma,
         background=background, background_pose=root.poses[background_index].copy(),
         train_poses=root.poses.copy(), train_frames=corpus.frame_indices.copy(),
-        image_size=tuple(corpus.image_size), fps=corpus.fps, smoothing=config.smoothing, info=info,
+        image_size=tuple(corpus.image_size), smoothing=config.smoothing, info=info,
         train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc,
         train_shapes=np.asarray(corpus.shapes, dtype=np.float32), method=config.method,
         interpolation=config.interpolation, speaker_norm=config.speaker_norm, temporal=config.temporal)

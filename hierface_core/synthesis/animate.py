@@ -26,10 +26,10 @@ from hierface_core.progress import Progress, Work
 from hierface_core.synthesis.render import FrameRenderer
 from hierface_core.files.store import atomic_write_text
 from hierface_core.synthesis.predict import SynthesisResult, map_speaker, synthesize
-from hierface_core.speech.mfcc import EnergyStream, frame_log_energy
+from hierface_core.speech.mfcc import EnergyStream, frame_log_energy, n_frames_for
 from hierface_core.speech.normalisation import normalise
 from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
-from hierface_core.checks import is_whole_number
+from hierface_core.checks import MAX_FPS, MIN_FPS, is_whole_number
 from hierface_core.settings import check_fields, setting
 from hierface_core.speech_appearance.config import OVERRIDES
 
@@ -62,6 +62,8 @@ class SynthOptions:
     speaker_norm, temporal : overrides of the model's speaker mapping and temporal model
     silence : bool or None
         False: ignore the model's silence model (no rest on the closed mouth); None: the model's.
+    fps : float or None
+        Output frames a second; None: the model's (:meth:`SynthesisResult.retimed` from the model's).
     crf, preset : H.264 encoder settings
     """
 
@@ -81,6 +83,10 @@ class SynthOptions:
     speaker_norm: str | None = None
     silence: bool | None = None
     temporal: str | None = None
+    fps: float | None = setting(None, flag="--fps", label="Frame rate", kind="number", low=MIN_FPS, high=MAX_FPS,
+                                unit="frames/s", stage="Synthesis",
+                                help="output frames a second (default: the model's, its training video's); the "
+                                "face is synthesized at the model's rate and its parameters resampled in time")
     crf: int = setting(20, flag="--crf", label="Video quality", kind="whole", low=0, high=51, stage="Synthesis",
                        help="libx264 quality, 0 (lossless) to 51 (worst)")
     preset: str = setting("veryfast", flag="--preset", label="Encoder preset", kind="choice", choices=X264_PRESETS,
@@ -130,20 +136,20 @@ def synthesize_audio(model: HierfaceModel, audio: Audio, options: SynthOptions =
     """Node parameters of every output frame of ``audio`` (silence gives a still, closed face)."""
     rms = float(np.sqrt(np.mean(np.square(audio.samples, dtype=np.float64)))) if audio.samples.size else 0.0
     feats = model.mfcc.features(audio)
-    energy = frame_log_energy(audio.samples, audio.rate, fps=model.mfcc.fps, n_frames=len(feats))
+    energy = frame_log_energy(audio.samples, audio.rate, model.mfcc, n_frames=len(feats))
     return synthesize_features(model, feats, rms, options, energy=energy)
 
 
-def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float, np.ndarray]:
-    """MFCCs ``(T, n_mfcc)``, RMS and frame log energies ``(T,)`` of a file's audio, decoded block by block
-    (bounded memory). Both streams count ``floor(duration * fps)`` frames; :func:`synthesize_features` fits the
+def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float, np.ndarray, tuple[int, int]]:
+    """MFCCs ``(T, n_mfcc)``, RMS, frame log energies ``(T,)`` and ``(n_samples, rate)`` of a file's audio,
+    decoded block by block (bounded memory). Both streams count ``floor(duration * fps)`` frames; :func:`synthesize_features` fits the
     energies to the MFCCs all the same."""
     from hierface_core.files.audio import AudioStream
 
     feats, energy, sq = [], [], 0.0
     with AudioStream(path) as stream:
         mfcc = model.mfcc.stream(stream.rate)
-        es = EnergyStream(stream.rate, fps=model.mfcc.fps)
+        es = EnergyStream(stream.rate, model.mfcc)
         for block in stream.blocks():
             sq += float(np.dot(block, block))
             feats.append(mfcc.push(block))
@@ -152,14 +158,15 @@ def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float
         feats.append(mfcc.flush())
         energy.append(es.flush())
         n = stream.n_samples
-    return np.concatenate(feats), float(np.sqrt(sq / n)), np.concatenate(energy)
+    return np.concatenate(feats), float(np.sqrt(sq / n)), np.concatenate(energy), (n, stream.rate)
 
 
-def _fit_length(x: np.ndarray, n: int) -> np.ndarray:
-    """``x`` ``(m,)`` cut or padded with its last value (or the energy floor) to ``n`` frames."""
+def _fit_length(x: np.ndarray, n: int, floor: float) -> np.ndarray:
+    """``x`` ``(m,)`` cut or padded with its last value (or the log energy of silence, ``floor``) to ``n``
+    frames."""
     if len(x) >= n:
         return x[:n]
-    return np.concatenate([x, np.full(n - len(x), x[-1] if len(x) else 0.5 * np.log(1e-10))])
+    return np.concatenate([x, np.full(n - len(x), x[-1] if len(x) else 0.5 * np.log(floor))])
 
 
 def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
@@ -181,7 +188,7 @@ def synthesize_features(model: HierfaceModel, feats: np.ndarray, rms: float,
         raise ConfigError("this model has no silence model: train it with --silence (or leave --silence out)")
     rest = None
     if model.silence is not None and options.silence is not False and energy is not None:
-        rest = model.silence.weights(_fit_length(np.asarray(energy, np.float64), len(feats)))
+        rest = model.silence.weights(_fit_length(np.asarray(energy, np.float64), len(feats), model.mfcc.energy_floor))
     res = synthesize(model, feats, smoothing=options.smoothing, projection=options.projection,
                      method=options.method, choice=options.choice, rest=rest, temporal=options.temporal)
     return dataclasses.replace(res, mapping=mapping)
@@ -231,9 +238,12 @@ def render_video(model: HierfaceModel, audio: Audio | Path, out: Path, *, option
     yield Progress("synthesis", 0, 1)
     if isinstance(audio, Audio):
         result = synthesize_audio(model, audio, options)
+        length = (audio.samples.shape[0], audio.rate)
     else:
-        feats, rms, energy = stream_features(model, Path(audio))
+        feats, rms, energy, length = stream_features(model, Path(audio))
         result = synthesize_features(model, feats, rms, options, energy=energy)
+    fps = options.fps or model.fps
+    result = result.retimed(model.fps, fps, n_frames_for(*length, fps))
     T = result.n_frames
     start, end = options.frames if options.frames else (0, T)
     start, end = max(0, start), min(T, end)
@@ -243,7 +253,6 @@ def render_video(model: HierfaceModel, audio: Audio | Path, out: Path, *, option
     size = output_size(model, options.size)
     bg = _loop_background(model) if options.background == "loop" else None
     renderer = FrameRenderer(model, output_size=size, background_frames=bg)
-    fps = model.fps
     if isinstance(audio, Audio):
         a0, a1 = int(round(start / fps * audio.rate)), int(round(end / fps * audio.rate))
         sound = {"audio": (audio.samples[a0:a1], audio.rate)}
@@ -265,12 +274,14 @@ def render_video(model: HierfaceModel, audio: Audio | Path, out: Path, *, option
                                provenance=f"synthesized by hierface from {source_name or 'audio'}")
         write_landmarks_json(landmarks_out, seq, output_of="synth")
     if params_out is not None:
-        atomic_write_text(params_out, params_csv(model, result, start, end))
+        atomic_write_text(params_out, params_csv(model, result, start, end, fps))
     return {"frames": end - start, "size": size, "duration_s": (end - start) / fps}
 
 
-def params_csv(model: HierfaceModel, result: SynthesisResult, start: int, end: int) -> str:
-    """Per frame: time, chosen cluster of each node, and each node's appearance parameters."""
+def params_csv(model: HierfaceModel, result: SynthesisResult, start: int, end: int, fps: float | None = None) -> str:
+    """Per frame (at ``fps``, default the model's): time, chosen cluster of each node, and each node's appearance
+    parameters."""
+    fps = fps or model.fps
     buf = io.StringIO()
     w = csv.writer(buf)
     names = list(model.nodes)
@@ -279,7 +290,7 @@ def params_csv(model: HierfaceModel, result: SynthesisResult, start: int, end: i
         header += [f"{n}_c{j}" for j in range(result.params[n].shape[1])]
     w.writerow(header)
     for t in range(start, end):
-        row = [t, f"{t / model.fps:.3f}"] + [int(result.clusters[n][t]) for n in names]
+        row = [t, f"{t / fps:.3f}"] + [int(result.clusters[n][t]) for n in names]
         for n in names:
             row += [f"{v:.6g}" for v in result.params[n][t]]
         w.writerow(row)

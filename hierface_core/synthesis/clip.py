@@ -22,6 +22,7 @@ import numpy as np
 from hierface_core.files.audio import Audio, load_audio
 from hierface_core.files.landmarks import interocular_distance, mouth_opening
 from hierface_core.progress import Progress, Work
+from hierface_core.speech.mfcc import n_frames_for
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.animate import BATCH, SynthOptions, output_size, synthesize_audio
 from hierface_core.synthesis.parent_approximation import merged_shapes
@@ -59,6 +60,8 @@ class SynthesizedClip:
     fps : float
     size : (width, height)
         Output frame size.
+    mouth : str
+        The model's mouth node (:attr:`~hierface_core.speech_appearance.model.HierfaceModel.mouth`).
     source : Path or None
         The file the sound came from.
     options : SynthOptions
@@ -73,6 +76,7 @@ class SynthesizedClip:
     opening: np.ndarray
     fps: float
     size: tuple[int, int]
+    mouth: str
     source: Path | None = None
     options: SynthOptions = SynthOptions()
     frames: list = field(default_factory=list, repr=False, compare=False)
@@ -128,11 +132,13 @@ def synthesize_clip(model: HierfaceModel, audio: Audio | str | Path, options: Sy
         yield Progress("decoding", 0, 1, source.name)
         audio = load_audio(source)
     yield Progress("synthesis", 0, 1)
-    result = synthesize_audio(model, audio, options)
+    fps = float(options.fps or model.fps)
+    result = synthesize_audio(model, audio, options).retimed(
+        model.fps, fps, n_frames_for(audio.samples.shape[0], audio.rate, fps))
     size = output_size(model, options.size)
     W, H = model.image_size
     shapes = merged_shapes(model, result.params) * np.array([size[0] / W, size[1] / H])
-    clip = SynthesizedClip(audio, result, shapes, normalised_opening(shapes), float(model.fps), size, source,
+    clip = SynthesizedClip(audio, result, shapes, normalised_opening(shapes), fps, size, model.mouth, source,
                            options)
     T = result.n_frames
     yield Progress("synthesis", 1, 1, f"{T} frames")

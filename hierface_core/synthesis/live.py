@@ -2,7 +2,7 @@
 
 The path of a live microphone (and of any stream whose end is not known):
 
-    samples -> MfccStream (12 MFCCs per frame, equal to the whole-file analysis)
+    samples -> MfccStream (the MFCCs of each frame, equal to the whole-file analysis)
             -> StreamingSynthesizer (the FramePipeline: cluster choice and estimate per frame,
                causal or short-lag smoothing, running speaker normalisation)
             -> FrameRenderer (parent-approximation, colour, warp, composite)
@@ -92,7 +92,7 @@ class LiveAnimator:
         # Silence (a model with a silence model): each frame's log energy, then its weight with no look-ahead
         # (the entry into a silence starts min_frames - 1 frames late; the exit is at once).
         use = model.silence is not None and silence is not False
-        self.energy = EnergyStream(self.rate, fps=model.mfcc.fps) if use else None
+        self.energy = EnergyStream(self.rate, model.mfcc) if use else None
         self.silence = StreamingSilence(model.silence, lag=0) if use else None
         self._weights: deque[float] = deque()
         self.clock = clock

@@ -50,6 +50,28 @@ class SynthesisResult:
     def n_frames(self) -> int:
         return int(len(self.speech))
 
+    def retimed(self, fps: float, to_fps: float, n_frames: int) -> "SynthesisResult":
+        """These frames (at ``fps`` frames/s) as ``n_frames`` at ``to_fps`` (``synth --fps``; the count of the
+        audio's whole frames at that rate): each the frames at its time ``(j + 0.5) / to_fps``, the appearance
+        parameters linearly interpolated between the two nearest, the cluster and speech parameters of the
+        nearest."""
+        T = self.n_frames
+        if T == 0 or fps == to_fps:
+            return self
+        n = max(1, int(n_frames))
+        x = np.clip((np.arange(n) + 0.5) * (fps / to_fps) - 0.5, 0.0, T - 1.0)
+        lo = np.floor(x).astype(np.int64)
+        hi = np.minimum(lo + 1, T - 1)
+        w = (x - lo)[:, None]
+        near = np.rint(x).astype(np.int64)
+
+        def blend(p: np.ndarray) -> np.ndarray:
+            return ((1.0 - w) * p[lo] + w * p[hi]).astype(p.dtype, copy=False)
+
+        return SynthesisResult({k: blend(v) for k, v in self.params.items()},
+                               {k: blend(v) for k, v in self.raw_params.items()},
+                               {k: v[near] for k, v in self.clusters.items()}, self.speech[near], self.mapping)
+
 
 @dataclass(frozen=True)
 class SpeakerMapping:

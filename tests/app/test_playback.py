@@ -20,7 +20,8 @@ from PySide6.QtWidgets import QApplication
 
 from app.audio.backend import FakeBackend
 from app.playback.jobs import ExportPaths
-from hierface_core.files.audio import ffmpeg_exe, load_audio
+from hierface_core.files.ffmpeg import ffmpeg_exe
+from hierface_core.files.audio import load_audio
 from hierface_core.synthesis.clip import frame_at
 
 

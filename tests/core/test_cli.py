@@ -13,11 +13,12 @@ import pytest
 
 from hierface_core import cli
 from hierface_core.evaluation import metrics
+from hierface_core.files.ffmpeg import ffmpeg_exe
 from hierface_core.files.audio import Audio, write_wav
 from hierface_core.files.pts import read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.files.store import TMP_PREFIX
-from hierface_core.files.video import ffmpeg_exe, iter_frames, probe_video
+from hierface_core.files.video import iter_frames, probe_video
 
 
 def _run(capsys, *argv):

@@ -34,7 +34,8 @@ import soundfile as sf
 from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
-from hierface_core.files.audio import MAX_RATE, MIN_DURATION_S, MIN_RATE, AudioStream, ffmpeg_exe, load_audio
+from hierface_core.files.ffmpeg import ffmpeg_exe
+from hierface_core.files.audio import MAX_RATE, MIN_DURATION_S, MIN_RATE, AudioStream, load_audio
 from hierface_core.errors import HierfaceError, InputWarning
 
 TIMEOUT_S = 20

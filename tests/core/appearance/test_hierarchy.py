@@ -780,3 +780,15 @@ def test_a_damaged_hierarchy_file_is_one_config_error(tmp_path, change, needle):
     with pytest.raises(ConfigError, match=needle) as info:
         hierarchy_from_argument(path)
     assert "\n" not in str(info.value)
+
+
+def test_the_mouth_is_the_smallest_node_with_both_lips():
+    """One answer to "which node is the mouth", whatever the nodes are called: the timelines, the views and the
+    evaluation follow it."""
+    assert [HIERARCHIES[name].mouth for name in ("paper", "jaw", "full")] == ["mouth", "mouth", "mouth"]
+    lips = Hierarchy((DEFAULT_HIERARCHY.root, NodeSpec("lips", ("lip_outer", "lip_inner"), "face", margin=0.3)))
+    assert lips.mouth == "lips"
+    jaw_only = Hierarchy((DEFAULT_HIERARCHY.root, NodeSpec("jaw", ("jaw", "lip_outer", "lip_inner"), "face"),
+                          NodeSpec("eyes", ("eye_left", "eye_right"), "face")))
+    assert jaw_only.mouth == "jaw"
+    assert Hierarchy((DEFAULT_HIERARCHY.root,)).mouth == "face"

@@ -19,6 +19,7 @@ from numpy.testing import assert_allclose
 from _shared import shared_file
 from _numeric import assert_close, tolerance
 from hierface_core.files import audio as A
+from hierface_core.files.ffmpeg import ffmpeg_exe
 from hierface_core.files.audio import Audio, load_audio, write_wav
 from hierface_core.errors import AudioError, InputFileError, InputWarning
 
@@ -29,7 +30,7 @@ def tone(freq: float, seconds: float, rate: int, amp: float = 0.5) -> np.ndarray
 
 
 def ffmpeg(*args: str) -> None:
-    subprocess.run([A.ffmpeg_exe(), "-hide_banner", "-nostdin", "-v", "error", "-y", *args],
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-nostdin", "-v", "error", "-y", *args],
                    check=True, stdin=subprocess.DEVNULL)
 
 

@@ -85,10 +85,9 @@ def test_ffmpeg_exe_raises_the_callers_error(monkeypatch):
         raise RuntimeError("No ffmpeg exe could be found")
 
     monkeypatch.setattr(imageio_ffmpeg, "get_ffmpeg_exe", missing)
-    for get, error in ((ffmpeg.ffmpeg_exe, HierfaceError), (audio.ffmpeg_exe, AudioError),
-                       (video.ffmpeg_exe, VideoError)):
+    for error in (HierfaceError, AudioError, VideoError):
         with pytest.raises(error, match="ffmpeg is not available .*pip install imageio-ffmpeg"):
-            get()
+            ffmpeg.ffmpeg_exe(error)
 
 
 def test_audio_and_video_start_ffmpeg_only_through_this_module(tmp_path, monkeypatch):

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from hierface_core.errors import ConfigError, InputFileError, InputWarning, VideoError
-from hierface_core.files.video import VideoWriter, ffmpeg_exe, iter_frames, probe_video, read_frame
+from hierface_core.files.ffmpeg import ffmpeg_exe
+from hierface_core.files.video import VideoWriter, iter_frames, probe_video, read_frame
 
 W, H, N = 64, 48, 50
 

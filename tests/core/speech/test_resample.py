@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+
+from hierface_core.speech.mfcc import MfccConfig
 import pytest
 from numpy.testing import assert_allclose
 
@@ -68,10 +70,9 @@ def test_resample_same_rate_copies():
 
 
 def test_resample_with_given_fir():
-    from hierface_core.speech.resample import analysis_fir
 
     x = tone(1000, 0.5, 44100)
-    y = resample(x, 44100, 16000, fir=analysis_fir(44100))
+    y = resample(x, 44100, 16000, fir=MfccConfig().analysis_filter(44100))
     assert dominant_hz(y, 16000) == pytest.approx(1000, abs=2)
 
 
@@ -185,7 +186,6 @@ REAL_SPEECH = {8000: ("speech/codec2_hts1a.wav", 8000, 1), 44100: ("cnn2/cnn2_tr
 def test_resample_matches_resample_poly_on_real_speech(shared_data, rate):
     from scipy.signal import resample_poly
 
-    from hierface_core.speech.resample import analysis_fir
 
     rel, file_rate, factor = REAL_SPEECH[rate]
     a = load_audio(shared_file(shared_data, rel))
@@ -194,7 +194,7 @@ def test_resample_matches_resample_poly_on_real_speech(shared_data, rate):
     if factor > 1:  # 22.05 kHz: the 44.1 kHz voice decimated by scipy
         x = resample_poly(x, 1, factor).astype(np.float32)
     up, down = resample_ratio(rate, 16000)
-    for fir in (None, analysis_fir(rate)):
+    for fir in (None, MfccConfig().analysis_filter(rate)):
         window = ("kaiser", 5.0) if fir is None else fir
         want = resample_poly(x, up, down, window=window)
         got = resample(x, rate, 16000, fir=fir)

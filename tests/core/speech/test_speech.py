@@ -180,13 +180,13 @@ def test_filterbank_is_psf_convention_and_cached():
     assert ours.shape == (513, 26)
     assert_allclose(ours, theirs, atol=1e-12)
     assert S._plan(cfg) is S._plan(MfccConfig())
-    assert S.analysis_fir(44100) is S.analysis_fir(44100)
+    assert S.MfccConfig().analysis_filter(44100) is S.MfccConfig().analysis_filter(44100)
 
 
 def test_analysis_fir_passes_the_band_and_stops_aliases():
     for rate in (8000, 22050, 44100, 48000):
         up, down = S.resample_ratio(rate, 16000)
-        h = S.analysis_fir(rate)
+        h = MfccConfig().analysis_filter(rate)
         w, resp = signal.freqz(h, worN=1 << 16, fs=rate * up)
         gain = np.abs(resp)
         assert np.abs(gain[w <= 3800] - 1).max() < 5e-3  # 0.04 dB
@@ -203,7 +203,7 @@ def test_analysis_fir_is_kaiserord_and_firwin(rate):
     f_stop = max(low - 3800, 0.5 * (low + 3800))
     numtaps, beta = signal.kaiserord(60.0, (f_stop - 3800) / (0.5 * fs_up))
     want = signal.firwin(numtaps | 1, 0.5 * (3800 + f_stop), window=("kaiser", beta), fs=fs_up)
-    h = S.analysis_fir(rate)
+    h = MfccConfig().analysis_filter(rate)
     assert h.shape == want.shape and h.dtype == np.float32 and not h.flags.writeable
     assert_close(h, want.astype(np.float32))
 
@@ -357,7 +357,7 @@ def test_config_features_and_settings_take_effect():
     cfg = MfccConfig(fps=30.0, n_mfcc=8, window_s=0.025)
     feats = cfg.features(audio, n_frames=12)
     assert feats.shape == (12, 8)
-    assert_allclose(feats, mfcc(x, 16000, fps=30.0, n_mfcc=8, window_s=0.025, n_frames=12))
+    assert_allclose(feats, mfcc(x, 16000, MfccConfig(fps=30.0, n_mfcc=8, window_s=0.025), n_frames=12))
     assert cfg.features(audio).shape == (45, 8)  # floor(1.5 s * 30)
     stream = cfg.stream(16000)
     assert_close(np.concatenate([stream.push(x), stream.flush()]), cfg.features(audio))
