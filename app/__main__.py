@@ -66,9 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     from PySide6.QtWidgets import QApplication
     from threadpoolctl import threadpool_limits
 
-    from .resources import APP_NAME, ORGANISATION
     from .main_window import MainWindow
-    from .resources import icon_path
+    from .resources import APP_NAME, ORGANISATION, icon_path
     from .theme import apply_theme
 
     # Leave a core to the GUI thread while the ASM works (2-core machines).

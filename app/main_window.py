@@ -35,6 +35,7 @@ from hierface_core.files.landmarks import (
     read_landmarks_json,
     write_landmarks_json,
 )
+from hierface_core.files.outputs import EDITOR_EXPORT, check_outputs
 from hierface_core.files.project import (
     PROJECT_SUFFIX,
     ProjectVideoMissing,
@@ -47,17 +48,16 @@ from hierface_core.files.project import (
     save_project,
 )
 from hierface_core.files.pts import read_pts_per_frame, read_shape_pts, write_pts_per_frame
-from hierface_core.files.outputs import EDITOR_EXPORT, check_outputs
 from hierface_core.files.video import IMAGE_EXTENSIONS
 
-from .resources import APP_NAME, ORGANISATION
 from .actions import TextFieldKeys, build_actions
 from .autosave import Autosaver
 from .editor.workspace import EditorWorkspace
-from .playback.workspace import PlaybackWorkspace
-from .training.workspace import TrainingWorkspace
 from .help_overlay import HelpOverlay
+from .playback.workspace import PlaybackWorkspace
+from .resources import APP_NAME, ORGANISATION
 from .session import Session
+from .training.workspace import TrainingWorkspace
 from .workers import WorkerPool
 
 MAX_RECENT = 10

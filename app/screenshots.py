@@ -162,8 +162,7 @@ def training_screenshots(out: Path, size: tuple[int, int], *, model: str | None 
     from hierface_core import cli
     from hierface_core.files.landmarks import read_landmarks_json
     from hierface_core.files.project import new_project, save_project
-    from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_speaker
-    from hierface_core.sample.speaker import speak_phrases
+    from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_speaker, speak_phrases
     from hierface_core.speech_appearance.model import HierfaceModel
 
     from .main_window import MainWindow

@@ -171,7 +171,8 @@ class Session(QObject):
 
     @property
     def model(self):
-        """The trained model of the project (a :class:`~hierface_core.speech_appearance.model.HierfaceModel`), or None."""
+        """The trained model of the project (a :class:`~hierface_core.speech_appearance.model.HierfaceModel`), or
+        None."""
         return self._model
 
     def set_model(self, model) -> None:

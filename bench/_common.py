@@ -173,7 +173,8 @@ def scheduler_stalls(seconds: float = 5.0, period: float = 0.002) -> dict:
 
 
 def stall_text(s: dict) -> str:
-    return (f"machine stalls (a bare {s['seconds']:.0f} s sleep loop in this run): woke up to {s['max_ms']:.0f} ms late, "
+    return (f"machine stalls (a bare {s['seconds']:.0f} s sleep loop in this run): woke up to {s['max_ms']:.0f} ms "
+            "late, "
             f"{s['over_30ms']} times over 30 ms, p99 {s['p99_ms']:.1f} ms")
 
 

@@ -121,7 +121,8 @@ def run_task(name: str, video: Path, ref_path: Path, seeds: list[int], args) -> 
     out["hierface annotate"] = {**score(Q, P, frames), "ms_per_frame": 1e3 * dt / len(frames)}
     t = time.perf_counter()
     Qi = interpolate(P, seeds)
-    out["linear interpolation"] = {**score(Qi, P, frames), "ms_per_frame": 1e3 * (time.perf_counter() - t) / len(frames)}
+    out["linear interpolation"] = {**score(Qi, P, frames),
+                                   "ms_per_frame": 1e3 * (time.perf_counter() - t) / len(frames)}
     t = time.perf_counter()
     Qf = optical_flow(video, P, seeds)
     out["Lucas-Kanade flow"] = {**score(Qf, P, frames), "ms_per_frame": 1e3 * (time.perf_counter() - t) / len(frames)}
@@ -169,8 +170,8 @@ def measure(args: argparse.Namespace) -> list[Row]:
     results = {}
     with threadpool_limits(1):
         if "cnn2" in only:
-            results["cnn2"] = run_task("cnn2, seeds round(i*749/9)", video, ref, [round(i * 749 / 9) for i in range(10)],
-                                       args)
+            results["cnn2"] = run_task("cnn2, seeds round(i*749/9)", video, ref,
+                                       [round(i * 749 / 9) for i in range(10)], args)
         if "offset" in only:
             seeds = [min(round(i * 749 / 9) + 40, 749) for i in range(10)]
             results["cnn2 offset 40"] = run_task("cnn2, seeds round(i*749/9)+40", video, ref, seeds, args)

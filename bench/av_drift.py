@@ -21,10 +21,17 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import (
+    ROOT,
+    Row,
+    close_window,
+    playback_on_pulse,
+    sample_model,
+    scheduler_stalls,
+    shared_speech,
+    stall_text,
+)
 from threadpoolctl import threadpool_limits
-
-from _common import (ROOT, Row, close_window, playback_on_pulse, sample_model, scheduler_stalls, shared_speech,
-                     stall_text)
 
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -37,8 +44,7 @@ def speech(seconds: float, rate: int = 16000) -> np.ndarray:
 
     parts = shared_speech(rate)
     if not parts:
-        from hierface_core.sample.speaker import TEST_SENTENCE
-        from hierface_core.sample.speaker import speak_phrases
+        from hierface_core.sample.speaker import TEST_SENTENCE, speak_phrases
 
         s, r, _ = speak_phrases([TEST_SENTENCE] * 3)
         parts.append(resample(s, r, rate))
@@ -67,9 +73,9 @@ def parser() -> argparse.ArgumentParser:
 def measure(args: argparse.Namespace) -> list[Row]:
     """One clip played to its end on a private PulseAudio null sink; prints the script's report."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-    from audio_server import PulseServer
-
     from hierface_core.speech_appearance.model import HierfaceModel
+
+    from audio_server import PulseServer
 
     threadpool_limits(1)
     server = PulseServer().start()

@@ -233,8 +233,8 @@ def main() -> int:
 
     # -- projects
     from hierface_core.files.landmarks import write_landmarks_json
-    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.project import load_project, new_project, save_project
+    from hierface_core.files.pts import read_landmarks
 
     proj = tmp / "proj" / "sample.hfproj"
     proj.parent.mkdir()

@@ -25,9 +25,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
-
 from _common import Row, require_data, rss_mb, shared_speech, trained_model
+from threadpoolctl import threadpool_limits
 
 BENCH = Path(__file__).stem
 TARGET_P99_MS = 10.0

@@ -40,6 +40,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from _common import Row, Skipped  # noqa: E402
+
 from hierface_core.files.audio import load_audio  # noqa: E402
 from hierface_core.speech.mfcc import MfccConfig, _analysis_signal, mfcc  # noqa: E402
 

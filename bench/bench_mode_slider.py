@@ -27,9 +27,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
-
 from _common import DATA, Row, trained_model  # (importing _common puts the repository on sys.path)
+from threadpoolctl import threadpool_limits
 
 BENCH = Path(__file__).stem
 TARGET = 60.0

@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from _common import Row, interleaved, median_ms
 
 BENCH = Path(__file__).stem

@@ -42,8 +42,7 @@ def _clip(tmp: Path, seconds: float):
 
     from hierface_core.files.audio import Audio
     from hierface_core.progress import run
-    from hierface_core.sample.speaker import TEST_SENTENCE
-    from hierface_core.sample.speaker import speak_phrases
+    from hierface_core.sample.speaker import TEST_SENTENCE, speak_phrases
     from hierface_core.speech_appearance.model import HierfaceModel
     from hierface_core.synthesis.clip import synthesize_clip
 

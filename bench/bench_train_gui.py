@@ -31,9 +31,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
-
 from _common import Row, require_data  # (importing _common puts the repository on sys.path)
+from threadpoolctl import threadpool_limits
 
 BENCH = Path(__file__).stem
 TARGET_RATIO = 0.10

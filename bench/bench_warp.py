@@ -10,9 +10,8 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
-
 from _common import Row, interleaved, median_ms, require_data
+from threadpoolctl import threadpool_limits
 
 BENCH = Path(__file__).stem
 
@@ -29,9 +28,9 @@ def measure(args: argparse.Namespace) -> list[Row]:
     import cv2
     from skimage.transform import PiecewiseAffineTransform, warp
 
+    from hierface_core.appearance.warp import triangulate, warp_image
     from hierface_core.files.pts import read_landmarks
     from hierface_core.files.video import read_frame
-    from hierface_core.appearance.warp import triangulate, warp_image
 
     seq = read_landmarks(data / "cnn2" / "cnn2_train.landmarks.json")
     image = read_frame(data / "cnn2" / "cnn2_train.mp4", 0)
@@ -66,7 +65,8 @@ def measure(args: argparse.Namespace) -> list[Row]:
     print(f"{image.shape[1]}x{image.shape[0]} image, 82 points, {len(tri)} triangles, {args.repeats} new shapes each")
     print(f"  hierface warp_image (map built per call): median {m_ours:7.2f} ms")
     print(f"  skimage PiecewiseAffineTransform + warp : median {m_sk:7.2f} ms")
-    print(f"  ratio: {m_sk / m_ours:.1f}x faster (target >= 20x); mean |difference| inside the face {diff:.2f} grey levels")
+    print(f"  ratio: {m_sk / m_ours:.1f}x faster (target >= 20x); mean |difference| inside the face {diff:.2f} "
+          "grey levels")
     size = f"{image.shape[1]}x{image.shape[0]}"
     return [Row.of(BENCH, f"{size} hierface warp_image median", m_ours, "ms"),
             Row.of(BENCH, f"{size} skimage PiecewiseAffine median", m_sk, "ms"),

@@ -34,11 +34,12 @@ def parser() -> argparse.ArgumentParser:
 
 def measure(args: argparse.Namespace) -> list[Row]:
     data = require_data()
+    import sys
+
     from hierface_core.cli import _compare_sets, _report_summary
     from hierface_core.evaluation.evaluate import cross_validate
     from hierface_core.evaluation.report import write_report
     from hierface_core.progress import ConsoleProgress, run
-    import sys
 
     cnn2 = data / "cnn2"
     configs = _compare_sets(args, args.compare)

@@ -12,7 +12,6 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-
 from _common import Row, require_data, trained_model
 
 BENCH = Path(__file__).stem

@@ -28,10 +28,19 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import (
+    DATA,
+    ROOT,
+    Row,
+    close_window,
+    playback_on_pulse,
+    rss_mb,
+    scheduler_stalls,
+    shared_speech,
+    stall_text,
+    trained_model,
+)
 from threadpoolctl import threadpool_limits
-
-from _common import (DATA, ROOT, Row, close_window, playback_on_pulse, rss_mb, scheduler_stalls, shared_speech,
-                     stall_text, trained_model)
 
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -163,7 +172,8 @@ def measure(args: argparse.Namespace) -> list[Row]:
           f"{seconds:.0f} s through the PulseAudio null sink's monitor (loopback)")
     print(f"frames made {trace_n}, shown {stats.displayed}, dropped {stats.dropped}, input overruns {stats.overruns}")
     print(stall_text(stalls))
-    print(f"device input latency (PortAudio): {1000 * input_latency:.1f} ms; output latency {1000 * out_latency:.1f} ms")
+    print(f"device input latency (PortAudio): {1000 * input_latency:.1f} ms; "
+          f"output latency {1000 * out_latency:.1f} ms")
     print(f"analysis window {1000 / fps:.0f} ms, look-ahead median {1000 * pct(look, 50):.1f} ms")
     print(f"processing       median {1000 * pct(proc, 50):6.2f} ms  p95 {1000 * pct(proc, 95):6.2f}  "
           f"p99 {1000 * pct(proc, 99):6.2f}")
@@ -187,7 +197,8 @@ def measure(args: argparse.Namespace) -> list[Row]:
         if f in shown_by_frame:
             e2e.append((shown_by_frame[f] - t_in) * 1000)
     print(f"end to end (onset at the input -> its frame on screen), {len(e2e)} bursts: median {pct(e2e, 50):.1f} ms, "
-          f"p95 {pct(e2e, 95):.1f} ms (includes the 40 ms window and the input latency; onsets found at the 10 ms block resolution)")
+          f"p95 {pct(e2e, 95):.1f} ms (includes the 40 ms window and the input latency; onsets found at the 10 ms "
+          "block resolution)")
     print(f"expected from the parts: input {1000 * input_latency:.0f} + window {1000 / fps:.0f} + look-ahead "
           f"{1000 * pct(look, 50):.0f} + hierface {pct(part, 50):.0f} = "
           f"{1000 * input_latency + 1000 / fps + 1000 * pct(look, 50) + pct(part, 50):.0f} ms")

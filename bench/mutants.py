@@ -218,7 +218,8 @@ MUTANTS = (
            "                self._delta = scores[b, np.arange(k)]",
            (T_TEMPORAL,)),
     Mutant("transitions counted across segments", "hierface_core/speech_appearance/temporal.py",
-           "        same = np.ones(labels.size - 1, bool) if segments is None else (np.diff(np.asarray(segments)) == 0)",
+           "        same = np.ones(labels.size - 1, bool) if segments is None else "
+           "(np.diff(np.asarray(segments)) == 0)",
            "        same = np.ones(labels.size - 1, bool)",
            (f"{T_TEMPORAL}::test_transitions_are_counted_within_segments",)),
     Mutant("silence weights not applied", "hierface_core/synthesis/predict.py",

@@ -104,8 +104,8 @@ def build(base: Path) -> dict:
     import numpy as np
 
     from hierface_core import cli
-    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.project import new_project, save_project
+    from hierface_core.files.pts import read_landmarks
     from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
 
     sp = make_sample_speaker(base / "sample")

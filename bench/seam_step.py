@@ -13,7 +13,6 @@ import argparse
 import tempfile
 from pathlib import Path
 
-
 from _common import Row, require_data, trained_model
 
 BENCH = Path(__file__).stem

@@ -171,8 +171,8 @@ def _project_hierarchy(args, video: Path):
 
 
 def cmd_train(args) -> int:
-    from hierface_core.progress import run
     from hierface_core.files.outputs import check_outputs
+    from hierface_core.progress import run
     from hierface_core.speech_appearance.train import TrainingInput
     from hierface_core.workflows.training import train_to_folder
 
@@ -234,10 +234,10 @@ def _synth_options(args, *, frames: bool = True):
 
 
 def cmd_synth(args) -> int:
-    from hierface_core.synthesis.animate import SilenceWarning, render_video
-    from hierface_core.speech_appearance.model import HierfaceModel
-    from hierface_core.progress import run
     from hierface_core.files.outputs import check_outputs
+    from hierface_core.progress import run
+    from hierface_core.speech_appearance.model import HierfaceModel
+    from hierface_core.synthesis.animate import SilenceWarning, render_video
 
     options = _synth_options(args)                    # every option checked before any work
     audio = Path(args.input)  # decoded block by block: memory does not grow with its length
@@ -301,8 +301,8 @@ def cmd_info(args) -> int:
 def cmd_annotate(args) -> int:
     from hierface_core.annotation.annotate import AnnotateConfig, bootstrap
     from hierface_core.files.landmarks import read_landmarks_json, write_landmarks_json
-    from hierface_core.progress import run
     from hierface_core.files.outputs import check_outputs
+    from hierface_core.progress import run
 
     video = Path(args.video)
     if not video.exists():
@@ -404,8 +404,8 @@ def cmd_evaluate(args) -> int:
     from hierface_core.files.outputs import check_outputs
     from hierface_core.progress import run
     from hierface_core.settings import dest, given
-    from hierface_core.speech_appearance.model import HierfaceModel
     from hierface_core.speech_appearance.config import TRAIN_SETTINGS
+    from hierface_core.speech_appearance.model import HierfaceModel
     from hierface_core.synthesis.animate import SynthOptions
 
     out = Path(args.output)
@@ -582,7 +582,8 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", parents=[common], help="train a model from a landmarked video",
                        description="Train a hierarchical speech-appearance model of one speaker from a video "
                        "with landmarks on its frames (sections 3-5 of the paper).")
-    t.add_argument("video", help="training video (at its own frame rate, 24-60 frames/s, with the speaker's voice), or a project (.hfproj), "
+    t.add_argument("video", help="training video (at its own frame rate, 24-60 frames/s, with the speaker's voice), "
+                   "or a project (.hfproj), "
                    "whose video, landmarks and hierarchy are used")
     t.add_argument("--landmarks", help="landmark JSON (docs/file-formats.md) or a folder of .pts files, one per "
                    "frame; not with a project")
@@ -618,7 +619,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("evaluate", parents=[common], help="how good a model is: a report with every figure "
                        "and the baselines beside it",
-                       description=textwrap.fill("Score a model against an annotated video (its sound drives the model, its "
+                       description=textwrap.fill("Score a model against an annotated video (its sound drives the "
+                       "model, its "
                        "landmarks and frames are the truth), against another speaker's clip, or on sound alone; or "
                        "cross-validate training on one annotated video (--cv). Writes a report folder: report.md, "
                        "report.json with every figure, and PNG plots. Figures as ../shared/METRICS.md defines them. "

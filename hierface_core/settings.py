@@ -21,8 +21,15 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, Iterator
 
-from hierface_core.checks import (ErrorFactory, check_bool, check_choice, check_fraction, check_number, check_whole,
-                                  describe_value)
+from hierface_core.checks import (
+    ErrorFactory,
+    check_bool,
+    check_choice,
+    check_fraction,
+    check_number,
+    check_whole,
+    describe_value,
+)
 from hierface_core.errors import ConfigError
 
 #: The kinds of value a setting takes.

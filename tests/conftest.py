@@ -81,8 +81,7 @@ def small_speaker(tmp_path_factory):
     """A third of the sample speaker's phrases at 128x128 (about 270 frames): for the tests of mechanics that
     train many models (cross-validation's folds, seeds and option sets), where the size of the data is not what
     is tested. About a tenth of the sample speaker's cost per model."""
-    from hierface_core.sample.speaker import make_sample_speaker
-    from hierface_core.sample.speaker import TRAINING_SENTENCES
+    from hierface_core.sample.speaker import TRAINING_SENTENCES, make_sample_speaker
 
     return make_sample_speaker(tmp_path_factory.mktemp("small"), sentences=TRAINING_SENTENCES[:5], size=(128, 128))
 

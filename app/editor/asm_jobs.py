@@ -28,8 +28,8 @@ from PySide6.QtCore import QObject, Signal
 from hierface_core.annotation import annotate
 from hierface_core.errors import TrainingError
 from hierface_core.files.landmarks import LandmarkSequence
-from hierface_core.progress import Progress
 from hierface_core.files.video import iter_frames, read_frame
+from hierface_core.progress import Progress
 
 from ..session import FrameData, Session
 from ..workers import Partial, Worker, WorkerPool

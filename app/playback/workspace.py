@@ -311,7 +311,6 @@ class PlaybackWorkspace(QWidget):
         """Play ``model`` from now on (a loaded clip is synthesized again with it)."""
         self.stop_live()
         self.model, self.model_folder = model, Path(folder) if folder is not None else None
-        name = self.model_folder.name if self.model_folder is not None else "the project's model"
         self._show_model_label()
         if self.source is not None:
             self.load_sound(self.source)

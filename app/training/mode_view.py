@@ -43,8 +43,8 @@ from PySide6.QtWidgets import (
 from hierface_core.appearance.instance import KINDS, NodeInstance, modes, side_by_side
 from hierface_core.errors import HierfaceError
 from hierface_core.evaluation.plots import encode_png
-from hierface_core.files.store import atomic_write_bytes
 from hierface_core.files.outputs import check_outputs
+from hierface_core.files.store import atomic_write_bytes
 
 #: Most sliders shown (the first modes explain most of the variance).
 MAX_SLIDERS = 8

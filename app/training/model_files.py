@@ -21,11 +21,11 @@ from typing import TypeVar
 
 from hierface_core.errors import ModelFileError
 from hierface_core.files.landmarks import GROUPS, N_POINTS, group_indices
-from hierface_core.files.project import model_path_for, project_landmarks_path
 from hierface_core.files.outputs import check_outputs
+from hierface_core.files.project import model_path_for, project_landmarks_path
 from hierface_core.progress import Progress, Work
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.workflows.training import train_to_folder, training_input
 
 __all__ = ["REPORT_EVERY_S", "TrainOptions", "TrainResult", "load_model_job", "template_problem", "throttled",

@@ -65,8 +65,15 @@ from PySide6.QtWidgets import (
 )
 
 from hierface_core.errors import HierfaceError, OutputError, ReportError
-from hierface_core.evaluation.report import (TARGETS, Report, met, model_report_folder, read_report,
-                                             report_matches_model, write_report)
+from hierface_core.evaluation.report import (
+    TARGETS,
+    Report,
+    met,
+    model_report_folder,
+    read_report,
+    report_matches_model,
+    write_report,
+)
 from hierface_core.progress import Progress, Work
 
 from ..flow_layout import flow_row, group

@@ -44,11 +44,19 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, HIERARCHY_DESCRIPTIONS, Hierarchy, NodeSpec, hierarchy_name, tree_text
 from hierface_core.errors import ConfigError, HierfaceError, ModelFileError
+from hierface_core.files.hierarchy import (
+    DEFAULT_HIERARCHY,
+    HIERARCHIES,
+    HIERARCHY_DESCRIPTIONS,
+    Hierarchy,
+    NodeSpec,
+    hierarchy_name,
+    tree_text,
+)
 from hierface_core.files.landmarks import GROUPS
-from hierface_core.files.project import model_path_for, project_model_path, record_model
 from hierface_core.files.model_file import is_model_folder
+from hierface_core.files.project import model_path_for, project_model_path, record_model
 from hierface_core.progress import Progress
 from hierface_core.settings import STAGES, Setting, value_at, with_values
 from hierface_core.speech_appearance.config import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS, TrainConfig

@@ -40,9 +40,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hierface_core.errors import LandmarkError, TrainingError
-from hierface_core.files.landmarks import N_POINTS, LandmarkSequence
-from hierface_core.progress import Progress, Work
 from hierface_core.annotation.asm import (
     ActiveShapeModel,
     AppearanceFitter,
@@ -50,7 +47,10 @@ from hierface_core.annotation.asm import (
     grey_pyramid,
 )
 from hierface_core.appearance.pdm import PointDistributionModel, SimilarityTransform
+from hierface_core.errors import LandmarkError, TrainingError
+from hierface_core.files.landmarks import N_POINTS, LandmarkSequence
 from hierface_core.files.video import iter_frames, probe_video
+from hierface_core.progress import Progress, Work
 
 __all__ = ["AnnotateConfig", "FitResult", "LandmarkTracker", "bootstrap", "label_frames"]
 
@@ -495,7 +495,8 @@ class _FrameReader:
             self._it = None
 
 
-def _frames_backwards(video: Path, start: int, stop: int, levels: int, block: int = 200) -> Iterator[tuple[int, _Frame]]:
+def _frames_backwards(video: Path, start: int, stop: int, levels: int,
+                      block: int = 200) -> Iterator[tuple[int, _Frame]]:
     """``(index, frame)`` for frames ``stop - 1`` down to ``start``, decoded in forward blocks."""
     hi = stop
     while hi > start:

@@ -37,11 +37,11 @@ import numpy as np
 from scipy import sparse
 
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
-from hierface_core.errors import TrainingError
-from hierface_core.appearance.placement import outline_indices
-from hierface_core.files.landmarks import GROUPS
-from hierface_core.appearance.warp import ReferenceFrame, triangulate
 from hierface_core.appearance.pdm import PointDistributionModel, SimilarityTransform
+from hierface_core.appearance.placement import outline_indices
+from hierface_core.appearance.warp import ReferenceFrame, triangulate
+from hierface_core.errors import TrainingError
+from hierface_core.files.landmarks import GROUPS
 
 __all__ = [
     "FIXED_WEIGHT",

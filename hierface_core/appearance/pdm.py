@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hierface_core.errors import TrainingError
 from hierface_core.appearance.pca import PCAModel, fit_pca
 from hierface_core.appearance.procrustes import GeneralizedProcrustes, RigidTransform, align_shapes, weighted_centred
+from hierface_core.errors import TrainingError
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from hierface_core.files.hierarchy import NodeSpec
 
 def outline_indices(mean_shape: np.ndarray) -> np.ndarray:
     """Node-local indices of the convex-hull vertices of a mean shape, in hull order."""
-    from scipy.spatial import ConvexHull     # here: scipy.spatial costs 0.3 s to import, and opening a project
+    from scipy.spatial import ConvexHull  # here: scipy.spatial costs 0.3 s to import, and opening a project
                                              # (the app, a saver) needs the hierarchy but never a hull
 
     return ConvexHull(np.asarray(mean_shape)).vertices.astype(np.int64)

@@ -82,7 +82,7 @@ def triangulate(points: np.ndarray, *, min_angle_deg: float = 0.5,
     it: the inner lips' contour, whose lens closes to a line when the mouth shuts, must not share a
     triangle with the lip around it (that triangle, squeezed, samples the lip into the lip line).
     """
-    from scipy.spatial import Delaunay       # here: scipy.spatial costs 0.3 s to import, which a project's
+    from scipy.spatial import Delaunay  # here: scipy.spatial costs 0.3 s to import, which a project's
                                              # readers (the app, a saver) would pay for no triangle
 
     pts = np.asarray(points, dtype=np.float64)

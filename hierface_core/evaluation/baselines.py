@@ -23,10 +23,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from hierface_core.errors import TrainingError
-from hierface_core.speech.context import _as_features as _features, _segments, runs as _runs
-from hierface_core.speech.context import segments_from_index, stack_context
-from hierface_core.speech.normalisation import cmvn as _cmvn
 from hierface_core.files.landmarks import N_POINTS
+from hierface_core.speech.context import _as_features as _features
+from hierface_core.speech.context import _segments, segments_from_index, stack_context
+from hierface_core.speech.context import runs as _runs
+from hierface_core.speech.normalisation import cmvn as _cmvn
 
 __all__ = [
     "MeanShapeBaseline",

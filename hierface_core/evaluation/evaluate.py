@@ -35,8 +35,12 @@ from hierface_core.appearance.colour import bgr_to_luma
 from hierface_core.appearance.placement import with_ring
 from hierface_core.errors import ConfigError, InputWarning, ModelFileError
 from hierface_core.evaluation import metrics
-from hierface_core.evaluation.baselines import (MeanShapeBaseline, NearestFrameBaseline, RidgeBaseline,
-                                                segments_from_index)
+from hierface_core.evaluation.baselines import (
+    MeanShapeBaseline,
+    NearestFrameBaseline,
+    RidgeBaseline,
+    segments_from_index,
+)
 from hierface_core.evaluation.report import Report
 from hierface_core.evaluation.report_schema import MAX_NAME_CHARS, ROW_NAME, ROW_NAME_PUNCTUATION
 from hierface_core.evaluation.speaker_check import check_speaker
@@ -46,14 +50,19 @@ from hierface_core.files.landmarks import LandmarkSequence
 from hierface_core.files.video import iter_frames
 from hierface_core.progress import Progress, Work
 from hierface_core.speech.mfcc import frame_log_energy
-from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.workflows.training import train_from_appearance
 from hierface_core.speech_appearance.config import DEFAULT_TRAINING, TrainConfig, appearance_settings
-from hierface_core.speech_appearance.train import (TrainingInput, iter_landmarked_frames, open_annotated_video, train_appearance)
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.speech_appearance.train import (
+    TrainingInput,
+    iter_landmarked_frames,
+    open_annotated_video,
+    train_appearance,
+)
 from hierface_core.synthesis.animate import SynthOptions, synthesize_features
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import SynthesisResult
 from hierface_core.synthesis.render import FrameRenderer
+from hierface_core.workflows.training import train_from_appearance
 
 __all__ = ["SPEAKERS", "TrainingReference", "training_reference", "Baselines", "evaluate_video",
            "evaluate_audio", "cross_validate", "CV_FIGURES", "node_boundary"]

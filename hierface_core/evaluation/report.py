@@ -31,8 +31,8 @@ import numpy as np
 from hierface_core import __version__
 from hierface_core.errors import InputFileError, ReportError
 from hierface_core.evaluation.report_schema import KINDS, checked_report
-from hierface_core.files.store import MAX_JSON_BYTES, atomic_dir, parse_json_bounded, read_bytes_bounded
 from hierface_core.files.outputs import REPORT_FORMAT, check_outputs, is_report_folder
+from hierface_core.files.store import MAX_JSON_BYTES, atomic_dir, parse_json_bounded, read_bytes_bounded
 
 __all__ = ["REPORT_VERSION", "TARGETS", "Report", "write_report", "read_report", "report_markdown",
            "report_plots", "met", "model_report_folder", "report_matches_model"]
@@ -236,8 +236,8 @@ def model_settings(config: dict) -> str:
         bits.append(f"temporal {config['temporal']}")
     tree = config.get("hierarchy")
     if tree:
-        from hierface_core.files.hierarchy import Hierarchy, hierarchy_name
         from hierface_core.errors import HierfaceError
+        from hierface_core.files.hierarchy import Hierarchy, hierarchy_name
 
         try:
             name = hierarchy_name(Hierarchy.from_dict(tree))

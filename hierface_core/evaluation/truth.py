@@ -34,10 +34,10 @@ import numpy as np
 from hierface_core.appearance.combined import normalise_textures
 from hierface_core.appearance.placement import with_ring
 from hierface_core.appearance.procrustes import RigidTransform
+from hierface_core.checks import is_whole_number
 from hierface_core.errors import ConfigError, LandmarkError
 from hierface_core.evaluation.metrics import iod, opening
 from hierface_core.files.landmarks import LandmarkSequence
-from hierface_core.checks import is_whole_number
 from hierface_core.progress import Progress, Work
 from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
 from hierface_core.speech_appearance.train import iter_landmarked_frames, open_annotated_video, sample_luminance

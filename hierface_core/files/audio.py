@@ -39,8 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hierface_core.files import ffmpeg as _ffmpeg
 from hierface_core.errors import AudioError, InputWarning
+from hierface_core.files import ffmpeg as _ffmpeg
 from hierface_core.files.store import atomic_path, atomic_step, regular_file_stat
 
 #: Sample rates accepted from files, in Hz (inclusive).
@@ -214,7 +214,8 @@ def _ffmpeg_error(path: Path, log: str) -> AudioError:
         msg = (f"cannot decode {path}: ffmpeg does not recognise it as audio or video "
                "(is the file damaged or of another kind?)")
     else:
-        msg = f"cannot decode the audio of {path} (ffmpeg: {line}); check that it is a sound or video file and not damaged"
+        msg = (f"cannot decode the audio of {path} (ffmpeg: {line}); check that it is a sound or video file and not "
+               "damaged")
     return AudioError(msg, details=details or None)
 
 

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import os
 import re
-
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,7 +39,6 @@ import numpy as np
 from hierface_core.errors import ConfigError, TrainingError
 from hierface_core.files.landmarks import GROUPS, N_POINTS, group_indices
 from hierface_core.files.store import parse_json_bounded, read_bytes_bounded
-
 
 #: Largest margin ring, as a fraction of an outline point's distance from the centroid.
 MAX_MARGIN = 2.0

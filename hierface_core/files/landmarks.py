@@ -40,8 +40,8 @@ import numpy as np
 from hierface_core import __version__
 from hierface_core.checks import check_fps, describe_items, describe_value, is_real_number, is_whole_number
 from hierface_core.errors import LandmarkError
-from hierface_core.files.store import MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded
 from hierface_core.files.outputs import sealed_json
+from hierface_core.files.store import MAX_JSON_BYTES, atomic_write_text, parse_json_bounded, read_bytes_bounded
 
 N_POINTS = 82
 SCHEME_NAME = "landmarks82.json"

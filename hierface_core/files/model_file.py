@@ -24,9 +24,16 @@ from typing import Callable
 import numpy as np
 
 from hierface_core.errors import ModelFileError
-from hierface_core.files.store import (TMP_PREFIX, atomic_dir, check_stored_members, json_format, parse_json_bounded,
-                                      read_bytes_bounded, read_npy_header, recover_swapped_folder)
-
+from hierface_core.files.store import (
+    TMP_PREFIX,
+    atomic_dir,
+    check_stored_members,
+    json_format,
+    parse_json_bounded,
+    read_bytes_bounded,
+    read_npy_header,
+    recover_swapped_folder,
+)
 
 MODEL_FORMAT = "hierface-model"
 

@@ -13,11 +13,9 @@ import os
 import stat
 from pathlib import Path
 
-
 from hierface_core.errors import HierfaceError, OutputError
 from hierface_core.files.model_file import is_model_folder
 from hierface_core.files.store import MAX_JSON_BYTES, TMP_PREFIX, read_bytes_bounded
-
 
 #: The mark hierface leaves in every file it writes that has room for one (mp4 metadata, JSON field).
 WRITTEN_BY = "written by hierface"

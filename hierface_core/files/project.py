@@ -52,9 +52,16 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core import __version__
+from hierface_core.checks import (
+    as_float,
+    check_fps,
+    check_whole,
+    describe_items,
+    describe_value,
+    is_real_number,
+    is_whole_number,
+)
 from hierface_core.errors import HierfaceError, InputFileError, LandmarkError, ModelFileError
-from hierface_core.checks import (as_float, check_fps, check_whole, describe_items, describe_value, is_real_number,
-                                  is_whole_number)
 from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, Hierarchy
 from hierface_core.files.landmarks import (
     MAX_FRAMES,
@@ -65,8 +72,16 @@ from hierface_core.files.landmarks import (
     read_landmarks_json,
     write_landmarks_json,
 )
-from hierface_core.files.store import (MAX_JSON_BYTES, atomic_path, atomic_write_text, check_stored_members, parse_json_bounded, read_bytes_bounded, read_npy_header)
 from hierface_core.files.outputs import PROJECT_FORMAT
+from hierface_core.files.store import (
+    MAX_JSON_BYTES,
+    atomic_path,
+    atomic_write_text,
+    check_stored_members,
+    parse_json_bounded,
+    read_bytes_bounded,
+    read_npy_header,
+)
 from hierface_core.files.video import probe_video
 
 __all__ = [
@@ -565,7 +580,8 @@ def _settings_from(raw, path: Path) -> dict:
     if _json_depth(raw, MAX_SETTINGS_DEPTH) > MAX_SETTINGS_DEPTH:
         raise ProjectFileError(f"{path}: settings are nested too deeply (more than {MAX_SETTINGS_DEPTH} levels)")
     if "asm_next" in raw:
-        check_whole("settings.asm_next", raw["asm_next"], 1, MAX_ASM_NEXT, error=lambda m: ProjectFileError(f"{path}: {m}"))
+        check_whole("settings.asm_next", raw["asm_next"], 1, MAX_ASM_NEXT,
+                    error=lambda m: ProjectFileError(f"{path}: {m}"))
     return dict(raw)
 
 

@@ -9,8 +9,8 @@ iBUG / 300-W annotations and of Cootes' am_tools. hierface reads:
   files numbered by frame as the landmarks of a video (:func:`read_pts_per_frame`);
 
 and writes one file per labelled frame (:func:`write_pts_per_frame`). :func:`read_landmarks` reads a
-video's landmarks in either of hierface's two forms: this folder of ``.pts`` files or landmark JSON. Every read is bounded
-(:data:`MAX_PTS_BYTES`) and a failure is one :class:`~hierface_core.errors.LandmarkError`
+video's landmarks in either of hierface's two forms: this folder of ``.pts`` files or landmark JSON. Every read
+is bounded (:data:`MAX_PTS_BYTES`) and a failure is one :class:`~hierface_core.errors.LandmarkError`
 line naming the file.
 """
 
@@ -23,9 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hierface_core.errors import LandmarkError
-from hierface_core.files.landmarks import MAX_FRAMES, N_POINTS, LandmarkSequence, check_points_array, read_landmarks_json
 from hierface_core.checks import describe_value, is_whole_number
+from hierface_core.errors import LandmarkError
+from hierface_core.files.landmarks import (
+    MAX_FRAMES,
+    N_POINTS,
+    LandmarkSequence,
+    check_points_array,
+    read_landmarks_json,
+)
 from hierface_core.files.store import atomic_write_text, read_bytes_bounded
 
 #: Largest ``.pts`` file read (an 82-point file is about 2 kB).

@@ -30,7 +30,6 @@ import numpy as np
 
 from hierface_core.errors import HierfaceError, OutputError
 
-
 TMP_PREFIX = ".hierface-tmp-"  # then the writer's pid: see _temp_prefix
 
 

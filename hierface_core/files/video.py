@@ -36,9 +36,9 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from hierface_core.files import ffmpeg as _ffmpeg
 from hierface_core.checks import check_choice, check_fps, check_whole, is_whole_valued
 from hierface_core.errors import ConfigError, InputFileError, InputWarning, VideoError
+from hierface_core.files import ffmpeg as _ffmpeg
 from hierface_core.files.outputs import WRITTEN_BY
 from hierface_core.files.store import atomic_path, atomic_step, new_temp_file, regular_file_stat
 
@@ -500,8 +500,8 @@ class VideoWriter:
         (libx264's yuv420p needs even ones) with the edge pixels repeated.
     audio : (ndarray, int), Audio or None
         ``(samples, rate)`` (or an object with ``.samples`` and ``.rate``): float32
-        samples in [-1, 1], shape ``(n,)`` or ``(n, channels)``; muxed as AAC. Never cut to the video's length: the caller
-        writes one frame per ``1/fps`` seconds of audio.
+        samples in [-1, 1], shape ``(n,)`` or ``(n, channels)``; muxed as AAC. Never cut to the video's length:
+        the caller writes one frame per ``1/fps`` seconds of audio.
     audio_file : (path, start_s, duration_s) or None
         Instead of samples: mux that stretch of the first audio stream of a file
         (mixed to mono, AAC), read by ffmpeg itself, so long audio never sits in memory.
@@ -661,5 +661,6 @@ class VideoWriter:
             self._proc.stdin.write(memoryview(frame).cast("B"))
         except (BrokenPipeError, OSError, ValueError):
             self._proc.wait()
-            raise self._ffmpeg_error(f"ffmpeg stopped while writing {self.path} (exit {self._proc.returncode})") from None
+            raise self._ffmpeg_error(f"ffmpeg stopped while writing {self.path} "
+                                     f"(exit {self._proc.returncode})") from None
         self.n_written += 1

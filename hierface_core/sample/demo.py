@@ -21,22 +21,20 @@ from pathlib import Path
 
 import numpy as np
 
-from hierface_core.evaluation import metrics
-from hierface_core.synthesis.animate import SynthOptions, render_video, synthesize_audio
-from hierface_core.files.audio import load_audio
 from hierface_core.errors import OutputError
-from hierface_core.files.pts import read_landmarks
-from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.progress import ConsoleProgress, run
-from hierface_core.sample.speaker import SYNTHETIC_NOTICE
-from hierface_core.files.store import atomic_write_text, file_sha256
+from hierface_core.evaluation import metrics
+from hierface_core.files.audio import load_audio
 from hierface_core.files.model_file import is_model_folder
-from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_clip, make_sample_speaker
-from hierface_core.synthesis.parent_approximation import merged_shapes
+from hierface_core.files.pts import read_landmarks
+from hierface_core.files.store import atomic_write_text, file_sha256
+from hierface_core.progress import ConsoleProgress, run
+from hierface_core.sample.speaker import SYNTHETIC_NOTICE, TEST_SENTENCE, make_sample_clip, make_sample_speaker
 from hierface_core.speech_appearance.config import DEFAULT_TRAINING, TrainConfig
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import TrainingInput
+from hierface_core.synthesis.animate import SynthOptions, render_video, synthesize_audio
+from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.workflows.training import train
-
 
 #: The mark a demo leaves in its folder: only such a folder (or an empty one) is written into again.
 DEMO_MARK = ".hierface-demo"

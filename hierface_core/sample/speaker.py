@@ -37,8 +37,8 @@ from hierface_core.files.landmarks import LandmarkSequence, write_landmarks_json
 from hierface_core.files.store import atomic_path
 from hierface_core.files.video import VideoWriter
 from hierface_core.sample import face as _face
-from hierface_core.speech.mfcc import PAPER_FPS
 from hierface_core.sample.espeak import synthesize
+from hierface_core.speech.mfcc import PAPER_FPS
 
 __all__ = [
     "COARTICULATION_S",

@@ -62,12 +62,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hierface_core.files.audio import Audio
-from hierface_core.speech.resample import analysis_fir, polyphase_resample, resample, resample_ratio
-from hierface_core.checks import check_whole
-from hierface_core.settings import check_fields, setting
-from hierface_core.errors import AudioError, ModelFileError
 from hierface_core.appearance.pca import PCAModel, fit_pca
+from hierface_core.checks import check_whole
+from hierface_core.errors import AudioError, ModelFileError
+from hierface_core.files.audio import Audio
+from hierface_core.settings import check_fields, setting
+from hierface_core.speech.resample import analysis_fir, polyphase_resample, resample, resample_ratio
 
 #: Frames computed per block (bounds memory on hour-long inputs, keeps arrays in cache).
 _BLOCK_FRAMES = 2048

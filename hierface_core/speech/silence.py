@@ -344,8 +344,9 @@ class SilenceModel:
                               f"{threshold:g} + {hysteresis:g}")
         object.__setattr__(self, "threshold", threshold)
         object.__setattr__(self, "hysteresis", hysteresis)
-        object.__setattr__(self, "min_frames", check_whole("min_frames", self.min_frames, 1, MAX_FRAMES_SETTING, float_ok=True))
-        object.__setattr__(self, "ramp", check_whole("the silence ramp", self.ramp, 0, MAX_FRAMES_SETTING, float_ok=True))
+        for name, what, low in (("min_frames", "min_frames", 1), ("ramp", "the silence ramp", 0)):
+            object.__setattr__(self, name, check_whole(what, getattr(self, name), low, MAX_FRAMES_SETTING,
+                                                       float_ok=True))
         if not isinstance(self.closed, Mapping):
             raise ConfigError(f"closed must map node names to parameter vectors, got {type(self.closed).__name__}")
         closed = {}

@@ -17,15 +17,14 @@ kept in the model.
 
 from __future__ import annotations
 
-
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from hierface_core.errors import ConfigError, TrainingError
-from hierface_core.settings import check_fields, setting
 from hierface_core.progress import Progress, Work, run
+from hierface_core.settings import check_fields, setting
 
 #: How a cluster predicts appearance from speech (eq 11, NOTES.md 7).
 PROJECTIONS = ("paper", "lstsq")

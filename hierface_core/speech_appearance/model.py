@@ -16,21 +16,21 @@ from pathlib import Path
 import numpy as np
 
 from hierface_core.appearance.combined import AppearanceModel
-from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
 from hierface_core.appearance.detail import DetailModel
-from hierface_core.speech.silence import SilenceModel
-from hierface_core.speech_appearance.kernel import KernelModel
+from hierface_core.appearance.pca import PCAModel
+from hierface_core.appearance.placement import ChildPlacement
+from hierface_core.appearance.warp import ReferenceFrame
+from hierface_core.checks import is_real_number, is_whole_number
 from hierface_core.errors import HierfaceError, ModelFileError
 from hierface_core.files.hierarchy import Hierarchy, NodeSpec
-from hierface_core.appearance.placement import ChildPlacement
 from hierface_core.files.landmarks import N_POINTS
-from hierface_core.checks import is_real_number, is_whole_number
-from hierface_core.appearance.pca import PCAModel
-from hierface_core.speech.mfcc import MfccConfig
-from hierface_core.speech_appearance.config import MAX_SMOOTHING, TRAIN_SETTINGS
-from hierface_core.files.store import finite_json
 from hierface_core.files.model_file import folder_size, load_model_files, read_manifest, save_model_files
-from hierface_core.appearance.warp import ReferenceFrame
+from hierface_core.files.store import finite_json
+from hierface_core.speech.mfcc import MfccConfig
+from hierface_core.speech.silence import SilenceModel
+from hierface_core.speech_appearance.clusters import CHOICES, PROJECTIONS, ClusterModel
+from hierface_core.speech_appearance.config import MAX_SMOOTHING, TRAIN_SETTINGS
+from hierface_core.speech_appearance.kernel import KernelModel
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import os
 
-from hierface_core.files.hierarchy import Hierarchy, hierarchy_name, tree_text
 from hierface_core.errors import HierfaceError
+from hierface_core.files.hierarchy import Hierarchy, hierarchy_name, tree_text
 
 
 class _Info:
@@ -99,7 +99,8 @@ def grid_cap_note(node_info, clusters_config) -> str | None:
     k_max, fraction = cfg.get("k_max"), cfg.get("max_k_fraction")
     if not ks or not isinstance(k_max, int) or isinstance(k_max, bool) or ks[-1] >= k_max:
         return None
-    share = f"{fraction:g} of " if isinstance(fraction, (int, float)) and not isinstance(fraction, bool) else "a share of "
+    share = (f"{fraction:g} of " if isinstance(fraction, (int, float)) and not isinstance(fraction, bool)
+             else "a share of ")
     return (f"the grid stops at k={ks[-1]}, below the largest k {k_max}: k is at most {share}the frames the "
             "clusters are fitted on (the held-out blocks left out; --max-k-share)")
 

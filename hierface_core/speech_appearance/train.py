@@ -29,32 +29,32 @@ from typing import Iterator
 import numpy as np
 
 from hierface_core import __version__
+from hierface_core.appearance.colour import bgr_to_yiq
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
-from hierface_core.files.audio import load_audio
-from hierface_core.speech_appearance.clusters import iter_fit_clustered_model
-from hierface_core.speech_appearance.kernel import fit_kernel_models
-from hierface_core.speech.context import segments_from_index
-from hierface_core.checks import check_fps
-from hierface_core.errors import HierfaceError, LandmarkError, TrainingError, VideoError
-from hierface_core.appearance.placement import outline_indices, place_child, with_ring
-from hierface_core.files.landmarks import GROUPS, LandmarkSequence, mouth_opening
-from hierface_core.files.pts import read_landmarks
-from hierface_core.speech_appearance.config import TrainConfig, appearance_settings
-from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
 from hierface_core.appearance.detail import FADE_PIXELS as DETAIL_FADE
 from hierface_core.appearance.detail import MARGIN_PIXELS as DETAIL_MARGIN
 from hierface_core.appearance.detail import detail_region
 from hierface_core.appearance.pca import fit_pca
-from hierface_core.progress import Progress, Work
+from hierface_core.appearance.placement import outline_indices, place_child, with_ring
 from hierface_core.appearance.procrustes import align_shapes
-from hierface_core.speech.mfcc import MfccConfig, frame_log_energy
-from hierface_core.speech.silence import fit_silence
-from hierface_core.speech.distance import self_distance
-from hierface_core.speech.normalisation import normalise
+from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, triangulate
+from hierface_core.checks import check_fps
+from hierface_core.errors import HierfaceError, LandmarkError, TrainingError, VideoError
+from hierface_core.files.audio import load_audio
+from hierface_core.files.landmarks import GROUPS, LandmarkSequence, mouth_opening
+from hierface_core.files.pts import read_landmarks
 from hierface_core.files.store import file_sha256
 from hierface_core.files.video import VideoInfo, iter_frames, probe_video
-from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, triangulate
-from hierface_core.appearance.colour import bgr_to_yiq
+from hierface_core.progress import Progress, Work
+from hierface_core.speech.context import segments_from_index
+from hierface_core.speech.distance import self_distance
+from hierface_core.speech.mfcc import MfccConfig, frame_log_energy
+from hierface_core.speech.normalisation import normalise
+from hierface_core.speech.silence import fit_silence
+from hierface_core.speech_appearance.clusters import iter_fit_clustered_model
+from hierface_core.speech_appearance.config import TrainConfig, appearance_settings
+from hierface_core.speech_appearance.kernel import fit_kernel_models
+from hierface_core.speech_appearance.model import HierfaceModel, NodeModel
 
 MIN_FRAMES_WARNING = 400
 #: Below this share of landmarked frames in the range, training is refused unless asked for (``--partial``).

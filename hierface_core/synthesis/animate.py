@@ -18,20 +18,20 @@ from typing import Iterator
 
 import numpy as np
 
-from hierface_core.files.audio import Audio
+from hierface_core.checks import MAX_FPS, MIN_FPS, is_whole_number
 from hierface_core.errors import AudioError, ConfigError, ModelFileError
+from hierface_core.files.audio import Audio
 from hierface_core.files.landmarks import LandmarkSequence, write_landmarks_json
-from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.progress import Progress, Work
-from hierface_core.synthesis.render import FrameRenderer
 from hierface_core.files.store import atomic_write_text
-from hierface_core.synthesis.predict import SynthesisResult, map_speaker, synthesize
+from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
+from hierface_core.progress import Progress, Work
+from hierface_core.settings import check_fields, setting
 from hierface_core.speech.mfcc import EnergyStream, frame_log_energy, n_frames_for
 from hierface_core.speech.normalisation import normalise
-from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
-from hierface_core.checks import MAX_FPS, MIN_FPS, is_whole_number
-from hierface_core.settings import check_fields, setting
 from hierface_core.speech_appearance.config import OVERRIDES
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.synthesis.predict import SynthesisResult, map_speaker, synthesize
+from hierface_core.synthesis.render import FrameRenderer
 
 BATCH = 25
 #: Largest output side in pixels.
@@ -122,8 +122,8 @@ def output_size(model: HierfaceModel, size: int | None) -> tuple[int, int]:
 
 def closed_mouth_params(model: HierfaceModel) -> dict:
     """Node parameters of the training frame with the most closed inner lips."""
-    from hierface_core.synthesis.parent_approximation import merged_shapes
     from hierface_core.files.landmarks import mouth_opening
+    from hierface_core.synthesis.parent_approximation import merged_shapes
 
     params = {name: node.train_params for name, node in model.nodes.items()}
     shapes = merged_shapes(model, params)
@@ -142,8 +142,8 @@ def synthesize_audio(model: HierfaceModel, audio: Audio, options: SynthOptions =
 
 def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float, np.ndarray, tuple[int, int]]:
     """MFCCs ``(T, n_mfcc)``, RMS, frame log energies ``(T,)`` and ``(n_samples, rate)`` of a file's audio,
-    decoded block by block (bounded memory). Both streams count ``floor(duration * fps)`` frames; :func:`synthesize_features` fits the
-    energies to the MFCCs all the same."""
+    decoded block by block (bounded memory). Both streams count ``floor(duration * fps)`` frames;
+    :func:`synthesize_features` fits the energies to the MFCCs all the same."""
     from hierface_core.files.audio import AudioStream
 
     feats, energy, sq = [], [], 0.0

@@ -27,6 +27,7 @@ import numpy as np
 from hierface_core.appearance.detail import DetailModel
 from hierface_core.appearance.warp import ReferenceFrame
 
+
 class _NodeDetail:
     """One child's detail layer in the render frame.
 

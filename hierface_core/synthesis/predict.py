@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from hierface_core.files.audio import Audio
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech.context import FrameSmoother
 from hierface_core.speech.normalisation import RunningCmvn, normalise
+from hierface_core.speech_appearance.model import HierfaceModel
 
 
 @dataclass(frozen=True)
@@ -196,8 +196,8 @@ class FramePipeline:
                  running_normalisation: bool = False, speaker_norm: str | None = None, temporal: str | None = None):
         from hierface_core.errors import ConfigError
         from hierface_core.speech.context import ContextWindow
-        from hierface_core.speech_appearance.temporal import MAX_LAG, LagViterbi, node_hmm
         from hierface_core.speech_appearance.config import OVERRIDES
+        from hierface_core.speech_appearance.temporal import MAX_LAG, LagViterbi, node_hmm
 
         self.model = model
         self.method = model.method if method is None else OVERRIDES["method"].check(method)

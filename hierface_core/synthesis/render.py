@@ -34,9 +34,9 @@ import numpy as np
 
 from hierface_core.appearance.colour import NearestSource, yiq_image_to_bgr
 from hierface_core.appearance.placement import with_ring
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, warp_to_shape
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.background import OutlineWarp, face_polygon, paste_mask
 from hierface_core.synthesis.detail import DetailLayer
 from hierface_core.synthesis.parent_approximation import ParentApproximation, sample_frame_columns

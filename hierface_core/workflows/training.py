@@ -21,8 +21,8 @@ from hierface_core.files.project import load_project, project_landmarks_path
 from hierface_core.files.store import new_temp_dir
 from hierface_core.files.video import VideoWriter, iter_frames
 from hierface_core.progress import Progress, Work
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.config import DEFAULT_TRAINING, TrainConfig, replace_config
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import AppearanceStage, TrainingInput, train_appearance, train_clusters
 from hierface_core.synthesis.render import FrameRenderer
 
@@ -51,7 +51,8 @@ def train_from_appearance(stage: AppearanceStage, config: TrainConfig = TrainCon
 
 
 def with_detail(model: HierfaceModel, details: dict, block: int = 64) -> HierfaceModel:
-    """``model`` with a detail layer on each child of the root that ``details`` holds (:attr:`~hierface_core.speech_appearance.train.AppearanceStage.details`).
+    """``model`` with a detail layer on each child of the root that ``details`` holds
+    (:attr:`~hierface_core.speech_appearance.train.AppearanceStage.details`).
 
     Each training frame is rendered from its own appearance parameters (the merge and eq 2, the renderer's own
     :meth:`~hierface_core.synthesis.render.FrameRenderer.merged`, with that frame as its photometric source);
@@ -163,6 +164,7 @@ def training_input(path: str | os.PathLike, *, include_automatic: bool = True):
 
 
 def train_config(path: str | os.PathLike, base=None):
-    """``base`` (a :class:`~hierface_core.speech_appearance.train.TrainConfig`, default the defaults) with the project's hierarchy."""
+    """``base`` (a :class:`~hierface_core.speech_appearance.config.TrainConfig`, default hierface's defaults) with
+    the project's hierarchy."""
     project = load_project(path)
     return replace_config(base if base is not None else DEFAULT_TRAINING, hierarchy=project.hierarchy)

@@ -20,11 +20,11 @@ _ROOT = str(Path(__file__).resolve().parents[2])
 if _ROOT not in sys.path[:1]:
     sys.path.insert(0, _ROOT)
 
-from PySide6.QtCore import QSettings
-from PySide6.QtWidgets import QApplication
+from PySide6.QtCore import QSettings  # noqa: E402 (after the path is set)
+from PySide6.QtWidgets import QApplication  # noqa: E402 (after the path is set)
 
-from hierface_core.files.landmarks import read_landmarks_json
-from hierface_core.files.project import new_project, save_project
+from hierface_core.files.landmarks import read_landmarks_json  # noqa: E402 (after the path is set)
+from hierface_core.files.project import new_project, save_project  # noqa: E402 (after the path is set)
 
 
 @pytest.fixture

@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-import audio_server
 from app.audio import capture as capture_mod
 from app.audio.backend import (
     NO_INPUT_MESSAGE,
@@ -34,6 +33,8 @@ from app.audio.capture import Capture, Recorder
 from app.audio.player import Player
 from hierface_core.errors import HierfaceError, OutputError
 from hierface_core.files.store import TMP_PREFIX
+
+import audio_server
 
 #: The session's PulseAudio null sink (a fixture: pytest finds it by this name in the module).
 pulse_audio = audio_server.pulse_audio

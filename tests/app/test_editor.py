@@ -361,7 +361,7 @@ def test_undo_and_redo_clear_the_selection_and_its_box(editor, qtbot):
 
 
 def test_t_places_the_template_on_the_face_found_in_the_frame(editor, sample_truth, qtbot):
-    win, s = editor, editor.session
+    win, _s = editor, editor.session
     statuses = []
     win.editor.status.connect(statuses.append)
     win.actions["place_template"].trigger()
@@ -375,7 +375,7 @@ def test_t_falls_back_to_the_centre_of_the_view_with_a_message(editor, qtbot, mo
     from app.editor import workspace
     from app.editor.workspace import template_points
 
-    win, s = editor, editor.session
+    win, _s = editor, editor.session
     statuses = []
     win.editor.status.connect(statuses.append)
     monkeypatch.setattr(workspace, "detect_face", lambda image: None)

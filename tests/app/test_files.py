@@ -13,7 +13,7 @@ import pytest
 from qt_helpers import wait_frame
 
 from hierface_core.files.landmarks import N_POINTS, read_landmarks_json, write_landmarks_json
-from hierface_core.files.pts import write_pts
+from hierface_core.files.outputs import existing_output
 from hierface_core.files.project import (
     PROJECT_FORMAT_VERSION,
     find_recovery,
@@ -21,7 +21,7 @@ from hierface_core.files.project import (
     load_project,
     recovery_paths,
 )
-from hierface_core.files.outputs import existing_output
+from hierface_core.files.pts import write_pts
 
 
 @pytest.fixture

@@ -8,8 +8,8 @@ the same tab through real PortAudio on a PulseAudio null sink (tests/audio_serve
 from __future__ import annotations
 
 import dataclasses
-import shutil
 import json
+import shutil
 import subprocess
 
 import numpy as np
@@ -20,8 +20,8 @@ from PySide6.QtWidgets import QApplication
 
 from app.audio.backend import FakeBackend
 from app.playback.jobs import ExportPaths
-from hierface_core.files.ffmpeg import ffmpeg_exe
 from hierface_core.files.audio import load_audio
+from hierface_core.files.ffmpeg import ffmpeg_exe
 from hierface_core.synthesis.clip import frame_at
 
 
@@ -607,7 +607,7 @@ def test_a_model_opened_in_playback_says_it_is_not_the_projects(make_window, qtb
     pb = win.playback
     assert pb.plays_the_projects_model and "opened here" not in pb.model_label.text()
     other = shutil.copytree(trained_sample, tmp_path / "other.model")
-    w = pb.open_model(other)
+    pb.open_model(other)
     qtbot.waitUntil(lambda: pb.model_folder == other, timeout=60000)
     assert not pb.plays_the_projects_model and win.session.model is model        # the other tabs keep theirs
     assert "other.model" in pb.model_label.text() and "opened here" in pb.model_label.text()

@@ -12,15 +12,14 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QApplication, QFileDialog
 
+from app.training.report_view import EMPTY_NO_REPORT, figures_table, fmt, landmarks_beside
 from hierface_core.errors import InputFileError, OutputError, ReportError
 from hierface_core.evaluation.evaluate import evaluate_video
 from hierface_core.evaluation.report import TARGETS, met, model_report_folder, read_report, write_report
-from hierface_core.files.store import TMP_PREFIX
 from hierface_core.files.outputs import is_report_folder
+from hierface_core.files.store import TMP_PREFIX
 from hierface_core.progress import run
 from hierface_core.speech_appearance.model import HierfaceModel
-
-from app.training.report_view import EMPTY_NO_REPORT, figures_table, fmt, landmarks_beside
 
 WORKER_TIMEOUT_MS = 120_000
 
@@ -72,8 +71,8 @@ def test_a_project_beside_a_damaged_report_and_an_edited_model_record_opens(make
     """A good project beside a damaged NAME.model.report, and a model whose record (info) was edited, raised
     uncaught in the Report view, the Summary view and the Train panel. The project opens, the report is left
     aside with one message, and the model is shown with what its record still says."""
-    from hierface_core.files.project import model_path_for
     from hierface_core.files.outputs import REPORT_FORMAT
+    from hierface_core.files.project import model_path_for
 
     folder = model_path_for(project)
     manifest = json.loads((folder / "manifest.json").read_text())

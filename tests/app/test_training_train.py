@@ -11,8 +11,10 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QCheckBox, QComboBox, QLineEdit, QSpinBox
 
-from hierface_core.files.hierarchy import HIERARCHIES, HIERARCHY_DESCRIPTIONS, tree_text
 from hierface_core.errors import ConfigError
+from hierface_core.files.hierarchy import HIERARCHIES, HIERARCHY_DESCRIPTIONS, tree_text
+from hierface_core.files.landmarks import read_landmarks_json
+from hierface_core.files.model_file import is_model_folder
 from hierface_core.files.project import (
     load_project,
     model_path_for,
@@ -21,14 +23,12 @@ from hierface_core.files.project import (
     record_model,
     save_project,
 )
-from hierface_core.files.landmarks import read_landmarks_json
 from hierface_core.files.store import TMP_PREFIX
-from hierface_core.files.model_file import is_model_folder
 from hierface_core.progress import Progress
-from hierface_core.speech_appearance.clusters import ClusterConfig
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.settings import STAGES, value_at
+from hierface_core.speech_appearance.clusters import ClusterConfig
 from hierface_core.speech_appearance.config import DEFAULT_TRAINING, PAPER, TRAIN_SETTINGS
+from hierface_core.speech_appearance.model import HierfaceModel
 
 #: A short k grid and one start: the whole training then takes a few seconds.
 QUICK = {"clusters.k_min": 5, "clusters.k_max": 10, "clusters.n_starts": 1}

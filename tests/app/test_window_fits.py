@@ -8,10 +8,10 @@ reachable and allowed. Screenshots at this size: ``python -m app.screenshots --l
 from __future__ import annotations
 
 import pytest
+from layout_audit import layout_problems
 from PySide6.QtWidgets import QApplication
 
 from hierface_core.speech_appearance.model import HierfaceModel
-from layout_audit import layout_problems
 
 LAPTOP = (1280, 720)
 

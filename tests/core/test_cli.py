@@ -13,12 +13,12 @@ import pytest
 
 from hierface_core import cli
 from hierface_core.evaluation import metrics
-from hierface_core.files.ffmpeg import ffmpeg_exe
 from hierface_core.files.audio import Audio, write_wav
+from hierface_core.files.ffmpeg import ffmpeg_exe
 from hierface_core.files.pts import read_landmarks
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.files.store import TMP_PREFIX
 from hierface_core.files.video import iter_frames, probe_video
+from hierface_core.speech_appearance.model import HierfaceModel
 
 
 def _run(capsys, *argv):
@@ -397,8 +397,8 @@ def _flat(text: str) -> str:
 
 
 def test_the_hierarchy_option_takes_a_preset_or_a_file(tmp_path, capsys):
-    from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
     from hierface_core.errors import ConfigError
+    from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
 
     def config(*extra):
         return cli._train_config(cli.build_parser().parse_args(["train", "v.mp4", "--landmarks", "l.json", "-o", "m",

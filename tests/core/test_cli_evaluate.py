@@ -107,11 +107,12 @@ def test_cross_validation_with_option_sets(cv_report):
 
 
 def test_cross_validation_of_a_project(small_speaker, tmp_path, capsys):
-    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.project import new_project, save_project
+    from hierface_core.files.pts import read_landmarks
 
     proj = tmp_path / "p.hfproj"
-    save_project(proj, new_project(small_speaker.video_path).with_landmarks(read_landmarks(small_speaker.landmarks_path)))
+    project = new_project(small_speaker.video_path).with_landmarks(read_landmarks(small_speaker.landmarks_path))
+    save_project(proj, project)
     code, _, err = _run(capsys, "evaluate", "--cv", "2", proj, "--seeds", "0", "--no-render", "-o", tmp_path / "r")
     assert code == 0, err
     code, _, err = _run(capsys, "evaluate", "--cv", "2", proj, "--landmarks", small_speaker.landmarks_path,

@@ -19,11 +19,11 @@ import soundfile as sf
 
 from hierface_core import cli
 from hierface_core.errors import OutputError
-from hierface_core.files.landmarks import write_landmarks_json
-from hierface_core.files.pts import read_landmarks
-from hierface_core.files.project import new_project, project_landmarks_path, save_project
 from hierface_core.evaluation.plots import encode_png
+from hierface_core.files.landmarks import write_landmarks_json
 from hierface_core.files.outputs import EDITOR_EXPORT, OUTPUT_KINDS, WRITTEN_BY, check_outputs, existing_output
+from hierface_core.files.project import new_project, project_landmarks_path, save_project
+from hierface_core.files.pts import read_landmarks
 
 
 def _run(capsys, *argv):

@@ -18,13 +18,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _timeouts import fifo_opened_after, no_hang
 from hierface_core import cli
 from hierface_core.errors import ModelFileError, OutputError
-from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.files.store import TMP_PREFIX, clear_stale_temporaries, recover_swapped_folder
-from hierface_core.files.outputs import check_outputs
 from hierface_core.files.model_file import is_model_folder, load_model_files, save_model_files
+from hierface_core.files.outputs import check_outputs
+from hierface_core.files.store import TMP_PREFIX, clear_stale_temporaries, recover_swapped_folder
+from hierface_core.speech_appearance.model import HierfaceModel
+
+from _timeouts import fifo_opened_after, no_hang
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -462,8 +463,8 @@ def test_demo_writes_only_into_a_new_empty_or_earlier_demo_folder(tmp_path, caps
 
 
 def test_saving_a_project_never_replaces_reference_landmarks_beside_the_video(sample_speaker, tmp_path):
-    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.project import load_project, new_project, save_project
+    from hierface_core.files.pts import read_landmarks
 
     video = tmp_path / "clip.mp4"
     video.write_bytes(Path(sample_speaker.video_path).read_bytes())
@@ -482,8 +483,8 @@ def test_saving_a_project_never_replaces_reference_landmarks_beside_the_video(sa
 
 
 def test_a_project_written_before_the_mark_is_still_saved_over(sample_speaker, tmp_path):
-    from hierface_core.files.pts import read_landmarks
     from hierface_core.files.project import new_project, save_project
+    from hierface_core.files.pts import read_landmarks
 
     project = new_project(sample_speaker.video_path).with_landmarks(read_landmarks(sample_speaker.landmarks_path))
     path = tmp_path / "old.hfproj"

@@ -10,10 +10,19 @@ import pytest
 
 from hierface_core import cli
 from hierface_core.errors import ConfigError
-from hierface_core.settings import (KINDS, STAGES, Setting, add_options, describe_range, option_text, settings_of,
-                                    value_at, with_values)
-from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.settings import (
+    KINDS,
+    STAGES,
+    Setting,
+    add_options,
+    describe_range,
+    option_text,
+    settings_of,
+    value_at,
+    with_values,
+)
 from hierface_core.speech_appearance.config import DEFAULT_TRAINING, OVERRIDES, PAPER, TRAIN_SETTINGS, TrainConfig
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.animate import SynthOptions
 
 

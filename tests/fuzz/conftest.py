@@ -3,8 +3,8 @@
 Profiles, chosen by the environment variable ``HIERFACE_FUZZ_PROFILE`` (default ``"default"``):
 
 ``default``
-    50 examples per test (new ones every run: no database; bench/fuzz_readers.py runs 10,000), no deadline (a slow example is not a failure), the too-slow
-    health check off. What ``pytest tests`` runs.
+    50 examples per test (new ones every run: no database; bench/fuzz_readers.py runs 10,000), no deadline (a slow
+    example is not a failure), the too-slow health check off. What ``pytest tests`` runs.
 ``bench``
     10,000 examples per test, otherwise as ``default``; ``bench/fuzz_readers.py`` runs it.
 
@@ -34,7 +34,9 @@ import os
 from types import SimpleNamespace
 
 import pytest
+
 from _timeouts import no_hang
+
 try:
     from hypothesis import HealthCheck, settings
     from hypothesis import strategies as st

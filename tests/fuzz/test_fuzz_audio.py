@@ -29,14 +29,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _timeouts import no_hang
 import soundfile as sf
 from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
-from hierface_core.files.ffmpeg import ffmpeg_exe
-from hierface_core.files.audio import MAX_RATE, MIN_DURATION_S, MIN_RATE, AudioStream, load_audio
 from hierface_core.errors import HierfaceError, InputWarning
+from hierface_core.files.audio import MAX_RATE, MIN_DURATION_S, MIN_RATE, AudioStream, load_audio
+from hierface_core.files.ffmpeg import ffmpeg_exe
+
+from _timeouts import no_hang
 
 TIMEOUT_S = 20
 _PROFILES = Path(__file__).with_name("conftest.py").exists()

@@ -12,12 +12,12 @@ import json
 import math
 
 import pytest
+from _reading import read_or_refuse
 from hypothesis import given
 from hypothesis import strategies as st
 
-from _reading import read_or_refuse
-from hierface_core.files.hierarchy import HIERARCHIES, NODE_NAME, Hierarchy, hierarchy_from_argument
 from hierface_core.errors import ConfigError, HierfaceError
+from hierface_core.files.hierarchy import HIERARCHIES, NODE_NAME, Hierarchy, hierarchy_from_argument
 from hierface_core.files.landmarks import N_POINTS
 
 

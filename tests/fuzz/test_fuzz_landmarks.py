@@ -14,14 +14,20 @@ import math
 
 import numpy as np
 import pytest
+from _reading import read_or_refuse
 from hypothesis import event, given, note
 from hypothesis import strategies as st
 
-from _reading import read_or_refuse
 from hierface_core.errors import HierfaceError
-from hierface_core.files.landmarks import MAX_FRAMES, N_POINTS, STATES, LandmarkSequence, landmarks_to_json, read_landmarks_json
-from hierface_core.files.pts import pts_text, read_pts, read_pts_folder
-from hierface_core.files.pts import read_pts_per_frame, read_shape_pts
+from hierface_core.files.landmarks import (
+    MAX_FRAMES,
+    N_POINTS,
+    STATES,
+    LandmarkSequence,
+    landmarks_to_json,
+    read_landmarks_json,
+)
+from hierface_core.files.pts import pts_text, read_pts, read_pts_folder, read_pts_per_frame, read_shape_pts
 
 
 def _seed_sequence() -> LandmarkSequence:

@@ -22,14 +22,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _timeouts import no_hang
 from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
 from hierface_core import cli
 from hierface_core.errors import HierfaceError
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.files.model_file import load_model_files
+from hierface_core.speech_appearance.model import HierfaceModel
+
+from _timeouts import no_hang
 
 SETTINGS = settings(deadline=None, suppress_health_check=list(HealthCheck))
 TIMEOUT_S = 20
@@ -61,8 +62,8 @@ def _exercise(model_dir: Path) -> None:
     """Read the manifest alone and summarise it (``hierface info``, the Summary view); and if the model loads:
     its record is strict JSON (a report copies it), and it synthesizes and renders 3 frames."""
     from hierface_core.speech_appearance.summary import summary_rows
-    from hierface_core.synthesis.render import FrameRenderer
     from hierface_core.synthesis.predict import synthesize
+    from hierface_core.synthesis.render import FrameRenderer
 
     with no_hang(TIMEOUT_S, "loading and rendering one damaged model"):
         try:

@@ -26,10 +26,10 @@ import shutil
 import cv2
 import numpy as np
 import pytest
+from _reading import read_or_refuse
 from hypothesis import given, note
 from hypothesis import strategies as st
 
-from _reading import read_or_refuse
 from hierface_core.errors import HierfaceError
 from hierface_core.files.hierarchy import Hierarchy
 from hierface_core.files.landmarks import N_POINTS, STATES
@@ -199,7 +199,7 @@ def _replaced_array(draw, arrays: dict):
         dtype = np.dtype(draw(st.sampled_from(_DTYPES)))
     fill = draw(st.sampled_from([0, 1, 2, 3, -1, 7, 255, np.nan, np.inf, 1e300]))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    if dtype == object:
+    if dtype.kind == "O":
         arr = np.full(shape, None, dtype=object)
     elif dtype.kind in "UV":
         arr = np.zeros(shape, dtype=dtype)

@@ -18,14 +18,15 @@ import json
 import shutil
 
 import pytest
+from _reading import read_or_refuse, suite_examples
 from hypothesis import given
 from hypothesis import strategies as st
 
-from _reading import read_or_refuse, suite_examples
 from hierface_core import cli
 from hierface_core.errors import HierfaceError, ReportError
 from hierface_core.evaluation.plots import encode_png
 from hierface_core.evaluation.report import read_report, report_markdown, report_plots
+
 
 @pytest.fixture(scope="module")
 def seeds(trained_sample, sample_test_clip, cv_report, tmp_path_factory):

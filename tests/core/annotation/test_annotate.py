@@ -16,14 +16,14 @@ from hierface_core.annotation.annotate import (
     label_frames,
 )
 from hierface_core.errors import LandmarkError, TrainingError
+from hierface_core.evaluation.metrics import point_error_report, r_open
 from hierface_core.files.landmarks import (
     LandmarkSequence,
     read_landmarks_json,
     write_landmarks_json,
 )
-from hierface_core.evaluation.metrics import point_error_report, r_open
-from hierface_core.progress import Progress, run
 from hierface_core.files.video import VideoWriter, iter_frames
+from hierface_core.progress import Progress, run
 
 FIRST, N = 100, 40  # frames 100-139 of the sample speaker: speech, a blink, head motion
 

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hierface_core.files.landmarks import GROUPS, read_landmarks_json
 from hierface_core.annotation.asm import (
     ActiveShapeModel,
     AppearanceFitter,
@@ -20,6 +19,7 @@ from hierface_core.appearance.pdm import (
     SimilarityTransform,
     align_shapes_similarity,
 )
+from hierface_core.files.landmarks import GROUPS, read_landmarks_json
 from hierface_core.files.video import iter_frames
 
 

@@ -13,7 +13,8 @@ from hierface_core.files.video import read_frame
 def _iod(points: np.ndarray) -> float:
     from hierface_core.files.landmarks import GROUPS
 
-    return float(np.linalg.norm(points[GROUPS["eye_left"].indices].mean(0) - points[GROUPS["eye_right"].indices].mean(0)))
+    left, right = points[GROUPS["eye_left"].indices], points[GROUPS["eye_right"].indices]
+    return float(np.linalg.norm(left.mean(0) - right.mean(0)))
 
 
 def _placement_error(video, landmarks, frame: int, template: np.ndarray) -> float:

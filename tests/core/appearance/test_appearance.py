@@ -17,10 +17,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from _numeric import assert_close
 from hierface_core.appearance.colour import bgr_to_yiq
 from hierface_core.appearance.combined import AppearanceModel, normalise_textures
 from hierface_core.appearance.warp import ReferenceFrame, triangulate
+
+from _numeric import assert_close
 
 SQUARE = np.array([[-6.0, -6.0], [6.0, -6.0], [6.0, 6.0], [-6.0, 6.0]])  # aligned mean shape, 4 points
 

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from hierface_core.appearance.colour import NearestSource, bgr_to_luma, bgr_to_yiq, yiq_planes_to_bgr, yiq_to_bgr
+
 from _numeric import assert_close
-from hierface_core.appearance.colour import (NearestSource, bgr_to_luma, bgr_to_yiq, yiq_planes_to_bgr,
-                                             yiq_to_bgr)
 
 # (R, G, B) -> (Y, I, Q) per unit of each primary, NTSC.
 NTSC = {"R": (0.299, 0.595716, 0.211456),

@@ -23,18 +23,29 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from _numeric import assert_close
 from hierface_core.appearance.combined import AppearanceModel
-from hierface_core.files import hierarchy as hierarchy_module
-from hierface_core.files.hierarchy import ALL_GROUPS, DEFAULT_HIERARCHY, HIERARCHIES, HIERARCHY_DESCRIPTIONS, Hierarchy, NodeSpec, hierarchy_from_argument, hierarchy_name, tree_text
-from hierface_core.appearance.placement import ChildPlacement, outline_indices, place_child, with_ring
 from hierface_core.appearance.pca import PCAModel
+from hierface_core.appearance.placement import ChildPlacement, outline_indices, place_child, with_ring
 from hierface_core.appearance.procrustes import RigidTransform
 from hierface_core.appearance.warp import ReferenceFrame, triangulate
 from hierface_core.errors import ConfigError, TrainingError
+from hierface_core.files import hierarchy as hierarchy_module
+from hierface_core.files.hierarchy import (
+    ALL_GROUPS,
+    DEFAULT_HIERARCHY,
+    HIERARCHIES,
+    HIERARCHY_DESCRIPTIONS,
+    Hierarchy,
+    NodeSpec,
+    hierarchy_from_argument,
+    hierarchy_name,
+    tree_text,
+)
 from hierface_core.files.landmarks import N_POINTS
 from hierface_core.speech_appearance.model import NodeModel
 from hierface_core.synthesis.parent_approximation import ParentApproximation, merged_shapes, sample_frame_columns
+
+from _numeric import assert_close
 
 FRAME_MARGIN = 3  # ReferenceFrame.build's default margin: frame pixel = global pixel - min + 3
 
@@ -770,8 +781,8 @@ def test_where_siblings_overlap_the_one_listed_later_wins(order):
 def test_a_damaged_hierarchy_file_is_one_config_error(tmp_path, change, needle):
     """A second root, a 400-digit margin, a NaN, a name that is a path: one line, never a KeyError or an
     OverflowError."""
-    from hierface_core.files.hierarchy import HIERARCHIES, hierarchy_from_argument
     from hierface_core.errors import ConfigError
+    from hierface_core.files.hierarchy import HIERARCHIES, hierarchy_from_argument
 
     nodes = HIERARCHIES["paper"].to_dict()
     change(nodes)

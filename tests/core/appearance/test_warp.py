@@ -1,8 +1,9 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
-from _numeric import assert_close
 from hierface_core.appearance.warp import ReferenceFrame, triangulate, warp_image, warp_to_shape
+
+from _numeric import assert_close
 
 
 def _grid_shape():
@@ -106,11 +107,14 @@ def test_a_contour_becomes_edges_of_the_triangulation():
     assert (cross > 0).all()
     plain = triangulate(pts)
     pa, pb, pc = pts[plain[:, 0]], pts[plain[:, 1]], pts[plain[:, 2]]
-    area = lambda x, y, z: np.abs((y[:, 0] - x[:, 0]) * (z[:, 1] - x[:, 1]) - (y[:, 1] - x[:, 1]) * (z[:, 0] - x[:, 0])).sum()
+    def area(x, y, z):
+        return np.abs((y[:, 0] - x[:, 0]) * (z[:, 1] - x[:, 1])
+                      - (y[:, 1] - x[:, 1]) * (z[:, 0] - x[:, 0])).sum()
     assert np.isclose(area(a, b, c), area(pa, pb, pc))
     # and without the contour this layout has triangles across it (what the test is about)
     plain_inside = [t3 for t3 in plain if all(int(v) < 8 for v in t3)]
-    plain_edges = {frozenset((int(a), int(b))) for t3 in plain for a, b in ((t3[0], t3[1]), (t3[1], t3[2]), (t3[2], t3[0]))}
+    plain_edges = {frozenset((int(a), int(b))) for t3 in plain
+                   for a, b in ((t3[0], t3[1]), (t3[1], t3[2]), (t3[2], t3[0]))}
     assert len(plain_inside) < 6 or not all(frozenset((a, b)) in plain_edges
                                            for a, b in zip(contour, contour[1:] + contour[:1]))
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _shared import shared_file
 from numpy.testing import assert_allclose
 
-from _shared import shared_file
+from hierface_core.errors import TrainingError
 from hierface_core.evaluation import baselines as B
 from hierface_core.evaluation import metrics as M
-from hierface_core.errors import TrainingError
 from hierface_core.files.landmarks import N_POINTS, read_landmarks_json
 
 

@@ -15,17 +15,22 @@ import pytest
 
 from hierface_core.errors import ConfigError, ModelFileError, OutputError
 from hierface_core.evaluation import metrics
-from hierface_core.evaluation.evaluate import (Baselines, cross_validate, evaluate_audio, evaluate_video,
-                                               training_reference)
+from hierface_core.evaluation.evaluate import (
+    Baselines,
+    cross_validate,
+    evaluate_audio,
+    evaluate_video,
+    training_reference,
+)
 from hierface_core.evaluation.report import Report, met, read_report, report_markdown, write_report
+from hierface_core.files.outputs import is_report_folder
 from hierface_core.files.pts import read_landmarks
 from hierface_core.files.store import TMP_PREFIX
-from hierface_core.files.outputs import is_report_folder
 from hierface_core.progress import run
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.config import TrainConfig
-from hierface_core.workflows.training import train
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.animate import SynthOptions
+from hierface_core.workflows.training import train
 
 
 @pytest.fixture(scope="module")
@@ -74,8 +79,8 @@ def test_clip_report_figures(clip_report, sample_test_clip, model):
 
 def test_r_open_in_the_report_is_the_metric_on_the_same_frames(model, sample_test_clip, clip_report):
     """The report pairs synthesized frame t with video frame start + t (a shifted pairing would lower r)."""
-    from hierface_core.synthesis.animate import synthesize_features
     from hierface_core.files.audio import load_audio
+    from hierface_core.synthesis.animate import synthesize_features
     from hierface_core.synthesis.parent_approximation import merged_shapes
 
     seq = read_landmarks(sample_test_clip.landmarks_path)
@@ -348,7 +353,8 @@ def test_a_video_whose_sound_is_late_shows_it_as_the_persons_av_offset(model, sa
     sound, stays in sync with it."""
     import soundfile as sf
 
-    from hierface_core.files.ffmpeg import ffmpeg_exe, run as ffmpeg_run
+    from hierface_core.files.ffmpeg import ffmpeg_exe
+    from hierface_core.files.ffmpeg import run as ffmpeg_run
 
     samples, rate = sf.read(str(sample_test_clip.audio_path), dtype="float32")
     k = 3
@@ -397,8 +403,8 @@ def test_the_shared_appearance_stage_gives_the_models_train_gives(small_speaker,
 def test_a_reports_model_settings_name_what_differs_from_the_paper():
     import dataclasses
 
-    from hierface_core.files.hierarchy import HIERARCHIES
     from hierface_core.evaluation.report import model_settings
+    from hierface_core.files.hierarchy import HIERARCHIES
     from hierface_core.speech_appearance.config import DEFAULT_TRAINING, PAPER
 
     assert model_settings(PAPER.to_dict()) == "method paper"

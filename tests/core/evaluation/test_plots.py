@@ -10,8 +10,17 @@ import pytest
 
 from hierface_core.errors import HierfaceError
 from hierface_core.evaluation import plots as P
-from hierface_core.evaluation.plots import (PALETTE, Series, bar_plot, encode_png, image_grid, line_plot,
-                                            scatter_plot, stack, write_png)
+from hierface_core.evaluation.plots import (
+    PALETTE,
+    Series,
+    bar_plot,
+    encode_png,
+    image_grid,
+    line_plot,
+    scatter_plot,
+    stack,
+    write_png,
+)
 
 RED = (0, 0, 220)
 NAN = float("nan")

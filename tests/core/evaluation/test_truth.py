@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _shared import shared_file
 from numpy.testing import assert_allclose, assert_array_equal
 
-from _shared import shared_file
 from hierface_core.errors import ConfigError, LandmarkError
 from hierface_core.evaluation import metrics
 from hierface_core.evaluation.truth import GroundTruth, alignment_mean, ground_truth
@@ -21,8 +21,8 @@ from hierface_core.files.landmarks import LandmarkSequence, write_landmarks_json
 from hierface_core.files.pts import read_landmarks
 from hierface_core.progress import Progress, run
 from hierface_core.speech_appearance.clusters import ClusterConfig
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import TrainingInput
 from hierface_core.workflows.training import train
 

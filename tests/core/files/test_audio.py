@@ -14,14 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
+from _shared import shared_file
 from numpy.testing import assert_allclose
 
-from _shared import shared_file
-from _numeric import assert_close, tolerance
-from hierface_core.files import audio as A
-from hierface_core.files.ffmpeg import ffmpeg_exe
-from hierface_core.files.audio import Audio, load_audio, write_wav
 from hierface_core.errors import AudioError, InputFileError, InputWarning
+from hierface_core.files import audio as A
+from hierface_core.files.audio import Audio, load_audio, write_wav
+from hierface_core.files.ffmpeg import ffmpeg_exe
+
+from _numeric import assert_close, tolerance
 
 
 def tone(freq: float, seconds: float, rate: int, amp: float = 0.5) -> np.ndarray:

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from hierface_core.files import audio, ffmpeg, video
 from hierface_core.errors import AudioError, HierfaceError, VideoError
+from hierface_core.files import audio, ffmpeg, video
 
 LINUX = sys.platform.startswith("linux")
 
@@ -42,7 +42,8 @@ Error opening input files: No such file or directory
 @pytest.mark.parametrize("text, line", [
     (X264_BAD_PRESET, "invalid preset 'no-such-preset'"),
     (MISSING_INPUT, "Error opening input: No such file or directory"),
-    ("Error opening output files: Invalid argument\nConversion failed!\n", "Error opening output files: Invalid argument"),
+    ("Error opening output files: Invalid argument\nConversion failed!\n",
+     "Error opening output files: Invalid argument"),
     ("[mp3float @ 0x55] Header missing\n    Last message repeated 140 times\n", "Header missing"),
     ("", "no message"),
     ("\n  \n", "no message"),
@@ -191,7 +192,8 @@ def _alive(pid: int) -> bool:
 
 
 def _kill_child_and_time_grandchild(code: str, cwd: Path) -> float:
-    """Run ``code`` (which prints a grandchild's pid, then sleeps), SIGKILL it, return how long the grandchild lives on."""
+    """Run ``code`` (which prints a grandchild's pid, then sleeps), SIGKILL it, return how long the grandchild lives
+    on."""
     child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              text=True, cwd=cwd)
     grandchild = None

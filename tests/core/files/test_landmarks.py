@@ -3,13 +3,29 @@ import os
 
 import numpy as np
 import pytest
-from _timeouts import no_hang
 
 from hierface_core.errors import LandmarkError
-from hierface_core.files.landmarks import GROUPS, N_POINTS, LandmarkSequence, all_edges, group_indices, interocular_distance, landmarks_to_json, read_landmarks_json, write_landmarks_json
-from hierface_core.files.pts import read_landmarks
-from hierface_core.files.pts import read_pts, read_pts_folder, write_pts
-from hierface_core.files.pts import read_pts_per_frame, read_shape_pts
+from hierface_core.files.landmarks import (
+    GROUPS,
+    N_POINTS,
+    LandmarkSequence,
+    all_edges,
+    group_indices,
+    interocular_distance,
+    landmarks_to_json,
+    read_landmarks_json,
+    write_landmarks_json,
+)
+from hierface_core.files.pts import (
+    read_landmarks,
+    read_pts,
+    read_pts_folder,
+    read_pts_per_frame,
+    read_shape_pts,
+    write_pts,
+)
+
+from _timeouts import no_hang
 
 
 def test_template_matches_the_scheme():

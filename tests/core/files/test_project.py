@@ -9,7 +9,6 @@ import time
 import cv2
 import numpy as np
 import pytest
-from _timeouts import no_hang
 
 from hierface_core.errors import (
     HierfaceError,
@@ -20,11 +19,33 @@ from hierface_core.errors import (
 )
 from hierface_core.files.hierarchy import DEFAULT_HIERARCHY, Hierarchy, NodeSpec
 from hierface_core.files.landmarks import GROUPS, N_POINTS, LandmarkSequence, read_landmarks_json
-from hierface_core.files.pts import write_pts
-from hierface_core.files.project import PROJECT_FORMAT_VERSION, ProjectFileError, ViewState, find_recovery, landmarks_path_for, load_project, new_project, project_landmarks_path, read_recovery, recovery_paths, remove_recovery, save_project, write_recovery
-from hierface_core.workflows.training import train_config, training_input
-from hierface_core.files.pts import IBUG68_TO_82, ibug68_to_82, read_pts_per_frame, read_shape_pts, write_pts_per_frame
+from hierface_core.files.project import (
+    PROJECT_FORMAT_VERSION,
+    ProjectFileError,
+    ViewState,
+    find_recovery,
+    landmarks_path_for,
+    load_project,
+    new_project,
+    project_landmarks_path,
+    read_recovery,
+    recovery_paths,
+    remove_recovery,
+    save_project,
+    write_recovery,
+)
+from hierface_core.files.pts import (
+    IBUG68_TO_82,
+    ibug68_to_82,
+    read_pts_per_frame,
+    read_shape_pts,
+    write_pts,
+    write_pts_per_frame,
+)
 from hierface_core.sample.face import neutral_shape
+from hierface_core.workflows.training import train_config, training_input
+
+from _timeouts import no_hang
 
 N = 6
 

@@ -10,15 +10,28 @@ import pytest
 import soundfile as sf
 
 from hierface_core.errors import AudioError
-from hierface_core.files.landmarks import (EYE_LEFT, EYE_RIGHT, GROUPS, interocular_distance,
-                                     mouth_opening, read_landmarks_json)
-from hierface_core.sample.speaker import SYNTHETIC_NOTICE
+from hierface_core.files.landmarks import (
+    EYE_LEFT,
+    EYE_RIGHT,
+    GROUPS,
+    interocular_distance,
+    mouth_opening,
+    read_landmarks_json,
+)
+from hierface_core.files.video import iter_frames, probe_video
 from hierface_core.sample import face as F
 from hierface_core.sample.espeak import RATE, strip_stress, synthesize
-from hierface_core.sample.speaker import (PROVENANCE, TEST_SENTENCE, TRAINING_SENTENCES, articulate,
-                                          make_sample_clip, mouth_trajectory, render_track,
-                                          speak_phrases)
-from hierface_core.files.video import iter_frames, probe_video
+from hierface_core.sample.speaker import (
+    PROVENANCE,
+    SYNTHETIC_NOTICE,
+    TEST_SENTENCE,
+    TRAINING_SENTENCES,
+    articulate,
+    make_sample_clip,
+    mouth_trajectory,
+    render_track,
+    speak_phrases,
+)
 
 SIZE = (256, 256)
 

@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 import numpy as np
-
-from hierface_core.speech.mfcc import MfccConfig
 import pytest
+from _shared import shared_file
 from numpy.testing import assert_allclose
 
-from _shared import shared_file
-from _numeric import assert_close
 from hierface_core.files.audio import load_audio
 from hierface_core.speech import resample as R
-from hierface_core.speech.resample import (default_resample_fir, kaiser_lowpass, kaiser_order, polyphase_resample,
-                                           resample, resample_ratio)
+from hierface_core.speech.mfcc import MfccConfig
+from hierface_core.speech.resample import (
+    default_resample_fir,
+    kaiser_lowpass,
+    kaiser_order,
+    polyphase_resample,
+    resample,
+    resample_ratio,
+)
+
+from _numeric import assert_close
 
 
 def tone(freq: float, seconds: float, rate: int, amp: float = 0.5) -> np.ndarray:
@@ -119,8 +125,8 @@ def test_kaiser_lowpass_in_hz_is_firwin(numtaps, cutoff, fs):
     assert_allclose(kaiser_lowpass(numtaps, cutoff, 5.65, fs), want, rtol=0, atol=1e-13 * np.abs(want).max())
 
 
-@pytest.mark.parametrize("args", [(0, 0.5, 5.0), (2.5, 0.5, 5.0), (11, 0.0, 5.0), (11, 1.0, 5.0), (11, 100.0, 5.0, 200.0),
-                                  (11, 0.5, 5.0, 0.0)])
+@pytest.mark.parametrize("args", [(0, 0.5, 5.0), (2.5, 0.5, 5.0), (11, 0.0, 5.0), (11, 1.0, 5.0),
+                                  (11, 100.0, 5.0, 200.0), (11, 0.5, 5.0, 0.0)])
 def test_kaiser_lowpass_rejects_bad_designs(args):
     with pytest.raises(ValueError):
         kaiser_lowpass(*args)

@@ -8,12 +8,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _shared import shared_file
 from numpy.testing import assert_allclose, assert_array_equal
 
-from _shared import shared_file
 from hierface_core.errors import ConfigError, ModelFileError, TrainingError
-from hierface_core.speech.silence import (DEFAULT_THRESHOLD, THRESHOLD_RANGE, SilenceModel, StreamingSilence,
-                                          fit_silence, learn_threshold, raised_cosine)
+from hierface_core.speech.silence import (
+    DEFAULT_THRESHOLD,
+    THRESHOLD_RANGE,
+    SilenceModel,
+    StreamingSilence,
+    fit_silence,
+    learn_threshold,
+    raised_cosine,
+)
 
 SPEECH_LEVEL = -1.0
 

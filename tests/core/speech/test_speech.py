@@ -11,20 +11,27 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import python_speech_features as psf  # noqa: E402  (a test dependency: tests/conftest.py fails the session without it)
+from _shared import shared_file
 from numpy.testing import assert_allclose
 from scipy import signal
 
-from _numeric import assert_close
-from _shared import shared_file
-from hierface_core.speech import mfcc as S
-from hierface_core.files.audio import Audio, load_audio
-from hierface_core.errors import AudioError, ModelFileError
 from hierface_core.appearance.pca import PCAModel
+from hierface_core.errors import AudioError, ModelFileError
+from hierface_core.files.audio import Audio, load_audio
+from hierface_core.speech import mfcc as S
+from hierface_core.speech.mfcc import (
+    MfccConfig,
+    MfccStream,
+    fit_speech_pca,
+    frame_log_energy,
+    log_mel_energies,
+    mel_band_centres,
+    mfcc,
+)
 from hierface_core.speech.normalisation import cmvn
-from hierface_core.speech.mfcc import (MfccConfig, MfccStream, fit_speech_pca, frame_log_energy,
-                                  log_mel_energies, mel_band_centres, mfcc)
 
-import python_speech_features as psf  # noqa: E402  (a test dependency: tests/conftest.py fails the session without it)
+from _numeric import assert_close
 
 #: (file, expected rate) of the real speech used for agreement and streaming tests.
 SPEECH = {

@@ -3,7 +3,12 @@ import dataclasses
 import numpy as np
 from numpy.testing import assert_allclose
 
-from hierface_core.speech_appearance.clusters import ClusterConfig, build_cluster_model, fit_clustered_model, holdout_mask
+from hierface_core.speech_appearance.clusters import (
+    ClusterConfig,
+    build_cluster_model,
+    fit_clustered_model,
+    holdout_mask,
+)
 
 
 def _linear_data(n=400, seed=0):

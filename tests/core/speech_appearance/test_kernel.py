@@ -8,8 +8,13 @@ import pytest
 from hierface_core.errors import ConfigError, TrainingError
 from hierface_core.progress import run
 from hierface_core.speech.context import stack_context
-from hierface_core.speech_appearance.kernel import (KernelConfig, KernelModel, fit_kernel_model, fit_kernel_models,
-                                                   rbf_kernel)
+from hierface_core.speech_appearance.kernel import (
+    KernelConfig,
+    KernelModel,
+    fit_kernel_model,
+    fit_kernel_models,
+    rbf_kernel,
+)
 
 
 def smooth_speech(n, d=3, seed=0):

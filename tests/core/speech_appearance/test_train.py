@@ -19,26 +19,26 @@ import json
 
 import numpy as np
 import pytest
+from _shared import shared_file
 from numpy.testing import assert_allclose, assert_array_equal
 
-from _shared import shared_file
 from hierface_core.errors import ConfigError
-from hierface_core.files.hierarchy import ALL_GROUPS, DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
 from hierface_core.evaluation.metrics import r_open
 from hierface_core.files.audio import load_audio
+from hierface_core.files.hierarchy import ALL_GROUPS, DEFAULT_HIERARCHY, HIERARCHIES, Hierarchy, NodeSpec
 from hierface_core.files.landmarks import group_indices
 from hierface_core.files.pts import read_landmarks
 from hierface_core.files.video import iter_frames
 from hierface_core.progress import run
 from hierface_core.speech.mfcc import MfccConfig
 from hierface_core.speech_appearance.clusters import ClusterConfig
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import TrainingInput
-from hierface_core.workflows.training import train
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import speech_features, synthesize
 from hierface_core.synthesis.render import FrameRenderer
+from hierface_core.workflows.training import train
 
 #: The template's groups as index ranges (jaw 0-16, brows 17-36, eyes 37-52, nose 53-61, lip_outer 62-73,
 #: lip_inner 74-81), typed out.

@@ -8,22 +8,22 @@ import shutil
 import numpy as np
 import pytest
 
-from _numeric import assert_close
 from hierface_core.appearance.colour import bgr_to_yiq
-from hierface_core.errors import ModelFileError
-from hierface_core.files.model_file import load_model_files
-from hierface_core.evaluation import metrics
-from hierface_core.files.video import iter_frames
-from hierface_core.progress import run
-from hierface_core.speech_appearance.model import HierfaceModel
-from hierface_core.speech_appearance.config import TrainConfig
-from hierface_core.speech_appearance.train import TrainingInput
-from hierface_core.workflows.training import train
 from hierface_core.appearance.detail import detail_region, fit_detail
 from hierface_core.appearance.placement import with_ring
-from hierface_core.speech_appearance.train import sample_luminance
+from hierface_core.errors import ModelFileError
+from hierface_core.evaluation import metrics
+from hierface_core.files.model_file import load_model_files
+from hierface_core.files.video import iter_frames
+from hierface_core.progress import run
+from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.model import HierfaceModel
+from hierface_core.speech_appearance.train import TrainingInput, sample_luminance
 from hierface_core.synthesis.detail import DetailLayer
 from hierface_core.synthesis.render import FrameRenderer
+from hierface_core.workflows.training import train
+
+from _numeric import assert_close
 
 
 @pytest.fixture(scope="module")

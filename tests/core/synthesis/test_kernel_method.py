@@ -1,4 +1,5 @@
-"""The kernel method end to end on the sample speaker: trained, saved, loaded, synthesized from a file and as a stream."""
+"""The kernel method end to end on the sample speaker: trained, saved, loaded, synthesized from a file and as a
+stream."""
 
 from __future__ import annotations
 
@@ -13,12 +14,12 @@ from hierface_core.evaluation import metrics
 from hierface_core.files.audio import load_audio
 from hierface_core.files.pts import read_landmarks
 from hierface_core.progress import run
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import TrainingInput
-from hierface_core.workflows.training import train_to_folder
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import FramePipeline, StreamingSynthesizer, speech_features, synthesize
+from hierface_core.workflows.training import train_to_folder
 
 
 @pytest.fixture(scope="module")

@@ -13,12 +13,12 @@ from hierface_core.errors import ConfigError, ModelFileError
 from hierface_core.files.audio import Audio, load_audio
 from hierface_core.files.model_file import load_model_files
 from hierface_core.progress import run
-from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.config import TrainConfig
+from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import TrainingInput
-from hierface_core.workflows.training import train_to_folder
 from hierface_core.synthesis.animate import SynthOptions, synthesize_audio
 from hierface_core.synthesis.live import LiveAnimator
+from hierface_core.workflows.training import train_to_folder
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from _numeric import assert_close
 from hierface_core.errors import ConfigError
 from hierface_core.files.audio import load_audio
 from hierface_core.speech.distance import self_distance, speech_distance
@@ -15,6 +14,8 @@ from hierface_core.speech.normalisation import AUTO_DISTANCE_RATIO, RunningMeanM
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.animate import SynthOptions, synthesize_features
 from hierface_core.synthesis.predict import FramePipeline, map_speaker
+
+from _numeric import assert_close
 
 
 def test_map_to_mean_known_answer():
