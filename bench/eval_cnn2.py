@@ -36,9 +36,11 @@ def measure(args: argparse.Namespace) -> list[Row]:
     data = require_data()
     import sys
 
-    from hierface_core.cli import _compare_sets, _report_summary
+    from hierface_core.cli import _compare_sets
     from hierface_core.evaluation.evaluate import cross_validate
     from hierface_core.evaluation.report import write_report
+    from hierface_core.evaluation.report_text import summary_lines
+    from hierface_core.evaluation.targets import TARGETS
     from hierface_core.progress import ConsoleProgress, run
 
     cnn2 = data / "cnn2"
@@ -53,7 +55,7 @@ def measure(args: argparse.Namespace) -> list[Row]:
     d = report.data
     print(f"{args.folds} blocked folds x seeds {args.seeds} on cnn2_train.mp4, {len(configs)} option set(s), "
           f"{seconds:.0f} s")
-    for line in _report_summary(d):
+    for line in summary_lines(d):
         print("  " + line)
     rows = []
     table = d["table"]
@@ -64,14 +66,19 @@ def measure(args: argparse.Namespace) -> list[Row]:
         return nan if x is None else x
 
     for name in d["option_sets"]:
-        rows += [Row.of(BENCH, f"{name}: r_open mean", v(name, "r_open"), "r", ">= 0.65"),
-                 Row.of(BENCH, f"{name}: r_open worst fold", v(name, "r_open", "worst"), "r", ">= 0.55"),
+        rows += [Row.of(BENCH, f"{name}: r_open mean", v(name, "r_open"), "r", TARGETS["r_open"].text),
+                 Row.of(BENCH, f"{name}: r_open worst fold", v(name, "r_open", "worst"), "r",
+                        TARGETS["r_open_worst"].text),
                  Row.of(BENCH, f"{name}: lip error mean", v(name, "lip_error"), "IOD"),
-                 Row.of(BENCH, f"{name}: opening amplitude mean", v(name, "opening_amplitude"), "x", "0.8-1.2")]
+                 Row.of(BENCH, f"{name}: opening amplitude mean", v(name, "opening_amplitude"), "x",
+                        TARGETS["opening_amplitude"].text)]
         if not args.no_render:
-            rows += [Row.of(BENCH, f"{name}: mouth sharpness mean", v(name, "mouth_sharpness"), "x", ">= 0.8"),
-                     Row.of(BENCH, f"{name}: seam step (mouth) mean", v(name, "seam_step_mouth"), "x", "<= 1.5"),
-                     Row.of(BENCH, f"{name}: seam step (face) mean", v(name, "seam_step_face"), "x", "<= 1.5")]
+            rows += [Row.of(BENCH, f"{name}: mouth sharpness mean", v(name, "mouth_sharpness"), "x",
+                            TARGETS["mouth_sharpness"].text),
+                     Row.of(BENCH, f"{name}: seam step (mouth) mean", v(name, "seam_step_mouth"), "x",
+                            TARGETS["seam_step"].text),
+                     Row.of(BENCH, f"{name}: seam step (face) mean", v(name, "seam_step_face"), "x",
+                            TARGETS["seam_step"].text)]
         rows.append(Row.of(BENCH, f"{name}: r_open / ridge's", v(name, "r_open") / v("ridge", "r_open"), "x", ">= 1"))
     for b in ("ridge", "nearest frame", "loudness"):
         rows.append(Row.of(BENCH, f"{b} baseline: r_open mean", v(b, "r_open"), "r"))

@@ -179,9 +179,10 @@ def probes(f: dict) -> list[Probe]:
     v, lm, clip, clip_lm, wav, side = (f[k] for k in ("video", "lm", "clip", "clip_lm", "wav", "side"))
     proj = Path("talk.hfproj")
     synth = ["synth", "model", wav]
-    show_report = ("from hierface_core.evaluation.report import read_report, report_markdown, report_plots\n"
+    show_report = ("from hierface_core.evaluation.report import read_report, report_plots\n"
+                   "from hierface_core.evaluation.report_text import report_markdown\n"
                    "import json, sys\n"
-                   "try:\n    d = read_report(sys.argv[1] if len(sys.argv) > 1 else '{}')\n"
+                   "try:\n    d = read_report(sys.argv[1] if len(sys.argv) > 1 else '{}').data\n"
                    "except Exception as e:\n    print('refused:', type(e).__name__, str(e)[:110]); raise SystemExit\n"
                    "report_markdown(d); report_plots(d); json.dumps(d, allow_nan=False); print('read and used')\n")
     cv = ["evaluate", "--cv", "2", f["small"], "--landmarks", f["small_lm"], "--seeds", "0", "--no-render",

@@ -482,42 +482,12 @@ def cmd_evaluate(args) -> int:
         finally:
             progress.close()
         write_report(report, out)
-    for line in _report_summary(report.data):
+    from hierface_core.evaluation.report_text import summary_lines
+
+    for line in summary_lines(report.data):
         print(line)
     print(f"wrote {out} in {time.perf_counter() - t:.1f} s (report.md, report.json and the plots)")
     return 0
-
-
-def _report_summary(data: dict) -> list[str]:
-    """The headline figures of a report, a few lines for the terminal."""
-    def f(v, d=3):
-        return "-" if v is None else (f"{v:+d}" if isinstance(v, int) and not isinstance(v, bool) else f"{v:.{d}f}")
-
-    lines = []
-    if data["kind"] == "cross-validation":
-        lines.append(f"{'':<22} {'r_open mean':>11} {'worst':>7} {'lip error':>9} {'amplitude':>9} {'sharpness':>9}")
-        for row in list(data["option_sets"]) + list(data["baselines"]):
-            t = data["table"].get(row, {})
-            g = lambda k, s="mean": (t.get(k) or {}).get(s)  # noqa: E731
-            lines.append(f"{row:<22} {f(g('r_open')):>11} {f(g('r_open', 'worst')):>7} {f(g('lip_error'), 4):>9} "
-                         f"{f(g('opening_amplitude')):>9} {f(g('mouth_sharpness')):>9}")
-        return lines
-    for name, m in data.get("methods", {}).items():
-        extra = "".join(f"  {k.replace('_', ' ')} {f(m[k], 4 if 'error' in k else 3)}"
-                        for k in ("lip_error", "opening_amplitude") if m.get(k) is not None)
-        lines.append(f"{name:<22} r_open {f(m.get('r_open'))}{extra}")
-    fig = data.get("figures", {})
-    bits = []
-    if "mouth_sharpness" in fig:
-        bits.append(f"mouth sharpness {f(fig['mouth_sharpness'], 2)}")
-        bits += [f"seam step ({k}) {f(v.get('step'), 2)}" for k, v in (fig.get("seam_step") or {}).items()]
-    if "opening_amplitude_vs_training" in fig:
-        bits.append(f"opening amplitude vs training {f(fig['opening_amplitude_vs_training'], 2)}")
-    bits.append(f"A/V offset {f(fig.get('av_offset'))}")
-    if fig.get("speech_distance") is not None:
-        bits.append(f"speech distance {f(fig['speech_distance'], 2)}")
-    lines.append("; ".join(bits))
-    return lines
 
 
 # -- demo ----------------------------------------------------------------------------------

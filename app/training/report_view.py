@@ -22,7 +22,7 @@ Every evaluation runs on this view's own worker thread (it never waits behind tr
 its progress below the buttons; Cancel stops it at its next step and nothing is written.
 
 On screen: a table of the headline figures per method (hierface first, the baselines after),
-each cell green or red where a target of :data:`~hierface_core.evaluation.report.TARGETS`
+each cell green or red where a target of :data:`~hierface_core.evaluation.targets.TARGETS`
 applies; the other figures as a list; the plots the report has data for (the mouth opening,
 the texture-mode trajectories of Figs 9 and 10, the A/V correlation by lag, r_open per held-out
 fold); and the contact sheet of the mouth.
@@ -31,7 +31,6 @@ fold); and the contact sheet of the mouth.
 from __future__ import annotations
 
 import html
-import math
 import os
 import time
 from collections.abc import Callable
@@ -65,15 +64,23 @@ from PySide6.QtWidgets import (
 )
 
 from hierface_core.errors import HierfaceError, OutputError, ReportError
-from hierface_core.evaluation.report import (
-    TARGETS,
-    Report,
-    met,
-    model_report_folder,
-    read_report,
-    report_matches_model,
-    write_report,
+from hierface_core.evaluation.report import Report, model_report_folder, read_report, report_matches_model, write_report
+from hierface_core.evaluation.report_text import (
+    COLUMN_TIPS,
+    Line,
+    Row,
+    best_rows,
+    figure_lines,
+    figures_table,
+    fmt,
+    headline,
+    number,
+    report_title,
+    table_targets,
+    target_for,
+    target_name,
 )
+from hierface_core.evaluation.targets import TARGETS
 from hierface_core.progress import Progress, Work
 
 from ..flow_layout import flow_row, group
@@ -107,338 +114,32 @@ TARGET_COLOUR = "#fdd663"
 MET_BG, MET_FG = QColor(30, 84, 52), QColor("#b7efc5")
 MISSED_BG, MISSED_FG = QColor(110, 36, 36), QColor("#ffc4bf")
 NOTE_STYLE = "color: #bdc1c6;"
-KIND_TITLES = {"video": "the trained speaker's own clip", "other-speaker": "another speaker's clip",
-               "audio": "sound alone (no truth to score against)", "cross-validation": "cross-validation"}
 
 # ----------------------------------------------------------------------------------------- the figures
+# (the words are hierface_core.evaluation.report_text's, as in report.md; this view adds its colours)
 
-#: Decimals of a figure (3 unless listed).
-DIGITS = {"lip_error": 4, "point_error": 4, "lip_point_error": 4, "jitter": 2, "speech_distance": 2,
-          "seam_step": 2, "seam_step_mouth": 2, "seam_step_face": 2, "mouth_sharpness": 2}
-
-
-def fmt(value, key: str = "") -> str:
-    """A figure as the table shows it: "-" for null (or not finite), ints signed, floats to :data:`DIGITS`."""
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, int):
-        return f"{value:+d}" if value else "0"
-    if not isinstance(value, float):
-        return "-"
-    v = float(value)
-    if not math.isfinite(v):
-        return "-"
-    return f"{v:.{DIGITS.get(key, 3)}f}"
+#: The colour of each style of span (:data:`~hierface_core.evaluation.report_text.STYLES`).
+SPAN_COLOURS = {"met": "#81c995", "missed": "#f28b82", "n/a": "#9aa0a6", "ahead": "#81c995", "behind": "#f28b82"}
 
 
-#: The columns of a clip's table: (figure, header).
-CLIP_COLUMNS = (("r_open", "r_open"), ("lip_error", "lip error"), ("point_error", "point error"),
-                ("lip_point_error", "lip point error"), ("opening_amplitude", "opening amplitude"))
-#: The columns of a cross-validation table: ((figure, statistic), header).
-CV_COLUMNS = ((("r_open", "mean"), "r_open\nmean"), (("r_open", "worst"), "r_open\nworst fold"),
-              (("lip_error", "mean"), "lip\nerror"), (("opening_amplitude", "mean"), "opening\namplitude"),
-              (("mouth_sharpness", "mean"), "mouth\nsharpness"), (("seam_step_mouth", "mean"), "seam step\nmouth"),
-              (("seam_step_face", "mean"), "seam step\nface"), (("jitter", "mean"), "jitter"))
-#: The targets as the key under the table names them.
-TARGET_NAMES = {"r_open": "r_open (mean)", "r_open_worst": "worst fold", "r_open_other": "r_open (another speaker)",
-                "opening_amplitude": "opening amplitude", "mouth_sharpness": "mouth sharpness",
-                "seam_step": "seam step", "av_offset": "A/V offset"}
-#: What each column means (its header's tooltip).
-COLUMN_TIPS = {
-    "r_open": "correlation of the synthesized mouth opening with the person's, frame by frame (1: the same "
-              "movement)",
-    "lip_error": "mean distance of the lip points from the person's, over the inter-ocular distance (lower is "
-                 "better)",
-    "point_error": "mean distance of all 82 points from the person's, over the inter-ocular distance",
-    "lip_point_error": "mean distance of the lip points only, over the inter-ocular distance",
-    "opening_amplitude": "spread of the synthesized opening over the person's (1: as wide; below: a mumbling "
-                         "mouth)",
-    "mouth_sharpness": "median Laplacian variance of the synthesized mouth over the real one's (1: as sharp)",
-    "seam_step_mouth": "grey-level step across the mouth node's boundary over the real frames' (1: no seam)",
-    "seam_step_face": "grey-level step across the face's outer boundary over the real frames' (1: no seam)",
-    "jitter": "cluster changes per frame of the mouth node (lower: steadier)",
-}
-
-
-#: Which way each figure is better: "higher", "lower", or "one" (nearest 1: as the person's).
-BETTER = {"r_open": "higher", "lip_error": "lower", "point_error": "lower", "lip_point_error": "lower",
-          "jitter": "lower", "opening_amplitude": "one", "mouth_sharpness": "one", "seam_step_mouth": "one",
-          "seam_step_face": "one"}
-
-
-def best_rows(rows: list["Row"], col: int, figure: str) -> set[int]:
-    """The rows holding the best value of column ``col`` (ties all count), by :data:`BETTER`; none when the
-    figure has no direction or fewer than two rows have a value."""
-    way = BETTER.get(figure)
-    values = [(i, r.cells[col].value) for i, r in enumerate(rows)
-              if r.cells[col].value is not None and math.isfinite(r.cells[col].value)]
-    if way is None or len(values) < 2:
-        return set()
-    score = {"higher": lambda v: -v, "lower": lambda v: v, "one": lambda v: abs(v - 1.0)}[way]
-    top = min(score(v) for _, v in values)
-    return {i for i, v in values if score(v) <= top + 1e-12}
-
-
-def _d(value, digits: int) -> str:
-    """``value`` to ``digits`` decimals ("-" for null)."""
-    v = _num(value)
-    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
-
-
-def target_key(kind: str, figure: str, stat: str = "mean") -> str | None:
-    """The :data:`TARGETS` key that applies to ``figure`` (its ``stat`` in a cross-validation), or None."""
-    if figure == "r_open":
-        if kind == "cross-validation":
-            return "r_open_worst" if stat == "worst" else "r_open"
-        return "r_open_other" if kind == "other-speaker" else "r_open"
-    if figure in ("opening_amplitude", "mouth_sharpness"):
-        return figure
-    if figure in ("seam_step_mouth", "seam_step_face", "seam_step"):
-        return "seam_step"
-    if figure == "av_offset":
-        return "av_offset"
-    return None
-
-
-def _target_phrase(value, key: str | None) -> str:
-    """"target >= 0.65: met" (or missed, n/a); "" when no target applies."""
-    if key is None or key not in TARGETS:
-        return ""
-    ok = met(value, TARGETS[key])
-    return f"target {TARGETS[key]}: {'met' if ok else 'missed' if ok is not None else 'n/a'}"
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One cell of the figures table."""
-
-    text: str
-    value: float | None
-    target: str | None = None       # the TARGETS key that applies
-    met: bool | None = None
-    tip: str = ""
-
-
-@dataclass(frozen=True)
-class Row:
-    label: str
-    main: bool                      # hierface (an option set), not a baseline
-    cells: tuple[Cell, ...]
-
-
-def _num(v):
-    return v if isinstance(v, (int, float)) and not isinstance(v, bool) else None
-
-
-def figures_table(doc: dict) -> tuple[list[str], list[str], list[Row]]:
-    """The table of a report record: (column figure keys, headers, rows), hierface first.
-
-    Only the columns some row has a value for are kept. A cell's ``met`` says whether its value
-    meets the target of :data:`TARGETS` that applies (None: no target, or no value).
-    """
-    kind = doc.get("kind")
-    if kind == "cross-validation":
-        table = doc.get("table") or {}
-        options = [r for r in doc.get("option_sets") or [] if r in table]
-        rows = options + [r for r in doc.get("baselines") or [] if r in table and r not in options]
-        cols = [((k, s), h) for (k, s), h in CV_COLUMNS
-                if any(_num(((table[r] or {}).get(k) or {}).get(s)) is not None for r in rows)]
-        out = []
-        for r in rows:
-            cells = []
-            for (k, s), _ in cols:
-                entry = (table[r] or {}).get(k) or {}
-                v = _num(entry.get(s))
-                t = target_key(kind, k, s)
-                ok = met(v, TARGETS[t]) if t and v is not None else None
-                per = entry.get("per_fold") or []
-                tip = [f"{r}: {k.replace('_', ' ')} {s} {fmt(v, k)}"]
-                if _target_phrase(v, t):
-                    tip.append(_target_phrase(v, t))
-                if per:
-                    tip.append("per fold: " + ", ".join(fmt(_num(x), k) for x in per))
-                if entry.get("defined_folds") is not None and entry.get("defined_folds") != len(per):
-                    tip.append(f"defined on {entry['defined_folds']} of {len(per)} folds")
-                seeds = entry.get("per_seed")
-                if seeds and k == "r_open":
-                    tip.append("per seed, fold by fold: " + "; ".join(
-                        ", ".join(fmt(_num(x), k) for x in fold) for fold in seeds))
-                cells.append(Cell(fmt(v, k), v, t, ok, "\n".join(tip)))
-            out.append(Row(r, r in options, tuple(cells)))
-        return [f"{k}:{s}" for (k, s), _ in cols], [h for _, h in cols], out
-    methods = doc.get("methods") or {}
-    names = (["hierface"] if "hierface" in methods else []) + [m for m in methods if m != "hierface"]
-    cols = [(k, h) for k, h in CLIP_COLUMNS if any(_num((methods[m] or {}).get(k)) is not None for m in names)]
+def line_html(line: Line) -> str:
+    """A line of the report's text as rich text: bold, coloured verdicts, notes in italics."""
     out = []
-    for m in names:
-        cells = []
-        for k, _ in cols:
-            v = _num((methods[m] or {}).get(k))
-            t = target_key(kind, k)
-            ok = met(v, TARGETS[t]) if t and v is not None else None
-            tip = f"{m}: {k.replace('_', ' ')} {fmt(v, k)}"
-            if _target_phrase(v, t):
-                tip += f"\n{_target_phrase(v, t)}"
-            if v is None and k == "r_open":
-                tip += "\n(undefined: the prediction does not move, or the baseline does not apply)"
-            cells.append(Cell(fmt(v, k), v, t, ok, tip))
-        out.append(Row(m, m == "hierface", tuple(cells)))
-    return [k for k, _ in cols], [h for _, h in cols], out
-
-
-def _best_baseline(rows: list[Row], col: int) -> tuple[str, float] | None:
-    best = None
-    for row in rows:
-        v = row.cells[col].value if not row.main else None
-        if v is not None and (best is None or v > best[1]):
-            best = (row.label, v)
-    return best
-
-
-def _ok_span(value, key: str | None, text: str | None = None) -> str:
-    phrase = _target_phrase(value, key)
-    if not phrase:
-        return ""
-    ok = met(value, TARGETS[key])
-    colour = "#81c995" if ok else "#f28b82" if ok is not None else "#9aa0a6"
-    return f" <span style='color: {colour};'>({html.escape(text or phrase)})</span>"
-
-
-def headline(doc: dict) -> str:
-    """One or two lines of rich text: is the model good, and is it better than the best baseline?"""
-    kind = doc.get("kind")
-    f = doc.get("figures") or {}
-    if kind == "audio":
-        amp = _num(f.get("opening_amplitude_vs_training"))
-        bits = [f"<b>opening amplitude against the training speaker's {fmt(amp)}</b>"
-                + _ok_span(amp, "opening_amplitude")]
-        if _num(f.get("speech_distance")) is not None:
-            bits.append(f"speech distance {fmt(f['speech_distance'], 'speech_distance')}")
-        bits.append(f"A/V offset {fmt(_num(f.get('av_offset')))} frames" + _ok_span(_num(f.get("av_offset")),
-                                                                                   "av_offset"))
-        return " &nbsp;·&nbsp; ".join(bits)
-    keys, _, rows = figures_table(doc)
-    col = next((i for i, k in enumerate(keys) if k in ("r_open", "r_open:mean")), None)
-    if col is None:
-        return "No r_open in this report."
-    worst = next((i for i, k in enumerate(keys) if k == "r_open:worst"), None)
-    lines = []
-    best = _best_baseline(rows, col)
-    for row in rows:
-        if not row.main:
-            continue
-        c = row.cells[col]
-        what = "r_open mean" if kind == "cross-validation" else "r_open"
-        text = f"<b>{row.label} {what} {c.text}</b>" + _ok_span(c.value, c.target)
-        if worst is not None:
-            w = row.cells[worst]
-            text += f", worst fold {w.text}" + _ok_span(w.value, w.target)
-        if best is not None and c.value is not None:
-            d = c.value - best[1]
-            verdict = (f"<span style='color: #81c995;'>hierface ahead by {d:.3f}</span>" if d > 0 else
-                       f"<span style='color: #f28b82;'>the baseline is ahead by {-d:.3f}</span>" if d < 0 else
-                       "level with it")
-            text += f" &nbsp;·&nbsp; best baseline: {best[0]} {best[1]:.3f}, {verdict}"
-        lines.append(text)
-    return "<br>".join(lines) or "No hierface row in this report."
-
-
-def figure_lines(doc: dict) -> list[str]:
-    """The figures the table does not show, as rich-text list items (with their targets)."""
-    kind = doc.get("kind")
-    f = doc.get("figures") or {}
-    out = []
-    if kind == "cross-validation":
-        folds = doc.get("folds") or []
-        seeds = doc.get("seeds") or []
-        out.append(f"{len(folds)} blocked folds (frames " + ", ".join(f"{a}-{b - 1}" for a, b in folds)
-                   + f") x seeds {', '.join(str(s) for s in seeds)}: {f.get('models_trained', '?')} models "
-                   f"trained in {_d(f.get('seconds'), 1)} s")
-        table = doc.get("table") or {}
-        for name in doc.get("option_sets") or []:
-            t = table.get(name) or {}
-            bits = []
-            for k, label in (("point_error", "point error"), ("av_offset", "A/V offset (frames)"),
-                             ("within_2sd", "parameters within ±2 s.d.")):
-                e = t.get(k) or {}
-                if _num(e.get("mean")) is not None:
-                    v = e["mean"]
-                    bits.append(f"{label} {100 * v:.1f}%" if k == "within_2sd" else
-                                f"{label} {fmt(v, k)}" + _ok_span(v, target_key(kind, k)))
-            if bits:
-                out.append(f"{name} (mean over folds): " + "; ".join(bits))
-            cfg = (doc.get("configs") or {}).get(name) or {}
-            cl = cfg.get("clusters") or {}
-            if cl:
-                out.append(html.escape(f"{name} trained with k {cl.get('k_min')}-{cl.get('k_max')} step "
-                                       f"{cl.get('k_step')}, {cl.get('n_starts')} starts, projection "
-                                       f"{cl.get('projection')}, choice {cl.get('choice')}, smoothing "
-                                       f"{cfg.get('smoothing')}"))
-        if not any(_num(((table.get(n) or {}).get("mouth_sharpness") or {}).get("mean")) is not None
-                   for n in doc.get("option_sets") or []):
-            out.append("mouth sharpness and seam step: not measured (the held-out frames were not rendered)")
-    else:
-        if "opening_amplitude_vs_training" in f and kind != "audio":
-            v = _num(f["opening_amplitude_vs_training"])
-            out.append(f"opening amplitude against the training speaker's: {fmt(v)}"
-                       + _ok_span(v, "opening_amplitude"))
-        if "mouth_sharpness" in f:
-            v = _num(f["mouth_sharpness"])
-            out.append(f"mouth sharpness {fmt(v, 'mouth_sharpness')}" + _ok_span(v, "mouth_sharpness")
-                       + f": median Laplacian variance {_d(f.get('sharpness_output'), 1)} "
-                       f"synthesized against {_d(f.get('sharpness_reference'), 1)} on "
-                       f"{html.escape(str(f.get('reference', 'the reference frames')))}")
-            for node, s in (f.get("seam_step") or {}).items():
-                s = s or {}
-                v = _num(s.get("step"))
-                where = "the face's outer boundary" if node == "face" else f"the {node} node's boundary"
-                out.append(f"seam step at {where} {fmt(v, 'seam_step')}" + _ok_span(v, "seam_step")
-                           + f": {fmt(_num(s.get('output_grey_levels')), 'seam_step')} grey levels against "
-                           f"{fmt(_num(s.get('reference_grey_levels')), 'seam_step')}")
-        elif kind != "cross-validation":
-            out.append("mouth sharpness and seam step: not measured (the frames were not rendered)")
-        off = _num(f.get("av_offset"))
-        text = f"A/V offset {fmt(off)} frames" + _ok_span(off, "av_offset")
-        if "av_offset_person" in f:
-            text += f"; the person's own opening against the same sound: {fmt(_num(f['av_offset_person']))}"
+    for span in line:
+        text = html.escape(span.text)
+        if span.style == "strong":
+            text = f"<b>{text}</b>"
+        elif span.style == "note":
+            text = f"<i>{text}</i>"
+        elif span.style in SPAN_COLOURS:
+            text = f"<span style='color: {SPAN_COLOURS[span.style]};'>{text}</span>"
         out.append(text)
-        if f.get("jitter"):
-            out.append("jitter (cluster changes per frame): " + ", ".join(
-                f"{k} {fmt(_num(v), 'jitter')}" for k, v in f["jitter"].items()))
-        if f.get("within_2sd"):
-            out.append("parameters within ±2 s.d.: " + ", ".join(
-                f"{k} {100 * v:.1f}%" for k, v in f["within_2sd"].items() if _num(v) is not None))
-        if _num(f.get("speech_distance")) is not None:
-            out.append(f"speech distance to the training speaker (Fig 11): "
-                       f"{fmt(f['speech_distance'], 'speech_distance')} (0: the same distribution)")
-        if f.get("texture_mode_r"):
-            out.append("texture-mode trajectories against the person's (Figs 9 and 10), r per mode: " + "; ".join(
-                f"{k} " + ", ".join(_d(v, 2) for v in rs) for k, rs in f["texture_mode_r"].items()))
-        if _num(f.get("seconds")) is not None:
-            out.append(f"evaluated in {f['seconds']:.1f} s")
-    for note in doc.get("notes") or []:
-        out.append(f"<i>note: {html.escape(str(note))}</i>")
-    return out
+    return "".join(out)
 
 
-def report_title(doc: dict, folder: Path | None, saved: bool) -> str:
-    kind = doc.get("kind")
-    inp = doc.get("input") or {}
-    if kind == "cross-validation":
-        text = (f"Cross-validation of {inp.get('video')}: {inp.get('n_frames')} frames, "
-                f"{inp.get('frames_with_landmarks')} with landmarks")
-    else:
-        what = inp.get("video") or inp.get("audio")
-        span = inp.get("frames")
-        text = f"{what}" + (f", frames {span[0]}-{span[1] - 1}" if isinstance(span, list) and len(span) == 2 else "")
-        text += f": {KIND_TITLES.get(kind, kind)}"
-        model = doc.get("model") or {}
-        fr = model.get("frames") or {}
-        trained = (model.get("trained_on") or {}).get("video")
-        if trained:
-            text += f". Model trained on {fr.get('used', '?')} frames of {trained}"
-            if fr.get("first") is not None:
-                text += f" ({fr.get('first')}-{fr.get('last')})"
+def title_text(doc: dict, folder: Path | None, saved: bool) -> str:
+    """The report's title, and where it is kept."""
+    text = report_title(doc)
     if folder is not None:
         text += f" · {folder}"
     elif not saved:
@@ -526,7 +227,7 @@ def save_report_job(doc: dict, images: dict | None, source: Path | None, folder:
             if img is not None:
                 images["contact_sheet"] = img
     data = {k: v for k, v in doc.items() if k not in _HEADER}
-    return write_report(Report(data, images), folder)
+    return write_report(Report.of(data, images), folder)
 
 
 # ----------------------------------------------------------------------------------------- widgets
@@ -914,7 +615,7 @@ class ReportView(QWidget):
             rf = model_report_folder(folder)
             if (rf / "report.json").is_file():
                 try:
-                    doc = read_report(rf)
+                    doc = read_report(rf).data
                 except (HierfaceError, OSError) as exc:
                     doc = None
                     self.status.emit(f"the report beside the model ({rf.name}) cannot be read: {exc}")
@@ -1100,7 +801,7 @@ class ReportView(QWidget):
         stays."""
         folder = Path(folder)
         try:
-            doc = read_report(folder)
+            doc = read_report(folder).data
         except (HierfaceError, OSError) as exc:
             self.error.emit(exc)
             return False
@@ -1138,7 +839,7 @@ class ReportView(QWidget):
         self.progress_bar.setValue(1000)
         if doc is self.doc:
             self.folder = Path(folder)
-            self.title_label.setText(report_title(self.doc, self.folder, True))
+            self.title_label.setText(title_text(self.doc, self.folder, True))
         self.status.emit(f"saved the report to {folder}")
 
     # ------------------------------------------------------------------ showing
@@ -1181,11 +882,11 @@ class ReportView(QWidget):
             raise TypeError("the record is not an object")
         kind = doc["kind"]
         keys, headers, rows = figures_table(doc)
-        head = headline(doc)
-        lines = figure_lines(doc)
+        head = "<br>".join(line_html(h) for h in headline(doc))
+        lines = [line_html(line) for line in figure_lines(doc)]
         self._fill_table(kind, keys, headers, rows)
         self.doc, self._report, self.folder = doc, report, Path(folder) if folder is not None else None
-        self.title_label.setText(report_title(doc, self.folder, report is None))
+        self.title_label.setText(title_text(doc, self.folder, report is None))
         self.headline_label.setText(head)
         self.figures_label.setText("<ul style='margin-left: -20px;'>" + "".join(f"<li>{t}</li>" for t in lines)
                                    + "</ul>")
@@ -1215,10 +916,10 @@ class ReportView(QWidget):
             item = QTableWidgetItem(h)
             if j:
                 fig = keys[j - 1].split(":")[0]
-                tgt = target_key(kind, fig, keys[j - 1].split(":")[1] if ":" in keys[j - 1] else "mean")
+                tgt = target_for(kind, fig, keys[j - 1].split(":")[1] if ":" in keys[j - 1] else "mean")
                 tip = COLUMN_TIPS.get(fig, "")
-                if tgt:
-                    tip += f"\ntarget {TARGETS[tgt]}"
+                if tgt is not None:
+                    tip += f"\ntarget {tgt.text}"
                 item.setToolTip(tip)
             t.setHorizontalHeaderItem(j, item)
         bold = QFont(t.font())
@@ -1253,12 +954,11 @@ class ReportView(QWidget):
         t.resizeColumnsToContents()
         t.resizeRowsToContents()
         self._fit_table_height()
-        targets = [k for k in TARGET_NAMES if any(c.target == k for r in rows for c in r.cells)]
+        targets = table_targets(kind, rows)
         self.key_label.setText(
             "<span style='background: #1e5434; color: #b7efc5;'>&nbsp;met&nbsp;</span> "
             "<span style='background: #6e2424; color: #ffc4bf;'>&nbsp;missed&nbsp;</span> &nbsp;targets: "
-            + ", ".join(f"{'r_open' if k == 'r_open' and kind != 'cross-validation' else TARGET_NAMES[k]} "
-                        f"{html.escape(TARGETS[k])}" for k in targets)
+            + ", ".join(f"{target_name(kind, t)} {html.escape(t.text)}" for t in targets)
             + (". Errors are over the inter-ocular distance" if any("error" in k for k in keys) else "")
             + "; <b>bold</b>: the best of its column; hover a cell for its target"
             + (" and its value on each fold" if kind == "cross-validation" else "") + ".")
@@ -1311,8 +1011,8 @@ class ReportView(QWidget):
             lines = [("person", "the person", PERSON, 1.4, True), ("hierface", "hierface", HIERFACE, 2.0, False),
                      ("ridge", "ridge baseline", ROW_COLOURS["ridge"], 1.0, False)]
             r = ((doc.get("methods") or {}).get("hierface") or {}).get("r_open")
-            plot.setTitle("Mouth opening (inner lips / IOD)" + (f": r_open {fmt(_num(r), 'r_open')}"
-                                                                if _num(r) is not None else ""),
+            plot.setTitle("Mouth opening (inner lips / IOD)" + (f": r_open {fmt(number(r), 'r_open')}"
+                                                                if number(r) is not None else ""),
                           color="#e8eaed", size="10pt")
         for key, label, colour, width, dashed in lines:
             if key not in op:
@@ -1357,7 +1057,7 @@ class ReportView(QWidget):
             self.bar_items[r] = bars
             if ok.any():
                 lo = min(lo, float(per[ok].min()))
-        target = TARGETS["r_open"].replace(">=", "").strip()
+        target = f"{TARGETS['r_open'].low:g}"
         line = pg.InfiniteLine(float(target), angle=0, movable=False,
                                pen=pg.mkPen(TARGET_COLOUR, width=1.5, style=Qt.PenStyle.DashLine),
                                label=f"target {target}", labelOpts={"color": TARGET_COLOUR, "position": 0.03,
@@ -1396,7 +1096,7 @@ class ReportView(QWidget):
         if node is not None:
             rs = self._mode_r.get(node) or []
             for j in range(len(self._modes[node].get("hierface") or [])):
-                r = _num(rs[j]) if j < len(rs) else None
+                r = number(rs[j]) if j < len(rs) else None
                 self.mode_box.addItem(f"{j + 1}" + (f"  (r {r:.2f})" if r is not None else ""), j)
             self.mode_box.setCurrentIndex(min(keep, self.mode_box.count() - 1))
         self.mode_box.blockSignals(False)
@@ -1412,7 +1112,7 @@ class ReportView(QWidget):
             return
         tr = self._modes[node]
         sds = tr.get("sd") or []
-        sd = _num(sds[j]) if j < len(sds) else None
+        sd = number(sds[j]) if j < len(sds) else None
         sd = sd if sd else 1.0
         h = _series(tr["hierface"][j]) / sd
         x = np.arange(self._mode_start, self._mode_start + len(h), dtype=np.float64)
@@ -1425,7 +1125,7 @@ class ReportView(QWidget):
         self.mode_curves["hierface"] = plot.plot(x, h, pen=_pen(HIERFACE, 2.0), connect="finite", name="hierface")
         legend.setColumnCount(len(self.mode_curves))
         rs = self._mode_r.get(node) or []
-        r = _num(rs[j]) if j < len(rs) else None
+        r = number(rs[j]) if j < len(rs) else None
         plot.setTitle(f"{html.escape(str(node))}, texture mode {j + 1} (s.d. units; Figs 9-10)"
                       + (f": r = {r:.2f}" if r is not None else ""), color="#e8eaed", size="10pt")
         _fit_y(plot, [c.getData()[1] for c in self.mode_curves.values()], headroom=0.35, lo=-2.0, hi=2.0)
@@ -1448,7 +1148,7 @@ class ReportView(QWidget):
                 self.av_curves[key] = plot.plot(lags[:len(y)], y, pen=_pen(colour, 1.4 if dashed else 2.0, dashed),
                                                 connect="finite", name=label, symbol="o", symbolSize=4,
                                                 symbolBrush=colour, symbolPen=None)
-        off = _num((doc.get("figures") or {}).get("av_offset"))
+        off = number((doc.get("figures") or {}).get("av_offset"))
         if off is not None:
             plot.addItem(pg.InfiniteLine(off, angle=90, pen=pg.mkPen(TARGET_COLOUR, width=1,
                                                                      style=Qt.PenStyle.DashLine)))

@@ -448,7 +448,7 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     }
     if train_speech is not None:
         data["series"]["speech"] = {"training": _points(train_speech), "clip": _points(res.speech)}
-    return Report(data, images)
+    return Report.of(data, images)
 
 
 def _method_scores(shapes: dict[str, np.ndarray], P_all: np.ndarray, rows: np.ndarray, energy: np.ndarray,
@@ -632,7 +632,7 @@ def evaluate_audio(model: HierfaceModel, audio_path: Path, *, options: SynthOpti
             "methods": {}, "figures": figures, "series": series,
             "notes": ["sound alone: no truth, so no r_open or lip error; the opening amplitude is against the "
                       "training speaker's own"]}
-    return Report(data, images)
+    return Report.of(data, images)
 
 
 # ----------------------------------------------------------------------------- cross-validation
@@ -846,5 +846,5 @@ def cross_validate(video: Path, landmarks: Path | LandmarkSequence, *, n_folds: 
                   "only; hierface's per-fold figures are the mean over seeds; baselines are fitted on the same "
                   "training frames"],
     }
-    return Report(data, {})
+    return Report.of(data)
 

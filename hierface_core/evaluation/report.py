@@ -7,20 +7,23 @@ one step: everything goes into a temporary folder beside the target, which is re
 at the end, so an interrupted run leaves no half report; an existing folder is replaced only if it
 is a report hierface wrote. :func:`read_report` reads ``report.json`` back (the GUI shows it).
 
-``report.json`` layout (``version`` 1)::
+``report.json`` layout (``version`` 2; a version-1 report is read through :data:`MIGRATIONS`)::
 
-    {"format": "hierface-report", "version": 1, "written_by": "hierface X.Y", "created": ISO time,
+    {"format": "hierface-report", "version": 2, "written_by": "hierface X.Y", "created": ISO time,
      "kind": "video" | "other-speaker" | "audio" | "cross-validation",
      "model": {...}, "input": {...},
      "methods": {method: {figure: value}},                  # one clip: hierface and the baselines
      "table": {row: {figure: {"mean", "worst", "per_fold"}}}, # cross-validation
      "figures": {...}, "series": {...}, "plots": [file names], "notes": [...]}
 
-A figure that is undefined (a constant series, a baseline that does not apply) is ``null``.
+A figure that is undefined (a constant series, a baseline that does not apply) is ``null``. A cross-validation
+also holds ``n_folds``, ``folds``, ``seeds``, ``configs``, ``option_sets`` and ``baselines``. A field this version
+does not know is refused (the report is from a newer hierface, or not hierface's).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -31,66 +34,137 @@ import numpy as np
 from hierface_core import __version__
 from hierface_core.errors import InputFileError, ReportError
 from hierface_core.evaluation.report_schema import KINDS, checked_report
+from hierface_core.evaluation.report_text import report_markdown
+from hierface_core.files.model_file import config_v1_to_v2
 from hierface_core.files.outputs import REPORT_FORMAT, check_outputs, is_report_folder
 from hierface_core.files.store import MAX_JSON_BYTES, atomic_dir, parse_json_bounded, read_bytes_bounded
 
-__all__ = ["REPORT_VERSION", "TARGETS", "Report", "write_report", "read_report", "report_markdown",
-           "report_plots", "met", "model_report_folder", "report_matches_model"]
+__all__ = ["REPORT_VERSION", "MIGRATIONS", "Report", "write_report", "read_report", "report_plots",
+           "model_report_folder", "report_matches_model"]
 
-REPORT_VERSION = 1
-
-#: The targets a report prints beside its figures (hierface's own; the figures are METRICS.md's), as (text, test).
-TARGETS = {
-    "r_open": ">= 0.65",                 # cross-validated mean on the same speaker
-    "r_open_worst": ">= 0.55",
-    "r_open_other": ">= 0.55",           # other speakers' clips
-    "opening_amplitude": "0.8-1.2",
-    "mouth_sharpness": ">= 0.8",
-    "seam_step": "<= 1.5",
-    "av_offset": "-1..1",
-}
+REPORT_VERSION = 2
 
 
-#: Below this peak correlation between the opening and the speech energy, the A/V offset is flagged as weak.
-WEAK_AV_CORRELATION = 0.2
+def _v1_to_v2(doc: dict) -> dict:
+    """Version 1 (hierface 0.1): its training configurations (``configs``, ``model.config``) as version 2 records
+    them (:func:`~hierface_core.files.model_file.config_v1_to_v2`: one speaker-normalisation setting)."""
+    doc = dict(doc)
+    if isinstance(doc.get("configs"), dict):
+        doc["configs"] = {k: config_v1_to_v2(v) if isinstance(v, dict) else v for k, v in doc["configs"].items()}
+    model = doc.get("model")
+    if isinstance(model, dict) and isinstance(model.get("config"), dict):
+        doc["model"] = {**model, "config": config_v1_to_v2(model["config"])}
+    return doc
+
+
+#: ``MIGRATIONS[v]`` upgrades a report from version v to v + 1.
+MIGRATIONS = {1: _v1_to_v2}
+#: The fields of a report of one clip alone, and of a cross-validation alone.
+CLIP_FIELDS = ("model", "methods")
+CV_FIELDS = ("table", "configs", "option_sets", "baselines", "n_folds", "folds", "seeds")
+#: The header :func:`write_report` writes (it describes that write).
+HEADER = ("format", "version", "written_by", "created")
 
 
 @dataclass(frozen=True, eq=False)
 class Report:
-    """What an evaluation run found.
+    """What an evaluation run found: the record of ``report.json`` (its layout in the module docstring), typed
+    at the top, and the images JSON cannot hold.
 
     Attributes
     ----------
-    data : dict
-        JSON-ready record (the layout in the module docstring, without the header fields
-        ``format``, ``version``, ``written_by``, ``created``, ``plots``, which :func:`write_report` adds).
+    kind : str
+        One of :data:`~hierface_core.evaluation.report_schema.KINDS`.
+    model, input, figures, series : dict
+        The model evaluated (a clip's), the input, the figures beyond the table, the curves the plots draw.
+    methods : dict
+        One clip: each method's (hierface's and the baselines') figures.
+    table, configs : dict
+        A cross-validation: each row's figures (mean, worst, per fold), each option set's training configuration.
+    option_sets, baselines, seeds : tuple
+    folds : tuple of (start, end)
+    n_folds : int or None
+    notes, plots : tuple of str
+    written_by, created : str or None
+        Who wrote the report and when (None until it is written).
     images : dict of str to ndarray
         Images kept by the run, ``(H, W, 3)`` uint8 BGR, written as ``NAME.png`` (the contact sheet).
     """
 
-    data: dict
-    images: dict = field(default_factory=dict)
+    kind: str
+    model: dict = field(default_factory=dict)
+    input: dict = field(default_factory=dict)
+    methods: dict = field(default_factory=dict)
+    table: dict = field(default_factory=dict)
+    configs: dict = field(default_factory=dict)
+    option_sets: tuple = ()
+    baselines: tuple = ()
+    n_folds: int | None = None
+    folds: tuple = ()
+    seeds: tuple = ()
+    figures: dict = field(default_factory=dict)
+    series: dict = field(default_factory=dict)
+    notes: tuple = ()
+    plots: tuple = ()
+    written_by: str | None = None
+    created: str | None = None
+    images: dict = field(default_factory=dict, repr=False)
+
+    #: The record's fields, in the order report.json holds them.
+    FIELDS = ("kind", "model", "input", "methods", "table", "configs", "option_sets", "baselines", "n_folds",
+              "folds", "seeds", "figures", "series", "notes", "plots")
+
+    @classmethod
+    def of(cls, record: dict, images: dict | None = None) -> "Report":
+        """The report of a record an evaluation made (no header yet)."""
+        unknown = set(record) - set(cls.FIELDS) - set(HEADER)
+        if unknown:
+            raise ValueError(f"a report has no field {sorted(unknown)[0]!r}")
+        lists = ("option_sets", "baselines", "folds", "seeds", "notes", "plots")
+        return cls(**{k: (tuple(v) if k in lists and v is not None else v) for k, v in record.items()
+                      if k not in ("format", "version")}, images=dict(images or {}))
 
     @property
-    def kind(self) -> str:
-        return self.data["kind"]
+    def data(self) -> dict:
+        """The record as ``report.json`` holds it (without the format header), for the formatters and plots."""
+        out = {k: getattr(self, k) for k in ("written_by", "created") if getattr(self, k) is not None}
+        skip = CLIP_FIELDS if self.kind == "cross-validation" else CV_FIELDS
+        for k in self.FIELDS:
+            if k not in skip:
+                v = getattr(self, k)
+                out[k] = [list(f) for f in v] if k == "folds" else list(v) if isinstance(v, tuple) else v
+        return out
+
+    def to_json(self) -> dict:
+        """The whole ``report.json`` record: the format header first, then :attr:`data`."""
+        return {"format": REPORT_FORMAT, "version": REPORT_VERSION, **self.data}
 
 
-def met(value, target: str) -> bool | None:
-    """Whether ``value`` meets ``target`` (">= a", "<= a", "a-b" or "a..b"); None when either is missing."""
-    if value is None or not target:
-        return None
-    v = float(value)
-    t = target.replace(" ", "")
-    if t.startswith(">="):
-        return v >= float(t[2:])
-    if t.startswith("<="):
-        return v <= float(t[2:])
-    for sep in ("..", "-"):
-        if sep in t[1:]:
-            i = t.index(sep, 1)
-            return float(t[:i]) <= v <= float(t[i + len(sep):])
-    raise ValueError(f"unknown target {target!r}")
+def read_record(doc, path) -> Report:
+    """The report of a parsed ``report.json``: format and version checked, migrated to this version, every field
+    checked (:func:`~.report_schema.checked_report`), and a field this version does not know refused.
+
+    Raises
+    ------
+    ReportError
+    """
+    if not isinstance(doc, dict) or doc.get("format") != REPORT_FORMAT:
+        raise ReportError(f"{path} is not a hierface report")
+    version = doc.get("version")
+    if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= REPORT_VERSION:
+        shown = version if isinstance(version, int) and abs(version) < 10**6 else "?"
+        raise ReportError(f"{path} is a report of version {shown}; this hierface reads versions 1 to "
+                          f"{REPORT_VERSION}" + (": update hierface" if isinstance(shown, int) and shown > 1 else ""))
+    if doc.get("kind") not in KINDS:
+        raise ReportError(f"{path} holds a report of an unknown kind")
+    while version < REPORT_VERSION:
+        doc = MIGRATIONS[version](doc)
+        version += 1
+    unknown = sorted(set(doc) - set(Report.FIELDS) - set(HEADER))
+    if unknown:
+        raise ReportError(f"{path} holds a field this hierface does not know ({unknown[0]!r:.40}): a report of a "
+                          "newer hierface, or not hierface's")
+    return Report.of(checked_report({**doc, "version": REPORT_VERSION}, path))
 
 
 # ----------------------------------------------------------------------------- plots
@@ -193,189 +267,6 @@ def _cv_plots(data: dict, pl) -> dict[str, np.ndarray]:
 
 # ----------------------------------------------------------------------------- markdown
 
-def _fmt(v, digits: int = 3) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, int):
-        return f"{v:+d}" if v else "0"
-    return f"{v:.{digits}f}"
-
-
-def _target(v, key: str) -> str:
-    t = TARGETS.get(key, "")
-    ok = met(v, t)
-    if not t:
-        return ""
-    return f" (target {t}: {'met' if ok else 'missed' if ok is not None else 'n/a'})"
-
-
-def model_settings(config: dict) -> str:
-    """A model's training configuration (``info["config"]``) as one line: the method and what differs from the
-    paper's settings."""
-    if not config:
-        return "not recorded"
-    method = config.get("method", "paper")
-    bits = [f"method {method}"]
-    kernel = config.get("kernel") or {}
-    if method == "kernel":
-        taper = kernel.get("taper")
-        bits.append(f"context {kernel.get('context')}"
-                    + (f" with a {taper:g}-frame taper" if isinstance(taper, (int, float)) and taper > 0 else "")
-                    + (", whitened" if kernel.get("whiten", True) else "")
-                    + ((", predictable spread restored" if kernel.get("gain_mode") == "predictable"
-                        else ", spread restored") if kernel.get("gain") else ""))
-    if (config.get("mfcc") or {}).get("c0"):
-        bits.append("c0 (log energy) in the speech vector")
-    if config.get("detail"):
-        bits.append("detail layer")
-    if config.get("silence"):
-        bits.append("silence model")
-    if config.get("temporal", "none") != "none":
-        bits.append(f"temporal {config['temporal']}")
-    tree = config.get("hierarchy")
-    if tree:
-        from hierface_core.errors import HierfaceError
-        from hierface_core.files.hierarchy import Hierarchy, hierarchy_name
-
-        try:
-            name = hierarchy_name(Hierarchy.from_dict(tree))
-        except HierfaceError:   # a damaged record: say so rather than fail the report
-            name = "?"
-        if name != "paper":
-            bits.append(f"hierarchy {name or 'custom'}")
-    for key, default, text in (("smoothing", 5, "smoothing {} frames"),
-                               ("speaker_normalisation", "none", "{} at training"),
-                               ("interpolation", "linear", "{} warps"), ("speaker_norm", "off", "speaker mapping {}"),
-                               ("variance_kept", 0.98, "variance kept {}")):
-        v = config.get(key, default)
-        if v != default:
-            bits.append(text.format(v))
-    cl = config.get("clusters") or {}
-    if method == "paper":
-        bits += [f"{k} {cl[k]}" for k, d in (("choice", "hard"), ("projection", "paper")) if cl.get(k, d) != d]
-    return ", ".join(bits)
-
-
-def report_markdown(data: dict) -> str:
-    """``report.md``: the figures as a person reads them, the plots below."""
-    kind = data["kind"]
-    inp = data.get("input", {})
-    lines = []
-    if kind == "cross-validation":
-        lines.append(f"# hierface cross-validation: {inp.get('video')}")
-        lines.append("")
-        lines.append(f"{data['n_folds']} blocked folds of the {inp.get('n_frames')} frames x seeds "
-                     f"{', '.join(str(s) for s in data['seeds'])}; each model trained on the other folds only "
-                     f"({data['figures'].get('models_trained')} models, {data['figures'].get('seconds')} s).")
-        lines.append("")
-        cols = [("r_open", "mean"), ("r_open", "worst"), ("lip_error", "mean"), ("opening_amplitude", "mean"),
-                ("mouth_sharpness", "mean"), ("seam_step_mouth", "mean"), ("seam_step_face", "mean"),
-                ("jitter", "mean")]
-        head = ["r_open mean", "r_open worst fold", "lip error", "opening amplitude", "mouth sharpness",
-                "seam step (mouth)", "seam step (face)", "jitter"]
-        lines.append("| | " + " | ".join(head) + " |")
-        lines.append("|---" * (len(head) + 1) + "|")
-        for row in list(data.get("option_sets", [])) + list(data.get("baselines", [])):
-            t = data["table"].get(row, {})
-            cells = [_fmt((t.get(k) or {}).get(s)) for k, s in cols]
-            label = f"**{row}**" if row in data.get("option_sets", []) else f"{row} (baseline)"
-            lines.append(f"| {label} | " + " | ".join(cells) + " |")
-        lines.append("")
-        lines.append("Targets: r_open mean >= 0.65, worst fold >= 0.55, opening amplitude 0.8-1.2, "
-                     "mouth sharpness >= 0.8, seam step <= 1.5.")
-        lines.append("")
-        for name in data.get("option_sets", []):
-            lines.append(f"- **{name}**: {model_settings((data.get('configs') or {}).get(name) or {})}")
-        lines.append("")
-        lines.append("r_open per fold:")
-        lines.append("")
-        lines.append("| | " + " | ".join(f"{a}-{b - 1}" for a, b in data["folds"]) + " |")
-        lines.append("|---" * (len(data["folds"]) + 1) + "|")
-        for row in list(data.get("option_sets", [])) + list(data.get("baselines", [])):
-            pf = (data["table"].get(row, {}).get("r_open") or {}).get("per_fold") or [None] * len(data["folds"])
-            lines.append(f"| {row} | " + " | ".join(_fmt(v) for v in pf) + " |")
-    else:
-        what = inp.get("video") or inp.get("audio")
-        span = inp.get("frames")
-        title = {"video": "the trained speaker's own video", "other-speaker": "another speaker's clip",
-                 "audio": "sound alone"}[kind]
-        lines.append(f"# hierface evaluation: {what}" + (f", frames {span[0]}-{span[1] - 1}" if span else ""))
-        lines.append("")
-        model = data.get("model", {})
-        trained = (model.get("trained_on") or {}).get("video")
-        fr = model.get("frames") or {}
-        lines.append(f"Model {model.get('path') or ''} trained on {fr.get('used', '?')} frames of {trained} "
-                     f"({fr.get('first', '?')}-{fr.get('last', '?')}); {title}.")
-        lines.append("")
-        lines.append(f"Model settings: {model_settings(model.get('config') or {})}.")
-        lines.append("")
-        methods = data.get("methods", {})
-        if methods:
-            keys = [("r_open", "r_open"), ("lip_error", "lip error"), ("point_error", "point error"),
-                    ("lip_point_error", "lip point error"), ("opening_amplitude", "opening amplitude")]
-            keys = [(k, h) for k, h in keys if any(k in m for m in methods.values())]
-            lines.append("| method | " + " | ".join(h for _, h in keys) + " |")
-            lines.append("|---" * (len(keys) + 1) + "|")
-            for name, m in methods.items():
-                label = "**hierface**" if name == "hierface" else f"{name} (baseline)"
-                lines.append(f"| {label} | " + " | ".join(_fmt(m.get(k)) for k, _ in keys) + " |")
-            lines.append("")
-            lines.append(("Errors are over the inter-ocular distance; r" if kind == "video" else "R") +
-                         "_open and the opening amplitude are against the person's own opening (METRICS.md).")
-            lines.append("")
-        f = data.get("figures", {})
-        lines.append("## Figures")
-        lines.append("")
-        if "opening_amplitude_vs_training" in f:
-            lines.append(f"- opening amplitude against the training speaker's: "
-                         f"{_fmt(f['opening_amplitude_vs_training'])}"
-                         f"{_target(f['opening_amplitude_vs_training'], 'opening_amplitude')}")
-        if "mouth_sharpness" in f:
-            lines.append(f"- mouth sharpness: {_fmt(f['mouth_sharpness'])}"
-                         f"{_target(f['mouth_sharpness'], 'mouth_sharpness')}"
-                         f" (median Laplacian variance {_fmt(f.get('sharpness_output'), 1)} against "
-                         f"{_fmt(f.get('sharpness_reference'), 1)} on {f.get('reference')})")
-            for node, s in (f.get("seam_step") or {}).items():
-                where = "the face's outer boundary" if node == "face" else f"the {node} node's boundary"
-                lines.append(f"- seam step at {where}: {_fmt(s.get('step'), 2)}{_target(s.get('step'), 'seam_step')}"
-                             f" ({_fmt(s.get('output_grey_levels'), 2)} grey levels against "
-                             f"{_fmt(s.get('reference_grey_levels'), 2)}; background {f.get('background')})")
-        peak = f.get("av_peak_r")
-        weak = (f" (its correlation is only {peak:.2f}: the opening hardly follows the speech energy, so the "
-                "offset means little)" if peak is not None and peak < WEAK_AV_CORRELATION else
-                f" (correlation {peak:.2f})" if peak is not None else "")
-        lines.append(f"- A/V offset: {_fmt(f.get('av_offset'))} frames{_target(f.get('av_offset'), 'av_offset')}{weak}"
-                     + (f"; the person's own opening against the same sound: {_fmt(f.get('av_offset_person'))}"
-                        if "av_offset_person" in f else ""))
-        sm = f.get("speaker_mapping")
-        if sm and sm.get("mode") != "off":
-            why = (f" (speech distance {sm['distance']:.1f} against the threshold {sm['threshold']:.1f})"
-                   if sm.get("distance") is not None else "")
-            lines.append(f"- speaker mapping ({sm['mode']}): {'used' if sm['used'] else 'not used'}{why}")
-        if f.get("jitter"):
-            lines.append("- jitter (cluster changes per frame): " +
-                         ", ".join(f"{k} {_fmt(v, 2)}" for k, v in f["jitter"].items()))
-        if f.get("within_2sd"):
-            lines.append("- parameters within +-2 s.d.: " +
-                         ", ".join(f"{k} {100 * v:.1f}%" for k, v in f["within_2sd"].items() if v is not None))
-        if f.get("speech_distance") is not None:
-            lines.append(f"- speech distance to the training speaker (Fig 11): {_fmt(f['speech_distance'], 2)}")
-        if f.get("texture_mode_r"):
-            lines.append("- texture-mode trajectories against the person's (Figs 9 and 10), r per mode: " +
-                         "; ".join(f"{k} " + ", ".join(_fmt(v, 2) for v in rs)
-                                   for k, rs in f["texture_mode_r"].items()))
-    for note in data.get("notes", []):
-        lines.append("")
-        lines.append(f"Note: {note}")
-    for name in data.get("plots", []):
-        lines.append("")
-        lines.append(f"![{Path(name).stem}]({name})")
-    lines.append("")
-    return "\n".join(lines)
-
-
 # ----------------------------------------------------------------------------- files
 
 def model_report_folder(model_folder: str | Path) -> Path:
@@ -406,33 +297,33 @@ def write_report(report: Report, folder: str | Path) -> Path:
 
     folder = Path(folder)
     check_outputs({"the report folder": (folder, "report")}, {})
-    data = dict(report.data)
-    images = dict(report_plots(data))
+    images = dict(report_plots(report.data))
     images |= report.images
-    header = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "written_by": f"hierface {__version__}",
-              "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    # The header leads the file and always describes this write (a record read back keeps its own fields).
-    data = {**header, **{k: v for k, v in data.items() if k not in header and k != "plots"},
-            "plots": [f"{k}.png" for k in images]}
+    # The header leads the file and always describes this write (a report read back keeps its own fields).
+    written = dataclasses.replace(report, written_by=f"hierface {__version__}",
+                                  created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                                  plots=tuple(f"{k}.png" for k in images))
+    doc = written.to_json()
     pngs = {f"{k}.png": encode_png(v) for k, v in images.items()}
-    text = json.dumps(data, indent=1, allow_nan=False)
+    text = json.dumps(doc, indent=1, allow_nan=False)
     with atomic_dir(folder, replaceable=is_report_folder) as tmp:
         (tmp / "report.json").write_text(text, encoding="utf-8")
-        (tmp / "report.md").write_text(report_markdown(data), encoding="utf-8")
+        (tmp / "report.md").write_text(report_markdown(written.data), encoding="utf-8")
         for name, blob in pngs.items():
             (tmp / name).write_bytes(blob)
     return folder
 
 
-def read_report(folder: str | Path) -> dict:
-    """The record of a report folder (``report.json``), checked whole (:func:`~.report_schema.checked_report`).
+def read_report(folder: str | Path) -> Report:
+    """The report of a folder (its ``report.json``; :func:`read_record`).
 
     Raises
     ------
     InputFileError
         No report.json there.
     ReportError
-        Not a hierface report, damaged (NaN included), or of a newer version.
+        Not a hierface report, damaged (NaN included), of a newer version, or holding a field this version does
+        not know.
     """
     folder = Path(folder)
     path = folder / "report.json" if folder.is_dir() else folder
@@ -440,13 +331,4 @@ def read_report(folder: str | Path) -> dict:
         raise InputFileError(f"no report at {folder} (report.json missing); write one with hierface evaluate")
     doc = parse_json_bounded(read_bytes_bounded(path, MAX_JSON_BYTES, ReportError), path, ReportError,
                              "report", strict=True)
-    if not isinstance(doc, dict) or doc.get("format") != REPORT_FORMAT:
-        raise ReportError(f"{path} is not a hierface report")
-    version = doc.get("version")
-    if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= REPORT_VERSION:
-        shown = version if isinstance(version, int) and abs(version) < 10**6 else "?"
-        raise ReportError(f"{path} is a report of version {shown}; this hierface reads version "
-                          f"{REPORT_VERSION}" + (": update hierface" if isinstance(shown, int) and shown > 1 else ""))
-    if doc.get("kind") not in KINDS:
-        raise ReportError(f"{path} holds a report of an unknown kind")
-    return checked_report(doc, path)
+    return read_record(doc, path)

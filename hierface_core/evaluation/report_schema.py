@@ -19,7 +19,8 @@ The rules, beside the layout in :mod:`hierface_core.evaluation.report`:
   an option set never takes a baseline's name; no text holds a control character;
 * ``plots`` names PNG files inside the folder.
 
-Fields this version does not know are kept as they are and read by nobody.
+A top-level field this version does not know is refused (:func:`~hierface_core.evaluation.report.read_record`);
+inside a part, one is kept as it is and read by nobody.
 """
 
 from __future__ import annotations

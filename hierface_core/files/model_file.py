@@ -41,8 +41,6 @@ MODEL_FORMAT = "hierface-model"
 MODEL_FORMAT_VERSION = 2
 
 
-
-
 def _fill(record, defaults: dict) -> None:
     """Set each of ``defaults`` that ``record`` (a JSON object, or anything a damaged file holds) lacks."""
     if isinstance(record, dict):
@@ -71,23 +69,29 @@ def _v1_to_v2(manifest: dict) -> dict:
     if norm == "cmvn":
         m["speaker_norm"] = "cmvn"
     info = m.get("info")
-    config = info.get("config") if isinstance(info, dict) else None
-    if isinstance(config, dict):
-        config = dict(config)
-        config.pop("fps", None)
-        _fill(config, {"method": "paper", "interpolation": "linear", "speaker_norm": "off", "temporal": "none",
-                       "detail": False, "silence": False})
-        if config.pop("speaker_normalisation", "none") == "cmvn":
-            config["speaker_norm"] = "cmvn"
-        for part in ("mfcc", "kernel"):
-            if isinstance(config.get(part), dict):
-                config[part] = dict(config[part])
-        _fill(config.get("mfcc"), {"c0": False})
-        if isinstance(config.get("mfcc"), dict):
-            config["mfcc"].pop("fps", None)
-        _fill(config.get("kernel"), {"gain_mode": "full", "whiten": True, "taper": 0.0})
-        m["info"] = {**info, "config": config}
+    if isinstance(info, dict) and isinstance(info.get("config"), dict):
+        m["info"] = {**info, "config": config_v1_to_v2(info["config"])}
     return m
+
+
+def config_v1_to_v2(config: dict) -> dict:
+    """A training configuration as a version-1 model or report recorded it, as version 2 records it (the same
+    steps as :func:`_v1_to_v2`'s: the two speaker-normalisation fields made one, the settings early models lack
+    at the values they were trained with, no frame rate)."""
+    config = dict(config)
+    config.pop("fps", None)
+    _fill(config, {"method": "paper", "interpolation": "linear", "speaker_norm": "off", "temporal": "none",
+                   "detail": False, "silence": False})
+    if config.pop("speaker_normalisation", "none") == "cmvn":
+        config["speaker_norm"] = "cmvn"
+    for part in ("mfcc", "kernel"):
+        if isinstance(config.get(part), dict):
+            config[part] = dict(config[part])
+    _fill(config.get("mfcc"), {"c0": False})
+    if isinstance(config.get("mfcc"), dict):
+        config["mfcc"].pop("fps", None)
+    _fill(config.get("kernel"), {"gain_mode": "full", "whiten": True, "taper": 0.0})
+    return config
 
 
 #: ``MIGRATIONS[v]`` upgrades a manifest from version v to v + 1 (arrays are renamed through it).

@@ -12,10 +12,12 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QApplication, QFileDialog
 
-from app.training.report_view import EMPTY_NO_REPORT, figures_table, fmt, landmarks_beside
+from app.training.report_view import EMPTY_NO_REPORT, landmarks_beside
 from hierface_core.errors import InputFileError, OutputError, ReportError
 from hierface_core.evaluation.evaluate import evaluate_video
-from hierface_core.evaluation.report import TARGETS, met, model_report_folder, read_report, write_report
+from hierface_core.evaluation.report import model_report_folder, read_report, write_report
+from hierface_core.evaluation.report_text import figures_table, fmt
+from hierface_core.evaluation.targets import TARGETS
 from hierface_core.files.outputs import is_report_folder
 from hierface_core.files.store import TMP_PREFIX
 from hierface_core.progress import run
@@ -161,11 +163,11 @@ def test_evaluate_on_a_clip_fills_the_table_and_draws_the_opening(training, samp
     c = _column(t, "r_open")
     assert t.item(0, c).text() == fmt(r, "r_open") == f"{r:.3f}"
     # a target applies: the cell says whether it is met, with the target in its tooltip
-    assert t.item(0, c).data(Qt.ItemDataRole.UserRole) == met(r, TARGETS["r_open"])
-    assert TARGETS["r_open"] in t.item(0, c).toolTip()
+    assert t.item(0, c).data(Qt.ItemDataRole.UserRole) == TARGETS["r_open"].met(r)
+    assert TARGETS["r_open"].text in t.item(0, c).toolTip()
     a = _column(t, "opening amplitude")
     amp = doc["methods"]["hierface"]["opening_amplitude"]
-    assert t.item(0, a).data(Qt.ItemDataRole.UserRole) == met(amp, TARGETS["opening_amplitude"])
+    assert t.item(0, a).data(Qt.ItemDataRole.UserRole) == TARGETS["opening_amplitude"].met(amp)
     # no target for the errors; null is "-"
     assert t.item(0, _column(t, "lip error")).data(Qt.ItemDataRole.UserRole) is None
     assert doc["methods"]["mean shape"]["r_open"] is None
@@ -216,7 +218,7 @@ def test_a_report_is_kept_beside_the_model_and_shown_for_that_model_only(trainin
     kept = model_report_folder(folder)
     assert kept == tmp_path / "talk.model.report" and is_report_folder(kept)
     assert rv.folder == kept and any(str(kept) in m for m in statuses)
-    r = read_report(kept)["methods"]["hierface"]["r_open"]
+    r = read_report(kept).methods["hierface"]["r_open"]
     assert r == pytest.approx(rv.doc["methods"]["hierface"]["r_open"])
     # another model and back: the report comes back from its folder
     s.set_model(None)
@@ -281,10 +283,10 @@ def test_cross_validation_draws_a_bar_per_fold_and_row(project_window, sample_sp
     c = _column(t, "r_open mean")
     mean = table["hierface"]["r_open"]["mean"]
     assert t.item(0, c).text() == fmt(mean, "r_open")
-    assert t.item(0, c).data(Qt.ItemDataRole.UserRole) == met(mean, TARGETS["r_open"])
+    assert t.item(0, c).data(Qt.ItemDataRole.UserRole) == TARGETS["r_open"].met(mean)
     w = _column(t, "r_open worst fold")
-    assert t.item(0, w).data(Qt.ItemDataRole.UserRole) == met(table["hierface"]["r_open"]["worst"],
-                                                              TARGETS["r_open_worst"])
+    assert t.item(0, w).data(Qt.ItemDataRole.UserRole) == TARGETS["r_open_worst"].met(
+        table["hierface"]["r_open"]["worst"])
     assert "per fold" in t.item(0, c).toolTip()
     # not rendered: no sharpness or seam columns, and the list says so
     assert "mouth sharpness" not in [t.horizontalHeaderItem(j).text().replace("\n", " ")
@@ -352,7 +354,7 @@ def test_open_report_of_a_damaged_folder_is_an_error_and_keeps_the_report_shown(
     assert errors == [] and rv.folder == written_report
     shown = rv.doc
     r_text = rv.table.item(0, 1).text()
-    assert r_text == fmt(read_report(written_report)["methods"]["hierface"]["r_open"], "r_open")
+    assert r_text == fmt(read_report(written_report).methods["hierface"]["r_open"], "r_open")
     assert rv.contact_sheet is None and not rv.sheet_box.isVisible()      # not rendered: no contact sheet
     # cut short
     bad = tmp_path / "bad.report"
@@ -396,7 +398,7 @@ def test_save_report_never_replaces_a_foreign_folder(training, written_report, t
     rv.save_button.click()
     _wait(qtbot, rv)
     assert len(errors) == 1 and is_report_folder(tmp_path / "copy.report")
-    assert read_report(tmp_path / "copy.report")["methods"] == read_report(written_report)["methods"]
+    assert read_report(tmp_path / "copy.report").methods == read_report(written_report).methods
     assert rv.folder == tmp_path / "copy.report" and any("saved the report" in m for m in statuses)
     assert not [n for n in os.listdir(tmp_path) if n.startswith(TMP_PREFIX)]
 
@@ -410,7 +412,7 @@ def test_table_targets_follow_the_kind_of_report():
     assert keys == ["r_open", "opening_amplitude"] and headers == ["r_open", "opening amplitude"]
     assert [r.label for r in rows] == ["hierface", "nearest frame (cmvn)"] and rows[0].main
     r, amp = rows[0].cells
-    assert r.target == "r_open_other" and r.met is True          # 0.56 meets another speaker's 0.55
+    assert r.target.key == "r_open_other" and r.met is True          # 0.56 meets another speaker's 0.55
     assert amp.met is False and "0.8-1.2" in amp.tip
     assert rows[1].cells[1].text == "-" and rows[1].cells[1].met is None
     doc["kind"] = "video"
@@ -421,7 +423,7 @@ def test_table_targets_follow_the_kind_of_report():
 
 def _assert_bold_is_each_columns_best(t, doc) -> None:
     """In every column with a direction, the bold cells are exactly those with its best value."""
-    from app.training.report_view import BETTER, CLIP_COLUMNS
+    from hierface_core.evaluation.report_text import BETTER, CLIP_COLUMNS
 
     names = [t.item(i, 0).text().removesuffix(" (baseline)") for i in range(t.rowCount())]
     header_key = {h: k for k, h in CLIP_COLUMNS}
@@ -441,7 +443,7 @@ def _assert_bold_is_each_columns_best(t, doc) -> None:
 
 
 def test_bold_goes_to_the_best_value_not_to_hierfaces_row():
-    from app.training.report_view import Cell, Row, best_rows
+    from hierface_core.evaluation.report_text import Cell, Row, best_rows
 
     def row(name, *values):
         return Row(name, name == "hierface", tuple(Cell(f"{v}", v) for v in values))

@@ -81,7 +81,7 @@ def test_evaluate_sound_alone_and_another_speaker(trained_sample, sample_test_cl
                              tmp_path / "a", "--no-render")
     assert code == 0, err
     assert json.loads((tmp_path / "a" / "report.json").read_text())["kind"] == "audio"
-    assert "opening amplitude vs training" in stdout and "speech distance" in stdout
+    assert "opening amplitude against the training speaker's" in stdout and "speech distance" in stdout
     code, stdout, err = _run(capsys, "evaluate", trained_sample, sample_test_clip.video_path, "--landmarks",
                              sample_test_clip.landmarks_path, "--other-speaker", "-o", tmp_path / "o", "--no-render")
     assert code == 0, err

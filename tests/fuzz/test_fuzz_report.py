@@ -25,7 +25,8 @@ from hypothesis import strategies as st
 from hierface_core import cli
 from hierface_core.errors import HierfaceError, ReportError
 from hierface_core.evaluation.plots import encode_png
-from hierface_core.evaluation.report import read_report, report_markdown, report_plots
+from hierface_core.evaluation.report import read_report, report_plots
+from hierface_core.evaluation.report_text import report_markdown
 
 
 @pytest.fixture(scope="module")
@@ -58,9 +59,10 @@ def _check_error(exc: HierfaceError) -> None:
     assert msg and "\n" not in msg and len(msg) < 2000, f"not a short one-line message: {msg!r:.300}"
 
 
-def _check_usable(doc) -> None:
+def _check_usable(report) -> None:
     """Everything a report is used for, on the record read back: what a Save writes (write_report is these
     parts and the folder's write, which the Report view's test runs), drawn and encoded."""
+    doc = report.data
     assert isinstance(report_markdown(doc), str)
     for image in report_plots(doc).values():
         encode_png(image)
@@ -77,7 +79,7 @@ def _check_saved(doc, work) -> None:
             next(job)
     except StopIteration as done:
         saved = done.value
-    assert read_report(saved)["kind"] == doc["kind"]
+    assert read_report(saved).kind == doc["kind"]
 
 
 def _folder(work, text: bytes):

@@ -22,7 +22,9 @@ from hierface_core.evaluation.evaluate import (
     evaluate_video,
     training_reference,
 )
-from hierface_core.evaluation.report import Report, met, read_report, report_markdown, write_report
+from hierface_core.evaluation.report import read_report, write_report
+from hierface_core.evaluation.report_text import report_markdown
+from hierface_core.evaluation.targets import TARGETS
 from hierface_core.files.outputs import is_report_folder
 from hierface_core.files.pts import read_landmarks
 from hierface_core.files.store import TMP_PREFIX
@@ -244,7 +246,7 @@ def test_compare_option_sets_in_one_table(small_speaker):
     assert a is not None and b is not None
     md = report_markdown(d)
     assert "**no smoothing**" in md and "ridge (baseline)" in md
-    assert "- **no smoothing**: method paper, smoothing 1 frames" in md and "- **default**: method paper\n" in md
+    assert "- no smoothing trained with --smoothing 1\n" in md and "- default trained with the paper's settings" in md
 
 
 # ----------------------------------------------------------------------------- the report folder
@@ -256,9 +258,12 @@ def test_report_folder_round_trip_and_replacement(clip_report, tmp_path):
     assert {"report.json", "report.md", "opening.png", "trajectories.png", "av_offset.png", "speech.png",
             "contact_sheet.png"} <= names
     assert is_report_folder(out)
-    doc = read_report(out)
-    assert doc["format"] == "hierface-report" and doc["version"] == 1 and doc["kind"] == "video"
-    assert doc["methods"]["hierface"]["r_open"] == pytest.approx(clip_report.data["methods"]["hierface"]["r_open"])
+    doc = json.loads((out / "report.json").read_text())
+    assert doc["format"] == "hierface-report" and doc["version"] == 2 and doc["kind"] == "video"
+    back = read_report(out)
+    assert back.kind == "video" and back.written_by == doc["written_by"] and back.plots == tuple(doc["plots"])
+    assert back.methods["hierface"]["r_open"] == pytest.approx(clip_report.methods["hierface"]["r_open"])
+    assert back.to_json() == doc                                   # read and written through one record
     md = (out / "report.md").read_text()
     assert "![opening](opening.png)" in md and "**hierface**" in md
     import cv2
@@ -307,7 +312,7 @@ def test_interrupted_write_leaves_no_half_report(clip_report, tmp_path, monkeypa
     before = {p: (out / p).read_bytes() for p in os.listdir(out)}
     monkeypatch.setattr(R, "report_markdown", boom)
     with pytest.raises(KeyboardInterrupt):
-        write_report(Report(dict(clip_report.data, notes=["changed"]), clip_report.images), out)
+        write_report(dataclasses.replace(clip_report, notes=("changed",)), out)
     assert {p: (out / p).read_bytes() for p in os.listdir(out)} == before
     assert sorted(os.listdir(tmp_path)) == ["report"]
 
@@ -329,9 +334,29 @@ def test_read_report_refuses_other_files(tmp_path):
 
 
 def test_targets():
-    assert met(0.7, ">= 0.65") and not met(0.6, ">= 0.65")
-    assert met(1.0, "0.8-1.2") and not met(1.3, "0.8-1.2") and met(-1, "-1..1") and not met(2, "-1..1")
-    assert met(None, ">= 1") is None
+    r, amp, off = TARGETS["r_open"], TARGETS["opening_amplitude"], TARGETS["av_offset"]
+    assert r.met(0.7) and not r.met(0.6) and r.text == ">= 0.65"
+    assert amp.met(1.0) and not amp.met(1.3) and amp.text == "0.8-1.2"
+    assert off.met(-1) and not off.met(2) and off.text == "-1..1"
+    assert r.met(None) is None and r.met(float("nan")) is None and r.phrase(None) == "target >= 0.65: n/a"
+
+
+def test_a_report_of_version_1_reads_as_version_2_and_an_unknown_field_is_refused(clip_report, tmp_path):
+    """Version 1 (hierface 0.1) recorded the speaker normalisation in two fields: read, it is one."""
+    from hierface_core.errors import ReportError
+
+    out = write_report(clip_report, tmp_path / "r")
+    doc = json.loads((out / "report.json").read_text())
+    old = json.loads(json.dumps(doc))
+    old["version"] = 1
+    old["model"]["config"].pop("speaker_norm")
+    old["model"]["config"].update(speaker_normalisation="cmvn", speaker_norm="on", fps=25.0)
+    (out / "report.json").write_text(json.dumps(old))
+    back = read_report(out)
+    assert back.model["config"]["speaker_norm"] == "cmvn" and "speaker_normalisation" not in back.model["config"]
+    (out / "report.json").write_text(json.dumps({**doc, "verdict": "great"}))
+    with pytest.raises(ReportError, match="a field this hierface does not know \\('verdict'\\)"):
+        read_report(out)
 
 
 def test_baselines_fit_on_the_training_frames_only(model):
@@ -400,25 +425,16 @@ def test_the_shared_appearance_stage_gives_the_models_train_gives(small_speaker,
         run(train_clusters(built[0], TrainConfig(variance_kept=0.9)))
 
 
-def test_a_reports_model_settings_name_what_differs_from_the_paper():
-    import dataclasses
-
-    from hierface_core.evaluation.report import model_settings
+def test_a_reports_settings_line_gives_the_options_beyond_the_paper():
+    from hierface_core.evaluation.report_text import settings_line
     from hierface_core.files.hierarchy import HIERARCHIES
     from hierface_core.speech_appearance.config import DEFAULT_TRAINING, PAPER
 
-    assert model_settings(PAPER.to_dict()) == "method paper"
-    d = model_settings(DEFAULT_TRAINING.to_dict())
-    for bit in ("method kernel", "context 2 with a 1.5-frame taper, spread restored", "c0",
-                "detail layer", "smoothing 3 frames", "cubic warps", "speaker mapping auto"):
-        assert bit in d
-    assert "whitened" not in d
-    # a model trained before the taper, whitening and gain mode were settings: what it was trained with
-    old = DEFAULT_TRAINING.to_dict()
-    old["kernel"] = {k: v for k, v in old["kernel"].items() if k not in ("taper", "whiten", "gain_mode")}
-    assert "context 2, whitened, spread restored" in model_settings(old)
-    other = model_settings(dataclasses.replace(PAPER, silence=True, temporal="viterbi",
-                                               hierarchy=HIERARCHIES["full"]).to_dict())
-    assert other == "method paper, silence model, temporal viterbi, hierarchy full"
-    assert "hierarchy ?" in model_settings({**PAPER.to_dict(), "hierarchy": [{"name": ""}]})
-    assert model_settings({}) == "not recorded"
+    assert settings_line(PAPER.to_dict()) == "the paper's settings (--paper)"
+    assert settings_line(DEFAULT_TRAINING.to_dict()) == (
+        "--energy --smoothing 3 --method kernel --gain --interpolation cubic --speaker-norm auto --detail")
+    other = settings_line(dataclasses.replace(PAPER, silence=True, temporal="viterbi",
+                                              hierarchy=HIERARCHIES["full"]).to_dict())
+    assert other == "--silence --temporal viterbi --hierarchy full"
+    assert "--hierarchy ?" in settings_line({**PAPER.to_dict(), "hierarchy": [{"name": ""}]})
+    assert settings_line({}) == "settings not recorded"
