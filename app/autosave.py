@@ -1,6 +1,6 @@
 """Autosave: a recovery copy of the open project, written shortly after every change.
 
-The copy (:func:`hierface_core.files.project.write_recovery`: the project document plus an
+The copy (:func:`hierface_core.files.recovery.write_recovery`: the project document plus an
 ``.npz`` of the landmark arrays) sits hidden beside the project file, or in the
 application's recovery folder for a project never saved. It is written on a
 background thread (a snapshot of the immutable project; the write ends with an
@@ -17,7 +17,7 @@ from pathlib import Path
 
 from PySide6.QtCore import QObject, QTimer, Signal
 
-from hierface_core.files.project import recovery_paths, remove_recovery, write_recovery
+from hierface_core.files.recovery import recovery_paths, remove_recovery, write_recovery
 
 from .session import Session
 from .workers import Worker, WorkerPool

@@ -39,15 +39,13 @@ from hierface_core.files.outputs import EDITOR_EXPORT, check_outputs
 from hierface_core.files.project import (
     PROJECT_SUFFIX,
     ProjectVideoMissing,
-    find_recovery,
     landmarks_path_for,
     load_project,
     new_project,
-    read_recovery,
-    remove_recovery,
     save_project,
 )
 from hierface_core.files.pts import read_pts_per_frame, read_shape_pts, write_pts_per_frame
+from hierface_core.files.recovery import find_recovery, read_recovery, remove_recovery
 from hierface_core.files.video import IMAGE_EXTENSIONS
 
 from .actions import TextFieldKeys, build_actions

@@ -46,7 +46,7 @@ from hierface_core.synthesis.animate import SynthOptions
 
 from ..numbering import index_text
 from ..session import Session
-from ..training.mode_view import ImageView
+from ..widgets import ImageView
 from ..workers import Worker, WorkerPool
 from .follow import FrameFollower
 from .jobs import ExportPaths, check_export, clip_job, export_job, truth_text

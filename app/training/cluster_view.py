@@ -41,8 +41,8 @@ from hierface_core.progress import Progress
 from hierface_core.speech_appearance.summary import grid_cap_note, grid_edge_note, k_selection
 
 from ..numbering import index_text
+from ..widgets import ImageView, dark_plot
 from ..workers import Worker, WorkerPool
-from .mode_view import BACKGROUND, ImageView
 
 #: Longest side of a frame thumbnail, in pixels.
 THUMB = 320
@@ -75,17 +75,6 @@ def _read_thumbnail(video: Path, frame: int):
     if s < 1.0:
         img = cv2.resize(img, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA)
     return np.ascontiguousarray(img[..., ::-1])
-
-
-def dark_plot(title: str) -> pg.PlotWidget:
-    """A PlotWidget in the application's dark colours (no context menu, a faint grid)."""
-    w = pg.PlotWidget(background=BACKGROUND, enableMenu=False)    # no menu built (a window has a dozen plots)
-    w.showGrid(x=True, y=True, alpha=0.15)
-    w.setTitle(title, color="#e8eaed", size="10pt")
-    for ax in ("left", "bottom"):
-        w.getAxis(ax).setTextPen("#bdc1c6")
-        w.getAxis(ax).setPen("#5f6368")
-    return w
 
 
 class ClusterView(QWidget):

@@ -46,6 +46,8 @@ from hierface_core.evaluation.plots import encode_png
 from hierface_core.files.outputs import check_outputs
 from hierface_core.files.store import atomic_write_bytes
 
+from ..widgets import ImageView
+
 #: Most sliders shown (the first modes explain most of the variance).
 MAX_SLIDERS = 8
 #: Side of the rendered instance in pixels.
@@ -57,40 +59,8 @@ PAIR_SDS = (2.0, -2.0)
 #: Image units above the pair kept for the panels' labels.
 PAIR_LABEL_ROOM = 90
 KIND_TITLES = {"shape": "Shape", "texture": "Texture", "appearance": "Appearance (combined)"}
-BACKGROUND = "#1b1c1f"
 BAND = QColor(138, 180, 248, 46)
 MARK = QColor(138, 180, 248)
-
-
-class ImageView(pg.GraphicsView):
-    """An image in a ViewBox with locked aspect (y down), drawn by an ImageItem with fixed levels (0, 255).
-
-    Attributes
-    ----------
-    view : pg.ViewBox
-    image : pg.ImageItem
-    """
-
-    def __init__(self, parent=None, *, mouse: bool = False):
-        super().__init__(parent, background=BACKGROUND)
-        self.view = pg.ViewBox(lockAspect=True, invertY=True, enableMenu=False, defaultPadding=0.0)
-        self.view.setMouseEnabled(mouse, mouse)
-        self.setCentralItem(self.view)
-        self.image = pg.ImageItem(axisOrder="row-major")
-        self.image.setAutoDownsample(False)
-        self.view.addItem(self.image)
-        self._shape: tuple[int, ...] | None = None
-
-    def set_image(self, img: np.ndarray) -> None:
-        """Show ``img``: ``(H, W)`` grey or ``(H, W, 3)`` RGB uint8."""
-        self.image.setImage(img, autoLevels=False, levels=(0, 255))
-        if img.shape[:2] != self._shape:
-            self._shape = img.shape[:2]
-            self.view.setRange(QRectF(0, 0, img.shape[1], img.shape[0]), padding=0.0)
-
-    def clear(self) -> None:
-        self.image.clear()
-        self._shape = None
 
 
 class ModeSlider(QSlider):

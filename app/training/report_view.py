@@ -84,8 +84,8 @@ from hierface_core.evaluation.targets import TARGETS
 from hierface_core.progress import Progress, Work
 
 from ..flow_layout import flow_row, group
+from ..widgets import dark_plot
 from ..workers import Worker, WorkerPool
-from .cluster_view import dark_plot
 from .model_files import throttled
 from .train_panel import time_text
 

@@ -24,8 +24,8 @@ from hierface_core.evaluation.inspect import compare_speech, training_speech
 from hierface_core.files.audio import load_audio
 from hierface_core.progress import Progress
 
+from ..widgets import dark_plot
 from ..workers import Worker, WorkerPool
-from .cluster_view import dark_plot
 
 TRAINING_COLOUR = (138, 180, 248)
 OTHER_COLOUR = (249, 171, 0)

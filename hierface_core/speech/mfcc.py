@@ -59,6 +59,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -542,77 +543,17 @@ def fit_speech_pca(features: np.ndarray, *, variance_kept: float = 0.98,
 # ----------------------------------------------------------------------------- streaming
 
 
-class EnergyStream:
-    """:func:`frame_log_energy` of live audio, frame by frame: equal to it on the whole signal.
+class Frames(NamedTuple):
+    """What the analysis of a stream gives for the frames just complete: their features and their log energies
+    (:func:`frame_log_energy`), framed once."""
 
-    Frame ``k`` is output once its window (``window_s`` centred on ``(k + 0.5) / fps``) has arrived;
-    :meth:`flush` outputs the rest up to ``floor(duration * fps)`` frames, with zeros after the end.
-
-    Parameters
-    ----------
-    rate : int
-        Sample rate of the pushed chunks, Hz.
-    config : MfccConfig, optional
-        The framing (its ``fps``, ``window_s`` and ``energy_floor``; default the paper's).
-    """
-
-    def __init__(self, rate: int, config: MfccConfig | None = None):
-        if not rate > 0:
-            raise AudioError(f"the sample rate must be positive, got {rate!r}")
-        cfg = config or MfccConfig()
-        self.rate, self.fps, self.floor = int(rate), float(cfg.fps), float(cfg.energy_floor)
-        self.length = max(1, int(round(cfg.window_s * self.rate)))
-        self.reset()
-
-    def reset(self) -> None:
-        self._x = np.zeros(0, np.float64)   # samples from global index _x0 on
-        self._x0 = 0
-        self._n_in = 0
-        self._k = 0
-
-    def _emit(self, k1: int) -> np.ndarray:
-        k0 = self._k
-        if k1 <= k0:
-            return np.zeros(0, np.float64)
-        starts = _frame_starts(k0, k1, self.length, self.rate, self.fps)
-        # the signal held, zero-padded to cover every window asked for (zeros outside the signal)
-        lo = min(int(starts[0]), self._x0)
-        hi = max(int(starts[-1]) + self.length, self._x0 + self._x.size)
-        buf = np.zeros(hi - lo, np.float64)
-        a = max(self._x0, 0)
-        buf[a - lo: a - lo + self._x.size - (a - self._x0)] = self._x[a - self._x0:]
-        cum = np.concatenate([[0.0], np.cumsum(buf * buf)])
-        i = starts - lo
-        mean_square = (cum[i + self.length] - cum[i]) / self.length
-        self._k = k1
-        nxt = int(_frame_starts(k1, k1 + 1, self.length, self.rate, self.fps)[0])
-        if nxt > self._x0:
-            cut = min(nxt - self._x0, self._x.size)
-            self._x, self._x0 = self._x[cut:], self._x0 + cut
-        return 0.5 * np.log(np.maximum(mean_square, self.floor))
-
-    def push(self, chunk: np.ndarray) -> np.ndarray:
-        """Add samples ``(n,)`` or ``(n, channels)``; returns the log energies ``(m,)`` of the frames now complete."""
-        x = _mono(chunk).astype(np.float64)
-        if x.size:
-            self._x = np.concatenate([self._x, x])
-            self._n_in += x.size
-        hop = self.rate / self.fps
-        # frames whose window ends at or before the samples pushed, never past floor(duration * fps)
-        k = int(math.floor((self._n_in - 0.5 * self.length - 0.5) / hop + 0.5))
-        while k >= self._k and int(_frame_starts(k, k + 1, self.length, self.rate, self.fps)[0]) + self.length \
-                > self._n_in:
-            k -= 1
-        k1 = max(self._k, min(k + 1, n_frames_for(self._n_in, self.rate, self.fps)))
-        return self._emit(k1)
-
-    def flush(self) -> np.ndarray:
-        """The frames left, up to ``floor(duration * fps)`` (zeros after the signal's end)."""
-        return self._emit(max(self._k, n_frames_for(self._n_in, self.rate, self.fps)))
+    features: np.ndarray   # (m, n_features) float32
+    energy: np.ndarray     # (m,) float64
 
 
 class MfccStream:
-    """MFCCs of live audio, frame by frame, equal to :func:`mfcc` of the whole signal.
+    """MFCCs of live audio, frame by frame, equal to :func:`mfcc` of the whole signal, and each frame's log energy
+    (:meth:`push_frames`), equal to :func:`frame_log_energy`'s: the samples are framed once for both.
 
     Parameters
     ----------
@@ -648,6 +589,8 @@ class MfccStream:
         self._n_y = 0                       # analysis samples final so far
         self._prev = np.float32(0.0)        # last raw analysis sample (pre-emphasis state)
         self._k = 0                         # next frame to emit
+        self._e = np.zeros(0, np.float64)   # input kept for the energies, from global input index _e0
+        self._e0 = 0
         self._finished = False
 
     @property
@@ -659,7 +602,16 @@ class MfccStream:
         return self._n_in
 
     def push(self, chunk: np.ndarray) -> np.ndarray:
-        """Add samples; return the features of every frame whose window became complete.
+        """Add samples; return the features of every frame whose window became complete (:meth:`push_frames`'
+        features)."""
+        return self.push_frames(chunk).features
+
+    def flush(self) -> np.ndarray:
+        """End the signal: the remaining frames' features (:meth:`flush_frames`')."""
+        return self.flush_frames().features
+
+    def push_frames(self, chunk: np.ndarray) -> Frames:
+        """Add samples; return the features and log energies of every frame whose window became complete.
 
         Parameters
         ----------
@@ -668,22 +620,23 @@ class MfccStream:
 
         Returns
         -------
-        ndarray, shape (m, n_mfcc), float32
-            Frames ``n_frames_emitted - m .. n_frames_emitted - 1`` (after the call).
+        Frames
+            Of frames ``n_frames_emitted - m .. n_frames_emitted - 1`` (after the call).
         """
         if self._finished:
             raise RuntimeError("this MfccStream was flushed; call reset() to start a new signal")
         x = _mono(chunk)
         if x.size:
             self._x = np.concatenate([self._x, x]) if self._x.size else x.copy()
+            self._e = np.concatenate([self._e, x.astype(np.float64)])
             self._n_in += x.size
         self._advance(final=False)
         return self._emit(final=False)
 
-    def flush(self) -> np.ndarray:
+    def flush_frames(self) -> Frames:
         """End the signal: the remaining frames up to ``floor(duration * fps)``, zeros after the end."""
         if self._finished:
-            return np.zeros((0, self.config.n_features), np.float32)
+            return Frames(np.zeros((0, self.config.n_features), np.float32), np.zeros(0))
         self._advance(final=True)
         out = self._emit(final=True)
         self._finished = True
@@ -724,7 +677,21 @@ class MfccStream:
             self._y = np.concatenate([self._y, emph]) if self._y.size else np.array(emph, np.float32)
             self._n_y += raw.size
 
-    def _emit(self, *, final: bool) -> np.ndarray:
+    def _energies(self, k0: int, k1: int) -> np.ndarray:
+        """The log energies of frames ``k0..k1-1`` (:func:`frame_log_energy`'s framing, at the input's rate); the
+        input kept for them is then cut to the next frame's window."""
+        cfg = self.config
+        length = max(1, int(round(cfg.window_s * self.rate)))
+        starts = _frame_starts(k0, k1 + 1, length, self.rate, cfg.fps)
+        cum = np.concatenate([[0.0], np.cumsum(self._e * self._e)])
+        a = np.clip(starts[:-1], 0, self._n_in) - self._e0
+        b = np.clip(starts[:-1] + length, 0, self._n_in) - self._e0
+        energy = 0.5 * np.log(np.maximum((cum[b] - cum[a]) / length, cfg.energy_floor))
+        keep = int(min(max(starts[-1], self._e0), self._n_in))
+        self._e, self._e0 = self._e[keep - self._e0:], keep
+        return energy
+
+    def _emit(self, *, final: bool) -> Frames:
         cfg = self.config
         length, arate = cfg.window_length, cfg.analysis_rate
         k0 = self._k
@@ -739,8 +706,8 @@ class MfccStream:
             starts = _frame_starts(k0, k_hi, length, arate, cfg.fps)
             starts = starts[: int(np.searchsorted(starts + length, self._n_y, side="right"))]
         if starts.size == 0:
-            return np.zeros((0, cfg.n_features), np.float32)
-        out = _features(self._y, self._y0, starts, cfg)
+            return Frames(np.zeros((0, cfg.n_features), np.float32), np.zeros(0))
+        out = Frames(_features(self._y, self._y0, starts, cfg), self._energies(k0, k0 + starts.size))
         self._k = k0 + starts.size
         # Keep from the next frame's first sample on (windows shorter than the hop leave gaps:
         # never cut past what has been produced, or later samples would land misplaced).

@@ -26,7 +26,7 @@ from hierface_core.files.store import atomic_write_text
 from hierface_core.files.video import X264_PRESETS, VideoWriter, iter_frames
 from hierface_core.progress import Progress, Work
 from hierface_core.settings import check_fields, setting
-from hierface_core.speech.mfcc import EnergyStream, frame_log_energy, n_frames_for
+from hierface_core.speech.mfcc import frame_log_energy, n_frames_for
 from hierface_core.speech.normalisation import normalise
 from hierface_core.speech_appearance.config import OVERRIDES
 from hierface_core.speech_appearance.model import HierfaceModel
@@ -142,23 +142,21 @@ def synthesize_audio(model: HierfaceModel, audio: Audio, options: SynthOptions =
 
 def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float, np.ndarray, tuple[int, int]]:
     """MFCCs ``(T, n_mfcc)``, RMS, frame log energies ``(T,)`` and ``(n_samples, rate)`` of a file's audio,
-    decoded block by block (bounded memory). Both streams count ``floor(duration * fps)`` frames;
-    :func:`synthesize_features` fits the energies to the MFCCs all the same."""
+    decoded block by block (bounded memory) and framed once for both (:meth:`MfccStream.push_frames
+    <hierface_core.speech.mfcc.MfccStream.push_frames>`)."""
     from hierface_core.files.audio import AudioStream
 
-    feats, energy, sq = [], [], 0.0
+    parts, sq = [], 0.0
     with AudioStream(path) as stream:
-        mfcc = model.mfcc.stream(stream.rate)
-        es = EnergyStream(stream.rate, model.mfcc)
+        analysis = model.mfcc.stream(stream.rate)
         for block in stream.blocks():
             sq += float(np.dot(block, block))
-            feats.append(mfcc.push(block))
-            energy.append(es.push(block))
+            parts.append(analysis.push_frames(block))
         stream.check_length()
-        feats.append(mfcc.flush())
-        energy.append(es.flush())
+        parts.append(analysis.flush_frames())
         n = stream.n_samples
-    return np.concatenate(feats), float(np.sqrt(sq / n)), np.concatenate(energy), (n, stream.rate)
+    feats, energy = np.concatenate([p.features for p in parts]), np.concatenate([p.energy for p in parts])
+    return feats, float(np.sqrt(sq / n)), energy, (n, stream.rate)
 
 
 def _fit_length(x: np.ndarray, n: int, floor: float) -> np.ndarray:

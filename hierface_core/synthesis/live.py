@@ -3,7 +3,7 @@
 The path of a live microphone (and of any stream whose end is not known):
 
     samples -> MfccStream (the MFCCs of each frame, equal to the whole-file analysis)
-            -> StreamingSynthesizer (the FramePipeline: cluster choice and estimate per frame,
+            -> FramePipeline.live (cluster choice and estimate per frame,
                causal or short-lag smoothing, running speaker normalisation)
             -> FrameRenderer (parent-approximation, colour, warp, composite)
 
@@ -25,9 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hierface_core.speech.mfcc import EnergyStream
 from hierface_core.speech.silence import StreamingSilence
-from hierface_core.synthesis.predict import StreamingSynthesizer
+from hierface_core.synthesis.predict import FramePipeline
 from hierface_core.synthesis.render import FrameRenderer
 
 
@@ -86,15 +85,12 @@ class LiveAnimator:
         self.model = model
         self.rate = int(rate)
         self.mfcc = model.mfcc.stream(self.rate)
-        self.synthesizer = StreamingSynthesizer(model, lag=lag, smoothing=smoothing, projection=projection,
-                                                choice=choice)
+        self.pipeline = FramePipeline.live(model, lag=lag, smoothing=smoothing, projection=projection, choice=choice)
         self.renderer = FrameRenderer(model, output_size=size)
         # Silence (a model with a silence model): each frame's log energy, then its weight with no look-ahead
         # (the entry into a silence starts min_frames - 1 frames late; the exit is at once).
         use = model.silence is not None and silence is not False
-        self.energy = EnergyStream(self.rate, model.mfcc) if use else None
         self.silence = StreamingSilence(model.silence, lag=0) if use else None
-        self._weights: deque[float] = deque()
         self.clock = clock
         self._next = 0          # index of the next frame to output
         # samples pushed when each analysed frame not yet output became ready (frames _next, _next + 1, ...)
@@ -106,7 +102,7 @@ class LiveAnimator:
 
     @property
     def lag(self) -> int:
-        return self.synthesizer.lag
+        return self.pipeline.lag
 
     @property
     def output_size(self) -> tuple[int, int]:
@@ -115,11 +111,9 @@ class LiveAnimator:
     def reset(self) -> None:
         """Start a new stream (time 0, fresh normalisation and smoothing)."""
         self.mfcc.reset()
-        self.synthesizer.reset()
+        self.pipeline.reset()
         if self.silence is not None:
-            self.energy.reset()
             self.silence.reset()
-            self._weights.clear()
         self.renderer.reset()
         self._next = 0
         self._analysed_upto.clear()
@@ -127,29 +121,23 @@ class LiveAnimator:
     def push(self, samples: np.ndarray) -> list[LiveFrame]:
         """Add audio ``(n,)`` or ``(n, channels)`` at :attr:`rate`; returns the frames now complete."""
         t0 = self.clock()
-        feats = self.mfcc.push(samples)
-        self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(feats))
-        return self._frames(self.synthesizer.push_frames(feats, self._rest(samples, len(feats))), t0)
+        frames = self.mfcc.push_frames(samples)
+        self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(frames.features))
+        return self._frames(self.pipeline.push(frames.features, self._rest(frames.energy)), t0)
 
-    def _rest(self, samples: np.ndarray | None, n: int) -> np.ndarray | None:
-        """Silence weights ``(n,)`` of the ``n`` MFCC frames just analysed (None without a silence model).
-
-        The energy of a frame is complete before its MFCCs (the analysis's resampling filter waits for later
-        samples), so each MFCC frame finds its weight queued; at the end of a stream ``samples`` is None.
-        """
+    def _rest(self, energy: np.ndarray) -> np.ndarray | None:
+        """Silence weights ``(n,)`` of the frames just analysed, from their log energies ``(n,)`` (the analysis
+        frames the samples once for both), with no look-ahead; None without a silence model."""
         if self.silence is None:
             return None
-        e = self.energy.push(samples) if samples is not None else self.energy.flush()
-        self._weights.extend(self.silence.push(e) if len(e) else [])
-        out = np.array([self._weights.popleft() if self._weights else 0.0 for _ in range(n)])
-        return out
+        return self.silence.push(energy) if len(energy) else np.zeros(0)
 
     def flush(self) -> list[LiveFrame]:
         """End the stream: the frames still waiting for look-ahead."""
         t0 = self.clock()
-        feats = self.mfcc.flush()
-        self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(feats))
-        parts = [self.synthesizer.push_frames(feats, self._rest(None, len(feats))), self.synthesizer.flush()]
+        frames = self.mfcc.flush_frames()
+        self._analysed_upto.extend([self.mfcc.n_samples_pushed] * len(frames.features))
+        parts = [self.pipeline.push(frames.features, self._rest(frames.energy)), self.pipeline.flush()]
         return self._frames(parts[0], t0) + self._frames(parts[1], t0)
 
     def _frames(self, result, t0: float) -> list[LiveFrame]:

@@ -7,15 +7,16 @@ texture vectors", NOTES.md 9: smoothing ``c`` is smoothing both, they are linear
 
 One path does it all, :class:`FramePipeline`: features in, parameters out, frame by frame, with
 ``lag`` frames of look-ahead for the smoothing window. :func:`synthesize` (``hierface synth``,
-playback) pushes a whole utterance with the centred window; :class:`StreamingSynthesizer` (the live
-microphone: :class:`~hierface_core.synthesis.live.LiveAnimator`) pushes frames as they are analysed, with a
-causal or short-lag window and running speaker normalisation.
+playback) pushes a whole utterance with the centred window; the live microphone
+(:class:`~hierface_core.synthesis.live.LiveAnimator`) pushes frames as they are analysed into
+:meth:`FramePipeline.live`, with a causal or short-lag window and running speaker normalisation.
 """
 
 from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -156,6 +157,22 @@ def speech_features(model: HierfaceModel, audio: Audio, n_frames: int | None = N
     return normalise(model.mfcc.features(audio, n_frames=n_frames), model.speaker_norm)
 
 
+class _Pending(NamedTuple):
+    """A frame predicted and waiting for the smoothing's look-ahead."""
+
+    raw: dict           # node -> appearance parameters (n_c,) before smoothing
+    clusters: dict      # node -> the cluster chosen
+    speech: np.ndarray  # its speech parameters (n_s,)
+
+
+class _Undecided(NamedTuple):
+    """A frame whose cluster Viterbi has not decided yet."""
+
+    speech: np.ndarray  # (n_s,)
+    rest: float         # its silence weight
+    window: np.ndarray  # its speech window (context frames either side)
+
+
 class FramePipeline:
     """Speech features in, smoothed appearance parameters out, frame by frame.
 
@@ -221,7 +238,7 @@ class FramePipeline:
         # The HMM of each node's clusters (its training sequence's transitions), decoded with Viterbi.
         self._decoders = ({name: LagViterbi(node_hmm(n.clusters, n.train_params, model.train_frames), vlag)
                            for name, n in model.nodes.items()} if viterbi else None)
-        self._undecided: deque = deque()   # (s, rest, window) of frames whose cluster Viterbi has not decided
+        self._undecided: deque[_Undecided] = deque()   # frames whose cluster Viterbi has not decided
         self.lag = look + (vlag or 0) + next(iter(self.smoothers.values())).lag
         self._normalise = RunningCmvn(model.speaker_norm if running_normalisation else "off")
         # Live, "on" and "auto" map with the running mean (a microphone is rarely the training recording;
@@ -236,7 +253,16 @@ class FramePipeline:
         self._rest: deque = deque()      # and their silence weights (0: speech, 1: at rest on the closed mouth)
         silence = model.silence
         self._closed = None if silence is None else {k: np.asarray(silence.closed[k], np.float64) for k in model.nodes}
-        self._pending: deque = deque()   # (raw params per node, clusters per node, s) awaiting look-ahead
+        self._pending: deque[_Pending] = deque()       # frames predicted, waiting for the smoothing's look-ahead
+
+    @classmethod
+    def live(cls, model: HierfaceModel, *, lag: int = 0, **overrides) -> "FramePipeline":
+        """The pipeline of the live microphone: running speaker normalisation, and ``lag`` frames of look-ahead
+        (0, the default, is causal: the newer half of the binomial window of the model's smoothing width, each
+        frame out as soon as its features are in; 1 or 2 wait that many frames for a smoother window).
+        ``overrides``: the model's synthesis settings (smoothing, projection, choice, method, speaker_norm,
+        temporal)."""
+        return cls(model, lag=lag, running_normalisation=True, **overrides)
 
     def reset(self) -> None:
         for sm in self.smoothers.values():
@@ -260,9 +286,9 @@ class FramePipeline:
         n_c = {k: self.model.nodes[k].appearance.n_params for k in names}
         return SynthesisResult(
             {k: np.array(smoothed[k]).reshape(n, n_c[k]) for k in names},
-            {k: np.array([d[0][k] for d in done]).reshape(n, n_c[k]) for k in names},
-            {k: np.array([d[1][k] for d in done], dtype=np.int64) for k in names},
-            np.array([d[2] for d in done]).reshape(n, n_s))
+            {k: np.array([d.raw[k] for d in done]).reshape(n, n_c[k]) for k in names},
+            {k: np.array([d.clusters[k] for d in done], dtype=np.int64) for k in names},
+            np.array([d.speech for d in done]).reshape(n, n_s))
 
     def _predict(self, s: np.ndarray, windows: np.ndarray, clusters: dict | None = None) -> dict:
         """Per node, ``(c (m, n_c), clusters (m,))`` of ``m`` frames: speech parameters and their windows, and the
@@ -290,7 +316,7 @@ class FramePipeline:
         if self._decoders is None:
             self._emit(s, rest, windows, None, out)
             return
-        self._undecided.extend(zip(s, rest, windows))
+        self._undecided.extend(_Undecided(*row) for row in zip(s, rest, windows))
         self._decided({name: dec.push(-0.5 * self.clusters[name].distances(s))
                        for name, dec in self._decoders.items()}, out)
 
@@ -300,8 +326,8 @@ class FramePipeline:
         if d == 0:
             return
         rows = [self._undecided.popleft() for _ in range(d)]
-        self._emit(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
-                   clusters, out)
+        self._emit(np.array([r.speech for r in rows]), np.array([r.rest for r in rows]),
+                   np.array([r.window for r in rows]), clusters, out)
 
     def _emit(self, s: np.ndarray, rest: np.ndarray, windows: np.ndarray, clusters: dict | None, out: dict) -> None:
         m = len(s)
@@ -310,8 +336,8 @@ class FramePipeline:
             w = rest[:, None]
             predicted = {k: ((1 - w) * c + w * self._closed[k], ch) for k, (c, ch) in predicted.items()}
         for t in range(m):
-            self._pending.append(({k: predicted[k][0][t] for k in out}, {k: int(predicted[k][1][t]) for k in out},
-                                  s[t]))
+            self._pending.append(_Pending({k: predicted[k][0][t] for k in out},
+                                          {k: int(predicted[k][1][t]) for k in out}, s[t]))
             for name in out:
                 y = self.smoothers[name].push(predicted[name][0][t])
                 if y is not None:
@@ -365,52 +391,3 @@ def synthesize(model: HierfaceModel, features: np.ndarray, *, smoothing: int | N
     return _concatenate([pipe.push(features, rest), pipe.flush()])
 
 
-@dataclass(frozen=True)
-class FrameParams:
-    """Synthesized parameters of one frame: node -> ``(n_c,)``, and the chosen clusters."""
-
-    params: dict
-    clusters: dict
-
-
-class StreamingSynthesizer:
-    """Speech features in as they are analysed, parameters out as soon as they can be: the :class:`FramePipeline`
-    with running speaker normalisation and a short look-ahead (the live microphone,
-    :class:`~hierface_core.synthesis.live.LiveAnimator`, is built on it).
-
-    ``lag`` 0 (the default) is causal: the newer half of the binomial window of the model's smoothing
-    width (a width of 5 weighs the current and two previous frames 6:4:1), each frame out as soon as
-    its features are in. ``lag`` 1 or 2 waits that many frames (40 ms each) for a smoother window.
-    """
-
-    def __init__(self, model: HierfaceModel, *, lag: int = 0, smoothing: int | None = None,
-                 projection: str | None = None, choice: str | None = None, method: str | None = None,
-                 speaker_norm: str | None = None, temporal: str | None = None):
-        self.model = model
-        self.pipeline = FramePipeline(model, smoothing=smoothing, lag=lag, projection=projection, choice=choice,
-                                      method=method, running_normalisation=True, speaker_norm=speaker_norm,
-                                      temporal=temporal)
-
-    @property
-    def lag(self) -> int:
-        return self.pipeline.lag
-
-    def reset(self) -> None:
-        self.pipeline.reset()
-
-    def push_frames(self, features: np.ndarray, rest: np.ndarray | None = None) -> SynthesisResult:
-        """Push MFCC frames ``(B, n_mfcc)`` (raw: normalised here) and their silence weights ``(B,)`` (optional);
-        returns the frames now complete."""
-        return self.pipeline.push(features, rest)
-
-    def flush(self) -> SynthesisResult:
-        """The frames still waiting for look-ahead (the end of the stream)."""
-        return self.pipeline.flush()
-
-    def push(self, feature: np.ndarray) -> FrameParams | None:
-        """Parameters of the frame ``lag`` frames before the one whose MFCC vector is ``feature`` ``(n_mfcc,)``
-        (with ``lag`` 0: of that frame), or None while it waits for its look-ahead."""
-        r = self.pipeline.push(np.asarray(feature, dtype=np.float64).reshape(1, -1))
-        if r.n_frames == 0:
-            return None
-        return FrameParams({k: v[0] for k, v in r.params.items()}, {k: int(v[0]) for k, v in r.clusters.items()})

@@ -14,14 +14,9 @@ from qt_helpers import wait_frame
 
 from hierface_core.files.landmarks import N_POINTS, read_landmarks_json, write_landmarks_json
 from hierface_core.files.outputs import existing_output
-from hierface_core.files.project import (
-    PROJECT_FORMAT_VERSION,
-    find_recovery,
-    landmarks_path_for,
-    load_project,
-    recovery_paths,
-)
+from hierface_core.files.project import PROJECT_FORMAT_VERSION, landmarks_path_for, load_project
 from hierface_core.files.pts import write_pts
+from hierface_core.files.recovery import find_recovery, recovery_paths
 
 
 @pytest.fixture

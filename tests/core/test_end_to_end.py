@@ -1,5 +1,7 @@
 """The whole method on the synthetic sample speaker, against its exact ground truth."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -8,7 +10,17 @@ from hierface_core.files.audio import load_audio
 from hierface_core.files.pts import read_landmarks
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.parent_approximation import merged_shapes
-from hierface_core.synthesis.predict import StreamingSynthesizer, speech_features, synthesize
+from hierface_core.synthesis.predict import FramePipeline, speech_features, synthesize
+
+
+def _one(pipe, row):
+    """Push one frame's features; the frame that comes out (its params and clusters, first row), or None."""
+    r = pipe.push(np.asarray(row, dtype=np.float64).reshape(1, -1))
+    if r.n_frames == 0:
+        return None
+    return SimpleNamespace(params={k: v[0] for k, v in r.params.items()},
+                           clusters={k: int(v[0]) for k, v in r.clusters.items()})
+
 
 
 @pytest.fixture(scope="module")
@@ -30,16 +42,16 @@ def test_lip_sync_on_a_sentence_never_trained_on(model, sample_test_clip):
 def test_streaming_synthesis_matches_batch(model, sample_test_clip):
     feats = speech_features(model, load_audio(sample_test_clip.audio_path))[:60]
     batch = synthesize(model, feats, smoothing=1)
-    stream = StreamingSynthesizer(model, smoothing=1)
+    stream = FramePipeline.live(model, smoothing=1)
     for t, f in enumerate(feats):
-        out = stream.push(f)
+        out = _one(stream, f)
         for name in model.nodes:
             np.testing.assert_allclose(out.params[name], batch.params[name][t], atol=1e-9)
             assert out.clusters[name] == batch.clusters[name][t]
     # Causal smoothing: a frame's output depends on the past only.
-    s1, s2 = StreamingSynthesizer(model), StreamingSynthesizer(model)
-    a = [s1.push(f).params["mouth"] for f in feats[:30]]
-    b = [s2.push(f).params["mouth"] for f in np.concatenate([feats[:20], feats[40:50]])]
+    s1, s2 = FramePipeline.live(model), FramePipeline.live(model)
+    a = [_one(s1, f).params["mouth"] for f in feats[:30]]
+    b = [_one(s2, f).params["mouth"] for f in np.concatenate([feats[:20], feats[40:50]])]
     np.testing.assert_allclose(a[:20], b[:20])
 
 

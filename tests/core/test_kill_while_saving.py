@@ -38,7 +38,8 @@ CHILD = {
             save_project(target, p)
     """,
     "recovery": """
-        from hierface_core.files.project import new_project, write_recovery
+        from hierface_core.files.project import new_project
+        from hierface_core.files.recovery import write_recovery
         project = new_project(video)
         def save(v):
             p = project.with_frames({0: (np.full((82, 2), float(v)), "confirmed", None)}).with_settings(v=v)
@@ -77,7 +78,7 @@ def _load(kind: str, target: Path) -> tuple[int, int]:
 
         p = load_project(target)
         return int(p.settings["v"]), int(p.landmarks.points[0, 0, 0])
-    from hierface_core.files.project import read_recovery
+    from hierface_core.files.recovery import read_recovery
 
     p, _ = read_recovery(target)
     return int(p.settings["v"]), int(p.landmarks.points[0, 0, 0])

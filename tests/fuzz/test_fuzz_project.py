@@ -33,15 +33,8 @@ from hypothesis import strategies as st
 from hierface_core.errors import HierfaceError
 from hierface_core.files.hierarchy import Hierarchy
 from hierface_core.files.landmarks import N_POINTS, STATES
-from hierface_core.files.project import (
-    Project,
-    ViewState,
-    load_project,
-    new_project,
-    read_recovery,
-    save_project,
-    write_recovery,
-)
+from hierface_core.files.project import Project, ViewState, load_project, new_project, save_project
+from hierface_core.files.recovery import read_recovery, write_recovery
 from hierface_core.sample.face import neutral_shape
 
 N_FRAMES = 4

@@ -23,16 +23,11 @@ from hierface_core.files.project import (
     PROJECT_FORMAT_VERSION,
     ProjectFileError,
     ViewState,
-    find_recovery,
     landmarks_path_for,
     load_project,
     new_project,
     project_landmarks_path,
-    read_recovery,
-    recovery_paths,
-    remove_recovery,
     save_project,
-    write_recovery,
 )
 from hierface_core.files.pts import (
     IBUG68_TO_82,
@@ -42,6 +37,7 @@ from hierface_core.files.pts import (
     write_pts,
     write_pts_per_frame,
 )
+from hierface_core.files.recovery import find_recovery, read_recovery, recovery_paths, remove_recovery, write_recovery
 from hierface_core.sample.face import neutral_shape
 from hierface_core.workflows.training import train_config, training_input
 
@@ -232,7 +228,7 @@ def _named_arrays(doc):
 
 def test_a_recovery_copy_killed_before_its_document_keeps_the_last_whole_copy(frames_dir, tmp_path, monkeypatch):
     """Each copy writes new arrays, then the document naming them; the old arrays go only after that."""
-    import hierface_core.files.project as mod
+    import hierface_core.files.recovery as mod
 
     doc = tmp_path / ".a.recovery.hfproj"
     p = new_project(frames_dir)

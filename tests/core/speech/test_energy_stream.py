@@ -1,12 +1,12 @@
-"""EnergyStream: the frame log energies of live audio equal frame_log_energy of the whole signal."""
+"""The analysis of a stream frames the samples once: its frames' log energies (MfccStream.push_frames) equal
+frame_log_energy of the whole signal, and come with the frames' MFCCs."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from hierface_core.errors import AudioError
-from hierface_core.speech.mfcc import EnergyStream, MfccStream, frame_log_energy
+from hierface_core.speech.mfcc import MfccConfig, MfccStream, frame_log_energy, mfcc
 
 
 def _signal(rate: int, seconds: float, seed: int = 0) -> np.ndarray:
@@ -16,43 +16,33 @@ def _signal(rate: int, seconds: float, seed: int = 0) -> np.ndarray:
     return (rng.normal(size=n) * envelope * 0.3).astype(np.float32)
 
 
-@pytest.mark.parametrize("rate", [8000, 16000, 44100, 48000])
-def test_chunked_equals_whole(rate):
-    x = _signal(rate, 2.3, seed=rate)
-    rng = np.random.default_rng(1)
-    stream, out, pos = EnergyStream(rate), [], 0
+def _chunked(stream: MfccStream, x: np.ndarray, seed: int = 1):
+    rng, out, pos = np.random.default_rng(seed), [], 0
     while pos < x.size:
         n = int(rng.integers(0, 2500))
-        out.append(stream.push(x[pos:pos + n]))
+        out.append(stream.push_frames(x[pos:pos + n]))
         pos += n
-    out.append(stream.flush())
-    got = np.concatenate(out)
-    want = frame_log_energy(x, rate)
-    assert got.shape == want.shape
-    np.testing.assert_allclose(got, want, atol=1e-7)
+    out.append(stream.flush_frames())
+    return out
 
 
-def test_a_frame_comes_out_once_its_window_has_arrived_and_never_after_the_mfccs():
-    rate = 16000
-    x = _signal(rate, 1.0)
-    energy, mfcc = EnergyStream(rate), MfccStream(rate)
-    n_e = n_m = 0
-    for i in range(0, x.size, 160):
-        n_e += len(energy.push(x[i:i + 160]))
-        n_m += len(mfcc.push(x[i:i + 160]))
-        assert n_e >= n_m                      # a live frame's weight is ready when its MFCCs are
-        # frame k's 40 ms window ends at (k + 1) * 640 samples
-        assert n_e == min((i + 160) // 640, 25)
+@pytest.mark.parametrize("rate, fps", [(8000, 25.0), (16000, 25.0), (44100, 30.0), (48000, 24.0)])
+def test_chunked_energies_and_features_equal_the_whole_signals(rate, fps):
+    x = _signal(rate, 2.3, seed=rate)
+    config = MfccConfig(fps=fps)
+    parts = _chunked(MfccStream(rate, config), x)
+    for p in parts:
+        assert len(p.features) == len(p.energy)              # one framing: each frame's both, together
+    energy = np.concatenate([p.energy for p in parts])
+    np.testing.assert_allclose(energy, frame_log_energy(x, rate, config), atol=1e-7)
+    np.testing.assert_allclose(np.concatenate([p.features for p in parts]), mfcc(x, rate, config), atol=2e-4)
 
 
-def test_reset_and_bad_rate():
+def test_reset_starts_a_new_signal():
     rate = 8000
     x = _signal(rate, 0.5)
-    s = EnergyStream(rate)
-    s.push(x)
-    s.flush()
+    s = MfccStream(rate)
+    _chunked(s, x)
     s.reset()
-    again = np.concatenate([s.push(x), s.flush()])
+    again = np.concatenate([p.energy for p in _chunked(s, x, seed=3)])
     np.testing.assert_allclose(again, frame_log_energy(x, rate), atol=1e-7)
-    with pytest.raises(AudioError):
-        EnergyStream(0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -18,8 +19,18 @@ from hierface_core.speech_appearance.config import TrainConfig
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import TrainingInput
 from hierface_core.synthesis.parent_approximation import merged_shapes
-from hierface_core.synthesis.predict import FramePipeline, StreamingSynthesizer, speech_features, synthesize
+from hierface_core.synthesis.predict import FramePipeline, speech_features, synthesize
 from hierface_core.workflows.training import train_to_folder
+
+
+def _one(pipe, row):
+    """Push one frame's features; the frame that comes out (its params and clusters, first row), or None."""
+    r = pipe.push(np.asarray(row, dtype=np.float64).reshape(1, -1))
+    if r.n_frames == 0:
+        return None
+    return SimpleNamespace(params={k: v[0] for k, v in r.params.items()},
+                           clusters={k: int(v[0]) for k, v in r.clusters.items()})
+
 
 
 @pytest.fixture(scope="module")
@@ -69,9 +80,9 @@ def test_a_stream_gives_the_files_parameters(kernel_model, sample_test_clip):
 @pytest.mark.parametrize("lag", [0, 1, 2])
 def test_live_lag_goes_to_the_context_first(kernel_model, sample_test_clip, lag):
     feats = kernel_model.mfcc.features(load_audio(sample_test_clip.audio_path))
-    live = StreamingSynthesizer(kernel_model, lag=lag)
-    assert live.lag == lag and live.pipeline.window.lookahead == lag
-    out = [live.push(f) for f in feats]
+    live = FramePipeline.live(kernel_model, lag=lag)
+    assert live.lag == lag and live.window.lookahead == lag
+    out = [_one(live, f) for f in feats]
     assert all(o is None for o in out[:lag]) and all(o is not None for o in out[lag:])
     assert live.flush().n_frames == lag
 

@@ -2,12 +2,24 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
 from hierface_core.speech.context import smoothing_weights
-from hierface_core.synthesis.predict import FramePipeline, FrameSmoother, StreamingSynthesizer, synthesize
+from hierface_core.synthesis.predict import FramePipeline, FrameSmoother, synthesize
+
+
+def _one(pipe, row):
+    """Push one frame's features; the frame that comes out (its params and clusters, first row), or None."""
+    r = pipe.push(np.asarray(row, dtype=np.float64).reshape(1, -1))
+    if r.n_frames == 0:
+        return None
+    return SimpleNamespace(params={k: v[0] for k, v in r.params.items()},
+                           clusters={k: int(v[0]) for k, v in r.clusters.items()})
+
 
 
 def smooth(x: np.ndarray, width: int) -> np.ndarray:
@@ -108,10 +120,10 @@ def test_pushing_in_blocks_gives_the_same_frames(model, block):
 def test_the_streaming_synthesizer_with_a_lag_waits_that_many_frames(model, lag):
     """Frame t comes out when frame t + lag is in, equal to the pipeline with that lag; flush gives the rest."""
     feats = _features(model, T=30, seed=4)
-    live = StreamingSynthesizer(model, lag=lag)
+    live = FramePipeline.live(model, lag=lag)
     assert live.lag == lag
     ref = FramePipeline(model, lag=lag, running_normalisation=True).push(feats)
-    outs = [live.push(row) for row in feats]
+    outs = [_one(live, row) for row in feats]
     assert all(o is None for o in outs[:lag]) and all(o is not None for o in outs[lag:])
     for t, fp in enumerate(outs[lag:]):
         for name in model.nodes:
@@ -121,11 +133,11 @@ def test_the_streaming_synthesizer_with_a_lag_waits_that_many_frames(model, lag)
 
 def test_the_streaming_synthesizer_is_the_causal_pipeline_with_running_normalisation(model):
     feats = _features(model, T=40, seed=2)
-    live = StreamingSynthesizer(model)
+    live = FramePipeline.live(model)
     pipe = FramePipeline(model, lag=0, running_normalisation=True)
     ref = pipe.push(feats)
     for t, row in enumerate(feats):
-        fp = live.push(row)
+        fp = _one(live, row)
         for name in model.nodes:
             assert_allclose(fp.params[name], ref.params[name][t], atol=1e-12)
             assert fp.clusters[name] == ref.clusters[name][t]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,17 @@ from hierface_core.files.audio import load_audio
 from hierface_core.files.pts import read_landmarks
 from hierface_core.speech_appearance.temporal import node_hmm, viterbi
 from hierface_core.synthesis.parent_approximation import merged_shapes
-from hierface_core.synthesis.predict import FramePipeline, StreamingSynthesizer, speech_features, synthesize
+from hierface_core.synthesis.predict import FramePipeline, speech_features, synthesize
+
+
+def _one(pipe, row):
+    """Push one frame's features; the frame that comes out (its params and clusters, first row), or None."""
+    r = pipe.push(np.asarray(row, dtype=np.float64).reshape(1, -1))
+    if r.n_frames == 0:
+        return None
+    return SimpleNamespace(params={k: v[0] for k, v in r.params.items()},
+                           clusters={k: int(v[0]) for k, v in r.clusters.items()})
+
 
 
 @pytest.fixture(scope="module")
@@ -42,9 +54,9 @@ def test_a_file_takes_the_viterbi_path_and_flips_less(model, clip):
 def test_live_viterbi_takes_its_lag_from_the_look_ahead(model, clip):
     _, _, raw = clip
     for lag in (0, 1, 2):
-        s = StreamingSynthesizer(model, lag=lag, temporal="viterbi")
+        s = FramePipeline.live(model, lag=lag, temporal="viterbi")
         assert s.lag == lag
-        got = [s.push(row) for row in raw]
+        got = [_one(s, row) for row in raw]
         assert sum(g is None for g in got) == lag     # the first lag frames wait
         rest = s.flush()
         assert rest.n_frames == lag
