@@ -1,6 +1,5 @@
 """The whole method on the synthetic sample speaker, against its exact ground truth."""
 
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -12,15 +11,7 @@ from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import FramePipeline, speech_features, synthesize
 
-
-def _one(pipe, row):
-    """Push one frame's features; the frame that comes out (its params and clusters, first row), or None."""
-    r = pipe.push(np.asarray(row, dtype=np.float64).reshape(1, -1))
-    if r.n_frames == 0:
-        return None
-    return SimpleNamespace(params={k: v[0] for k, v in r.params.items()},
-                           clusters={k: int(v[0]) for k, v in r.clusters.items()})
-
+from _streams import one_frame
 
 
 @pytest.fixture(scope="module")
@@ -44,14 +35,14 @@ def test_streaming_synthesis_matches_batch(model, sample_test_clip):
     batch = synthesize(model, feats, smoothing=1)
     stream = FramePipeline.live(model, smoothing=1)
     for t, f in enumerate(feats):
-        out = _one(stream, f)
+        out = one_frame(stream, f)
         for name in model.nodes:
             np.testing.assert_allclose(out.params[name], batch.params[name][t], atol=1e-9)
             assert out.clusters[name] == batch.clusters[name][t]
     # Causal smoothing: a frame's output depends on the past only.
     s1, s2 = FramePipeline.live(model), FramePipeline.live(model)
-    a = [_one(s1, f).params["mouth"] for f in feats[:30]]
-    b = [_one(s2, f).params["mouth"] for f in np.concatenate([feats[:20], feats[40:50]])]
+    a = [one_frame(s1, f).params["mouth"] for f in feats[:30]]
+    b = [one_frame(s2, f).params["mouth"] for f in np.concatenate([feats[:20], feats[40:50]])]
     np.testing.assert_allclose(a[:20], b[:20])
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -22,15 +21,7 @@ from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import FramePipeline, speech_features, synthesize
 from hierface_core.workflows.training import train_to_folder
 
-
-def _one(pipe, row):
-    """Push one frame's features; the frame that comes out (its params and clusters, first row), or None."""
-    r = pipe.push(np.asarray(row, dtype=np.float64).reshape(1, -1))
-    if r.n_frames == 0:
-        return None
-    return SimpleNamespace(params={k: v[0] for k, v in r.params.items()},
-                           clusters={k: int(v[0]) for k, v in r.clusters.items()})
-
+from _streams import one_frame
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +73,7 @@ def test_live_lag_goes_to_the_context_first(kernel_model, sample_test_clip, lag)
     feats = kernel_model.mfcc.features(load_audio(sample_test_clip.audio_path))
     live = FramePipeline.live(kernel_model, lag=lag)
     assert live.lag == lag and live.window.lookahead == lag
-    out = [_one(live, f) for f in feats]
+    out = [one_frame(live, f) for f in feats]
     assert all(o is None for o in out[:lag]) and all(o is not None for o in out[lag:])
     assert live.flush().n_frames == lag
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -11,15 +9,7 @@ from numpy.testing import assert_allclose
 from hierface_core.speech.context import smoothing_weights
 from hierface_core.synthesis.predict import FramePipeline, FrameSmoother, synthesize
 
-
-def _one(pipe, row):
-    """Push one frame's features; the frame that comes out (its params and clusters, first row), or None."""
-    r = pipe.push(np.asarray(row, dtype=np.float64).reshape(1, -1))
-    if r.n_frames == 0:
-        return None
-    return SimpleNamespace(params={k: v[0] for k, v in r.params.items()},
-                           clusters={k: int(v[0]) for k, v in r.clusters.items()})
-
+from _streams import one_frame
 
 
 def smooth(x: np.ndarray, width: int) -> np.ndarray:
@@ -123,7 +113,7 @@ def test_the_streaming_synthesizer_with_a_lag_waits_that_many_frames(model, lag)
     live = FramePipeline.live(model, lag=lag)
     assert live.lag == lag
     ref = FramePipeline(model, lag=lag, running_normalisation=True).push(feats)
-    outs = [_one(live, row) for row in feats]
+    outs = [one_frame(live, row) for row in feats]
     assert all(o is None for o in outs[:lag]) and all(o is not None for o in outs[lag:])
     for t, fp in enumerate(outs[lag:]):
         for name in model.nodes:
@@ -137,7 +127,7 @@ def test_the_streaming_synthesizer_is_the_causal_pipeline_with_running_normalisa
     pipe = FramePipeline(model, lag=0, running_normalisation=True)
     ref = pipe.push(feats)
     for t, row in enumerate(feats):
-        fp = _one(live, row)
+        fp = one_frame(live, row)
         for name in model.nodes:
             assert_allclose(fp.params[name], ref.params[name][t], atol=1e-12)
             assert fp.clusters[name] == ref.clusters[name][t]

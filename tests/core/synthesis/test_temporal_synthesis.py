@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 
@@ -15,15 +13,7 @@ from hierface_core.speech_appearance.temporal import node_hmm, viterbi
 from hierface_core.synthesis.parent_approximation import merged_shapes
 from hierface_core.synthesis.predict import FramePipeline, speech_features, synthesize
 
-
-def _one(pipe, row):
-    """Push one frame's features; the frame that comes out (its params and clusters, first row), or None."""
-    r = pipe.push(np.asarray(row, dtype=np.float64).reshape(1, -1))
-    if r.n_frames == 0:
-        return None
-    return SimpleNamespace(params={k: v[0] for k, v in r.params.items()},
-                           clusters={k: int(v[0]) for k, v in r.clusters.items()})
-
+from _streams import one_frame
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +46,7 @@ def test_live_viterbi_takes_its_lag_from_the_look_ahead(model, clip):
     for lag in (0, 1, 2):
         s = FramePipeline.live(model, lag=lag, temporal="viterbi")
         assert s.lag == lag
-        got = [_one(s, row) for row in raw]
+        got = [one_frame(s, row) for row in raw]
         assert sum(g is None for g in got) == lag     # the first lag frames wait
         rest = s.flush()
         assert rest.n_frames == lag
