@@ -131,7 +131,7 @@ def playback_on_pulse(tmp: Path, model, folder: Path):
     from PySide6.QtCore import QSettings, Qt
     from PySide6.QtWidgets import QApplication
 
-    from app.audio.backend import SoundDeviceBackend
+    from app.audio.portaudio import SoundDeviceBackend
     from app.main_window import MainWindow
 
     app = QApplication.instance() or QApplication(sys.argv[:1])

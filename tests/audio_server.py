@@ -179,7 +179,7 @@ def reinitialize_portaudio() -> None:
     """Make PortAudio enumerate the devices again, with the environment as it is now (no stream may be open)."""
     if "sounddevice" not in sys.modules:
         return    # it initialises PortAudio when first imported, reading the environment then
-    from app.audio.backend import SoundDeviceBackend
+    from app.audio.portaudio import SoundDeviceBackend
 
     SoundDeviceBackend().refresh()
 

@@ -70,7 +70,7 @@ SIDE_WIDTH = 330
 
 def default_backend():
     """The real audio backend (sounddevice / PortAudio)."""
-    from ..audio.backend import SoundDeviceBackend
+    from ..audio.portaudio import SoundDeviceBackend
 
     return SoundDeviceBackend()
 

@@ -34,7 +34,6 @@ import html
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -63,8 +62,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from hierface_core.errors import HierfaceError, OutputError, ReportError
-from hierface_core.evaluation.report import Report, model_report_folder, read_report, report_matches_model, write_report
+from hierface_core.errors import HierfaceError, ReportError
+from hierface_core.evaluation.report import Report, model_report_folder, read_report, report_matches_model
 from hierface_core.evaluation.report_text import (
     COLUMN_TIPS,
     Line,
@@ -81,20 +80,23 @@ from hierface_core.evaluation.report_text import (
     target_name,
 )
 from hierface_core.evaluation.targets import TARGETS
-from hierface_core.progress import Progress, Work
+from hierface_core.progress import Progress
 
 from ..flow_layout import flow_row, group
 from ..widgets import dark_plot
 from ..workers import Worker, WorkerPool
-from .model_files import throttled
+from .report_jobs import (
+    AUDIO_SUFFIXES,
+    ClipResult,
+    cross_validate_job,
+    evaluate_clip_job,
+    landmarks_beside,
+    save_report_job,
+)
 from .train_panel import time_text
 
-#: Files "Evaluate on a clip…" judges as sound alone (no frames to score against).
-AUDIO_SUFFIXES = frozenset({".wav", ".flac", ".ogg", ".mp3", ".m4a", ".aac", ".opus"})
 CLIP_FILTER = ("Video or sound (*.mp4 *.m4v *.mov *.mkv *.avi *.mpg *.mpeg *.webm *.wav *.flac *.ogg *.mp3 *.m4a "
                "*.aac *.opus);;All files (*)")
-#: Name of the training form's option set in a cross-validation run from the GUI.
-OPTION_SET = "hierface"
 #: Fold and seed counts offered (cross-validation trains folds x seeds models).
 FOLDS_RANGE, FOLDS_DEFAULT = (2, 10), 5
 SEEDS_RANGE, SEEDS_DEFAULT = (1, 10), 3
@@ -148,86 +150,6 @@ def title_text(doc: dict, folder: Path | None, saved: bool) -> str:
 
 
 # ----------------------------------------------------------------------------------------- worker jobs
-
-@dataclass(frozen=True)
-class ClipResult:
-    """What "Evaluate on a clip…" made: the report, whether it was saved beside the model, and why not."""
-
-    report: Report
-    saved: Path | None = None
-    save_error: Exception | None = None
-
-
-def landmarks_beside(clip: Path) -> Path | None:
-    """``NAME.landmarks.json`` beside a video ``NAME.EXT`` (what the clip is scored against), or None."""
-    clip = Path(clip)
-    if clip.suffix.lower() in AUDIO_SUFFIXES:
-        return None
-    beside = clip.with_suffix(".landmarks.json")
-    return beside if beside.is_file() else None
-
-
-def evaluate_clip_job(model, clip: Path, *, speaker: str = "same", render: bool = True,
-                      model_folder: Path | None = None) -> Work[ClipResult]:
-    """Generator: evaluate ``model`` on ``clip`` (against its landmarks if it has them, else its sound alone);
-    with ``model_folder``, write the report to :func:`model_report_folder` (an OutputError is returned, not
-    raised: the report is still shown). Stopped before the end, it writes nothing."""
-    from threadpoolctl import threadpool_limits
-
-    from hierface_core.evaluation.evaluate import evaluate_audio, evaluate_video
-
-    clip = Path(clip)
-    marks = landmarks_beside(clip)
-    with threadpool_limits(1):             # as hierface evaluate: the same figures from the same inputs
-        if marks is None:
-            work = evaluate_audio(model, clip, model_path=model_folder, render=render)
-        else:
-            work = evaluate_video(model, clip, marks, speaker=speaker, model_path=model_folder, render=render)
-        report = yield from throttled(work)
-        if model_folder is None:
-            return ClipResult(report)
-        target = model_report_folder(model_folder)
-        yield Progress("saving", 0, 1, target.name)      # the last stop: from here on it writes, whole or not
-        try:
-            write_report(report, target)
-        except OutputError as exc:
-            return ClipResult(report, None, exc)
-    return ClipResult(report, target)
-
-
-def cross_validate_job(video: Path, landmarks, config, *, n_folds: int, n_seeds: int,
-                       render: bool = True) -> Work[Report]:
-    """Generator: :func:`~hierface_core.evaluation.evaluate.cross_validate` with one option set (the form's)."""
-    from threadpoolctl import threadpool_limits
-
-    from hierface_core.evaluation.evaluate import cross_validate
-
-    with threadpool_limits(1):
-        report = yield from throttled(cross_validate(Path(video), landmarks, n_folds=n_folds,
-                                                     seeds=list(range(n_seeds)), configs={OPTION_SET: config},
-                                                     render=render))
-    return report
-
-
-#: Header fields :func:`write_report` writes itself.
-_HEADER = ("format", "version", "written_by", "created", "plots")
-
-
-def save_report_job(doc: dict, images: dict | None, source: Path | None, folder: Path) -> Work[Path]:
-    """Generator: write the report record ``doc`` (with ``images``, or the contact sheet of the folder it was
-    read from) to ``folder``."""
-    yield Progress("saving", 0, 1, Path(folder).name)
-    if images is None:
-        images = {}
-        sheet = None if source is None else Path(source) / "contact_sheet.png"
-        if sheet is not None and sheet.is_file():
-            import cv2
-
-            img = cv2.imread(str(sheet), cv2.IMREAD_COLOR)
-            if img is not None:
-                images["contact_sheet"] = img
-    data = {k: v for k, v in doc.items() if k not in _HEADER}
-    return write_report(Report.of(data, images), folder)
 
 
 # ----------------------------------------------------------------------------------------- widgets
@@ -354,7 +276,26 @@ class ReportView(QWidget):
         if app is not None:
             app.aboutToQuit.connect(self.shutdown)
 
-        # -- the buttons ------------------------------------------------------------------------
+        self.toolbar = self._build_toolbar()
+        self._build_progress()
+        self._build_report()
+        self._build_plots()
+        self._build_page()
+        self.hint = QLabel(EMPTY_NO_MODEL)
+        self.hint.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.hint.setWordWrap(True)
+        self.hint.setStyleSheet("color: #9aa0a6; font-size: 13px;")
+
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(8, 8, 8, 8)
+        lay.addWidget(self.toolbar)
+        lay.addWidget(self.progress_row)
+        lay.addWidget(self.scroll, 1)
+        lay.addWidget(self.hint, 1)
+        self.clear_report(EMPTY_NO_MODEL)
+
+    def _build_toolbar(self):
+        """The buttons, in a toolbar that wraps at a narrow window."""
         self.evaluate_button = QPushButton("Evaluate on a clip…")
         self.evaluate_button.clicked.connect(self._menu_evaluate)
         self.other_box = QCheckBox("Another speaker")
@@ -395,9 +336,10 @@ class ReportView(QWidget):
         top = flow_row(group(self.evaluate_button, self.other_box, self.render_box),
                        group(self.cv_button, self.folds_spin, self.seeds_spin),
                        group(self.open_button, self.save_button, self.cancel_button), spacing=18)
-        self.toolbar = top
+        return top
 
-        # -- the progress -----------------------------------------------------------------------
+    def _build_progress(self):
+        """The progress row of a running evaluation (hidden between runs)."""
         self.stage_label = QLabel("")
         self.stage_label.setStyleSheet(NOTE_STYLE)
         self.progress_bar = QProgressBar()
@@ -414,7 +356,8 @@ class ReportView(QWidget):
         pr.addWidget(self.time_label)
         self.progress_row.hide()
 
-        # -- the report -------------------------------------------------------------------------
+    def _build_report(self):
+        """The report's title, headline, table and its key, and the other figures."""
         self.title_label = QLabel("")
         self.title_label.setWordWrap(True)
         self.title_label.setTextFormat(Qt.TextFormat.PlainText)
@@ -447,7 +390,8 @@ class ReportView(QWidget):
         self.figures_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.figures_label.setStyleSheet("color: #bdc1c6;")
 
-        # plots
+    def _build_plots(self):
+        """The plots (folds, opening, texture modes, A/V lags) and the contact sheet."""
         self.folds_plot = _report_plot("r_open on each held-out fold")
         self.folds_plot.getPlotItem().setMouseEnabled(x=False, y=False)
         self.folds_plot.setLabel("left", "r_open", color="#bdc1c6")
@@ -496,6 +440,8 @@ class ReportView(QWidget):
         self.sheet_label.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
         sb.addWidget(self.sheet_label)
 
+    def _build_page(self):
+        """The scrolled page that holds the report, top to bottom."""
         self.page = QWidget()
         pv = QVBoxLayout(self.page)
         pv.setContentsMargins(0, 0, 4, 0)
@@ -526,19 +472,6 @@ class ReportView(QWidget):
         for plot in (self.folds_plot, self.opening_plot, self.mode_plot, self.av_plot):
             plot.viewport().installEventFilter(wheel)
         self.scroll.viewport().installEventFilter(self)       # the contact sheet follows the page's width
-
-        self.hint = QLabel(EMPTY_NO_MODEL)
-        self.hint.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        self.hint.setWordWrap(True)
-        self.hint.setStyleSheet("color: #9aa0a6; font-size: 13px;")
-
-        lay = QVBoxLayout(self)
-        lay.setContentsMargins(8, 8, 8, 8)
-        lay.addWidget(top)
-        lay.addWidget(self.progress_row)
-        lay.addWidget(self.scroll, 1)
-        lay.addWidget(self.hint, 1)
-        self.clear_report(EMPTY_NO_MODEL)
 
     # ------------------------------------------------------------------ state
     @property

@@ -59,16 +59,14 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
-from hierface_core.appearance.pca import PCAModel, fit_pca
 from hierface_core.checks import check_whole
 from hierface_core.errors import AudioError, ModelFileError
 from hierface_core.files.audio import Audio
 from hierface_core.settings import check_fields, setting
-from hierface_core.speech.resample import analysis_fir, polyphase_resample, resample, resample_ratio
+from hierface_core.speech.resample import analysis_fir, resample, resample_ratio
 
 #: Frames computed per block (bounds memory on hour-long inputs, keeps arrays in cache).
 _BLOCK_FRAMES = 2048
@@ -237,10 +235,6 @@ class MfccConfig:
         """MFCCs of ``audio``: ``(n_frames, n_features)`` float32 (see :func:`mfcc`; c0 first when kept)."""
         return _mfcc(audio.samples, audio.rate, self, n_frames)
 
-    def stream(self, rate: int) -> "MfccStream":
-        """A :class:`MfccStream` for live audio at ``rate`` Hz with these settings."""
-        return MfccStream(rate, self)
-
 
 # ----------------------------------------------------------------------------- cached plans
 
@@ -328,7 +322,7 @@ def _plan(cfg: MfccConfig) -> _Plan:
     return plan
 
 
-def _mono(samples) -> np.ndarray:
+def as_mono(samples) -> np.ndarray:
     x = np.asarray(samples, dtype=np.float32)
     if x.ndim == 2:
         x = x.mean(axis=1, dtype=np.float32) if x.shape[1] > 1 else x[:, 0]
@@ -337,7 +331,7 @@ def _mono(samples) -> np.ndarray:
     return np.ascontiguousarray(x)
 
 
-def _check_rate(rate, cfg: MfccConfig) -> int:
+def check_rate(rate, cfg: MfccConfig) -> int:
     if not rate > 0 or int(rate) != rate:
         raise AudioError(f"the sample rate must be a positive whole number of Hz, got {rate!r}")
     rate = int(rate)
@@ -361,13 +355,13 @@ def _default_n_frames(n_samples: int, rate: float, fps: float) -> int:
     return n
 
 
-def _frame_starts(k0: int, k1: int, length: int, rate: float, fps: float) -> np.ndarray:
+def frame_starts(k0: int, k1: int, length: int, rate: float, fps: float) -> np.ndarray:
     """First sample of the windows of frames ``k0..k1-1``, centred on ``(k + 0.5) / fps``."""
     centre = (np.arange(k0, k1, dtype=np.float64) + 0.5) * (rate / fps)
     return np.floor(centre - 0.5 * length + 0.5).astype(np.int64)
 
 
-def _pre_emphasise(y: np.ndarray, coef: float, prev: np.float32) -> np.ndarray:
+def pre_emphasise(y: np.ndarray, coef: float, prev: np.float32) -> np.ndarray:
     if coef == 0 or y.size == 0:
         return y
     c = np.float32(coef)
@@ -382,7 +376,7 @@ def _analysis_signal(x: np.ndarray, rate: int, cfg: MfccConfig) -> np.ndarray:
     """Resampled to the analysis rate and pre-emphasised, float32."""
     if resample_ratio(rate, cfg.analysis_rate) != (1, 1):
         x = resample(x, rate, cfg.analysis_rate, fir=cfg.analysis_filter(rate))
-    return _pre_emphasise(x, cfg.pre_emphasis, np.float32(0.0))
+    return pre_emphasise(x, cfg.pre_emphasis, np.float32(0.0))
 
 
 def _frames(sig: np.ndarray, offset: int, starts: np.ndarray, length: int) -> np.ndarray:
@@ -409,7 +403,7 @@ def _frames(sig: np.ndarray, offset: int, starts: np.ndarray, length: int) -> np
     return buf[rel[:, None] + np.arange(length)]
 
 
-def _features(sig: np.ndarray, offset: int, starts: np.ndarray, cfg: MfccConfig, *,
+def frame_features(sig: np.ndarray, offset: int, starts: np.ndarray, cfg: MfccConfig, *,
               log_mel: bool = False) -> np.ndarray:
     """MFCCs (or log mel energies) of the frames starting at ``starts`` of the analysis signal."""
     from scipy import fft
@@ -432,17 +426,17 @@ def _features(sig: np.ndarray, offset: int, starts: np.ndarray, cfg: MfccConfig,
 
 
 def _mfcc(samples, rate, cfg: MfccConfig, n_frames: int | None, *, log_mel: bool = False) -> np.ndarray:
-    x = _mono(samples)
-    rate = _check_rate(rate, cfg)
+    x = as_mono(samples)
+    rate = check_rate(rate, cfg)
     if n_frames is None:
         n_frames = _default_n_frames(x.size, rate, cfg.fps)
     elif n_frames < 0:
         raise ValueError(f"n_frames must be >= 0, got {n_frames}")
     sig = _analysis_signal(x, rate, cfg)
-    starts = _frame_starts(0, int(n_frames), cfg.window_length, cfg.analysis_rate, cfg.fps)
+    starts = frame_starts(0, int(n_frames), cfg.window_length, cfg.analysis_rate, cfg.fps)
     if starts.size == 0:
         return np.zeros((0, cfg.n_filters if log_mel else cfg.n_features), dtype=np.float32)
-    return _features(sig, 0, starts, cfg, log_mel=log_mel)
+    return frame_features(sig, 0, starts, cfg, log_mel=log_mel)
 
 
 # ----------------------------------------------------------------------------- public features
@@ -504,13 +498,13 @@ def frame_log_energy(samples: np.ndarray, rate: int, config: MfccConfig | None =
     """
     cfg = config or MfccConfig()
     fps, floor = cfg.fps, cfg.energy_floor
-    x = _mono(samples).astype(np.float64)
+    x = as_mono(samples).astype(np.float64)
     if not rate > 0:
         raise AudioError(f"the sample rate must be positive, got {rate!r}")
     if n_frames is None:
         n_frames = _default_n_frames(x.size, rate, fps)
     length = max(1, int(round(cfg.window_s * rate)))
-    starts = _frame_starts(0, int(n_frames), length, rate, fps)
+    starts = frame_starts(0, int(n_frames), length, rate, fps)
     cum = np.concatenate([[0.0], np.cumsum(x * x)])
     a = np.clip(starts, 0, x.size)
     b = np.clip(starts + length, 0, x.size)
@@ -518,201 +512,6 @@ def frame_log_energy(samples: np.ndarray, rate: int, config: MfccConfig | None =
     return 0.5 * np.log(np.maximum(mean_square, floor))
 
 
-def fit_speech_pca(features: np.ndarray, *, variance_kept: float = 0.98,
-                   max_components: int | None = None) -> PCAModel:
-    """Speech PCA of eqs 4-5: ``a = mean + P_a s`` and ``s = P_a^T (a - mean)``.
-
-    Parameters
-    ----------
-    features : ndarray, shape (n_frames, n_mfcc)
-        Speech vectors, one per training frame.
-    variance_kept : float
-        Share of the variance the kept modes explain.
-
-    Returns
-    -------
-    PCAModel
-        ``project`` gives ``s`` (n_frames, n_components); ``reconstruct`` gives ``a``.
-    """
-    f = np.asarray(features, dtype=np.float64)
-    if f.ndim != 2:
-        raise ValueError(f"speech features must be (n_frames, n_mfcc), got shape {f.shape}")
-    return fit_pca(f, variance_kept=variance_kept, max_components=max_components)
-
-
 # ----------------------------------------------------------------------------- streaming
 
 
-class Frames(NamedTuple):
-    """What the analysis of a stream gives for the frames just complete: their features and their log energies
-    (:func:`frame_log_energy`), framed once."""
-
-    features: np.ndarray   # (m, n_features) float32
-    energy: np.ndarray     # (m,) float64
-
-
-class MfccStream:
-    """MFCCs of live audio, frame by frame, equal to :func:`mfcc` of the whole signal, and each frame's log energy
-    (:meth:`push_frames`), equal to :func:`frame_log_energy`'s: the samples are framed once for both.
-
-    Parameters
-    ----------
-    rate : int
-        Sample rate of the chunks that will be pushed.
-    config : MfccConfig, optional
-
-    Examples
-    --------
-    >>> stream = MfccStream(44100)
-    >>> feats = [stream.push(chunk) for chunk in chunks]   # doctest: +SKIP
-    >>> feats.append(stream.flush())                        # doctest: +SKIP
-    >>> np.concatenate(feats)                               # == mfcc(signal, 44100)
-    """
-
-    def __init__(self, rate: int, config: MfccConfig | None = None) -> None:
-        self.config = config or MfccConfig()
-        self.rate = _check_rate(rate, self.config)
-        self._up, self._down = resample_ratio(self.rate, self.config.analysis_rate)
-        self._resampling = (self._up, self._down) != (1, 1)
-        if self._resampling:
-            self._fir = self.config.analysis_filter(self.rate)
-            self._half = (self._fir.size - 1) // 2
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget everything pushed; the next push starts a new signal at time 0."""
-        self._x = np.zeros(0, np.float32)   # input kept, starting at global input index _x0
-        self._x0 = 0
-        self._n_in = 0
-        self._y = np.zeros(0, np.float32)   # pre-emphasised analysis samples from index _y0
-        self._y0 = 0
-        self._n_y = 0                       # analysis samples final so far
-        self._prev = np.float32(0.0)        # last raw analysis sample (pre-emphasis state)
-        self._k = 0                         # next frame to emit
-        self._e = np.zeros(0, np.float64)   # input kept for the energies, from global input index _e0
-        self._e0 = 0
-        self._finished = False
-
-    @property
-    def n_frames_emitted(self) -> int:
-        return self._k
-
-    @property
-    def n_samples_pushed(self) -> int:
-        return self._n_in
-
-    def push(self, chunk: np.ndarray) -> np.ndarray:
-        """Add samples; return the features of every frame whose window became complete (:meth:`push_frames`'
-        features)."""
-        return self.push_frames(chunk).features
-
-    def flush(self) -> np.ndarray:
-        """End the signal: the remaining frames' features (:meth:`flush_frames`')."""
-        return self.flush_frames().features
-
-    def push_frames(self, chunk: np.ndarray) -> Frames:
-        """Add samples; return the features and log energies of every frame whose window became complete.
-
-        Parameters
-        ----------
-        chunk : ndarray, shape (n,) or (n, n_channels)
-            Samples at ``rate``, float in [-1, 1]; any length, including 0.
-
-        Returns
-        -------
-        Frames
-            Of frames ``n_frames_emitted - m .. n_frames_emitted - 1`` (after the call).
-        """
-        if self._finished:
-            raise RuntimeError("this MfccStream was flushed; call reset() to start a new signal")
-        x = _mono(chunk)
-        if x.size:
-            self._x = np.concatenate([self._x, x]) if self._x.size else x.copy()
-            self._e = np.concatenate([self._e, x.astype(np.float64)])
-            self._n_in += x.size
-        self._advance(final=False)
-        return self._emit(final=False)
-
-    def flush_frames(self) -> Frames:
-        """End the signal: the remaining frames up to ``floor(duration * fps)``, zeros after the end."""
-        if self._finished:
-            return Frames(np.zeros((0, self.config.n_features), np.float32), np.zeros(0))
-        self._advance(final=True)
-        out = self._emit(final=True)
-        self._finished = True
-        return out
-
-    # -- internals
-
-    def _chunk_start(self, j: int) -> int:
-        """An input index, a multiple of ``down``, at or before the first input output ``j`` uses."""
-        m = (j * self._down - self._half) // self._up
-        return 0 if m <= 0 else (m // self._down) * self._down
-
-    def _advance(self, *, final: bool) -> None:
-        n = self._n_in
-        if not self._resampling:
-            raw, self._x, self._x0 = self._x, np.zeros(0, np.float32), n
-        else:
-            up, down = self._up, self._down
-            j_next = self._n_y
-            if final:
-                j_end = -(-n * up // down)
-            else:
-                j_end = ((n - 1) * up - self._half) // down + 1 if n > 0 else 0
-            if j_end <= j_next:
-                raw = np.zeros(0, np.float32)
-            else:
-                s = self._chunk_start(j_next)
-                r = polyphase_resample(self._x[s - self._x0:n - self._x0], up, down, self._fir)
-                j0 = s * up // down
-                raw = np.asarray(r[j_next - j0:j_end - j0], dtype=np.float32)
-                s_new = self._chunk_start(j_end)
-                if s_new > self._x0:
-                    self._x = self._x[s_new - self._x0:]
-                    self._x0 = s_new
-        if raw.size:
-            emph = _pre_emphasise(raw, self.config.pre_emphasis, self._prev)
-            self._prev = np.float32(raw[-1])
-            self._y = np.concatenate([self._y, emph]) if self._y.size else np.array(emph, np.float32)
-            self._n_y += raw.size
-
-    def _energies(self, k0: int, k1: int) -> np.ndarray:
-        """The log energies of frames ``k0..k1-1`` (:func:`frame_log_energy`'s framing, at the input's rate); the
-        input kept for them is then cut to the next frame's window."""
-        cfg = self.config
-        length = max(1, int(round(cfg.window_s * self.rate)))
-        starts = _frame_starts(k0, k1 + 1, length, self.rate, cfg.fps)
-        cum = np.concatenate([[0.0], np.cumsum(self._e * self._e)])
-        a = np.clip(starts[:-1], 0, self._n_in) - self._e0
-        b = np.clip(starts[:-1] + length, 0, self._n_in) - self._e0
-        energy = 0.5 * np.log(np.maximum((cum[b] - cum[a]) / length, cfg.energy_floor))
-        keep = int(min(max(starts[-1], self._e0), self._n_in))
-        self._e, self._e0 = self._e[keep - self._e0:], keep
-        return energy
-
-    def _emit(self, *, final: bool) -> Frames:
-        cfg = self.config
-        length, arate = cfg.window_length, cfg.analysis_rate
-        k0 = self._k
-        if final:
-            k1 = n_frames_for(self._n_in, self.rate, cfg.fps)
-            starts = _frame_starts(k0, max(k0, k1), length, arate, cfg.fps)
-        else:
-            hop = arate / cfg.fps
-            k_hi = int(math.floor((self._n_y - 0.5 * length + 0.5) / hop + 0.5)) + 2
-            # Never past floor(duration * fps) of what has arrived: the count mfcc() would give.
-            k_hi = max(k0, min(k_hi, n_frames_for(self._n_in, self.rate, cfg.fps)))
-            starts = _frame_starts(k0, k_hi, length, arate, cfg.fps)
-            starts = starts[: int(np.searchsorted(starts + length, self._n_y, side="right"))]
-        if starts.size == 0:
-            return Frames(np.zeros((0, cfg.n_features), np.float32), np.zeros(0))
-        out = Frames(_features(self._y, self._y0, starts, cfg), self._energies(k0, k0 + starts.size))
-        self._k = k0 + starts.size
-        # Keep from the next frame's first sample on (windows shorter than the hop leave gaps:
-        # never cut past what has been produced, or later samples would land misplaced).
-        next_start = min(int(_frame_starts(self._k, self._k + 1, length, arate, cfg.fps)[0]), self._n_y)
-        if next_start > self._y0:
-            self._y = self._y[next_start - self._y0:]
-            self._y0 = next_start
-        return out

@@ -34,7 +34,6 @@ from hierface_core.appearance.combined import AppearanceModel, normalise_texture
 from hierface_core.appearance.detail import FADE_PIXELS as DETAIL_FADE
 from hierface_core.appearance.detail import MARGIN_PIXELS as DETAIL_MARGIN
 from hierface_core.appearance.detail import detail_region
-from hierface_core.appearance.pca import fit_pca
 from hierface_core.appearance.placement import outline_indices, place_child, with_ring
 from hierface_core.appearance.procrustes import align_shapes
 from hierface_core.appearance.warp import INTERPOLATIONS, ReferenceFrame, triangulate
@@ -51,6 +50,7 @@ from hierface_core.speech.distance import self_distance
 from hierface_core.speech.mfcc import MfccConfig, frame_log_energy
 from hierface_core.speech.normalisation import normalise
 from hierface_core.speech.silence import fit_silence
+from hierface_core.speech.speech_pca import fit_speech_pca
 from hierface_core.speech_appearance.clusters import iter_fit_clustered_model
 from hierface_core.speech_appearance.config import TrainConfig, appearance_settings
 from hierface_core.speech_appearance.kernel import fit_kernel_models
@@ -379,7 +379,7 @@ def train_appearance(inp: TrainingInput, config: TrainConfig = TrainConfig()) ->
 
     t = time.perf_counter()
     yield Progress("speech", 0, 1)
-    speech_pca = fit_pca(corpus.features, variance_kept=config.speech_variance_kept)
+    speech_pca = fit_speech_pca(corpus.features, variance_kept=config.speech_variance_kept)
     s = speech_pca.project(corpus.features)
     if not np.isfinite(s).all() or speech_pca.total_variance <= 1e-9:
         raise TrainingError("the training audio has no usable speech (silent or constant); "

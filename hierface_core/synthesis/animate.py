@@ -28,6 +28,7 @@ from hierface_core.progress import Progress, Work
 from hierface_core.settings import check_fields, setting
 from hierface_core.speech.mfcc import frame_log_energy, n_frames_for
 from hierface_core.speech.normalisation import normalise
+from hierface_core.speech.stream import MfccStream
 from hierface_core.speech_appearance.config import OVERRIDES
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.synthesis.predict import SynthesisResult, map_speaker, synthesize
@@ -143,12 +144,12 @@ def synthesize_audio(model: HierfaceModel, audio: Audio, options: SynthOptions =
 def stream_features(model: HierfaceModel, path: Path) -> tuple[np.ndarray, float, np.ndarray, tuple[int, int]]:
     """MFCCs ``(T, n_mfcc)``, RMS, frame log energies ``(T,)`` and ``(n_samples, rate)`` of a file's audio,
     decoded block by block (bounded memory) and framed once for both (:meth:`MfccStream.push_frames
-    <hierface_core.speech.mfcc.MfccStream.push_frames>`)."""
+    <hierface_core.speech.stream.MfccStream.push_frames>`)."""
     from hierface_core.files.audio import AudioStream
 
     parts, sq = [], 0.0
     with AudioStream(path) as stream:
-        analysis = model.mfcc.stream(stream.rate)
+        analysis = MfccStream(stream.rate, model.mfcc)
         for block in stream.blocks():
             sq += float(np.dot(block, block))
             parts.append(analysis.push_frames(block))

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hierface_core.speech.silence import StreamingSilence
+from hierface_core.speech.stream import MfccStream
 from hierface_core.synthesis.predict import FramePipeline
 from hierface_core.synthesis.render import FrameRenderer
 
@@ -84,7 +85,7 @@ class LiveAnimator:
                  clock=time.perf_counter, silence: bool | None = None):
         self.model = model
         self.rate = int(rate)
-        self.mfcc = model.mfcc.stream(self.rate)
+        self.mfcc = MfccStream(self.rate, model.mfcc)
         self.pipeline = FramePipeline.live(model, lag=lag, smoothing=smoothing, projection=projection, choice=choice)
         self.renderer = FrameRenderer(model, output_size=size)
         # Silence (a model with a silence model): each frame's log energy, then its weight with no look-ahead

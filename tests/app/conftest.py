@@ -30,7 +30,7 @@ from hierface_core.files.project import new_project, save_project  # noqa: E402 
 @pytest.fixture
 def make_window(qtbot, tmp_path):
     """``make_window()`` -> a shown MainWindow; every window made is closed at the end of the test."""
-    from app.audio.backend import FakeBackend
+    from app.audio.fake import FakeBackend
     from app.main_window import MainWindow
 
     made = []

@@ -1,6 +1,6 @@
 """app/audio: the player's clock, the microphone queue and the recorder, on the fake clock and on a real device.
 
-The first part runs on :class:`~app.audio.backend.FakeBackend` (deterministic: the test moves the clock and
+The first part runs on :class:`~app.audio.fake.FakeBackend` (deterministic: the test moves the clock and
 the callbacks run inside ``clock.advance``). With block period T and output latency L, output block k of a
 stream started at t0 is asked for at t0 + k*T and heard from t0 + k*T + L, so a clip played from 0 at
 t0 = 0 is heard at clock t at ``max(0, t - L)`` exactly, once the first block is anchored.
@@ -20,17 +20,11 @@ import pytest
 import soundfile as sf
 
 from app.audio import capture as capture_mod
-from app.audio.backend import (
-    NO_INPUT_MESSAGE,
-    NO_OUTPUT_MESSAGE,
-    AudioDevice,
-    AudioDeviceError,
-    FakeBackend,
-    FakeClock,
-    SoundDeviceBackend,
-)
+from app.audio.backend import NO_INPUT_MESSAGE, NO_OUTPUT_MESSAGE, AudioDevice, AudioDeviceError
 from app.audio.capture import Capture, Recorder
+from app.audio.fake import FakeBackend, FakeClock
 from app.audio.player import Player
+from app.audio.portaudio import SoundDeviceBackend
 from hierface_core.errors import HierfaceError, OutputError
 from hierface_core.files.store import TMP_PREFIX
 

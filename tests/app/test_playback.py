@@ -18,7 +18,7 @@ import soundfile as sf
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QApplication
 
-from app.audio.backend import FakeBackend
+from app.audio.fake import FakeBackend
 from app.playback.jobs import ExportPaths
 from hierface_core.files.audio import load_audio
 from hierface_core.files.ffmpeg import ffmpeg_exe
@@ -245,7 +245,7 @@ pulse_audio = audio_server.pulse_audio      # the PulseAudio null sink fixture
 def _real_playback(make_window, model, trained_sample):
     from PySide6.QtCore import Qt
 
-    from app.audio.backend import SoundDeviceBackend
+    from app.audio.portaudio import SoundDeviceBackend
 
     win, pb = _playback(make_window, model, trained_sample, SoundDeviceBackend())
     for combo in (pb.output_combo, pb.input_combo):

@@ -86,8 +86,8 @@ def test_envelope_bounds_the_samples(n):
 def test_live_session_times_each_frame_from_the_block_holding_its_last_sample(trained_sample, sample_test_clip):
     """The arrival a frame's latency counts from is that of the block holding the last sample the frame needed
     (the block whose push completed it), whatever the block size; look-ahead and window come from the frame."""
-    from app.audio.backend import FakeBackend
     from app.audio.capture import Capture
+    from app.audio.fake import FakeBackend
     from app.playback.live import LiveSession
     from hierface_core.files.audio import load_audio
     from hierface_core.speech.resample import resample

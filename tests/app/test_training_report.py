@@ -12,7 +12,8 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QApplication, QFileDialog
 
-from app.training.report_view import EMPTY_NO_REPORT, landmarks_beside
+from app.training.report_jobs import landmarks_beside
+from app.training.report_view import EMPTY_NO_REPORT
 from hierface_core.errors import InputFileError, OutputError, ReportError
 from hierface_core.evaluation.evaluate import evaluate_video
 from hierface_core.evaluation.report import model_report_folder, read_report, write_report

@@ -2,7 +2,7 @@
 
 Offscreen, on the sample speaker's project with its model shown in every workspace. A widget below its minimum
 size hint (a squeezed box, a clipped text) or cut by its parent is a failure; what a scroll area scrolls is
-reachable and allowed. Screenshots at this size: ``python -m app.screenshots --laptop`` (docs/laptop-*.png).
+reachable and allowed. Screenshots at this size: ``python docs/screenshots.py --laptop`` (docs/laptop-*.png).
 """
 
 from __future__ import annotations

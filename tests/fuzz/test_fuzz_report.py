@@ -71,7 +71,7 @@ def _check_usable(report) -> None:
 
 def _check_saved(doc, work) -> None:
     """The Report view's Save of ``doc``, run here (the view runs it on its worker), and the folder read back."""
-    from app.training.report_view import save_report_job
+    from app.training.report_jobs import save_report_job
 
     job = save_report_job(doc, None, None, work / "saved")
     try:

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hierface_core.speech.mfcc import MfccConfig, MfccStream, frame_log_energy, mfcc
+from hierface_core.speech.mfcc import MfccConfig, frame_log_energy, mfcc
+from hierface_core.speech.stream import MfccStream
 
 
 def _signal(rate: int, seconds: float, seed: int = 0) -> np.ndarray:

@@ -20,16 +20,10 @@ from hierface_core.appearance.pca import PCAModel
 from hierface_core.errors import AudioError, ModelFileError
 from hierface_core.files.audio import Audio, load_audio
 from hierface_core.speech import mfcc as S
-from hierface_core.speech.mfcc import (
-    MfccConfig,
-    MfccStream,
-    fit_speech_pca,
-    frame_log_energy,
-    log_mel_energies,
-    mel_band_centres,
-    mfcc,
-)
+from hierface_core.speech.mfcc import MfccConfig, frame_log_energy, log_mel_energies, mel_band_centres, mfcc
 from hierface_core.speech.normalisation import cmvn
+from hierface_core.speech.speech_pca import fit_speech_pca
+from hierface_core.speech.stream import MfccStream
 
 from _numeric import assert_close
 
@@ -366,7 +360,7 @@ def test_config_features_and_settings_take_effect():
     assert feats.shape == (12, 8)
     assert_allclose(feats, mfcc(x, 16000, MfccConfig(fps=30.0, n_mfcc=8, window_s=0.025), n_frames=12))
     assert cfg.features(audio).shape == (45, 8)  # floor(1.5 s * 30)
-    stream = cfg.stream(16000)
+    stream = MfccStream(16000, cfg)
     assert_close(np.concatenate([stream.push(x), stream.flush()]), cfg.features(audio))
 
 
@@ -383,7 +377,7 @@ def test_overlapping_irregular_and_gapped_windows(cfg, rate):
     assert whole.shape[0] == int(cfg.fps)
     assert np.isfinite(whole).all()
     for step in (777, 4000):
-        stream = cfg.stream(rate)
+        stream = MfccStream(rate, cfg)
         parts = [stream.push(x[i:i + step]) for i in range(0, x.size, step)] + [stream.flush()]
         assert_allclose(np.concatenate(parts), whole, atol=1e-3)
 
@@ -394,10 +388,11 @@ def test_overlapping_irregular_and_gapped_windows(cfg, rate):
 _NO_SCIPY_SIGNAL = """
 import sys
 import numpy as np
-import hierface_core.speech.mfcc, hierface_core.speech.resample, hierface_core.files.audio
+import hierface_core.speech.mfcc, hierface_core.speech.stream, hierface_core.speech.resample, hierface_core.files.audio
 assert "scipy.signal" not in sys.modules, "importing the speech path loaded scipy.signal"
 from hierface_core.speech.resample import resample
-from hierface_core.speech.mfcc import MfccStream, mfcc
+from hierface_core.speech.mfcc import mfcc
+from hierface_core.speech.stream import MfccStream
 t = np.arange(44100 * 2) / 44100
 x = (0.3 * np.sin(2 * np.pi * 440 * t) * (1 + np.sin(2 * np.pi * 3 * t))).astype(np.float32)
 assert mfcc(x, 44100).shape == (50, 12)

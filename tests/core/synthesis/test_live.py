@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hierface_core.files.audio import load_audio
+from hierface_core.speech.stream import MfccStream
 from hierface_core.synthesis.live import LiveAnimator
 from hierface_core.synthesis.predict import FramePipeline
 from hierface_core.synthesis.render import FrameRenderer
@@ -33,7 +34,7 @@ def test_live_frames_are_the_pipeline_rendered_frame_by_frame(model, audio, bloc
     live = LiveAnimator(model, rate, size=(128, 128))
     frames = _stream(live, samples, max(1, rate * block_ms // 1000))
     assert [f.index for f in frames] == list(range(int(len(samples) / rate * model.fps)))
-    feats = np.concatenate([(s := model.mfcc.stream(rate)).push(samples), s.flush()])
+    feats = np.concatenate([(s := MfccStream(rate, model.mfcc)).push(samples), s.flush()])
     params = FramePipeline(model, lag=0, running_normalisation=True).push(feats).params
     want = FrameRenderer(model, output_size=(128, 128)).render(params)
     got = np.stack([f.image for f in frames])

@@ -1,4 +1,5 @@
-"""Render the editor's documentation screenshots offscreen: ``python -m app.screenshots [OUT_DIR]``.
+"""Render the documentation screenshots offscreen: ``python docs/screenshots.py [OUT_DIR]`` (a tool of the docs,
+not part of the app).
 
 Uses only the embedded synthetic sample speaker (generated into a temporary folder):
 five frames confirmed from its exact landmarks, the real ASM labelling the frames
@@ -47,7 +48,7 @@ def _load_and_play(app, pb, backend, sound: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m app.screenshots")
+    parser = argparse.ArgumentParser(prog="python docs/screenshots.py")
     parser.add_argument("out", nargs="?", default="docs", help="folder for editor.png and editor-help.png")
     parser.add_argument("--size", default="1440x900", help="window size, WxH")
     parser.add_argument("--training", action="store_true", help="the Training tab's views instead of the editor")
@@ -77,12 +78,11 @@ def main(argv: list[str] | None = None) -> int:
     from PySide6.QtWidgets import QApplication
     from threadpoolctl import threadpool_limits
 
+    from app.main_window import MainWindow
+    from app.theme import apply_theme
     from hierface_core.files.landmarks import GROUPS, read_landmarks_json
     from hierface_core.files.project import new_project, save_project
     from hierface_core.sample.speaker import make_sample_speaker
-
-    from .main_window import MainWindow
-    from .theme import apply_theme
 
     threadpool_limits(1)
     out = Path(args.out)
@@ -159,14 +159,13 @@ def training_screenshots(out: Path, size: tuple[int, int], *, model: str | None 
     from PySide6.QtWidgets import QApplication
     from threadpoolctl import threadpool_limits
 
+    from app.main_window import MainWindow
+    from app.theme import apply_theme
     from hierface_core import cli
     from hierface_core.files.landmarks import read_landmarks_json
     from hierface_core.files.project import new_project, save_project
     from hierface_core.sample.speaker import TEST_SENTENCE, make_sample_speaker, speak_phrases
     from hierface_core.speech_appearance.model import HierfaceModel
-
-    from .main_window import MainWindow
-    from .theme import apply_theme
 
     threadpool_limits(1)
     out.mkdir(parents=True, exist_ok=True)
@@ -274,13 +273,12 @@ def playback_screenshots(out: Path, size: tuple[int, int], *, model: str | None 
     from PySide6.QtWidgets import QApplication
     from threadpoolctl import threadpool_limits
 
+    from app.audio.fake import FakeBackend
+    from app.main_window import MainWindow
+    from app.theme import apply_theme
     from hierface_core.files.audio import load_audio
     from hierface_core.sample.demo import DEMO_PROJECT, DEMO_SOUND, run_demo
     from hierface_core.speech.resample import resample
-
-    from .audio.backend import FakeBackend
-    from .main_window import MainWindow
-    from .theme import apply_theme
 
     threadpool_limits(1)
     out.mkdir(parents=True, exist_ok=True)
@@ -342,13 +340,12 @@ def laptop_screenshots(out: Path, size: tuple[int, int]) -> int:
     from PySide6.QtWidgets import QApplication
     from threadpoolctl import threadpool_limits
 
+    from app.audio.fake import FakeBackend
+    from app.main_window import MainWindow
+    from app.theme import apply_theme
     from hierface_core.evaluation.evaluate import evaluate_video
     from hierface_core.progress import run
     from hierface_core.sample.demo import DEMO_PROJECT, DEMO_SOUND, run_demo
-
-    from .audio.backend import FakeBackend
-    from .main_window import MainWindow
-    from .theme import apply_theme
 
     threadpool_limits(1)
     out.mkdir(parents=True, exist_ok=True)
