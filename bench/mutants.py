@@ -139,7 +139,7 @@ MUTANTS = (
            "            renderer = FrameRenderer(model, output_size=size)\n            batch = renderer.render(",
            (T_CLIP,)),
     Mutant("live latency counted from the drawing, not the arrival", "app/playback/live.py",
-           "o = LiveOutput(f, block.arrival_time, ready)", "o = LiveOutput(f, ready, ready)",
+           "o = LiveOutput(f, block.arrival_time, ready,", "o = LiveOutput(f, ready, ready,",
            (T_PLAYBACK_LOGIC,)),
     Mutant("the position ignores the output latency", "app/audio/player.py",
            "dac = float(time.outputBufferDacTime)", "dac = float(time.currentTime)",

@@ -26,9 +26,9 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
-from hierface_core.synthesis.clip import normalised_opening
 from hierface_core.synthesis.live import LiveAnimator, LiveFrame
 
 #: Latency samples kept for the statistics (about 80 s of frames).
@@ -51,11 +51,14 @@ class LiveOutput:
         When the block holding the last sample the frame needed reached hierface (backend clock, s).
     ready_time : float
         When the frame was rendered (same clock).
+    rgb : ndarray, shape (H, W, 3) uint8
+        The frame as the display takes it, converted on the live worker's thread (the GUI thread only draws it).
     """
 
     frame: LiveFrame
     arrival_time: float
     ready_time: float
+    rgb: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -205,12 +208,11 @@ class LiveSession:
         for f in frames:
             # every frame this push completed needed a sample of this block (else an earlier push had completed
             # it): its last needed sample arrived with this block
-            o = LiveOutput(f, block.arrival_time, ready)
+            o = LiveOutput(f, block.arrival_time, ready, cv2.cvtColor(f.image, cv2.COLOR_BGR2RGB))
             out.append(o)
             self._processing.append(f.processing_s)
             self._lookahead.append(max(0.0, f.samples_needed / rate - (f.index + 1) / fps))
-            self.trace.append(((f.index + 0.5) / fps, float(normalised_opening(f.shape[None])[0]),
-                               int(f.clusters.get(self._mouth, -1))))
+            self.trace.append(((f.index + 0.5) / fps, f.opening, int(f.clusters.get(self._mouth, -1))))
             with self._lock:
                 if self._latest is not None:
                     self.dropped += 1

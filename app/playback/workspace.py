@@ -771,7 +771,7 @@ class PlaybackWorkspace(QWidget):
         out = live.take()
         if out is None:
             return
-        self.face.set_image(cv2.cvtColor(out.frame.image, cv2.COLOR_BGR2RGB))
+        self.face.set_image(out.rgb)          # converted on the live worker: the GUI thread only draws it
         self.face.viewport().repaint()
         live.displayed(out)
 

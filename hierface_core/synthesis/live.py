@@ -27,6 +27,7 @@ import numpy as np
 
 from hierface_core.speech.silence import StreamingSilence
 from hierface_core.speech.stream import MfccStream
+from hierface_core.synthesis.clip import normalised_opening
 from hierface_core.synthesis.predict import FramePipeline
 from hierface_core.synthesis.render import FrameRenderer
 
@@ -42,6 +43,8 @@ class LiveFrame:
     image : ndarray, shape (H, W, 3) uint8 BGR
     shape : ndarray, shape (82, 2)
         Synthesized landmarks in output pixels.
+    opening : float
+        Its inner-lip opening over the inter-ocular distance (the live timeline's curve).
     clusters : dict of str to int
         Chosen cluster of each node.
     samples_needed : int
@@ -54,6 +57,7 @@ class LiveFrame:
     index: int
     image: np.ndarray
     shape: np.ndarray
+    opening: float
     clusters: dict
     samples_needed: int
     processing_s: float
@@ -146,13 +150,14 @@ class LiveAnimator:
         if n == 0:
             return []
         rendered = self.renderer.render(result.params)
+        openings = normalised_opening(np.asarray(rendered.shapes))
         now = self.clock()
         out = []
         for i in range(n):
             # a frame needs the analysis of the frame ``lag`` after it (or the last analysed, at the end)
             needed = self._analysed_upto[min(self.lag, len(self._analysed_upto) - 1)]
             self._analysed_upto.popleft()
-            out.append(LiveFrame(self._next + i, rendered.frames[i], rendered.shapes[i],
+            out.append(LiveFrame(self._next + i, rendered.frames[i], rendered.shapes[i], float(openings[i]),
                                  {k: int(v[i]) for k, v in result.clusters.items()}, needed, now - t0))
         self._next += n
         return out
