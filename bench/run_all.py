@@ -80,7 +80,7 @@ SUITE: tuple[Bench, ...] = (
     Bench("live_latency", ("--minutes", "0.5"), ("data", "qt", "pulseaudio")),
     Bench("bench_mode_slider", ("--steps", "40"), ("qt",)),
     # the evaluations (hierface evaluate's runs); a script without a measure(args) is SKIPPED, not imported
-    Bench("eval_cnn2", ("--seeds", "0"), ("data",)),
+    Bench("eval_cv", ("--seeds", "0"), ("data",)),
     Bench("eval_speakers", (), ("data",)),
     Bench("seam_step", (), ("data",)),
 )

@@ -23,7 +23,7 @@ import run_all  # noqa: E402
 from _common import Row, Skipped, target_met  # noqa: E402
 
 #: Rewritten around `hierface evaluate` by name; registered from the start, SKIPPED while without measure(args).
-PENDING = ("eval_cnn2", "eval_speakers", "seam_step")
+PENDING = ("eval_cv", "eval_speakers", "seam_step")
 
 
 def test_every_bench_script_is_in_the_registry():
@@ -120,7 +120,7 @@ def test_a_bench_that_raises_fails_one_that_cannot_run_skips_and_the_suite_goes_
 
 
 def test_a_script_without_measure_is_skipped_without_importing_it(monkeypatch, tmp_path):
-    """As eval_cnn2, eval_speakers and seam_step were while being rewritten: no measure(), maybe not importable."""
+    """As eval_cv, eval_speakers and seam_step were while being rewritten: no measure(), maybe not importable."""
     (tmp_path / "being_rewritten.py").write_text("import no_such_module_here\n\ndef main():\n    pass\n")
     (tmp_path / "rewritten.py").write_text("def measure(args):\n    return []\n")
     monkeypatch.setattr(run_all, "BENCH_DIR", tmp_path)
