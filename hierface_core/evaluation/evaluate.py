@@ -202,7 +202,8 @@ def node_boundary(model: HierfaceModel, name: str, shapes: np.ndarray) -> np.nda
 
 
 class _FrameFigures:
-    """Per-frame sharpness and seam rings of a stream of frames, and a few mouth crops for the contact sheet."""
+    """Per-frame sharpness, seam rings and inner-mouth luminance (with each frame's row and shape) of a stream of
+    frames, and a few mouth crops for the contact sheet."""
 
     def __init__(self, model: HierfaceModel, contact_rows: Sequence[int] = ()):
         self.model = model
@@ -211,11 +212,13 @@ class _FrameFigures:
         self.rings: dict[str, list[float]] = {n: [] for n in self.names}
         self.contact_rows = set(int(r) for r in contact_rows)
         self.crops: dict[int, np.ndarray] = {}
+        self.inner: dict[int, tuple[float, np.ndarray]] = {}    # row -> (inner-mouth luminance, shape)
 
     def add(self, row: int, image: np.ndarray, shape: np.ndarray) -> None:
         luma = bgr_to_luma(image)
         h, w = luma.shape
         self.sharpness.append(float(metrics.mouth_sharpness_frames([luma], shape[None])[0]))
+        self.inner[int(row)] = (metrics.inner_mouth_luminance(luma, shape), np.asarray(shape, np.float64))
         for name in self.names:
             poly = node_boundary(self.model, name, shape[None])[0]
             self.rings[name].append(metrics.ring_step([luma], poly))
@@ -512,8 +515,10 @@ def _render_and_compare(model: HierfaceModel, res: SynthesisResult, video: Path,
         wanted = [r for r in contact if present[r]]
         for i, image in iter_landmarked_frames(video, np.asarray(wanted, dtype=np.int64) + start):
             person.add(wanted[i], image, P_all[wanted[i]])
-    return (_rendered_figures(model, out, reference, ref_text, options),
-            _contact_sheet(out, person, contact, start))
+    figures = _rendered_figures(model, out, reference, ref_text, options)
+    if same:
+        figures.update(_inner_mouth(out, reference))
+    return figures, _contact_sheet(out, person, contact, start)
 
 
 def _options_dict(options: SynthOptions) -> dict:
@@ -550,6 +555,18 @@ def _rendered_figures(model: HierfaceModel, out: _FrameFigures, reference: _Fram
     return {"mouth_sharpness": _f(metrics.sharpness_ratio(so, sr)), "sharpness_output": _f(so),
             "sharpness_reference": _f(sr), "seam_step": seam, "reference": ref_text,
             "background": options.background}
+
+
+def _inner_mouth(out: _FrameFigures, person: _FrameFigures) -> dict:
+    """The inner-mouth brightness of the rendered frames against the person's own at the same rows (METRICS.md)."""
+    rows = sorted(set(out.inner) & set(person.inner))
+    if not rows:
+        return {}
+    median, p10, n = metrics.inner_mouth_brightness([out.inner[r][0] for r in rows], [person.inner[r][0] for r in rows],
+                                                    np.stack([out.inner[r][1] for r in rows]),
+                                                    np.stack([person.inner[r][1] for r in rows]))
+    return {"inner_mouth_brightness": _f(median), "inner_mouth_brightness_p10": _f(p10),
+            "inner_mouth_frames": n}
 
 
 def _contact_sheet(out: _FrameFigures, reference: _FrameFigures | None, rows: Sequence[int], start: int
@@ -640,6 +657,7 @@ def evaluate_audio(model: HierfaceModel, audio_path: Path, *, options: SynthOpti
 #: Figures of a cross-validation table: (key, higher is better, None) or (key, "one" for closest to 1).
 CV_FIGURES = (("r_open", "high"), ("lip_error", "low"), ("point_error", "low"), ("opening_amplitude", "one"),
               ("mouth_sharpness", "high"), ("seam_step_mouth", "low"), ("seam_step_face", "low"),
+              ("inner_mouth_brightness", "high"), ("inner_mouth_brightness_p10", "high"),
               ("jitter", "low"), ("av_offset", "zero"), ("within_2sd", "high"))
 
 
@@ -662,6 +680,8 @@ def _fold_figures(rep: Report) -> dict[str, dict[str, float]]:
     h = out["hierface"]
     seam = fig.get("seam_step") or {}
     h["mouth_sharpness"] = fig.get("mouth_sharpness")
+    h["inner_mouth_brightness"] = fig.get("inner_mouth_brightness")
+    h["inner_mouth_brightness_p10"] = fig.get("inner_mouth_brightness_p10")
     h["seam_step_mouth"] = (seam.get(mouth) or {}).get("step")
     h["seam_step_face"] = (seam.get("face") or {}).get("step")
     h["jitter"] = (fig.get("jitter") or {}).get(mouth)

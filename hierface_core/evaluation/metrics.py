@@ -410,6 +410,54 @@ def share_within(params, sd, k: float = 2.0) -> float:
     return float(inside.mean())
 
 
+# ----------------------------------------------------------------------------- inner-mouth brightness
+
+#: The inner-lip contour (points 74-81): the polygon whose inside is the teeth and the mouth's interior.
+INNER_LIP = np.arange(74, 82)
+#: Frames count for the inner-mouth brightness when both mouths are open at least this far (opening / IOD).
+OPEN_ENOUGH = 0.08
+#: The percentile of the luminance inside the inner lips (the teeth, when they show).
+BRIGHT_PERCENTILE = 90.0
+
+
+def inner_mouth_luminance(luma: np.ndarray, shape: np.ndarray) -> float:
+    """The 90th percentile of luminance inside the inner-lip polygon (points 74-81) of one frame; nan when the
+    polygon holds no pixel.
+
+    Parameters
+    ----------
+    luma : ndarray, shape (H, W)
+    shape : ndarray, shape (82, 2)
+        That frame's landmarks, in its pixels.
+    """
+    mask = _polygon_mask(np.asarray(shape, dtype=np.float64)[INNER_LIP], luma.shape[:2]).astype(bool)
+    return float(np.percentile(luma[mask], BRIGHT_PERCENTILE)) if mask.any() else float("nan")
+
+
+def inner_mouth_brightness(output_luminance, reference_luminance, Q, P) -> tuple[float, float, int]:
+    """METRICS.md's inner-mouth brightness: over the frames where both the output's (``Q``) and the reference's
+    (``P``) openings are at least :data:`OPEN_ENOUGH` of the reference's IOD, the ratio of the two frames'
+    :func:`inner_mouth_luminance`; returns ``(median, 10th percentile, frames counted)`` (nan, nan, 0 when no frame
+    counts). 1: the teeth and mouth interior show as brightly as the person's.
+
+    Parameters
+    ----------
+    output_luminance, reference_luminance : array_like, shape (n,)
+        Per frame (nan where unmeasured).
+    Q, P : array_like, shape (n, 82, 2)
+    """
+    q, p = _pair(Q, P)
+    lo, lr = np.asarray(output_luminance, np.float64), np.asarray(reference_luminance, np.float64)
+    d = iod(p)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        both_open = (opening(q) >= OPEN_ENOUGH * d) & (opening(p) >= OPEN_ENOUGH * d)
+        ratio = lo / lr
+    ok = both_open & np.isfinite(ratio) & (lr > 0)
+    if not ok.any():
+        return float("nan"), float("nan"), 0
+    return float(np.median(ratio[ok])), float(np.percentile(ratio[ok], 10.0)), int(ok.sum())
+
+
 # ----------------------------------------------------------------------------- seam step
 
 def _polygon_mask(polygon: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

@@ -215,10 +215,12 @@ def _model(v, where: str) -> None:
 def _clip_figures(v, where: str) -> None:
     f = _obj(v, where)
     for key in ("opening_amplitude_vs_training", "av_peak_r", "av_peak_r_person", "speech_distance",
-                "mouth_sharpness", "sharpness_output", "sharpness_reference", "seconds"):
+                "mouth_sharpness", "sharpness_output", "sharpness_reference", "seconds", "inner_mouth_brightness",
+                "inner_mouth_brightness_p10"):
         _opt(f, key, _number, where)
     for key in ("av_offset", "av_offset_person"):
         _opt(f, key, _number, where, whole=True)
+    _opt(f, "inner_mouth_frames", _number, where, whole=True, lo=0)
     for key in ("mouth_node", "reference", "background"):
         _opt(f, key, _text, where)
     if f.get("speaker_mapping") is not None:

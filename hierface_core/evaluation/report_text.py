@@ -24,7 +24,9 @@ CLIP_COLUMNS = (("r_open", "r_open"), ("lip_error", "lip error"), ("point_error"
 CV_COLUMNS = ((("r_open", "mean"), "r_open\nmean"), (("r_open", "worst"), "r_open\nworst fold"),
               (("lip_error", "mean"), "lip\nerror"), (("opening_amplitude", "mean"), "opening\namplitude"),
               (("mouth_sharpness", "mean"), "mouth\nsharpness"), (("seam_step_mouth", "mean"), "seam step\nmouth"),
-              (("seam_step_face", "mean"), "seam step\nface"), (("jitter", "mean"), "jitter"))
+              (("seam_step_face", "mean"), "seam step\nface"),
+              (("inner_mouth_brightness", "mean"), "inner mouth\nbrightness"),
+              (("inner_mouth_brightness_p10", "mean"), "inner mouth\n10th pct"), (("jitter", "mean"), "jitter"))
 #: What each column means (METRICS.md's definitions in a sentence).
 COLUMN_TIPS = {
     "r_open": "correlation of the synthesized mouth opening with the person's, frame by frame (1: the same "
@@ -39,11 +41,14 @@ COLUMN_TIPS = {
     "seam_step_mouth": "grey-level step across the mouth node's boundary over the real frames' (1: no seam)",
     "seam_step_face": "grey-level step across the face's outer boundary over the real frames' (1: no seam)",
     "jitter": "cluster changes per frame of the mouth node (lower: steadier)",
+    "inner_mouth_brightness": "90th-percentile luminance inside the inner lips over the person's, on frames where both "
+                              "mouths are open (median; 1: the teeth as bright as the person's)",
+    "inner_mouth_brightness_p10": "the same ratio's 10th percentile over those frames (the dullest open mouths)",
 }
 #: Which way each figure is better: "higher", "lower", or "one" (nearest 1: as the person's).
 BETTER = {"r_open": "higher", "lip_error": "lower", "point_error": "lower", "lip_point_error": "lower",
           "jitter": "lower", "opening_amplitude": "one", "mouth_sharpness": "one", "seam_step_mouth": "one",
-          "seam_step_face": "one"}
+          "seam_step_face": "one", "inner_mouth_brightness": "one", "inner_mouth_brightness_p10": "one"}
 KIND_TITLES = {"video": "the trained speaker's own clip", "other-speaker": "another speaker's clip",
                "audio": "sound alone (no truth to score against)", "cross-validation": "cross-validation"}
 #: Below this peak correlation between the opening and the speech energy, the A/V offset is flagged as weak.
@@ -262,6 +267,13 @@ def figure_lines(doc: dict) -> list[Line]:
                             Span(f": {fmt(number(s.get('output_grey_levels')), 'seam_step')} grey levels against "
                                  f"{fmt(number(s.get('reference_grey_levels')), 'seam_step')}"
                                  + (f"; background {f['background']}" if f.get("background") else ""))))
+            if number(f.get("inner_mouth_brightness")) is not None:
+                v, p10 = number(f["inner_mouth_brightness"]), number(f.get("inner_mouth_brightness_p10"))
+                out.append((Span(f"inner-mouth brightness {fmt(v)}"), *verdict(v, TARGETS["inner_mouth_brightness"]),
+                            Span(f", 10th percentile {fmt(p10)}"),
+                            *verdict(p10, TARGETS["inner_mouth_brightness_p10"]),
+                            Span(f": the teeth and mouth interior against the person's, on the "
+                                 f"{f.get('inner_mouth_frames', '?')} frames where both mouths are open")))
         elif kind != "cross-validation":
             out.append((Span("mouth sharpness and seam step: not measured (the frames were not rendered)"),))
         off, peak = number(f.get("av_offset")), number(f.get("av_peak_r"))

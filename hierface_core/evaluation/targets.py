@@ -59,6 +59,8 @@ TARGETS: dict[str, Target] = {t.key: t for t in (
     Target("opening_amplitude", "opening amplitude", low=0.8, high=1.2),
     Target("mouth_sharpness", "mouth sharpness", low=0.8),
     Target("seam_step", "seam step", high=1.5),
+    Target("inner_mouth_brightness", "inner-mouth brightness", low=0.95),        # median over open frames
+    Target("inner_mouth_brightness_p10", "inner-mouth brightness, 10th percentile", low=0.85),
     Target("av_offset", "A/V offset", low=-1.0, high=1.0),
 )}
 
@@ -71,4 +73,5 @@ def target_for(kind: str, figure: str, stat: str = "mean") -> Target | None:
         return TARGETS["r_open_other" if kind == "other-speaker" else "r_open"]
     if figure in ("seam_step_mouth", "seam_step_face", "seam_step"):
         return TARGETS["seam_step"]
-    return TARGETS.get(figure) if figure in ("opening_amplitude", "mouth_sharpness", "av_offset") else None
+    held = ("opening_amplitude", "mouth_sharpness", "av_offset", "inner_mouth_brightness", "inner_mouth_brightness_p10")
+    return TARGETS.get(figure) if figure in held else None

@@ -67,6 +67,8 @@ def test_clip_report_figures(clip_report, sample_test_clip, model):
     f = d["figures"]
     assert 0 < f["mouth_sharpness"] < 3 and set(f["seam_step"]) == {"face", "mouth"}
     assert all(0.5 < s["step"] < 3 for s in f["seam_step"].values())
+    # the person's own clip: the inner mouth against their frames, on the open ones (METRICS.md)
+    assert f["inner_mouth_frames"] > 0 and 0.3 < f["inner_mouth_brightness_p10"] <= f["inner_mouth_brightness"] < 2
     assert set(f["within_2sd"]) == {"face", "mouth"} and all(0 <= v <= 1 for v in f["within_2sd"].values())
     assert isinstance(f["av_offset"], int) and -5 <= f["av_offset"] <= 5
     lags = d["series"]["av_correlation"]["lags"]
@@ -149,6 +151,7 @@ def test_other_speaker_and_sound_alone(model, sample_test_clip):
     f = a["figures"]
     assert np.isfinite(f["opening_amplitude_vs_training"]) and f["speech_distance"] > 0
     assert "mouth_sharpness" in f and "background video" in f["reference"]
+    assert "inner_mouth_brightness" not in f                # sound alone: no frames of the person to compare
 
 
 def test_bad_options(model, sample_test_clip):

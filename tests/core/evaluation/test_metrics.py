@@ -375,3 +375,29 @@ def test_share_within_known_answer():
     assert M.share_within(np.zeros((3, 2)), np.zeros(2)) == 1.0
     with pytest.raises(ValueError, match="s.d."):
         M.share_within(c, sd[:1])
+
+
+def test_inner_mouth_brightness_is_the_teeth_against_the_persons_on_open_mouths():
+    """METRICS.md: the 90th percentile of luminance inside the inner lips, output over reference, on frames where both
+    mouths are open at least 0.08 IOD; median and 10th percentile."""
+    from hierface_core.files.landmarks import N_POINTS
+
+    shape = np.zeros((N_POINTS, 2))
+    shape[37:45] = [100, 100]                                   # eye centroids 100 px apart: IOD 100
+    shape[45:53] = [200, 100]
+    inner = np.array([[130, 150], [140, 145], [150, 144], [160, 145], [170, 150], [160, 160], [150, 162],
+                      [140, 160]], float)
+    shape[74:82] = inner                                        # 76 and 80: opening 18 px = 0.18 IOD
+    closed = shape.copy()
+    closed[74:82, 1] = 150.0                                    # opening 0: not counted
+    person = np.full((256, 256), 60.0)
+    person[146:160, 132:168] = 230.0                            # white teeth inside the polygon
+    grey = person.copy()
+    grey[146:160, 132:168] = 115.0                              # the synthesized mouth's grey band
+    lum_p = M.inner_mouth_luminance(person, shape)
+    assert lum_p == pytest.approx(230.0)
+    lum = [M.inner_mouth_luminance(grey, shape), M.inner_mouth_luminance(person, shape), 50.0]
+    median, p10, n = M.inner_mouth_brightness(lum, [lum_p, lum_p, lum_p], np.stack([shape, shape, closed]),
+                                              np.stack([shape, shape, shape]))
+    assert n == 2 and median == pytest.approx(0.75) and p10 == pytest.approx(0.55)
+    assert M.inner_mouth_brightness([1.0], [1.0], closed[None], shape[None])[2] == 0
