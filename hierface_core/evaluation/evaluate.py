@@ -33,7 +33,7 @@ import numpy as np
 
 from hierface_core.appearance.colour import bgr_to_luma
 from hierface_core.appearance.placement import with_ring
-from hierface_core.errors import ConfigError, InputWarning, ModelFileError
+from hierface_core.errors import AudioError, ConfigError, InputWarning, ModelFileError
 from hierface_core.evaluation import metrics
 from hierface_core.evaluation.baselines import (
     MeanShapeBaseline,
@@ -49,7 +49,7 @@ from hierface_core.files.audio import Audio, load_audio
 from hierface_core.files.landmarks import LandmarkSequence
 from hierface_core.files.video import iter_frames
 from hierface_core.progress import Progress, Work
-from hierface_core.speech.mfcc import frame_log_energy
+from hierface_core.speech.mfcc import MfccConfig, frame_log_energy
 from hierface_core.speech_appearance.config import DEFAULT_TRAINING, TrainConfig, appearance_settings
 from hierface_core.speech_appearance.model import HierfaceModel
 from hierface_core.speech_appearance.train import (
@@ -111,17 +111,30 @@ class TrainingReference:
 
     Attributes
     ----------
-    mfcc : ndarray, shape (n_train, n_mfcc)
-        MFCCs of the training frames before speaker normalisation.
+    mfcc : ndarray, shape (n_train, 12)
+        METRICS.md's 12 MFCCs (c1-c12) of the training frames, by ``analysis``.
     shapes : ndarray, shape (n_train, 82, 2)
         Their landmarks, video pixels.
     frames : ndarray, shape (n_train,)
         Their video frame numbers (a jump is a segment boundary for the ridge context).
+    analysis : MfccConfig
+        How they were analysed: the recording's whole band (:func:`~hierface_core.speech.mfcc.wideband_analysis`),
+        or, for a model read from format 1, the model's own analysis.
     """
 
     mfcc: np.ndarray
     shapes: np.ndarray
     frames: np.ndarray
+    analysis: MfccConfig
+
+    def clip_features(self, audio: Audio, n_frames: int) -> np.ndarray | None:
+        """The same 12 MFCCs of a clip's ``n_frames`` frames ``(n_frames, 12)``, or None when the clip's sample
+        rate cannot carry the band the training frames were analysed in."""
+        try:
+            f = self.analysis.features(audio, n_frames=n_frames).astype(np.float64)
+        except AudioError:
+            return None
+        return f[:, int(self.analysis.c0):]
 
 
 def training_reference(model: HierfaceModel) -> TrainingReference:
@@ -135,9 +148,11 @@ def training_reference(model: HierfaceModel) -> TrainingReference:
     if model.train_mfcc is None or model.train_shapes is None:
         raise ModelFileError("this model was written before hierface stored its training MFCCs and shapes, "
                              "which the baselines of an evaluation are fitted on; train it again to evaluate it")
+    shapes, frames = np.asarray(model.train_shapes, np.float64), np.asarray(model.train_frames, np.int64)
+    if model.train_wideband is not None:
+        return TrainingReference(np.asarray(model.train_wideband, np.float64), shapes, frames, model.wideband)
     first = int(model.mfcc.c0)         # METRICS.md's baselines use c1-c12: a model that keeps c0 stores it first
-    return TrainingReference(np.asarray(model.train_mfcc, np.float64)[:, first:],
-                             np.asarray(model.train_shapes, np.float64), np.asarray(model.train_frames, np.int64))
+    return TrainingReference(np.asarray(model.train_mfcc, np.float64)[:, first:], shapes, frames, model.mfcc)
 
 
 class Baselines:
@@ -388,7 +403,9 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
     yield Progress("synthesis", 0, 1)
     res = _synthesize(model, audio, raw, energy, options)
     Q = merged_shapes(model, res.params)                               # (T, 82, 2), the background frame's pose
-    preds = Baselines(ref).predict(raw[:, int(model.mfcc.c0):])
+    base = ref.clip_features(audio, info.n_frames)
+    preds = (Baselines(ref).predict(base[start:end]) if base is not None
+             else {name: np.full_like(P_all, np.nan) for name in Baselines.NAMES})
     yield Progress("synthesis", 1, 1)
 
     rows = np.flatnonzero(present)
@@ -418,6 +435,10 @@ def evaluate_video(model: HierfaceModel, video: Path, landmarks: Path | Landmark
         "clusters": {k: [int(v) for v in c] for k, c in res.clusters.items()},
     }
     notes = []
+    if base is None:
+        notes.append(f"the nearest-frame and ridge baselines are fitted on the training recording's MFCCs up to "
+                     f"{ref.analysis.band[1]:.0f} Hz, which this clip's {audio.rate} Hz sound cannot carry: not "
+                     "measured")
     images: dict[str, np.ndarray] = {}
     if same and trajectories:
         gt = yield from ground_truth(model, video, seq, frames=(start, end))

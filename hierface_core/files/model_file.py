@@ -61,7 +61,7 @@ def _v1_to_v2(manifest: dict) -> dict:
     """
     m = dict(manifest)
     _fill(m, {"method": "paper", "interpolation": "linear", "speaker_norm": "off", "temporal": "none",
-              "has_background_video": False})
+              "has_background_video": False, "wideband": None})
     _fill(m.get("mfcc"), {"c0": False})
     norm = m.pop("speaker_normalisation", "none")
     if norm not in ("none", "cmvn"):

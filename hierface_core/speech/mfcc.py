@@ -78,6 +78,8 @@ _BLOCK_FRAMES = 2048
 #: The paper's video frame rate (section 3: 25 frames/s), the default of an analysis. A model's is its training
 #: video's own (:func:`~hierface_core.speech_appearance.train.corpus_mfcc`).
 PAPER_FPS = 25.0
+#: The top of the band of :func:`wideband_analysis` (Hz).
+WIDEBAND_TOP = 20000.0
 #: Longest FFT an MFCC configuration may ask for (a model file is read from disk).
 MAX_FFT = 1 << 16
 
@@ -329,6 +331,15 @@ def as_mono(samples) -> np.ndarray:
     if x.ndim != 1:
         raise ValueError(f"samples must be (n_samples,) or (n_samples, n_channels), got shape {x.shape}")
     return np.ascontiguousarray(x)
+
+
+def wideband_analysis(rate: int, fps: float) -> MfccConfig:
+    """12 MFCCs (c1-c12) over the whole band a recording at ``rate`` Hz carries, up to :data:`WIDEBAND_TOP`: the
+    analysis of METRICS.md's baselines (ridge, nearest frame), so that they are done as well as their definition
+    allows. hierface's own analysis keeps its speech band (docs/adr/0005). A recording at 44.1 kHz is analysed at
+    its own rate, 48 kHz at 48 kHz; its band ends below the Nyquist frequency."""
+    arate = int(min(max(int(rate), 8000), 48000))
+    return MfccConfig(fps=float(fps), analysis_rate=arate, band=(0.0, min(WIDEBAND_TOP, 0.45 * arate)))
 
 
 def check_rate(rate, cfg: MfccConfig) -> int:

@@ -129,9 +129,8 @@ class HierfaceModel:
         Speech parameters (eq 5) of every training frame (the paper's Fig 11); None in models
         written before hierface stored them.
     train_mfcc : ndarray, shape (n_train, n_mfcc) float32, or None
-        The MFCCs of every training frame as analysed, before speaker normalisation (the
-        nearest-frame and ridge baselines of ``hierface evaluate`` are fitted on them); None in
-        models written before hierface stored them.
+        The MFCCs of every training frame as analysed, before speaker normalisation (the speaker
+        mapping's training mean); None in models written before hierface stored them.
     train_shapes : ndarray, shape (n_train, 82, 2) float32, or None
         The training frames' landmarks in video pixels (the baselines' targets, and the training
         speaker's opening amplitude); None in older models.
@@ -153,6 +152,13 @@ class HierfaceModel:
     silence : SilenceModel or None
         Where a recording is silent and the speaker's closed mouth it rests on there (beyond the paper;
         ``--silence``, :mod:`hierface_core.speech.silence`); None when not trained.
+    train_wideband : ndarray, shape (n_train, 12) float32, or None
+        The training frames' MFCCs over the recording's whole band (``wideband``,
+        :func:`~hierface_core.speech.mfcc.wideband_analysis`): the nearest-frame and ridge baselines of
+        ``hierface evaluate`` are fitted on them. None in a model read from format 1 (the baselines then use
+        ``train_mfcc``).
+    wideband : MfccConfig or None
+        That analysis (a clip's frames are analysed the same way for the baselines).
     """
 
     hierarchy: Hierarchy
@@ -177,6 +183,8 @@ class HierfaceModel:
     speaker_norm: str = "off"
     silence: SilenceModel | None = None
     temporal: str = "none"
+    train_wideband: np.ndarray | None = None
+    wideband: MfccConfig | None = None
 
     @property
     def fps(self) -> float:
@@ -219,6 +227,8 @@ class HierfaceModel:
             arrays["train_mfcc"] = np.asarray(self.train_mfcc, dtype=np.float32)
         if self.train_shapes is not None:
             arrays["train_shapes"] = np.asarray(self.train_shapes, dtype=np.float32)
+        if self.train_wideband is not None:
+            arrays["train_wideband"] = np.asarray(self.train_wideband, dtype=np.float32)
         if self.silence is not None:
             arrays |= self.silence.to_arrays("silence")
         manifest = {
@@ -231,6 +241,7 @@ class HierfaceModel:
             "interpolation": self.interpolation,
             "speaker_norm": self.speaker_norm,
             "temporal": self.temporal,
+            "wideband": None if self.wideband is None else self.wideband.to_dict(),
             "info": self.info,
             "has_background_video": background_video is not None or self.background_video is not None,
         }
@@ -313,12 +324,22 @@ class HierfaceModel:
                                          f"not {node.train_params.shape[1]} finite numbers; retrain the model")
             if set(silence.closed) != set(nodes):
                 raise ModelFileError(f"{where}: the silence model names nodes the hierarchy lacks")
+        wideband, train_wideband = None, a.get("train_wideband")
+        if manifest.get("wideband") is not None:
+            try:
+                wideband = MfccConfig.from_dict(manifest["wideband"])
+            except (HierfaceError, KeyError, ValueError, TypeError, AttributeError, OverflowError) as exc:
+                raise ModelFileError(f"{where}: its baselines' speech settings are damaged ({exc})") from None
+        if (wideband is None) != (train_wideband is None) or (
+                train_wideband is not None and train_wideband.shape != (len(a["train_frames"]), wideband.n_features)):
+            raise ModelFileError(f"{where}: the baselines' speech features and their settings do not agree; the model "
+                                 "is damaged, retrain it")
         bg_video = Path(path) / "background.mp4" if manifest.get("has_background_video") else None
         return cls(hierarchy, nodes, speech_pca, mfcc, cf, a["chroma"], a["background"],
                    a["background_pose"], a["train_poses"], a["train_frames"], image_size, smoothing, info,
                    bg_video if bg_video is not None and bg_video.exists() else None, a.get("train_speech"),
                    a.get("train_mfcc"), a.get("train_shapes"), method, interpolation, speaker_norm, silence,
-                   temporal)
+                   temporal, train_wideband=train_wideband, wideband=wideband)
 
     @staticmethod
     def read_info(path: str | os.PathLike) -> dict:
@@ -596,5 +617,10 @@ class _ArrayCheck:
             self.shape("train_shapes", self.get("train_shapes", 3), (n_train, N_POINTS, 2))
             if not np.isfinite(self.a["train_shapes"]).all():
                 self.fail("array train_shapes holds NaN or infinite values")
+        if "train_wideband" in self.a:
+            wide = self.get("train_wideband", 2)
+            self.shape("train_wideband", wide, (n_train, wide.shape[1]))
+            if not np.isfinite(wide).all():
+                self.fail("array train_wideband holds NaN or infinite values")
         if frames.size and int(frames.min()) < 0:
             self.fail("array train_frames holds negative frame numbers")

@@ -47,7 +47,7 @@ from hierface_core.files.video import VideoInfo, iter_frames, probe_video
 from hierface_core.progress import Progress, Work
 from hierface_core.speech.context import segments_from_index
 from hierface_core.speech.distance import self_distance
-from hierface_core.speech.mfcc import MfccConfig, frame_log_energy
+from hierface_core.speech.mfcc import MfccConfig, frame_log_energy, wideband_analysis
 from hierface_core.speech.normalisation import normalise
 from hierface_core.speech.silence import fit_silence
 from hierface_core.speech.speech_pca import fit_speech_pca
@@ -97,6 +97,9 @@ class Corpus:
         The same MFCCs before speaker normalisation.
     energy : ndarray, shape (n,)
         Log RMS of each frame's 40 ms of sound (:func:`~hierface_core.speech.mfcc.frame_log_energy`).
+    wideband : ndarray, shape (n, 12)
+        The same frames' MFCCs over the recording's whole band (:func:`~hierface_core.speech.mfcc.wideband_analysis`,
+        ``wideband_config``): what the evaluation's baselines are fitted on.
     image_size : (width, height)
     fps : float
     n_skipped : int
@@ -112,6 +115,8 @@ class Corpus:
     video: Path
     mfcc: np.ndarray | None = None
     energy: np.ndarray | None = None
+    wideband: np.ndarray | None = None
+    wideband_config: MfccConfig | None = None
 
 
 def open_annotated_video(video: Path, landmarks: LandmarkSequence | Path, frames: tuple[int, int] | None,
@@ -162,6 +167,8 @@ def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
     analysis = corpus_mfcc(config, info.fps)
     feats_all = analysis.features(audio, n_frames=info.n_frames)
     energy_all = frame_log_energy(audio.samples, audio.rate, analysis, n_frames=info.n_frames)
+    wide = wideband_analysis(audio.rate, info.fps)
+    wide_all = wide.features(audio, n_frames=info.n_frames)
     yield Progress("read", 2, 3, "checking the landmarks")
     present = seq.present.copy()
     present[:start] = False
@@ -182,7 +189,7 @@ def read_corpus(inp: TrainingInput, config: TrainConfig) -> Work[Corpus]:
     feats = normalise(raw, config.speaker_norm)
     yield Progress("read", 3, 3, f"{len(idx)} frames, {n_skipped} without landmarks skipped")
     return Corpus(idx, seq.points[idx], feats.astype(np.float64), info.size, info.fps, n_skipped, Path(inp.video),
-                  raw.astype(np.float32), energy_all[idx])
+                  raw.astype(np.float32), energy_all[idx], wide_all[idx].astype(np.float32), wide)
 
 
 @dataclass
@@ -483,7 +490,8 @@ def train_clusters(stage: AppearanceStage, config: TrainConfig = TrainConfig()) 
         background=background, background_pose=root.poses[background_index].copy(),
         train_poses=root.poses.copy(), train_frames=corpus.frame_indices.copy(),
         image_size=tuple(corpus.image_size), smoothing=config.smoothing, info=info,
-        train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc,
+        train_speech=s.astype(np.float32), train_mfcc=corpus.mfcc, train_wideband=corpus.wideband,
+        wideband=corpus.wideband_config,
         train_shapes=np.asarray(corpus.shapes, dtype=np.float32), method=config.method,
         interpolation=config.interpolation, speaker_norm=config.speaker_norm, temporal=config.temporal)
     if config.silence:
