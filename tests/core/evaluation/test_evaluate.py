@@ -52,6 +52,25 @@ def test_model_keeps_its_training_data(model, sample_speaker):
     np.testing.assert_allclose(ref.shapes, seq.points[model.train_frames], atol=1e-3)   # stored as float32
     with pytest.raises(ModelFileError, match="train it again"):
         training_reference(dataclasses.replace(model, train_mfcc=None))
+    # METRICS.md's 12 MFCCs over the training recording's whole band, not the model's speech band
+    assert ref.analysis == model.wideband and ref.analysis.band[1] > 2 * model.mfcc.band[1]
+    np.testing.assert_array_equal(ref.mfcc, model.train_wideband)
+    old = training_reference(dataclasses.replace(model, train_wideband=None, wideband=None))   # read from format 1
+    assert old.analysis == model.mfcc and old.mfcc.shape == (model.n_train, 12)
+
+
+def test_a_clip_below_the_baselines_band_says_so(model, sample_test_clip, tmp_path):
+    """The baselines are fitted on the training recording's whole band: a clip recorded at a rate that cannot
+    carry it gets no nearest-frame or ridge figure, and a note says why (it is not refused)."""
+    from hierface_core.files.ffmpeg import ffmpeg_exe
+    from hierface_core.files.ffmpeg import run as ffmpeg_run
+
+    low = tmp_path / "low.mp4"
+    ffmpeg_run([ffmpeg_exe(), "-loglevel", "error", "-i", str(sample_test_clip.video_path), "-c:v", "copy",
+                "-ar", "8000", "-c:a", "aac", str(low)])
+    d = run(evaluate_video(model, low, sample_test_clip.landmarks_path, render=False, trajectories=False)).data
+    assert d["methods"]["ridge"]["r_open"] is None and d["methods"]["hierface"]["r_open"] is not None
+    assert any("cannot carry" in n for n in d["notes"])
 
 
 def test_clip_report_figures(clip_report, sample_test_clip, model):
