@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Iterator
+from typing import Any
 
 from hierface_core.checks import (
     ErrorFactory,
@@ -171,6 +171,14 @@ def value_at(config, path: str):
     return config
 
 
+def recorded_value(record, path: str):
+    """The value of setting ``path`` in a configuration as a file records it (``TrainConfig.to_dict``'s nested
+    JSON objects), or None where the record lacks it or is not an object."""
+    for part in path.split("."):
+        record = record.get(part) if isinstance(record, dict) else None
+    return record
+
+
 def with_values(config, values: dict[str, Any]):
     """``config`` with the settings ``values`` (by path) replaced, nested configurations included; checked."""
     own, nested = {}, {}
@@ -218,7 +226,7 @@ def add_options(parser: argparse.ArgumentParser, settings: dict[str, Setting], d
 
 
 def describe_range(s: Setting) -> str:
-    """What values ``s`` takes, for its help: ``0..1 (above 0)``, ``on or off``, ``one of hard, soft``."""
+    """What values ``s`` takes, for its help: ``1..101 frames``, ``a share in 0..1, above 0``, ``on or off``."""
     if s.kind == "fraction":
         return "a share in 0..1, above 0"
     if s.kind == "flag":
@@ -235,8 +243,3 @@ def given(args: argparse.Namespace, settings: dict[str, Setting]) -> dict[str, A
     values = vars(args)
     return {path: values[dest(path)] for path in settings if values.get(dest(path)) is not None}
 
-
-def iter_settings(config) -> Iterator[tuple[str, Setting, Any]]:
-    """(path, setting, value) of every setting of ``config``, in field order."""
-    for path, s in settings_of(type(config)).items():
-        yield path, s, value_at(config, path)

@@ -347,16 +347,14 @@ def settings_line(config: dict) -> str:
     when there are none."""
     from hierface_core.errors import HierfaceError
     from hierface_core.files.hierarchy import Hierarchy, hierarchy_name
-    from hierface_core.settings import option_text, value_at
+    from hierface_core.settings import option_text, recorded_value, value_at
     from hierface_core.speech_appearance.config import PAPER, TRAIN_SETTINGS
 
     if not isinstance(config, dict) or not config:
         return "settings not recorded"
     words = []
     for path, s in TRAIN_SETTINGS.items():
-        value = config
-        for part in path.split("."):
-            value = value.get(part) if isinstance(value, dict) else None
+        value = recorded_value(config, path)
         if value is not None and value != value_at(PAPER, path) and path != "seed":
             words.append(option_text(s, value))
     if config.get("hierarchy"):

@@ -207,19 +207,17 @@ def summary_rows(manifest: dict, size_bytes: int) -> list[tuple[str, str]]:
 def settings_rows(manifest: dict) -> list[tuple[str, str]]:
     """Every training setting the model was trained with (its ``info["config"]``), stage by stage, as the options
     of ``hierface train`` that give it: ``("settings", "Appearance: --variance 0.98, ...")``."""
-    from hierface_core.settings import STAGES, option_text
+    from hierface_core.settings import STAGES, option_text, recorded_value
     from hierface_core.speech_appearance.config import TRAIN_SETTINGS
 
-    config = _Info(manifest.get("info", {}))["config"]
+    config = _Info(manifest.get("info", {}))["config"].value
     rows = []
     for stage in STAGES:
         words = []
         for path, s in TRAIN_SETTINGS.items():
             if s.stage == stage:
-                value = config
-                for part in path.split("."):
-                    value = value[part]
-                words.append(f"{s.flag} ?" if value.value is None else option_text(s, value.value))
+                value = recorded_value(config, path)
+                words.append(f"{s.flag} ?" if value is None else option_text(s, value))
         if words:
             rows.append(("settings" if not rows else "", f"{stage}: {', '.join(words)}"))
     return rows
